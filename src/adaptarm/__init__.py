@@ -1,0 +1,31 @@
+"""adaptarm — adaptive neural-network control of robot manipulators in task space.
+
+The reference implementation of Ge, Hang & Woon, "Adaptive Neural Network Control
+of Robot Manipulators in Task Space", IEEE Trans. Industrial Electronics 44(6), 1997.
+"""
+
+from .controllers import ControlOutput, RBFTaskSpaceController, RowGains
+from .errors import AdaptarmError, ConfigError, MissingExtraError, ResultFileError, ShapeError, SingularityError
+from .experiments import build_scenario, ge1997_config, load_config, parse_config, reproduce, run_scenario
+from .gl import GLLayout, GLMatrix, gl_product, gl_row_product
+from .rbf import ElementwiseRBF, GaussianRBF, make_network
+from .references import Circle, Ge1997Circle, Setpoint
+from .results import SimulationResult, load_result, tracking_metrics
+from .robots import CartesianPointMass, Ge1997TwoLink, PlanarArm, RobotModel
+from .sim import PayloadChange, simulate
+from .taskspace import TaskSpaceDynamics, task_force, task_space_dynamics
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "RBFTaskSpaceController", "ControlOutput", "RowGains",
+    "GLLayout", "GLMatrix", "gl_product", "gl_row_product",
+    "GaussianRBF", "ElementwiseRBF", "make_network",
+    "RobotModel", "Ge1997TwoLink", "PlanarArm", "CartesianPointMass",
+    "task_space_dynamics", "task_force", "TaskSpaceDynamics",
+    "Circle", "Setpoint", "Ge1997Circle",
+    "simulate", "PayloadChange",
+    "SimulationResult", "load_result", "tracking_metrics",
+    "load_config", "parse_config", "build_scenario", "run_scenario", "ge1997_config", "reproduce",
+    "AdaptarmError", "ConfigError", "ShapeError", "ResultFileError", "MissingExtraError", "SingularityError",
+]

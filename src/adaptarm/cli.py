@@ -1,0 +1,130 @@
+"""Command-line interface: parse, validate, call the library, return an exit code.
+
+Exit codes: 0 success; 1 a simulation ran but ended early (diverged, non-finite,
+solver failure — what it computed is saved); 2 a user error (bad config, bad file,
+missing extra), reported on one line without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import AdaptarmError
+
+STUDIES = ("ge1997",)
+
+
+def _progress_factory(enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    def factory(label: str):
+        bar = {"bar": None}
+
+        def update(t, t_final):
+            if bar["bar"] is None:
+                bar["bar"] = tqdm(total=round(t_final, 6), desc=label, unit="s sim", leave=True,
+                                  bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+            b = bar["bar"]
+            b.update(max(0.0, round(t, 6) - b.n))
+            if t >= t_final - 1e-12:
+                b.close()
+
+        return update
+
+    return factory
+
+
+def _out_dir(path: str) -> Path:
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise AdaptarmError(f"--out: {out} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def cmd_reproduce(args) -> int:
+    from .experiments.ge1997 import reproduce
+
+    out = _out_dir(args.out)
+    if not (args.t_final > 0 and args.t_final < float("inf")):
+        raise AdaptarmError(f"--t-final: must be finite and > 0, got {args.t_final}")
+    if not (args.dt > 0 and args.dt < args.t_final):
+        raise AdaptarmError(f"--dt: must be > 0 and shorter than the horizon, got {args.dt}")
+    metrics = reproduce(out, t_final=args.t_final, dt=args.dt, elbow=args.elbow,
+                        progress=_progress_factory(not args.quiet))
+    for name, m in metrics["cases"].items():
+        print(f"{name:>12}: rms error {m['rms_error']:.4f} m, after payload {m.get('rms_error_4_10', float('nan')):.4f} m,"
+              f" |Ĝx| final rel. error {m['gx_final_relative_error']:.3f}  [{m['status']}]")
+    print(f"wrote {out}/fig02.png … fig10.png, metrics.json")
+    bad = [n for n, m in metrics["cases"].items() if m["status"] != "success"]
+    return 1 if bad else 0
+
+
+def cmd_simulate(args) -> int:
+    from .experiments import build_scenario, load_config, run_scenario
+    from .plots import scenario_figures
+    from .results import tracking_metrics
+
+    cfg = load_config(args.config)
+    scn = build_scenario(cfg)
+    out = _out_dir(args.out)
+    factory = _progress_factory(not args.quiet)
+    res = run_scenario(scn, progress=factory(cfg.name) if factory else None)
+    res.save(out / "result.npz")
+    m = tracking_metrics(res, cfg.metrics.windows)
+    (out / "metrics.json").write_text(json.dumps({"cases": {cfg.name: m}}, indent=2) + "\n")
+    if not args.no_figures:
+        scenario_figures(res, out, cfg.name)
+    print(f"{cfg.name}: rms error {m['rms_error']:.4f} m, max after 1 s {m['max_error_after_1s']:.4f} m [{res.status}]")
+    if not res.ok:
+        print(f"adaptarm: run stopped early: {res.status}: {res.message} (results up to then saved in {out})", file=sys.stderr)
+        return 1
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="adaptarm", description="Adaptive neural-network control of robot manipulators in task space.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    r = sub.add_parser("reproduce", help="reproduce a paper's study (figures and metrics)",
+                       description="Reproduce a paper's simulation study into a results folder.")
+    r.add_argument("study", choices=STUDIES, help="which study: ge1997 = Ge, Hang & Woon (1997), Figs. 2–10")
+    r.add_argument("--out", required=True, help="output directory")
+    r.add_argument("--t-final", type=float, default=10.0, help="horizon in seconds (default 10, as in the paper)")
+    r.add_argument("--dt", type=float, default=1e-3, help="RK4 step in seconds (default 0.001)")
+    r.add_argument("--elbow", choices=("positive", "negative"), default="positive",
+                   help="initial elbow branch: sign of q2 (default positive: q(0) = (0, π/2))")
+    r.add_argument("--quiet", action="store_true", help="no progress bars")
+    r.set_defaults(func=cmd_reproduce)
+
+    s = sub.add_parser("simulate", help="run a scenario from a TOML config",
+                       description="Run a scenario from a TOML file; writes result.npz, metrics.json and figures.")
+    s.add_argument("config", help="scenario TOML file (see configs/)")
+    s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--no-figures", action="store_true", help="skip the figures")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_simulate)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except AdaptarmError as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"adaptarm: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("adaptarm: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,6 @@
+"""Controllers: the paper's adaptive RBF task-space controller and its gains."""
+
+from .gains import RowGains
+from .ge1997 import ControlOutput, RBFTaskSpaceController
+
+__all__ = ["RBFTaskSpaceController", "ControlOutput", "RowGains"]

@@ -1,0 +1,241 @@
+r"""The adaptive RBF task-space controller of Ge, Hang & Woon (1997), Section V.
+
+Errors and reference signals (eq. 5.1–5.3):
+
+.. math::
+
+   e = x_d - x, \qquad \dot x_r = \dot x_d + \Lambda e, \qquad r = \dot x_r - \dot x = \dot e + \Lambda e,
+
+and :math:`\ddot x_r = \ddot x_d + \Lambda\dot e` (no acceleration measurement needed).
+Control law (eq. 5.4) with :math:`\tau = J^T F_x` (from 4.6; no :math:`J^{-1}`):
+
+.. math::
+
+   F_x = [\{\hat\Theta\}^T\bullet\{\Xi(q)\}]\ddot x_r + [\{\hat A\}^T\bullet\{Z(z)\}]\dot x_r
+         + [\{\hat B\}^T\bullet\{H(q)\}] + K r + k_s\, s(r),
+
+where :math:`z = [q; \dot q]` and :math:`s` is ``sgn`` or, with a boundary layer of width
+:math:`\varphi` (Remark 3), ``sat(r/φ)`` or ``tanh(r/φ)``. Adaptation law (eq. 5.6–5.8,
+with the block form 5.13–5.15 when gains are block diagonal):
+
+.. math::
+
+   \dot{\hat\theta}_k = \Gamma_k\bullet\{\xi_k(q)\}\,\ddot x_r\, r_k,\qquad
+   \dot{\hat\alpha}_k = Q_k\bullet\{\zeta_k(z)\}\,\dot x_r\, r_k,\qquad
+   \dot{\hat\beta}_k = N_k\,\eta_k(q)\, r_k.
+
+The controller knows only the arm's kinematics (``kinematics.forward_kinematics`` and
+``kinematics.jacobian``); it never sees :math:`D, C, G`. Its state is the flat weight
+vector ``[θ̂ | α̂ | β̂]``; :meth:`output` and :meth:`state_derivative` are pure functions
+of ``(t, q, q̇, reference, weights)``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .._checks import finite_array, gain_matrix
+from ..errors import ConfigError, ShapeError
+from ..gl import _flat_gl_product
+from ..rbf import ElementwiseRBF
+from .gains import RowGains, as_row_gains
+
+__all__ = ["RBFTaskSpaceController", "ControlOutput", "SWITCHING"]
+
+SWITCHING = ("sign", "sat", "tanh")
+
+
+class ControlOutput(NamedTuple):
+    """Everything one evaluation of the controller computes."""
+
+    tau: np.ndarray  # joint torques J^T F_x
+    Fx: np.ndarray  # task-space force (5.4)
+    dw: np.ndarray  # weight derivative (5.6)–(5.8), zero when adaptation is off
+    x: np.ndarray  # task position from the controller's kinematics
+    xdot: np.ndarray  # J q̇
+    e: np.ndarray  # (5.1)
+    r: np.ndarray  # (5.3)
+    xr_dot: np.ndarray  # (5.2)
+    xr_ddot: np.ndarray
+    Dx_hat: np.ndarray
+    Cx_hat: np.ndarray
+    Gx_hat: np.ndarray
+
+
+class RBFTaskSpaceController:
+    """Adaptive neural-network task-space controller (eq. 5.4, 5.6–5.8).
+
+    Parameters
+    ----------
+    kinematics
+        Object with ``forward_kinematics(q)`` and ``jacobian(q)`` (a robot model; only
+        these two methods are used). The Jacobian must be square (``task_dim == n_joints``).
+    D_net, C_net, G_net
+        :class:`~adaptarm.rbf.ElementwiseRBF` bases of :math:`\\{\\Xi(q)\\}` (m×m, input q),
+        :math:`\\{Z(z)\\}` (m×m, input z = [q; q̇]) and :math:`\\{H(q)\\}` (m×1, input q).
+    K, Lambda
+        SPD gains (scalar, diagonal or m×m matrix).
+    ks, switching, boundary_layer
+        Robust term :math:`k_s s(r)`, ``switching`` in ``"sign"``, ``"sat"``, ``"tanh"``;
+        ``sat``/``tanh`` use width ``boundary_layer`` > 0.
+    Gamma, Q, N
+        Adaptation gains for θ̂, α̂, β̂ (see :class:`~adaptarm.controllers.gains.RowGains`).
+    adapt
+        ``False`` freezes the weights (the paper's Case 1).
+    initial_weights
+        Flat ``[θ̂ | α̂ | β̂]``; zero by default.
+    """
+
+    def __init__(
+        self,
+        kinematics,
+        D_net: ElementwiseRBF,
+        C_net: ElementwiseRBF,
+        G_net: ElementwiseRBF,
+        *,
+        K=10.0,
+        Lambda=5.0,
+        ks: float = 0.0,
+        switching: str = "sign",
+        boundary_layer: float = 0.0,
+        Gamma=0.02,
+        Q=0.1,
+        N=5.0,
+        adapt: bool = True,
+        initial_weights=None,
+    ):
+        self.kinematics = kinematics
+        n = int(kinematics.n_joints)
+        m = int(kinematics.task_dim)
+        if m != n:
+            raise ConfigError(
+                "robot.task",
+                f"the paper's controller needs a square Jacobian, but the task is {m}-D on {n} joints"
+                " (lock joints or choose a task of dimension n_joints)",
+            )
+        self.n = n
+        self.m = m
+        for name, net, shape, dim in (
+            ("D_net", D_net, (m, m), n),
+            ("C_net", C_net, (m, m), 2 * n),
+            ("G_net", G_net, (m, 1), n),
+        ):
+            if net.shape != shape:
+                raise ShapeError(f"{name}: expected a {shape[0]}x{shape[1]} matrix of networks, got {net.shape}")
+            if net.input_dim != dim:
+                raise ShapeError(f"{name}: expected input dimension {dim}, got {net.input_dim}")
+        self.D_net, self.C_net, self.G_net = D_net, C_net, G_net
+        self.K = gain_matrix("controller.K", K, m, field=True)
+        self.Lambda = gain_matrix("controller.Lambda", Lambda, m, field=True)
+        if not (np.isfinite(ks) and ks >= 0):
+            raise ConfigError("controller.ks", f"must be a finite number >= 0, got {ks}")
+        if switching not in SWITCHING:
+            raise ConfigError("controller.switching", f"expected one of {', '.join(SWITCHING)}, got {switching!r}")
+        if switching != "sign" and not (np.isfinite(boundary_layer) and boundary_layer > 0):
+            raise ConfigError("controller.boundary_layer", f"must be > 0 for switching={switching!r}")
+        self.ks = float(ks)
+        self.switching = switching
+        self.boundary_layer = float(boundary_layer)
+        self.adapt = bool(adapt)
+        gains_spec = {"Gamma": Gamma, "Q": Q, "N": N} if adapt else {"Gamma": 1.0, "Q": 1.0, "N": 1.0}
+        self.Gamma = as_row_gains(D_net.layout, gains_spec["Gamma"], "controller.Gamma")
+        self.Q = as_row_gains(C_net.layout, gains_spec["Q"], "controller.Q")
+        self.N = as_row_gains(G_net.layout, gains_spec["N"], "controller.N")
+
+        nD, nC, nG = D_net.size, C_net.size, G_net.size
+        self.slices = {"theta": slice(0, nD), "alpha": slice(nD, nD + nC), "beta": slice(nD + nC, nD + nC + nG)}
+        self.n_weights = nD + nC + nG
+        if initial_weights is None:
+            w0 = np.zeros(self.n_weights)
+        else:
+            w0 = finite_array("initial_weights", initial_weights, (self.n_weights,))
+        w0.setflags(write=False)
+        self._w0 = w0
+        # element (k, j) of each GL layout -> row k and column j, for the adaptation products
+        self._D_row, self._D_col = D_net.layout.row_of, D_net.layout.col_of
+        self._C_row, self._C_col = C_net.layout.row_of, C_net.layout.col_of
+        self._G_row = G_net.layout.row_of
+
+    # ------------------------------------------------------------------ state
+    def init_state(self) -> np.ndarray:
+        """Initial weight vector ``[θ̂ | α̂ | β̂]`` (a fresh copy)."""
+        return self._w0.copy()
+
+    def split_weights(self, w):
+        """``(θ̂, α̂, β̂)`` views of a flat weight vector."""
+        s = self.slices
+        return w[s["theta"]], w[s["alpha"]], w[s["beta"]]
+
+    # ------------------------------------------------------------------ laws
+    def _switch(self, r):
+        if self.switching == "sign":
+            return np.sign(r)
+        if self.switching == "sat":
+            return np.clip(r / self.boundary_layer, -1.0, 1.0)
+        return np.tanh(r / self.boundary_layer)
+
+    def evaluate(self, t, q, qd, ref, w) -> ControlOutput:
+        """Control law (5.4) and adaptation law (5.6)–(5.8) at one instant.
+
+        ``ref`` is ``(x_d, ẋ_d, ẍ_d)``; ``w`` the weight vector. Returns a :class:`ControlOutput`.
+        """
+        x_d, v_d, a_d = ref
+        x = self.kinematics.forward_kinematics(q)
+        J = self.kinematics.jacobian(q)
+        xdot = J @ qd
+        e = x_d - x  # (5.1)
+        edot = v_d - xdot
+        xr_dot = v_d + self.Lambda @ e  # (5.2)
+        r = xr_dot - xdot  # (5.3)
+        xr_ddot = a_d + self.Lambda @ edot
+
+        theta, alpha, beta = self.split_weights(w)
+        xi = self.D_net.evaluate(q)
+        zeta = self.C_net.evaluate(np.concatenate([q, qd]))
+        eta = self.G_net.evaluate(q)
+        Dx_hat = _flat_gl_product(self.D_net.layout, theta, xi)  # (4.14) without E_D
+        Cx_hat = _flat_gl_product(self.C_net.layout, alpha, zeta)  # (4.15)
+        Gx_hat = _flat_gl_product(self.G_net.layout, beta, eta)[:, 0]  # (4.16)
+        Fx = Dx_hat @ xr_ddot + Cx_hat @ xr_dot + Gx_hat + self.K @ r  # (5.4)
+        if self.ks:
+            Fx = Fx + self.ks * self._switch(r)
+        tau = J.T @ Fx
+
+        if self.adapt:
+            dtheta = self.Gamma.apply(xi * (xr_ddot[self._D_col] * r[self._D_row]))  # (5.6)
+            dalpha = self.Q.apply(zeta * (xr_dot[self._C_col] * r[self._C_row]))  # (5.7)
+            dbeta = self.N.apply(eta * r[self._G_row])  # (5.8)
+            dw = np.concatenate([dtheta, dalpha, dbeta])
+        else:
+            dw = np.zeros(self.n_weights)
+        return ControlOutput(tau, Fx, dw, x, xdot, e, r, xr_dot, xr_ddot, Dx_hat, Cx_hat, Gx_hat)
+
+    def output(self, t, q, qd, ref, w) -> np.ndarray:
+        """Joint torque :math:`\\tau = J^T F_x` (eq. 5.4 and 4.6)."""
+        return self.evaluate(t, q, qd, ref, w).tau
+
+    def state_derivative(self, t, q, qd, ref, w) -> np.ndarray:
+        """Weight derivative (eq. 5.6–5.8)."""
+        return self.evaluate(t, q, qd, ref, w).dw
+
+    # ------------------------------------------------------------------ analysis
+    def weight_lyapunov(self, w, w_star) -> float:
+        """Weight part of V (eq. 5.9): ½Σθ̃ᵀΓ⁻¹θ̃ + ½Σα̃ᵀQ⁻¹α̃ + ½Σβ̃ᵀN⁻¹β̃, with ``θ̃ = θ* − θ̂``."""
+        err = np.asarray(w_star, dtype=float) - np.asarray(w, dtype=float)
+        th, al, be = self.split_weights(err)
+        return 0.5 * (self.Gamma.inverse_quadratic(th) + self.Q.inverse_quadratic(al) + self.N.inverse_quadratic(be))
+
+    def describe(self) -> dict:
+        return {
+            "type": "ge1997",
+            "adapt": self.adapt,
+            "K": self.K.tolist(),
+            "Lambda": self.Lambda.tolist(),
+            "ks": self.ks,
+            "switching": self.switching,
+            "boundary_layer": self.boundary_layer,
+            "networks": {"D": self.D_net.describe(), "C": self.C_net.describe(), "G": self.G_net.describe()},
+            "n_weights": self.n_weights,
+        }

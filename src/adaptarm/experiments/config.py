@@ -1,0 +1,219 @@
+"""Scenario configuration: a typed, validated schema (pydantic) read from TOML (tomllib).
+
+A scenario file has the tables ``robot``, ``initial``, ``reference``, ``controller``
+(with ``controller.networks.D/C/G``), ``solver``, ``metrics`` and an array of
+``events``. Unknown keys, wrong types, NaN/inf, negative gains, ``dt ≤ 0`` and
+non-positive horizons fail when the file is loaded; sizes and definiteness of the
+gain matrices are checked when the scenario is built (they depend on the robot).
+Every failure is a :class:`~adaptarm.errors.ConfigError` naming the field.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, NonNegativeFloat, ValidationError, field_validator
+
+from ..errors import ConfigError
+from ..rbf import LAYOUTS
+
+__all__ = ["ScenarioConfig", "load_config", "parse_config", "format_validation_error"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+PositiveGain = Annotated[float, Field(gt=0)]
+# scalar, diagonal, or full matrix; definiteness and size are checked against the robot later
+GainSpec = Union[float, list[float], list[list[float]]]
+# adaptation gains: one scalar for all rows or one positive scalar per row
+RowGainSpec = Union[PositiveGain, list[PositiveGain]]
+
+
+class TwoLinkRobotConfig(_Strict):
+    """The paper's lumped 2-link arm (Section VI)."""
+
+    model: Literal["ge1997_two_link"]
+    P: Annotated[list[float], Field(min_length=5, max_length=5)] = [1.66, 0.42, 0.63, 3.75, 1.25]
+    l1: PositiveFloat = 1.0
+    l2: PositiveFloat = 1.0
+    g: float = 9.8
+    payload: NonNegativeFloat = 0.0
+
+
+class PlanarRobotConfig(_Strict):
+    """A planar n-link arm from physical link parameters."""
+
+    model: Literal["planar"]
+    lengths: Annotated[list[PositiveFloat], Field(min_length=1)]
+    masses: Annotated[list[PositiveFloat], Field(min_length=1)]
+    com: list[float] | None = None
+    inertias: list[NonNegativeFloat] | None = None
+    payload: NonNegativeFloat = 0.0
+    payload_inertia: NonNegativeFloat = 0.0
+    g: float = 9.81
+    task: Literal["position", "pose"] = "position"
+
+
+RobotConfig = Annotated[Union[TwoLinkRobotConfig, PlanarRobotConfig], Field(discriminator="model")]
+
+
+class InitialConfig(_Strict):
+    """Initial state: joint angles ``q``, or a task position ``x`` with the elbow branch (2-link)."""
+
+    q: list[float] | None = None
+    x: list[float] | None = None
+    elbow: Literal["positive", "negative"] = "positive"
+    qd: list[float] | None = None
+
+
+class CircleConfig(_Strict):
+    type: Literal["circle"]
+    center: Annotated[list[float], Field(min_length=2)]
+    radius: NonNegativeFloat
+    omega: float
+    phase: float = 0.0
+    axes: tuple[int, int] = (0, 1)
+
+
+class SetpointConfig(_Strict):
+    type: Literal["setpoint"]
+    target: Annotated[list[float], Field(min_length=1)]
+
+
+ReferenceConfig = Annotated[Union[CircleConfig, SetpointConfig], Field(discriminator="type")]
+
+
+class EventConfig(_Strict):
+    """A payload change: at time ``t`` the payload becomes ``payload`` kg."""
+
+    type: Literal["payload"] = "payload"
+    t: NonNegativeFloat
+    payload: NonNegativeFloat
+
+
+class NetworkConfig(_Strict):
+    """Centre layout and size of the element networks of one matrix (see :mod:`adaptarm.rbf`)."""
+
+    layout: str = "paper"
+    nodes: Union[Annotated[int, Field(ge=0)], list[list[Annotated[int, Field(ge=0)]]]] = 100
+    sigma2: PositiveFloat = 10.0
+    bias: bool = False
+    ranges: list[tuple[float, float]] | None = None
+    points: Union[Annotated[int, Field(ge=1)], list[Annotated[int, Field(ge=1)]], None] = None
+    seed: int = 0
+    per_element: bool = False
+    samples_from: str | None = None
+
+    @field_validator("layout")
+    @classmethod
+    def _layout(cls, v):
+        if v not in LAYOUTS:
+            raise ValueError(f"unknown layout {v!r}; choose one of {', '.join(LAYOUTS)}")
+        return v
+
+
+class NetworksConfig(_Strict):
+    D: NetworkConfig = NetworkConfig(nodes=100)
+    C: NetworkConfig = NetworkConfig(nodes=200)
+    G: NetworkConfig = NetworkConfig(nodes=100)
+
+
+class ControllerConfig(_Strict):
+    """The paper's controller (eq. 5.4, 5.6–5.8)."""
+
+    type: Literal["ge1997"] = "ge1997"
+    adapt: bool = True
+    K: GainSpec = 10.0
+    Lambda: GainSpec = 5.0
+    ks: NonNegativeFloat = 0.0
+    switching: Literal["sign", "sat", "tanh"] = "sign"
+    boundary_layer: NonNegativeFloat = 0.0
+    Gamma: RowGainSpec = 0.02
+    Q: RowGainSpec = 0.1
+    N: RowGainSpec = 5.0
+    networks: NetworksConfig = NetworksConfig()
+
+
+class SolverConfig(_Strict):
+    method: Literal["rk4", "RK45", "DOP853", "LSODA", "Radau", "BDF"] = "rk4"
+    dt: PositiveFloat = 1e-3
+    t_final: PositiveFloat = 10.0
+    record_every: Annotated[int, Field(ge=1)] = 1
+    rtol: PositiveFloat = 1e-8
+    atol: PositiveFloat = 1e-10
+    state_bound: PositiveFloat = 1e4
+
+
+class MetricsConfig(_Strict):
+    windows: list[tuple[NonNegativeFloat, NonNegativeFloat]] = [(0.0, 4.0), (4.0, 10.0)]
+
+
+class ScenarioConfig(_Strict):
+    """A whole scenario: plant, initial state, reference, events, controller, solver, metrics."""
+
+    name: Annotated[str, Field(min_length=1)]
+    description: str = ""
+    robot: RobotConfig
+    initial: InitialConfig = InitialConfig()
+    reference: ReferenceConfig
+    events: list[EventConfig] = []
+    controller: ControllerConfig = ControllerConfig()
+    solver: SolverConfig = SolverConfig()
+    metrics: MetricsConfig = MetricsConfig()
+
+
+def format_validation_error(exc: ValidationError) -> ConfigError:
+    """The first pydantic error as a one-line :class:`ConfigError` naming the field."""
+    errors = exc.errors()
+    first = errors[0]
+    loc = [str(p) for p in first["loc"]]
+    # drop pydantic's union-branch tags (e.g. 'float', 'list[float]', discriminator values)
+    parts = [p for p in loc if not any(ch in p for ch in "[]") and p not in ("float", "int", "str", "bool")]
+    parts = [p for p in parts if p not in ("ge1997_two_link", "planar", "circle", "setpoint")]
+    field = ".".join(parts)
+    msg = first["msg"]
+    if first["type"] == "extra_forbidden":
+        msg = "unknown key"
+    extra = f" (and {len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})" if len(errors) > 1 else ""
+    return ConfigError(field, f"{msg}{extra}")
+
+
+def parse_config(data: dict) -> ScenarioConfig:
+    """Validate a config mapping (as read from TOML)."""
+    try:
+        cfg = ScenarioConfig.model_validate(data)
+    except ValidationError as exc:
+        raise format_validation_error(exc) from None
+    if cfg.solver.dt > cfg.solver.t_final:
+        raise ConfigError("solver.dt", f"step {cfg.solver.dt} is longer than the horizon {cfg.solver.t_final}")
+    if not math.isfinite(cfg.solver.t_final):
+        raise ConfigError("solver.t_final", "must be finite")
+    for i, (a, b) in enumerate(cfg.metrics.windows):
+        if b <= a:
+            raise ConfigError(f"metrics.windows.{i}", f"window end {b} must be after its start {a}")
+    c = cfg.controller
+    if c.switching != "sign" and c.boundary_layer <= 0:
+        raise ConfigError("controller.boundary_layer", f"must be > 0 with switching = {c.switching!r}")
+    return cfg
+
+
+def load_config(path) -> ScenarioConfig:
+    """Read and validate a scenario TOML file."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError("", f"{path}: no such config file") from None
+    except (IsADirectoryError, PermissionError, OSError) as exc:
+        raise ConfigError("", f"{path}: cannot read config ({exc.strerror or exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("", f"{path}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise ConfigError("", f"{path}: not valid TOML (not UTF-8 text)") from None
+    return parse_config(data)

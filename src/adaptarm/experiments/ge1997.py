@@ -1,0 +1,109 @@
+"""The paper's simulation study (Section VI): the 2-link arm tracking a circle.
+
+``x_d = (1 + 0.2 cos πt, 1 + 0.2 sin πt)``; start at rest at ``x(0) = (1, 1)``
+(``q(0) = (0, π/2)`` with the default ``elbow = "positive"``); ``K = 10 I``,
+``Λ = 5 I``, ``k_s = 0``; 100-node networks for each element of D_x and G_x and
+200-node networks for C_x, every μ = 0 and σ² = 10; payload 0.5 kg put on at 4 s;
+10 s. Case 1: adaptation off (weights stay zero — effectively PD). Case 2:
+adaptation on with Γ_k = 0.02 I, Q_k = 0.1 I, N_k = 5 I.
+
+:func:`reproduce` runs both cases and writes the paper's Figs. 2–10 (in its
+numbering) and ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from ..plots import control_torques, norm_comparison, position_tracking, save_figure, velocity_tracking
+from ..results import tracking_metrics
+from .config import ScenarioConfig, parse_config
+from .scenario import build_scenario, run_scenario
+
+__all__ = ["ge1997_config_dict", "ge1997_config", "reproduce", "CASES"]
+
+CASES = {"nonadaptive": 1, "adaptive": 2}
+
+
+def ge1997_config_dict(case: int, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = "positive") -> dict:
+    """The study as a plain config mapping (what ``configs/ge1997_case{1,2}.toml`` contain)."""
+    if case not in (1, 2):
+        raise ValueError("case must be 1 (nonadaptive) or 2 (adaptive)")
+    return {
+        "name": "ge1997_case1" if case == 1 else "ge1997_case2",
+        "description": (
+            "Ge, Hang & Woon (1997), Section VI, Case 1: non-adaptive (weights fixed at zero)"
+            if case == 1
+            else "Ge, Hang & Woon (1997), Section VI, Case 2: adaptive RBF control"
+        ),
+        "robot": {"model": "ge1997_two_link", "P": [1.66, 0.42, 0.63, 3.75, 1.25], "l1": 1.0, "l2": 1.0, "g": 9.8, "payload": 0.0},
+        "initial": {"x": [1.0, 1.0], "elbow": elbow},
+        "reference": {"type": "circle", "center": [1.0, 1.0], "radius": 0.2, "omega": math.pi},
+        "events": [{"type": "payload", "t": 4.0, "payload": 0.5}],
+        "controller": {
+            "type": "ge1997",
+            "adapt": case == 2,
+            "K": 10.0,
+            "Lambda": 5.0,
+            "ks": 0.0,
+            "Gamma": 0.02,
+            "Q": 0.1,
+            "N": 5.0,
+            "networks": {
+                "D": {"layout": "paper", "nodes": 100, "sigma2": 10.0},
+                "C": {"layout": "paper", "nodes": 200, "sigma2": 10.0},
+                "G": {"layout": "paper", "nodes": 100, "sigma2": 10.0},
+            },
+        },
+        "solver": {"method": "rk4", "dt": dt, "t_final": t_final},
+        "metrics": {"windows": [[0.0, 4.0], [4.0, 10.0]]},
+    }
+
+
+def ge1997_config(case: int, **kw) -> ScenarioConfig:
+    return parse_config(ge1997_config_dict(case, **kw))
+
+
+FIGURES = {
+    "nonadaptive": [("fig02.png", position_tracking, "Fig. 2 — Position tracking without adaptation"),
+                    ("fig03.png", velocity_tracking, "Fig. 3 — Velocity tracking without adaptation"),
+                    ("fig04.png", control_torques, "Fig. 4 — Control signals without adaptation")],
+    "adaptive": [("fig05.png", position_tracking, "Fig. 5 — Position tracking with adaptation"),
+                 ("fig06.png", velocity_tracking, "Fig. 6 — Velocity tracking with adaptation"),
+                 ("fig07.png", control_torques, "Fig. 7 — Control signals with adaptation")],
+}
+
+
+def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = "positive", progress=None) -> dict:
+    """Run Cases 1 and 2, write ``fig02.png`` … ``fig10.png``, per-case results and ``metrics.json``.
+
+    ``progress(case_name)`` may return a callback ``(t, t_final)`` for each run.
+    Returns the metrics mapping written to ``metrics.json``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cases = {}
+    for name, case in CASES.items():
+        cfg = ge1997_config(case, t_final=t_final, dt=dt, elbow=elbow)
+        scn = build_scenario(cfg)
+        res = run_scenario(scn, progress=progress(name) if progress else None)
+        res.save(out / f"{name}.npz")
+        cases[name] = tracking_metrics(res, cfg.metrics.windows)
+        for fname, fn, title in FIGURES[name]:
+            save_figure(fn(res, title), out / fname)
+        if name == "adaptive":
+            save_figure(norm_comparison(res, "D", "Fig. 8 — $\\|D_x\\|_F$ vs $\\|\\hat D_x\\|_F$ (adaptive)"), out / "fig08.png")
+            save_figure(norm_comparison(res, "C", "Fig. 9 — $\\|C_x\\|_F$ vs $\\|\\hat C_x\\|_F$ (adaptive)"), out / "fig09.png")
+            save_figure(norm_comparison(res, "G", "Fig. 10 — $\\|G_x\\|$ vs $\\|\\hat G_x\\|$ (adaptive)"), out / "fig10.png")
+    metrics = {
+        "study": "Ge, Hang & Woon (1997), Section VI",
+        "norms": "Frobenius for D_x, C_x; Euclidean for G_x",
+        "t_final": t_final,
+        "dt": dt,
+        "elbow": elbow,
+        "cases": cases,
+    }
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    return metrics

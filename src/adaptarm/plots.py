@@ -1,0 +1,126 @@
+"""Figures from results. Uses matplotlib's object API with the Agg canvas: no pyplot
+state, never ``show()``; every function returns a ``Figure`` or writes a PNG.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .results import SimulationResult
+
+__all__ = [
+    "position_tracking",
+    "velocity_tracking",
+    "control_torques",
+    "norm_comparison",
+    "save_figure",
+    "scenario_figures",
+]
+
+
+def _new(rows: int, title: str, height: float = 2.2):
+    fig = Figure(figsize=(7.0, 0.8 + height * rows))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    fig.suptitle(title)
+    return fig, axes
+
+
+def _mark_events(ax, result: SimulationResult):
+    for ev in result.events:
+        ax.axvline(ev["t"], color="0.6", lw=0.8, ls=":")
+
+
+def _status_note(fig, result: SimulationResult):
+    if not result.ok:
+        fig.text(0.01, 0.01, f"run stopped: {result.status} — {result.message}", color="C3", fontsize=8)
+
+
+def position_tracking(result: SimulationResult, title: str = "Position tracking") -> Figure:
+    """Task positions x_i against desired x_d,i (the paper's Figs. 2 and 5)."""
+    m = result.x.shape[1]
+    fig, axes = _new(m, title)
+    for i, ax in enumerate(axes):
+        ax.plot(result.t, result.x_d[:, i], "k--", lw=1.0, label=f"$x_{{d{i+1}}}$")
+        ax.plot(result.t, result.x[:, i], "C0", lw=1.2, label=f"$x_{i+1}$")
+        ax.set_ylabel(f"$x_{i+1}$ (m)")
+        ax.legend(loc="upper right", fontsize=8)
+        _mark_events(ax, result)
+    axes[-1].set_xlabel("time (s)")
+    _status_note(fig, result)
+    return fig
+
+
+def velocity_tracking(result: SimulationResult, title: str = "Velocity tracking") -> Figure:
+    """Task velocities ẋ_i against ẋ_d,i (Figs. 3 and 6)."""
+    m = result.xdot.shape[1]
+    fig, axes = _new(m, title)
+    for i, ax in enumerate(axes):
+        ax.plot(result.t, result.xdot_d[:, i], "k--", lw=1.0, label=f"$\\dot x_{{d{i+1}}}$")
+        ax.plot(result.t, result.xdot[:, i], "C1", lw=1.2, label=f"$\\dot x_{i+1}$")
+        ax.set_ylabel(f"$\\dot x_{i+1}$ (m/s)")
+        ax.legend(loc="upper right", fontsize=8)
+        _mark_events(ax, result)
+    axes[-1].set_xlabel("time (s)")
+    _status_note(fig, result)
+    return fig
+
+
+def control_torques(result: SimulationResult, title: str = "Control signals") -> Figure:
+    """Joint torques τ_i (Figs. 4 and 7)."""
+    n = result.tau.shape[1]
+    fig, axes = _new(n, title)
+    for i, ax in enumerate(axes):
+        ax.plot(result.t, result.tau[:, i], f"C{2 + i % 7}", lw=1.0)
+        ax.set_ylabel(f"$\\tau_{i+1}$ (N·m)")
+        _mark_events(ax, result)
+    axes[-1].set_xlabel("time (s)")
+    _status_note(fig, result)
+    return fig
+
+
+_NORMS = {
+    "D": ("Dx_norm", "Dx_hat_norm", "$\\|D_x(q)\\|_F$", "$\\|\\hat D_x(q)\\|_F$"),
+    "C": ("Cx_norm", "Cx_hat_norm", "$\\|C_x(q,\\dot q)\\|_F$", "$\\|\\hat C_x(q,\\dot q)\\|_F$"),
+    "G": ("Gx_norm", "Gx_hat_norm", "$\\|G_x(q)\\|$", "$\\|\\hat G_x(q)\\|$"),
+}
+
+
+def norm_comparison(result: SimulationResult, which: str, title: str | None = None) -> Figure:
+    """‖D_x‖ vs ‖D̂_x‖, ‖C_x‖ vs ‖Ĉ_x‖ or ‖G_x‖ vs ‖Ĝ_x‖ (Figs. 8–10); Frobenius norms for matrices."""
+    true_key, hat_key, true_lbl, hat_lbl = _NORMS[which]
+    fig, axes = _new(1, title or f"Comparison of {true_lbl} with {hat_lbl}", height=3.0)
+    ax = axes[0]
+    ax.plot(result.t, result.signals[true_key], "k", lw=1.2, label=true_lbl)
+    ax.plot(result.t, result.signals[hat_key], "C3--", lw=1.2, label=hat_lbl)
+    ax.set_xlabel("time (s)")
+    ax.legend(loc="best", fontsize=9)
+    _mark_events(ax, result)
+    _status_note(fig, result)
+    return fig
+
+
+def save_figure(fig: Figure, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def scenario_figures(result: SimulationResult, out_dir, name: str) -> list[Path]:
+    """The standard set for one run: position, velocity, torques and the three norm comparisons."""
+    out_dir = Path(out_dir)
+    made = [
+        save_figure(position_tracking(result, f"{name}: position tracking"), out_dir / "position.png"),
+        save_figure(velocity_tracking(result, f"{name}: velocity tracking"), out_dir / "velocity.png"),
+        save_figure(control_torques(result, f"{name}: control signals"), out_dir / "torques.png"),
+    ]
+    if np.any(np.isfinite(result.signals["Dx_hat_norm"])):
+        for which in "DCG":
+            made.append(save_figure(norm_comparison(result, which), out_dir / f"norm_{which}.png"))
+    return made

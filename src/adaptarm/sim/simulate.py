@@ -1,0 +1,218 @@
+r"""Closed-loop simulation: plant, controller and reference advanced together.
+
+The ODE state is ``y = [q, q̇, s]`` with ``s`` the controller's state (the paper's
+network weights), so the adaptation law is integrated with the same accuracy as
+the arm. Per stage: reference → controller ``evaluate(t, q, q̇, ref, s)`` →
+``τ`` → plant ``q̈ = D^{-1}(τ − Cq̇ − G)`` and controller ``ṡ``.
+
+Solvers: fixed-step RK4 (``method="rk4"``, default ``dt = 1 ms``) or any of scipy's
+``solve_ivp`` methods (``"RK45"``, ``"DOP853"``, ``"LSODA"``, ``"Radau"``, ``"BDF"``) with
+``rtol``/``atol``. Event times split the integration, so a payload change takes
+effect exactly at its time and never inside a step.
+
+A run whose state becomes non-finite, leaves ``|q|, |q̇| ≤ state_bound``, or whose
+plant or controller fails numerically stops with a status
+(``"nonfinite"``, ``"diverged"``, ``"failed"``) and a message; what was recorded up
+to then is kept.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .._checks import finite_array
+from ..errors import AdaptarmError, ConfigError, ShapeError
+from ..results import SimulationResult
+from ..taskspace import task_space_dynamics
+from .integrators import rk4_step, step_count
+
+__all__ = ["simulate", "SOLVERS"]
+
+SOLVERS = ("rk4", "RK45", "DOP853", "LSODA", "Radau", "BDF")
+
+
+class _Stop(Exception):
+    def __init__(self, status, message):
+        self.status = status
+        self.message = message
+
+
+class _Recorder:
+    """Computes and stores the recorded signals at sample times."""
+
+    def __init__(self, controller, reference, n, ideal_weights):
+        self.controller = controller
+        self.reference = reference
+        self.n = n
+        self.ideal = None if ideal_weights is None else np.asarray(ideal_weights, dtype=float)
+        self.rows: dict[str, list] = {}
+        self.t: list[float] = []
+
+    def __call__(self, t, y, plant):
+        n = self.n
+        q, qd, s = y[:n], y[n : 2 * n], y[2 * n :]
+        ref = self.reference.evaluate(t)
+        out = self.controller.evaluate(t, q, qd, ref, s)
+        ts = task_space_dynamics(plant, q, qd, on_singular="nan")
+        x = plant.forward_kinematics(q)
+        xdot = plant.jacobian(q) @ qd
+        nan_m = np.full((len(x), len(x)), np.nan)
+        Dx_hat = getattr(out, "Dx_hat", nan_m)
+        Cx_hat = getattr(out, "Cx_hat", nan_m)
+        Gx_hat = getattr(out, "Gx_hat", np.full(len(x), np.nan))
+        r = out.r
+        V_r = 0.5 * float(r @ ts.Dx @ r)
+        if self.ideal is not None:
+            V = V_r + self.controller.weight_lyapunov(s, self.ideal)
+        else:
+            V = np.nan
+        row = {
+            "q": q, "qd": qd, "x": x, "xdot": xdot, "x_d": ref[0], "xdot_d": ref[1],
+            "tau": out.tau, "Fx": out.Fx, "r": r, "e": ref[0] - x,
+            "Dx_norm": np.linalg.norm(ts.Dx), "Dx_hat_norm": np.linalg.norm(Dx_hat),
+            "Cx_norm": np.linalg.norm(ts.Cx), "Cx_hat_norm": np.linalg.norm(Cx_hat),
+            "Gx_norm": np.linalg.norm(ts.Gx), "Gx_hat_norm": np.linalg.norm(Gx_hat),
+            "Gx": ts.Gx, "Gx_hat": Gx_hat, "V_r": V_r, "V": V,
+            "weight_norm": np.linalg.norm(s), "payload": getattr(plant, "payload", np.nan), "cond_J": ts.cond,
+        }
+        self.t.append(float(t))
+        for k, v in row.items():
+            self.rows.setdefault(k, []).append(np.array(v, dtype=float, copy=True))
+
+    def signals(self):
+        return {k: np.asarray(v) for k, v in self.rows.items()}
+
+
+def simulate(
+    plant,
+    controller,
+    reference,
+    *,
+    q0,
+    qd0=None,
+    t_final: float,
+    dt: float = 1e-3,
+    method: str = "rk4",
+    events=(),
+    record_every: int = 1,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    state_bound: float = 1e4,
+    ideal_weights=None,
+    progress: Callable[[float, float], None] | None = None,
+    config: dict | None = None,
+) -> SimulationResult:
+    """Simulate the closed loop from rest (or ``qd0``) at ``q0`` for ``t_final`` seconds.
+
+    ``events`` are :class:`~adaptarm.sim.events.Event` objects; ``record_every`` keeps
+    every k-th RK4 step (the scipy solvers record on the grid ``k·dt``);
+    ``ideal_weights`` (if the plant's ideal network weights are known) lets the
+    full Lyapunov function (5.9) be recorded; ``progress(t, t_final)`` is called
+    as the run advances; ``config`` is embedded in the result.
+    """
+    n = int(plant.n_joints)
+    q0 = finite_array("q0", q0, (n,))
+    qd0 = np.zeros(n) if qd0 is None else finite_array("qd0", qd0, (n,))
+    if not (np.isfinite(t_final) and t_final > 0):
+        raise ConfigError("solver.t_final", f"must be finite and > 0, got {t_final}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ConfigError("solver.dt", f"must be finite and > 0, got {dt}")
+    if method not in SOLVERS:
+        raise ConfigError("solver.method", f"expected one of {', '.join(SOLVERS)}, got {method!r}")
+    if int(record_every) < 1:
+        raise ConfigError("solver.record_every", "must be >= 1")
+    if getattr(controller, "n", n) != n:
+        raise ShapeError(f"controller is built for {controller.n} joints, the plant has {n}")
+    if reference.dim != plant.task_dim:
+        raise ShapeError(f"reference is {reference.dim}-D, the plant's task is {plant.task_dim}-D")
+
+    events = sorted(events, key=lambda e: e.t)
+    for ev in events:
+        if ev.t <= 0:
+            plant = ev.apply(plant)
+    later = [ev for ev in events if 0 < ev.t < t_final]
+    breaks = [ev.t for ev in later] + [float(t_final)]
+
+    y = np.concatenate([q0, qd0, np.asarray(controller.init_state(), dtype=float)])
+    recorder = _Recorder(controller, reference, n, ideal_weights)
+    current = {"plant": plant}
+    counts = {"rhs": 0, "steps": 0}
+
+    def rhs(t, yy):
+        q, qd, s = yy[:n], yy[n : 2 * n], yy[2 * n :]
+        out = controller.evaluate(t, q, qd, reference.evaluate(t), s)
+        qdd = current["plant"].forward_dynamics(q, qd, out.tau)
+        counts["rhs"] += 1
+        return np.concatenate([qd, qdd, out.dw])
+
+    def check(t, yy):
+        if not np.all(np.isfinite(yy)):
+            raise _Stop("nonfinite", f"state became non-finite at t={t:.6g} s")
+        if np.max(np.abs(yy[: 2 * n])) > state_bound:
+            raise _Stop("diverged", f"|q| or |q̇| exceeded state_bound={state_bound:g} at t={t:.6g} s")
+
+    status, message = "success", ""
+    wall0 = time.perf_counter()
+    t0 = 0.0
+    last_report = -1.0
+    applied = []
+    try:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            recorder(0.0, y, current["plant"])
+            for seg_i, t1 in enumerate(breaks):
+                if method == "rk4":
+                    steps = step_count(t0, t1, dt)
+                    h = (t1 - t0) / steps
+                    for i in range(steps):
+                        t = t0 + i * h
+                        y_new = rk4_step(rhs, t, y, h)
+                        counts["steps"] += 1
+                        t_now = t1 if i == steps - 1 else t0 + (i + 1) * h
+                        check(t_now, y_new)
+                        y = y_new
+                        if i == steps - 1:
+                            break
+                        if counts["steps"] % record_every == 0:
+                            recorder(t_now, y, current["plant"])
+                        if progress is not None and t_now - last_report >= 0.01 * t_final:
+                            progress(t_now, t_final)
+                            last_report = t_now
+                else:
+                    step = dt * record_every
+                    grid = np.arange(t0 + step, t1 - 1e-12, step)
+                    sol = solve_ivp(rhs, (t0, t1), y, method=method, t_eval=np.append(grid, t1), rtol=rtol, atol=atol)
+                    for k in range(sol.y.shape[1] - 1):
+                        check(sol.t[k], sol.y[:, k])
+                        recorder(sol.t[k], sol.y[:, k], current["plant"])
+                    if sol.status != 0 or sol.y.shape[1] == 0:
+                        raise _Stop("failed", f"solver {method} stopped at t={sol.t[-1] if sol.t.size else t0:.6g} s: {sol.message}")
+                    y = sol.y[:, -1]
+                    check(t1, y)
+                    counts["steps"] += int(sol.t.size)
+                if seg_i < len(later):
+                    current["plant"] = later[seg_i].apply(current["plant"])
+                    applied.append(later[seg_i].describe())
+                recorder(t1, y, current["plant"])
+                if progress is not None:
+                    progress(t1, t_final)
+                t0 = t1
+    except _Stop as stop:
+        status, message = stop.status, stop.message
+    except (np.linalg.LinAlgError, ArithmeticError, AdaptarmError) as exc:
+        status, message = "failed", f"{type(exc).__name__}: {exc}"
+    wall = time.perf_counter() - wall0
+
+    return SimulationResult(
+        t=np.asarray(recorder.t),
+        signals=recorder.signals(),
+        final_state=y,
+        status=status,
+        message=message,
+        config=config or {},
+        events=applied,
+        info={"method": method, "dt": dt, "rhs_evaluations": counts["rhs"], "steps": counts["steps"], "wall_s": wall},
+    )

@@ -8,7 +8,6 @@ missing extra), reported on one line without a traceback.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -58,8 +57,8 @@ def cmd_reproduce(args) -> int:
     metrics = reproduce(out, t_final=args.t_final, dt=args.dt, elbow=args.elbow,
                         progress=_progress_factory(not args.quiet))
     for name, m in metrics["cases"].items():
-        print(f"{name:>12}: rms error {m['rms_error']:.4f} m, after payload {m.get('rms_error_4_10', float('nan')):.4f} m,"
-              f" |Ĝx| final rel. error {m['gx_final_relative_error']:.3f}  [{m['status']}]")
+        print(f"{name:>12}: rms error {m['rms_error']:.4f} m, rms 4–10 s {m.get('rms_error_4_10', float('nan')):.4f} m,"
+              f" ‖Ĝx‖ final rel. error {m['gx_final_relative_error']:.3f}  [{m['status']}]")
     print(f"wrote {out}/fig02.png … fig10.png, metrics.json")
     bad = [n for n, m in metrics["cases"].items() if m["status"] != "success"]
     return 1 if bad else 0
@@ -68,7 +67,7 @@ def cmd_reproduce(args) -> int:
 def cmd_simulate(args) -> int:
     from .experiments import build_scenario, load_config, run_scenario
     from .plots import scenario_figures
-    from .results import tracking_metrics
+    from .results import tracking_metrics, write_json
 
     cfg = load_config(args.config)
     scn = build_scenario(cfg)
@@ -77,7 +76,7 @@ def cmd_simulate(args) -> int:
     res = run_scenario(scn, progress=factory(cfg.name) if factory else None)
     res.save(out / "result.npz")
     m = tracking_metrics(res, cfg.metrics.windows)
-    (out / "metrics.json").write_text(json.dumps({"cases": {cfg.name: m}}, indent=2) + "\n")
+    write_json(out / "metrics.json", {"cases": {cfg.name: m}})
     if not args.no_figures:
         scenario_figures(res, out, cfg.name)
     print(f"{cfg.name}: rms error {m['rms_error']:.4f} m, max after 1 s {m['max_error_after_1s']:.4f} m [{res.status}]")

@@ -24,7 +24,7 @@ import numpy as np
 
 from .errors import ResultFileError
 
-__all__ = ["SimulationResult", "SIGNALS", "tracking_metrics", "load_result", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["SimulationResult", "SIGNALS", "tracking_metrics", "load_result", "write_json", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "adaptarm-result"
 FORMAT_VERSION = 1
@@ -196,3 +196,25 @@ def tracking_metrics(result: SimulationResult, windows=((0.0, 4.0), (4.0, 10.0))
     out["rms_torque"] = np.sqrt(np.mean(tau**2, axis=0)).tolist() if t.size else []
     out["final_weight_norm"] = float(result.signals["weight_norm"][-1]) if t.size else float("nan")
     return out
+
+
+def _clean(o):
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, (float, np.floating)):
+        return float(o) if np.isfinite(o) else None
+    if isinstance(o, np.integer):
+        return int(o)
+    return o
+
+
+def write_json(path, obj) -> Path:
+    """Write strict JSON (non-finite numbers become ``null``) atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+    return path

@@ -167,19 +167,28 @@ class ScenarioConfig(_Strict):
     metrics: MetricsConfig = MetricsConfig()
 
 
+_UNION_TAGS = {"float", "int", "str", "bool", "ge1997_two_link", "planar", "circle", "setpoint"}
+
+
+def _field_path(loc) -> str:
+    """Dotted field path of a pydantic error location, without pydantic's union-branch tags."""
+    parts = []
+    for p in loc:
+        p = str(p)
+        if "[" in p or "constrained" in p or p in _UNION_TAGS:
+            continue
+        parts.append(p)
+    return ".".join(parts)
+
+
 def format_validation_error(exc: ValidationError) -> ConfigError:
     """The first pydantic error as a one-line :class:`ConfigError` naming the field."""
     errors = exc.errors()
     first = errors[0]
-    loc = [str(p) for p in first["loc"]]
-    # drop pydantic's union-branch tags (e.g. 'float', 'list[float]', discriminator values)
-    parts = [p for p in loc if not any(ch in p for ch in "[]") and p not in ("float", "int", "str", "bool")]
-    parts = [p for p in parts if p not in ("ge1997_two_link", "planar", "circle", "setpoint")]
-    field = ".".join(parts)
-    msg = first["msg"]
-    if first["type"] == "extra_forbidden":
-        msg = "unknown key"
-    extra = f" (and {len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})" if len(errors) > 1 else ""
+    field = _field_path(first["loc"])
+    msg = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
+    others = {_field_path(e["loc"]) for e in errors} - {field}
+    extra = f" (and problems in {len(others)} more field{'s' if len(others) > 1 else ''})" if others else ""
     return ConfigError(field, f"{msg}{extra}")
 
 

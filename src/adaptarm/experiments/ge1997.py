@@ -13,12 +13,11 @@ numbering) and ``metrics.json``.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 from ..plots import control_torques, norm_comparison, position_tracking, save_figure, velocity_tracking
-from ..results import tracking_metrics
+from ..results import tracking_metrics, write_json
 from .config import ScenarioConfig, parse_config
 from .scenario import build_scenario, run_scenario
 
@@ -105,5 +104,5 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
         "elbow": elbow,
         "cases": cases,
     }
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    write_json(out / "metrics.json", metrics)
     return metrics

@@ -1,0 +1,137 @@
+"""Config validation and the CLI: every user mistake is a one-line error naming the field, exit 2."""
+
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from adaptarm.errors import ConfigError
+from adaptarm.experiments import build_scenario, ge1997_config_dict, load_config
+
+ROOT = Path(__file__).resolve().parents[1]
+CASE1 = (ROOT / "configs" / "ge1997_case1.toml").read_text()
+CASE2 = (ROOT / "configs" / "ge1997_case2.toml").read_text()
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "adaptarm", *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+@pytest.mark.parametrize("case", [1, 2])
+def test_shipped_configs_are_the_papers_study(case):
+    with open(ROOT / "configs" / f"ge1997_case{case}.toml", "rb") as fh:
+        shipped = tomllib.load(fh)
+    assert load_config(ROOT / "configs" / f"ge1997_case{case}.toml").model_dump() == \
+        load_config_from(ge1997_config_dict(case)).model_dump()
+    assert shipped["controller"]["adapt"] is (case == 2)
+
+
+def load_config_from(d):
+    from adaptarm.experiments import parse_config
+    return parse_config(d)
+
+
+BAD = [
+    # (base, old, new, field named, build stage?)
+    (CASE1, "ks = 0.0", "ks = 0.0\nfoo = 1", "controller.foo", False),
+    (CASE1, "K = 10.0", 'K = "ten"', "controller.K", False),
+    (CASE2, "Gamma = 0.02", "Gamma = -0.02", "controller.Gamma", False),
+    (CASE1, "K = 10.0", "K = [[10.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 10.0]]", "controller.K", True),
+    (CASE1, "K = 10.0", "K = [[1.0, 2.0], [2.0, 1.0]]", "controller.K", True),
+    (CASE1, "Lambda = 5.0", "Lambda = -5.0", "controller.Lambda", True),
+    (CASE2, "Q = 0.1", "Q = [0.1, 0.1, 0.1]", "controller.Q", True),
+    (CASE1, "ks = 0.0", "ks = -1.0", "controller.ks", False),
+    (CASE1, "dt = 0.001", "dt = 0.0", "solver.dt", False),
+    (CASE1, "dt = 0.001", "dt = -0.001", "solver.dt", False),
+    (CASE1, "t_final = 10.0", "t_final = -1.0", "solver.t_final", False),
+    (CASE1, "t_final = 10.0", "t_final = inf", "solver.t_final", False),
+    (CASE1, "radius = 0.2", "radius = nan", "reference.radius", False),
+    (CASE1, 'model = "ge1997_two_link"', 'model = "scara"', "robot", False),
+    (CASE1, 'layout = "paper"\nnodes = 200', 'layout = "spiral"\nnodes = 200', "controller.networks.C.layout", False),
+    (CASE1, "x = [1.0, 1.0]", "x = [3.0, 1.0]", "initial.x", True),
+    (CASE1, "center = [1.0, 1.0]", "center = [1.0, 1.0, 1.0]", "reference.center", True),
+]
+
+
+@pytest.mark.parametrize("base,old,new,field,at_build", BAD, ids=[b[3] + ":" + b[2][:18] for b in BAD])
+def test_bad_config_names_the_field(tmp_path, base, old, new, field, at_build):
+    assert old in base
+    p = tmp_path / "bad.toml"
+    p.write_text(base.replace(old, new, 1))
+    with pytest.raises(ConfigError) as exc:
+        build_scenario(load_config(p))
+    assert exc.value.field == field or exc.value.field.startswith(field), str(exc.value)
+
+
+def test_cli_bad_config_is_one_line_exit_2(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text(CASE1.replace("K = 10.0", "K = [[1.0, 2.0], [2.0, 1.0]]"))
+    out = tmp_path / "out"
+    r = run_cli("simulate", str(p), "--out", str(out))
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1 and "controller.K" in lines[0] and "positive definite" in lines[0]
+
+
+@pytest.mark.parametrize("content,needle", [(None, "no such config"), ("a = [1,", "not valid TOML"), (b"\xff\xfe\x00", "not valid TOML")])
+def test_cli_unreadable_or_non_toml(tmp_path, content, needle):
+    p = tmp_path / "c.toml"
+    if isinstance(content, bytes):
+        p.write_bytes(content)
+    elif content is not None:
+        p.write_text(content)
+    r = run_cli("simulate", str(p), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr and needle in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    r = run_cli("simulate", str(tmp_path), "--out", str(tmp_path / "o"))  # a directory
+    assert r.returncode == 2 and "cannot read" in r.stderr
+
+
+def test_cli_help_everywhere():
+    for args in ([], ["reproduce"], ["simulate"]):
+        r = run_cli(*args, "--help")
+        assert r.returncode == 0 and "usage: adaptarm" in r.stdout
+
+
+def test_cli_simulate_writes_result_metrics_figures(tmp_path):
+    p = tmp_path / "short.toml"
+    p.write_text(CASE2.replace("t_final = 10.0", "t_final = 0.5").replace("[[0.0, 4.0], [4.0, 10.0]]", "[[0.0, 0.25], [0.25, 0.5]]"))
+    out = tmp_path / "out"
+    r = run_cli("simulate", str(p), "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    case = m["cases"]["ge1997_case2"]
+    for key in ("rms_error", "max_error_after_1s", "final_error", "rms_error_0_0p25", "gx_final_relative_error", "max_torque"):
+        assert key in case
+    assert len(case["max_torque"]) == 2
+    assert (out / "result.npz").is_file() and (out / "position.png").is_file() and (out / "norm_G.png").is_file()
+
+
+def test_cli_reproduce_short_horizon(tmp_path):
+    out = tmp_path / "rep"
+    r = run_cli("reproduce", "ge1997", "--out", str(out), "--t-final", "1.0", "--quiet")
+    assert r.returncode == 0, r.stderr
+    for i in range(2, 11):
+        assert (out / f"fig{i:02d}.png").stat().st_size > 10_000
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["cases"]) == {"nonadaptive", "adaptive"}
+    for case in m["cases"].values():
+        assert {"rms_error", "max_error_after_1s", "final_error", "rms_error_0_4", "rms_error_4_10",
+                "gx_final_relative_error", "max_torque"} <= set(case)
+        assert case["rms_error_4_10"] is None  # the window lies beyond a 1 s horizon: null, not a number
+    assert m["cases"]["adaptive"]["rms_error"] < m["cases"]["nonadaptive"]["rms_error"]
+
+
+def test_cli_reproduce_bad_arguments(tmp_path):
+    r = run_cli("reproduce", "ge1997", "--out", str(tmp_path / "x"), "--dt", "-1")
+    assert r.returncode == 2 and "--dt" in r.stderr and "Traceback" not in r.stderr
+    f = tmp_path / "file"
+    f.write_text("")
+    r = run_cli("reproduce", "ge1997", "--out", str(f))
+    assert r.returncode == 2 and "not a directory" in r.stderr
+    r = run_cli("reproduce", "nope", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2

@@ -1,0 +1,79 @@
+r"""Theorem 5.1 as a test.
+
+On a Cartesian point mass whose gravity field is itself an RBF expansion, the
+networks represent the task-space dynamics exactly: D_x = mI through a bias node,
+C_x = 0, G_x = B*ᵀη(q). With k_s = 0 and no modelling error, (5.12) holds with
+equality, so along the closed loop
+
+    V(t) + ∫₀ᵗ rᵀ K r dτ = V(0),
+
+V from (5.9) with the weight errors. RK4 at 1 ms has global error ~1e-10 here and the
+trapezoidal integral of rᵀKr on the 1 ms samples errs by ~dt²/12·∫|f''| ≈ 1e-6 of V(0),
+so the identity is checked to 1e-5 · V(0). The tracking error must also decay (e → 0).
+"""
+
+import numpy as np
+import pytest
+from scipy.integrate import cumulative_trapezoid
+
+from adaptarm.controllers import RBFTaskSpaceController
+from adaptarm.rbf import ElementwiseRBF, GaussianRBF, lattice_centres, random_centres
+from adaptarm.references import Circle
+from adaptarm.robots import CartesianPointMass
+from adaptarm.sim import simulate
+
+MASS = 2.0
+
+
+@pytest.fixture(scope="module")
+def exact_setup():
+    rng = np.random.default_rng(7)
+    eta_basis = GaussianRBF(lattice_centres([[-1, 1], [-1, 1]], 3), 0.8)
+    beta_star = rng.normal(scale=3.0, size=(2, eta_basis.size))
+    plant = CartesianPointMass(mass=MASS, dim=2, force_field=lambda q: beta_star @ eta_basis(q))
+
+    d_basis = GaussianRBF(random_centres(4, [[-1, 1], [-1, 1]], seed=1), 1.0, bias=True)
+    c_basis = GaussianRBF(random_centres(5, [[-1, 1]] * 4, seed=2), 2.0)
+    D_net = ElementwiseRBF([[d_basis, d_basis], [d_basis, d_basis]])
+    C_net = ElementwiseRBF([[c_basis, c_basis], [c_basis, c_basis]])
+    G_net = ElementwiseRBF([[eta_basis], [eta_basis]])
+    ctl = RBFTaskSpaceController(plant, D_net, C_net, G_net, K=4.0, Lambda=3.0, ks=0.0, Gamma=0.5, Q=0.3, N=2.0)
+
+    # ideal weights: θ*_kk = m on the bias node, everything else of D_x and all of C_x zero
+    theta = np.zeros(D_net.size)
+    for k in range(2):
+        sl = D_net.layout.block_slice(k, k)
+        theta[sl.stop - 1] = MASS
+    w_star = np.concatenate([theta, np.zeros(C_net.size), beta_star.ravel()])
+    ref = Circle(center=(0.2, -0.1), radius=0.3, omega=2.0)
+    res = simulate(plant, ctl, ref, q0=[0.6, 0.4], t_final=20.0, dt=1e-3, ideal_weights=w_star)
+    return res
+
+
+def test_networks_represent_the_plant_exactly(exact_setup):
+    res = exact_setup
+    assert res.ok
+    # the ideal weights reproduce D_x: V's r-part equals ½ m |r|²
+    np.testing.assert_allclose(res.V_r, 0.5 * MASS * np.sum(res.r**2, axis=1), rtol=1e-12)
+
+
+def test_lyapunov_identity_holds(exact_setup):
+    res = exact_setup
+    rKr = 4.0 * np.sum(res.r**2, axis=1)
+    dissipated = cumulative_trapezoid(rKr, res.t, initial=0.0)
+    V0 = res.V[0]
+    assert V0 > 1.0
+    assert np.max(np.abs(res.V + dissipated - V0)) < 1e-5 * V0
+    # and V is non-increasing (5.12), to integration accuracy
+    assert np.all(np.diff(res.V) < 1e-9 * V0)
+
+
+def test_tracking_error_converges(exact_setup):
+    """e → 0: the windowed rms error falls window after window, and r ∈ L2 with ∫rᵀKr ≤ V(0)."""
+    res = exact_setup
+    err = res.error_norm
+    rms = [np.sqrt(np.mean(err[(res.t >= a) & (res.t < a + 5.0)] ** 2)) for a in (0.0, 5.0, 10.0, 15.0)]
+    assert all(a > b for a, b in zip(rms, rms[1:])), rms
+    assert err[res.t >= 15.0].max() < 0.05 * err[0]
+    dissipated = np.trapezoid(4.0 * np.sum(res.r**2, axis=1), res.t)
+    assert dissipated <= res.V[0] * (1 + 1e-6)

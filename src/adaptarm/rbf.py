@@ -244,6 +244,40 @@ class ElementwiseRBF:
         out[self._bias_idx] = 1.0
         return out
 
+    def node_table(self):
+        """Distinct Gaussian nodes and, per element block, where its basis values come from.
+
+        Returns ``(centres (U, d), inv_sigma2 (U,), blocks (rows*cols, 4))``. Row ``e`` of
+        ``blocks`` is ``(base, stride, gaussians, bias)``: the block's Gaussian entries take the
+        values ``a[base + stride*t]``, ``t < gaussians``, of the distinct nodes ``a``, followed
+        by a constant 1 when ``bias``. A basis shared by several elements is stored once; a
+        basis whose nodes are all identical (the paper's μ = 0) is stored as one node with
+        ``stride = 0``. The values equal :meth:`evaluate`'s (tested); the compiled kernels use
+        this to compute each distinct Gaussian once and to stream contiguous blocks.
+        """
+        distinct: list[GaussianRBF] = []
+        where: list[tuple[int, int]] = []  # table offset and stride of each distinct basis
+        pieces = []
+        offset = 0
+        blocks = np.zeros((self._n_elements, 4), dtype=np.int64)
+        for e, b in enumerate(b for row in self.bases for b in row):
+            for i, d in enumerate(distinct):
+                if d.same_as(b):
+                    base, stride = where[i]
+                    break
+            else:
+                c = np.column_stack([b.centres, b._inv_s2]) if b.nodes else np.zeros((0, self.input_dim + 1))
+                collapsed = b.nodes > 1 and bool(np.all(c == c[0]))
+                rows = c[:1] if collapsed else c
+                base, stride = offset, (0 if collapsed else 1)
+                distinct.append(b)
+                where.append((base, stride))
+                pieces.append(rows)
+                offset += rows.shape[0]
+            blocks[e] = (base, stride, b.nodes, int(b.bias))
+        table = np.concatenate(pieces, axis=0) if pieces else np.zeros((0, self.input_dim + 1))
+        return np.ascontiguousarray(table[:, :-1]), np.ascontiguousarray(table[:, -1]), blocks
+
     def describe(self) -> dict:
         """A JSON-able summary (node counts, shared or not)."""
         return {

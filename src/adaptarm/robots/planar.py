@@ -156,6 +156,11 @@ class PlanarArm(RobotModel):
             Jd = np.vstack([Jd, np.zeros(self.n_joints)])
         return Jd
 
+    def chain_parameters(self) -> dict:
+        """Constant sums :math:`M_c, I_c, w` with lengths, g and task (used by the compiled backend)."""
+        return {"Mc": self._Mc.copy(), "Ic": self._Ic.copy(), "w": self._w.copy(), "lengths": self._l.copy(),
+                "g": float(self.g), "pose": self.task == "pose"}
+
     # ------------------------------------------------------------ payload
     def with_payload(self, mass):
         return replace(self, payload=float(mass))

@@ -117,6 +117,16 @@ class Ge1997TwoLink(RobotModel):
         q1 = np.arctan2(x[1], x[0]) - np.arctan2(self.l2 * np.sin(q2), self.l1 + self.l2 * np.cos(q2))
         return np.array([q1, q2])
 
+    def chain_parameters(self) -> dict:
+        """This arm as a planar chain (see :mod:`adaptarm.robots.planar`):
+        :math:`M_c = [[m_1, m_3], [m_3, m_2]]`, :math:`I_c = 0`, :math:`w = [m_4, m_5]` reproduce
+        eq. 6.1 exactly. Used by the compiled backend."""
+        m1, m2, m3, m4, m5 = self.M
+        return {
+            "Mc": np.array([[m1, m3], [m3, m2]]), "Ic": np.zeros((2, 2)), "w": np.array([m4, m5]),
+            "lengths": np.array([self.l1, self.l2]), "g": float(self.g), "pose": False,
+        }
+
     def with_payload(self, mass):
         return replace(self, payload=float(mass))
 

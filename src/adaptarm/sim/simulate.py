@@ -105,6 +105,7 @@ def simulate(
     ideal_weights=None,
     progress: Callable[[float, float], None] | None = None,
     config: dict | None = None,
+    backend: str = "auto",
 ) -> SimulationResult:
     """Simulate the closed loop from rest (or ``qd0``) at ``q0`` for ``t_final`` seconds.
 
@@ -113,6 +114,12 @@ def simulate(
     ``ideal_weights`` (if the plant's ideal network weights are known) lets the
     full Lyapunov function (5.9) be recorded; ``progress(t, t_final)`` is called
     as the run advances; ``config`` is embedded in the result.
+
+    ``backend``: ``"numpy"`` is the readable reference path; ``"numba"`` the compiled
+    twin (RK4 only; needs the ``fast`` extra); ``"auto"`` (default) takes the compiled
+    path when numba is installed and the loop has a compiled form
+    (:func:`adaptarm.compiled.backend.supports`), else numpy. Both give the same
+    result to round-off (tested).
     """
     n = int(plant.n_joints)
     q0 = finite_array("q0", q0, (n,))
@@ -130,6 +137,10 @@ def simulate(
     if reference.dim != plant.task_dim:
         raise ShapeError(f"reference is {reference.dim}-D, the plant's task is {plant.task_dim}-D")
 
+    if backend not in ("auto", "numpy", "numba"):
+        raise ConfigError("solver.backend", f"expected 'auto', 'numpy' or 'numba', got {backend!r}")
+    if reference.dim != getattr(controller, "m", reference.dim):
+        raise ShapeError(f"reference is {reference.dim}-D, the controller's task is {controller.m}-D")
     events = sorted(events, key=lambda e: e.t)
     for ev in events:
         if ev.t <= 0:
@@ -138,6 +149,37 @@ def simulate(
     breaks = [ev.t for ev in later] + [float(t_final)]
 
     y = np.concatenate([q0, qd0, np.asarray(controller.init_state(), dtype=float)])
+
+    if backend != "numpy":
+        from .. import compiled
+
+        reason = ""
+        if method != "rk4":
+            reason = f"solver {method!r} runs on the numpy path (the compiled path is RK4)"
+        elif ideal_weights is not None:
+            reason = "recording V with ideal weights runs on the numpy path"
+        elif not compiled.available():
+            reason = "numba is not installed"
+        else:
+            from ..compiled.backend import supports
+
+            ok, reason = supports(plant, controller, reference, later)
+            if ok:
+                from ..compiled.backend import run_closed_loop
+
+                res = run_closed_loop(
+                    plant, controller, reference, y0=y, t_final=float(t_final), dt=float(dt), events_later=later,
+                    record_every=int(record_every), state_bound=float(state_bound), config=config,
+                )
+                if progress is not None:
+                    progress(float(res.t[-1]), t_final)
+                return res
+        if backend == "numba":
+            if reason == "numba is not installed":
+                from ..errors import MissingExtraError
+
+                raise MissingExtraError("the compiled backend", "fast")
+            raise ConfigError("solver.backend", f"no compiled form: {reason}")
     recorder = _Recorder(controller, reference, n, ideal_weights)
     current = {"plant": plant}
     counts = {"rhs": 0, "steps": 0}
@@ -214,5 +256,6 @@ def simulate(
         message=message,
         config=config or {},
         events=applied,
-        info={"method": method, "dt": dt, "rhs_evaluations": counts["rhs"], "steps": counts["steps"], "wall_s": wall},
+        info={"method": method, "dt": dt, "rhs_evaluations": counts["rhs"], "steps": counts["steps"], "wall_s": wall,
+              "backend": "numpy"},
     )

@@ -1,0 +1,164 @@
+"""Packing the library's objects into the arrays the numba kernels take, and running them.
+
+:func:`supports` says whether a (plant, controller, reference, events) combination has a
+compiled form: planar-chain plants (the paper's arm, :class:`~adaptarm.robots.PlanarArm`),
+the paper's controller with diagonal adaptation gains and a planar-chain kinematics,
+circle or set-point references, payload events, RK4. Anything else runs on the numpy path.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..controllers.ge1997 import SWITCHING, RBFTaskSpaceController
+from ..references import Circle, Setpoint
+from ..results import SimulationResult
+from ..sim.events import PayloadChange
+from ..sim.integrators import step_count
+from ..taskspace import DEFAULT_MAX_COND
+
+__all__ = ["supports", "pack_controller", "controller_work", "run_closed_loop"]
+
+_STATUS = {0: "success", 1: "nonfinite", 2: "diverged", 3: "failed"}
+
+
+def _chain(obj):
+    fn = getattr(obj, "chain_parameters", None)
+    return fn() if fn is not None else None
+
+
+def supports(plant, controller, reference, events) -> tuple[bool, str]:
+    """Whether the compiled path can run this loop, and if not, why."""
+    if _chain(plant) is None:
+        return False, f"plant {type(plant).__name__} has no compiled form"
+    if type(controller) is not RBFTaskSpaceController:
+        return False, f"controller {type(controller).__name__} has no compiled form"
+    if _chain(controller.kinematics) is None:
+        return False, "controller kinematics has no compiled form"
+    if any(g.kind != "diagonal" for g in (controller.Gamma, controller.Q, controller.N)):
+        return False, "full-block adaptation gains run on the numpy path"
+    if not isinstance(reference, (Circle, Setpoint)):
+        return False, f"reference {type(reference).__name__} has no compiled form"
+    if not all(type(e) is PayloadChange for e in events):
+        return False, "only payload events have a compiled form"
+    return True, ""
+
+
+def pack_controller(ctl: RBFTaskSpaceController) -> tuple:
+    """``(cent, isig, blk, gain, mats, ipar, fpar)`` — the layout documented in :mod:`.kernels`."""
+    n, m = ctl.n, ctl.m
+    kin = _chain(ctl.kinematics)
+    cents, sigs, blks = [], [], []
+    ranges = []
+    u0 = 0
+    w0 = 0
+    for kind, net in enumerate((ctl.D_net, ctl.C_net, ctl.G_net)):
+        c, s, blocks = net.node_table()
+        padded = np.zeros((c.shape[0], 2 * n))
+        padded[:, : c.shape[1]] = c
+        cents.append(padded)
+        sigs.append(s)
+        rows, cols = net.shape
+        off = net.layout.offsets
+        for e in range(rows * cols):
+            base, stride, ng, bias = blocks[e]
+            blks.append((w0 + off[e], u0 + base, stride, ng, bias, kind, e // cols, e % cols))
+        ranges += [u0, u0 + c.shape[0]]
+        u0 += c.shape[0]
+        w0 += net.size
+    gain = np.concatenate([ctl.Gamma.diagonal, ctl.Q.diagonal, ctl.N.diagonal])
+    mats = np.ascontiguousarray(np.stack([ctl.K, ctl.Lambda]))
+    ipar = np.array([int(ctl.adapt), int(bool(kin["pose"])), SWITCHING.index(ctl.switching), n, m, *ranges], dtype=np.int64)
+    fpar = np.concatenate([[ctl.ks, ctl.boundary_layer or 1.0], kin["lengths"]]).astype(float)
+    return (np.ascontiguousarray(np.concatenate(cents)), np.ascontiguousarray(np.concatenate(sigs)),
+            np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 8)), np.ascontiguousarray(gain), mats, ipar, fpar)
+
+
+def controller_work(ctl: RBFTaskSpaceController) -> tuple:
+    """``(sig, J, H, a, dw)`` work arrays for :func:`kernels.controller_eval`."""
+    n, m = ctl.n, ctl.m
+    U = sum(net.node_table()[0].shape[0] for net in (ctl.D_net, ctl.C_net, ctl.G_net))
+    sig = np.zeros((10, max(m, 2 * n)))
+    sig[9, :] = 1.0  # SIG_ONE: the "v = 1" of the G networks' adaptation (5.8)
+    return sig, np.zeros((m, n)), np.zeros((3, m, m)), np.zeros(U), np.zeros(ctl.n_weights)
+
+
+def _ref_arrays(reference):
+    if isinstance(reference, Circle):
+        return (np.asarray(reference.center, float),
+                np.array([reference.radius, reference.omega, reference.phase, reference.axes[0], reference.axes[1]], float))
+    return np.asarray(reference.target, float), np.array([0.0, 0.0, 0.0, 0.0, 1.0 if reference.dim > 1 else 0.0])
+
+
+def rec_columns(n: int, m: int) -> dict:
+    """Column slices of the recording matrix written by :func:`kernels.record_sample`."""
+    cols = {}
+    c = 0
+    for name, width in (("t", 1), ("q", n), ("qd", n), ("tau", n), ("x", m), ("xdot", m), ("x_d", m), ("xdot_d", m),
+                        ("Fx", m), ("r", m), ("e", m), ("Gx_hat", m), ("Gx", m), ("Dx_norm", 1), ("Dx_hat_norm", 1),
+                        ("Cx_norm", 1), ("Cx_hat_norm", 1), ("Gx_norm", 1), ("Gx_hat_norm", 1), ("V_r", 1),
+                        ("weight_norm", 1), ("payload", 1), ("cond_J", 1)):
+        cols[name] = (slice(c, c + width), width)
+        c += width
+    cols["_width"] = c
+    return cols
+
+
+def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_later, record_every, state_bound, config):
+    """RK4 closed loop in compiled code; returns a :class:`SimulationResult` like the numpy path's."""
+    from . import kernels
+
+    n, m = plant.n_joints, plant.task_dim
+    breaks = [ev.t for ev in events_later] + [float(t_final)]
+    t0s = [0.0] + breaks[:-1]
+    seg = np.array([[a, b, step_count(a, b, dt)] for a, b in zip(t0s, breaks)], dtype=float)
+    plants = [plant]
+    for ev in events_later:
+        plants.append(ev.apply(plants[-1]))
+    chains = [_chain(p) for p in plants]
+    Mc = np.ascontiguousarray(np.stack([c["Mc"] for c in chains]))
+    Ic = np.ascontiguousarray(np.stack([c["Ic"] for c in chains]))
+    wv = np.ascontiguousarray(np.stack([c["w"] for c in chains]))
+    payload = np.array([float(getattr(p, "payload", np.nan)) for p in plants])
+    ppar = np.concatenate([[chains[0]["g"], float(chains[0]["pose"])], chains[0]["lengths"]]).astype(float)
+    refc, refp = _ref_arrays(reference)
+    cent, isig, blk, gain, mats, ipar, fpar = pack_controller(controller)
+    sig, J, H, a, dw = controller_work(controller)
+    M = max(m, n)
+    pw, pm, dD = np.zeros((12, M)), np.zeros((12, M, M)), np.zeros((n, n, n))
+    R3 = np.zeros((3, m))
+    y = np.array(y0, dtype=float)
+    K6 = np.zeros((6, y.size))
+    cols = rec_columns(n, m)
+    S = 1 + int(seg[:, 2].sum()) // record_every + len(seg)
+    rec = np.zeros((S, cols["_width"]))
+    wall0 = time.perf_counter()
+    status, t_stop, s, steps = kernels.closed_loop_rk4(
+        y, seg, int(record_every), float(state_bound), float(DEFAULT_MAX_COND), Mc, Ic, wv, ppar, payload, refc, refp,
+        R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, K6, rec,
+    )
+    wall = time.perf_counter() - wall0
+    rec = rec[:s]
+    vectors = {"q", "qd", "tau", "x", "xdot", "x_d", "xdot_d", "Fx", "r", "e", "Gx_hat", "Gx"}
+    signals = {}
+    for name, spec in cols.items():
+        if name in ("_width", "t"):
+            continue
+        sl = spec[0]
+        signals[name] = rec[:, sl].copy() if name in vectors else rec[:, sl.start].copy()
+    signals["V"] = np.full(s, np.nan)
+    msgs = {
+        1: f"state became non-finite at t={t_stop:.6g} s",
+        2: f"|q| or |q̇| exceeded state_bound={state_bound:g} at t={t_stop:.6g} s",
+        3: f"LinAlgError: mass matrix not positive definite at t={t_stop:.6g} s",
+    }
+    t = rec[:, 0].copy()
+    applied = [ev.describe() for ev in events_later if t.size and ev.t <= t[-1] and (status == 0 or ev.t < t_stop)]
+    return SimulationResult(
+        t=t, signals=signals, final_state=y, status=_STATUS[int(status)], message=msgs.get(int(status), ""),
+        config=config or {}, events=applied,
+        info={"method": "rk4", "dt": dt, "rhs_evaluations": 4 * int(steps), "steps": int(steps), "wall_s": wall,
+              "backend": "numba"},
+    )

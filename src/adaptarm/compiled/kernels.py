@@ -1,0 +1,637 @@
+r"""numba kernels: the planar-chain plant, the paper's controller, and the RK4 closed loop.
+
+These are the compiled twins of the readable numpy code (:mod:`adaptarm.robots.planar`,
+:mod:`adaptarm.controllers.ge1997`, :mod:`adaptarm.sim.simulate`); tests pin them
+together. Written by hand because they *are* the project's arithmetic: no library
+offers the GL product or this closed loop.
+
+Planar chain (covers the paper's lumped arm and :class:`~adaptarm.robots.PlanarArm`):
+:math:`D = S(M_c\circ\cos\Delta)S^T + I_c`, and the Christoffel form gives the compact
+
+.. math:: C(q,\dot q)\dot q = S c,\qquad c_k = \sum_{k'} (M_c)_{kk'}\sin(\phi_k-\phi_{k'})\,\dot\phi_{k'}^2,
+
+(:math:`\dot\phi = S^T\dot q`), so the right-hand side never forms :math:`C`; the full
+:math:`C` matrix is built only when task-space quantities are recorded.
+All kernels write into caller-provided arrays: no allocation per step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, uint64
+
+# ------------------------------------------------------------------ planar chain
+
+
+@njit(cache=True, inline="always")
+def chain_angles(q, phi, phid, qd):
+    s = 0.0
+    sd = 0.0
+    for k in range(q.size):
+        s += q[k]
+        sd += qd[k]
+        phi[k] = s
+        phid[k] = sd
+
+
+@njit(cache=True, inline="always")
+def chain_fk_jac(lengths, pose, q, x, J):
+    """Task position ``x`` and Jacobian ``J`` (m × n) of a planar chain."""
+    n = q.size
+    phi = 0.0
+    px = 0.0
+    py = 0.0
+    for k in range(n):
+        phi += q[k]
+        px += lengths[k] * math.cos(phi)
+        py += lengths[k] * math.sin(phi)
+    x[0] = px
+    x[1] = py
+    if pose:
+        x[2] = phi
+    # J[:, j] = sum_{k >= j} l_k (-sin phi_k, cos phi_k)
+    sx = 0.0
+    sy = 0.0
+    for j in range(n - 1, -1, -1):
+        ph = 0.0
+        for k in range(j + 1):
+            ph += q[k]
+        sx += -lengths[j] * math.sin(ph)
+        sy += lengths[j] * math.cos(ph)
+        J[0, j] = sx
+        J[1, j] = sy
+        if pose:
+            J[2, j] = 1.0
+
+
+@njit(cache=True)
+def chain_jdot(lengths, pose, q, qd, Jd):
+    n = q.size
+    sx = 0.0
+    sy = 0.0
+    for j in range(n - 1, -1, -1):
+        ph = 0.0
+        phd = 0.0
+        for k in range(j + 1):
+            ph += q[k]
+            phd += qd[k]
+        sx += -lengths[j] * math.cos(ph) * phd
+        sy += -lengths[j] * math.sin(ph) * phd
+        Jd[0, j] = sx
+        Jd[1, j] = sy
+        if pose:
+            Jd[2, j] = 0.0
+
+
+@njit(cache=True, inline="always")
+def chain_dynamics(Mc, Ic, w, g, q, qd, phi, phid, D, h, G):
+    """``D(q)``, ``h = C(q, q̇) q̇`` and ``G(q)`` of a planar chain (in place)."""
+    n = q.size
+    chain_angles(q, phi, phid, qd)
+    # D[j, l] = sum_{k >= j} sum_{k' >= l} Mc[k, k'] cos(phi_k - phi_k') + Ic[j, l]
+    for j in range(n):
+        for l in range(n):
+            s = 0.0
+            for k in range(j, n):
+                for kk in range(l, n):
+                    s += Mc[k, kk] * math.cos(phi[k] - phi[kk])
+            D[j, l] = s + Ic[j, l]
+    # h = S c, G = g S (w cos phi); S[j, k] = [j <= k]
+    for j in range(n):
+        hs = 0.0
+        gs = 0.0
+        for k in range(j, n):
+            ck = 0.0
+            for kk in range(n):
+                ck += Mc[k, kk] * math.sin(phi[k] - phi[kk]) * phid[kk] * phid[kk]
+            hs += ck
+            gs += w[k] * math.cos(phi[k])
+        h[j] = hs
+        G[j] = g * gs
+
+
+@njit(cache=True)
+def chain_coriolis_matrix(Mc, q, qd, phi, phid, dD, C):
+    """Full Christoffel ``C(q, q̇)`` (for recording task-space quantities only)."""
+    n = q.size
+    chain_angles(q, phi, phid, qd)
+    # dD[l, j, m] = sum_{k>=j, k'>=m} -Mc sin(phi_k - phi_k') ([l<=k] - [l<=k'])
+    for l in range(n):
+        for j in range(n):
+            for m in range(n):
+                s = 0.0
+                for k in range(j, n):
+                    for kk in range(m, n):
+                        sel = (1.0 if l <= k else 0.0) - (1.0 if l <= kk else 0.0)
+                        if sel != 0.0:
+                            s += -Mc[k, kk] * math.sin(phi[k] - phi[kk]) * sel
+                dD[l, j, m] = s
+    for k in range(n):
+        for j in range(n):
+            s = 0.0
+            for i in range(n):
+                s += 0.5 * (dD[i, k, j] + dD[j, k, i] - dD[k, i, j]) * qd[i]
+            C[k, j] = s
+
+
+@njit(cache=True, inline="always")
+def spd_solve(A, b, L, out):
+    """Solve ``A out = b`` for SPD ``A`` by Cholesky into work matrix ``L``; returns False if not SPD."""
+    n = b.size
+    for i in range(n):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if s <= 0.0:
+                    return False
+                L[i, i] = math.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * out[k]
+        out[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = out[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * out[k]
+        out[i] = s / L[i, i]
+    return True
+
+
+# ------------------------------------------------------------------ RBF + controller
+#
+# Packed controller (built by ``backend.pack_controller``); few arguments per call on purpose:
+# CPython turns calls with more than 30 arguments into ``*args`` calls, and arrays taken out of
+# tuples cost reference-count updates on every call — both show up at the microsecond scale.
+#
+#   cent (U, 2n), isig (U,)     distinct Gaussian nodes of the D, C and G networks (eq. 3.2)
+#   blk (E, 8) int              per element block: lo, base, stride, gaussians, bias, kind, k, j
+#                               (kind 0: D, v = ẍ_r; 1: C, v = ẋ_r; 2: G, v = 1)
+#   gain (nw,)                  diagonal adaptation gains Γ, Q, N
+#   mats (2, m, m)              K, Λ
+#   ipar int                    [adapt, kpose, switching, n, m, uD0, uD1, uC0, uC1, uG0, uG1]
+#   fpar float                  [ks, φ, l_1 … l_n]   (controller's kinematics)
+# Work: sig (10, M) rows x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z, τ, ones; J (m, n); H (3, m, m) D̂, Ĉ, Ĝ;
+#       a (U,) Gaussian values; dw (nw,).
+
+SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE = range(10)
+
+
+@njit(cache=True, fastmath=True)
+def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw):
+    """One pass over all weights: ``H[kind] = [{W}ᵀ•{B}]`` (eq. 2.5, 4.14–4.16) and, if ``adapt``,
+    ``dw[i] = γ_i b_i v_j r_k`` for each entry i of block (k, j) (eq. 5.6–5.8, diagonal gains).
+
+    The filtered signals v (ẍ_r, ẋ_r or 1) and r do not depend on the weights, so both products
+    share one read of weights and bases. Indices are unsigned (no negative-index handling) so
+    the block loops vectorise; ``fastmath`` lets the block sums be reordered (round-off only).
+    """
+    uw = uint64(wbase)
+    for e in range(blk.shape[0]):
+        lo = uint64(blk[e, 0])
+        base = uint64(blk[e, 1])
+        stride = blk[e, 2]
+        ng = uint64(blk[e, 3])
+        kind = blk[e, 5]
+        k = blk[e, 6]
+        j = blk[e, 7]
+        vrow = SIG_XRDD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)
+        f = sig[vrow, j] * sig[SIG_R, k] if adapt else 0.0
+        s = 0.0
+        if stride == 1:
+            for t in range(uint64(0), ng):
+                s += w[uw + lo + t] * a[base + t]
+            for t in range(uint64(0), ng):
+                dw[lo + t] = gain[lo + t] * (a[base + t] * f)
+        else:
+            b = a[base] if ng > 0 else 0.0
+            acc = 0.0
+            for t in range(uint64(0), ng):
+                acc += w[uw + lo + t]
+            s = acc * b
+            bf = b * f
+            for t in range(uint64(0), ng):
+                dw[lo + t] = gain[lo + t] * bf
+        if blk[e, 4]:
+            s += w[uw + lo + ng]
+            dw[lo + ng] = gain[lo + ng] * f
+        H[kind, k, j] = s
+
+
+@njit(cache=True)
+def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw):
+    """Control law (5.4) and adaptation law (5.6)–(5.8), diagonal gains; outputs in ``sig``, ``H``, ``dw``."""
+    adapt = ipar[0] != 0
+    kpose = ipar[1] != 0
+    switching = ipar[2]
+    n = ipar[3]
+    m = ipar[4]
+    ks = fpar[0]
+    phi_bl = fpar[1]
+    klen = fpar[2 : 2 + n]
+    x = sig[SIG_X]
+    chain_fk_jac(klen, kpose, q, x, J)
+    for i in range(m):
+        s = 0.0
+        for jj in range(n):
+            s += J[i, jj] * qd[jj]
+        sig[SIG_XDOT, i] = s
+    for i in range(m):
+        sig[SIG_E, i] = xd[i] - sig[SIG_X, i]  # (5.1)
+    for i in range(m):
+        s1 = vd[i]
+        s2 = ad[i]
+        for jj in range(m):
+            s1 += mats[1, i, jj] * sig[SIG_E, jj]
+            s2 += mats[1, i, jj] * (vd[jj] - sig[SIG_XDOT, jj])
+        sig[SIG_XRD, i] = s1  # (5.2)
+        sig[SIG_XRDD, i] = s2
+        sig[SIG_R, i] = s1 - sig[SIG_XDOT, i]  # (5.3)
+    for i in range(n):
+        sig[SIG_Z, i] = q[i]
+        sig[SIG_Z, n + i] = qd[i]
+    # distinct Gaussians: D and G nodes take q, C nodes take z = [q; q̇] (eq. 3.2)
+    for u in range(cent.shape[0]):
+        d = 2 * n if (u >= ipar[7] and u < ipar[8]) else n
+        s = 0.0
+        for i in range(d):
+            diff = cent[u, i] - sig[SIG_Z, i]
+            s += diff * diff
+        a[u] = math.exp(-s * isig[u])
+    gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw)
+    for i in range(m):
+        s = H[2, i, 0]
+        for jj in range(m):
+            s += H[0, i, jj] * sig[SIG_XRDD, jj] + H[1, i, jj] * sig[SIG_XRD, jj] + mats[0, i, jj] * sig[SIG_R, jj]
+        if ks != 0.0:
+            ri = sig[SIG_R, i]
+            if switching == 0:
+                s += ks * (1.0 if ri > 0 else (-1.0 if ri < 0 else 0.0))
+            elif switching == 1:
+                v = ri / phi_bl
+                s += ks * (1.0 if v > 1.0 else (-1.0 if v < -1.0 else v))
+            else:
+                s += ks * math.tanh(ri / phi_bl)
+        sig[SIG_F, i] = s  # (5.4)
+    for jj in range(n):
+        s = 0.0
+        for i in range(m):
+            s += J[i, jj] * sig[SIG_F, i]
+        sig[SIG_TAU, jj] = s  # τ = Jᵀ F_x
+    if not adapt:
+        for i in range(dw.size):
+            dw[i] = 0.0
+
+
+@njit(cache=True)
+def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw):
+    """One sample of the controller: τ (in ``sig[SIG_TAU]``) and ``w_out = w_in + dt·ẇ`` (forward Euler)."""
+    controller_eval(q, qd, xd, vd, ad, w_in, 0, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw)
+    for i in range(w_in.size):
+        w_out[i] = w_in[i] + dt * dw[i]
+
+
+# ------------------------------------------------------------------ closed loop
+#
+# Plant (planar chain): Mc (E, n, n), Ic (E, n, n), wv (E, n) per payload epoch; ppar float
+# [g, pose, l_1 … l_n]. Plant work: pw (8, n) rows φ, φ̇, h, G, q̈, rhs, q, q̇; pm (2, n, n) D, L.
+# Reference: refc (m,) centre, refp [radius, ω, phase, axis0, axis1].
+
+
+@njit(cache=True, inline="always")
+def ref_eval(t, refc, refp, xd, vd, ad):
+    """Circle (radius > 0) or set-point (radius = 0), as :class:`adaptarm.references.Circle`."""
+    for i in range(refc.size):
+        xd[i] = refc[i]
+        vd[i] = 0.0
+        ad[i] = 0.0
+    radius = refp[0]
+    if radius != 0.0:
+        omega = refp[1]
+        a0 = int(refp[3])
+        a1 = int(refp[4])
+        th = omega * t + refp[2]
+        c = math.cos(th)
+        s = math.sin(th)
+        xd[a0] += radius * c
+        xd[a1] += radius * s
+        vd[a0] = -radius * omega * s
+        vd[a1] = radius * omega * c
+        ad[a0] = -radius * omega * omega * c
+        ad[a1] = -radius * omega * omega * s
+
+
+@njit(cache=True, inline="always")
+def closed_loop_rhs(t, y, ep, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
+                    sig, J, H, a, dw, pw, pm, out):
+    """Closed-loop right-hand side ``[q̇, q̈, ẇ]`` at plant epoch ``ep``; returns False if D is not SPD."""
+    n = ipar[3]
+    for i in range(n):
+        pw[6, i] = y[i]
+        pw[7, i] = y[n + i]
+    q = pw[6, :n]
+    qd = pw[7, :n]
+    ref_eval(t, refc, refp, R3[0], R3[1], R3[2])
+    controller_eval(q, qd, R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw)
+    chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n], pw[2, :n], pw[3, :n])
+    for i in range(n):
+        pw[5, i] = sig[SIG_TAU, i] - pw[2, i] - pw[3, i]
+    ok = spd_solve(pm[0, :n, :n], pw[5, :n], pm[1, :n, :n], pw[4, :n])
+    for i in range(n):
+        out[i] = qd[i]
+        out[n + i] = pw[4, i]
+    base = uint64(2 * n)
+    for i in range(uint64(0), uint64(dw.size)):
+        out[base + i] = dw[i]
+    return ok
+
+
+@njit(cache=True, inline="always")
+def _matmul(A, B, C, ta):
+    """``C = A @ B`` (or ``Aᵀ @ B`` with ``ta``) for small dense matrices."""
+    r = A.shape[1] if ta else A.shape[0]
+    k = A.shape[0] if ta else A.shape[1]
+    c = B.shape[1]
+    for i in range(r):
+        for j in range(c):
+            s = 0.0
+            for l in range(k):
+                s += (A[l, i] if ta else A[i, l]) * B[l, j]
+            C[i, j] = s
+
+
+@njit(cache=True)
+def _inverse(A, Ainv, W):
+    """Gauss–Jordan inverse with partial pivoting (small square ``A``); False if singular."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            W[i, j] = A[i, j]
+            Ainv[i, j] = 1.0 if i == j else 0.0
+    for c in range(n):
+        p = c
+        for i in range(c + 1, n):
+            if abs(W[i, c]) > abs(W[p, c]):
+                p = i
+        if W[p, c] == 0.0:
+            return False
+        if p != c:
+            for j in range(n):
+                W[c, j], W[p, j] = W[p, j], W[c, j]
+                Ainv[c, j], Ainv[p, j] = Ainv[p, j], Ainv[c, j]
+        d = W[c, c]
+        for j in range(n):
+            W[c, j] /= d
+            Ainv[c, j] /= d
+        for i in range(n):
+            if i != c:
+                f = W[i, c]
+                if f != 0.0:
+                    for j in range(n):
+                        W[i, j] -= f * W[c, j]
+                        Ainv[i, j] -= f * Ainv[c, j]
+    return True
+
+
+@njit(cache=True)
+def _cond2(J, A):
+    """2-norm condition number of square ``J``: √(λmax/λmin) of JᵀJ by cyclic Jacobi rotations."""
+    n = J.shape[0]
+    _matmul(J, J, A, True)
+    for sweep in range(60):
+        off = 0.0
+        for i in range(n):
+            for j in range(i + 1, n):
+                off += A[i, j] * A[i, j]
+        if off <= 1e-300:
+            break
+        for p in range(n):
+            for q in range(p + 1, n):
+                if A[p, q] == 0.0:
+                    continue
+                theta = (A[q, q] - A[p, p]) / (2.0 * A[p, q])
+                t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):
+                    akp = A[k, p]
+                    akq = A[k, q]
+                    A[k, p] = c * akp - s * akq
+                    A[k, q] = s * akp + c * akq
+                for k in range(n):
+                    apk = A[p, k]
+                    aqk = A[q, k]
+                    A[p, k] = c * apk - s * aqk
+                    A[q, k] = s * apk + c * aqk
+    lo = np.inf
+    hi = 0.0
+    for i in range(n):
+        v = A[i, i]
+        lo = min(lo, v)
+        hi = max(hi, v)
+    if lo <= 0.0:
+        return np.inf
+    return math.sqrt(hi / lo)
+
+
+@njit(cache=True)
+def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, R3, cent, isig, blk, gain, mats,
+                  ipar, fpar, sig, J, H, a, dw, pw, pm, dD, rec):
+    """Every recorded signal at one sample into row ``s`` of ``rec`` (columns: ``backend.rec_columns``).
+
+    Work: ``pw`` (12, M) vectors, ``pm`` (12, M, M) matrices, ``dD`` (n, n, n); no allocation.
+    """
+    n = ipar[3]
+    m = ipar[4]
+    for i in range(n):
+        pw[6, i] = y[i]
+        pw[7, i] = y[n + i]
+    q = pw[6, :n]
+    qd = pw[7, :n]
+    ref_eval(t, refc, refp, R3[0], R3[1], R3[2])
+    controller_eval(q, qd, R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw)
+    plen = ppar[2 : 2 + n]
+    pose = ppar[1] != 0.0
+    x = pw[8, :m]
+    Jp = pm[2, :m, :n]
+    Jd = pm[3, :m, :n]
+    D = pm[0, :n, :n]
+    C = pm[4, :n, :n]
+    chain_fk_jac(plen, pose, q, x, Jp)
+    chain_jdot(plen, pose, q, qd, Jd)
+    chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], D, pw[2, :n], pw[3, :n])
+    chain_coriolis_matrix(Mc[ep], q, qd, pw[0, :n], pw[1, :n], dD, C)
+    c = 0
+    rec[s, c] = t
+    c += 1
+    for i in range(n):
+        rec[s, c + i] = q[i]
+        rec[s, c + n + i] = qd[i]
+        rec[s, c + 2 * n + i] = sig[SIG_TAU, i]
+    c += 3 * n
+    for i in range(m):
+        xdot = 0.0
+        for jj in range(n):
+            xdot += Jp[i, jj] * qd[jj]
+        rec[s, c + i] = x[i]
+        rec[s, c + m + i] = xdot
+        rec[s, c + 2 * m + i] = R3[0, i]
+        rec[s, c + 3 * m + i] = R3[1, i]
+        rec[s, c + 4 * m + i] = sig[SIG_F, i]
+        rec[s, c + 5 * m + i] = sig[SIG_R, i]
+        rec[s, c + 6 * m + i] = R3[0, i] - x[i]
+        rec[s, c + 7 * m + i] = H[2, i, 0]
+    c += 8 * m
+    gx0 = c
+    c += m
+    nDh = 0.0
+    nCh = 0.0
+    nGh = 0.0
+    for i in range(m):
+        nGh += H[2, i, 0] ** 2
+        for jj in range(m):
+            nDh += H[0, i, jj] ** 2
+            nCh += H[1, i, jj] ** 2
+    cond = np.inf
+    ok = False
+    if m == n:
+        cond = _cond2(Jp, pm[5, :m, :m])
+        if math.isfinite(cond) and cond <= max_cond:
+            ok = _inverse(Jp, pm[6, :m, :m], pm[7, :m, :m])
+    if ok:
+        Ji = pm[6, :m, :m]
+        T1 = pm[7, :n, :m]
+        Dx = pm[8, :m, :m]
+        _matmul(D, Ji, T1, False)  # D J⁻¹
+        _matmul(Ji, T1, Dx, True)  # J⁻ᵀ D J⁻¹  (4.3)
+        T2 = pm[9, :n, :n]
+        _matmul(Ji, Jd, T2, False)  # J⁻¹ J̇
+        T3 = pm[10, :n, :n]
+        _matmul(D, T2, T3, False)
+        for i in range(n):
+            for jj in range(n):
+                T3[i, jj] = C[i, jj] - T3[i, jj]  # C − D J⁻¹ J̇
+        _matmul(T3, Ji, T1, False)
+        Cx = pm[11, :m, :m]
+        _matmul(Ji, T1, Cx, True)  # (4.4)
+        nD = 0.0
+        nC = 0.0
+        nG = 0.0
+        vr = 0.0
+        for i in range(m):
+            g = 0.0
+            for l in range(n):
+                g += Ji[l, i] * pw[3, l]  # J⁻ᵀ G  (4.5)
+            rec[s, gx0 + i] = g
+            nG += g * g
+            for jj in range(m):
+                dij = 0.5 * (Dx[i, jj] + Dx[jj, i])
+                nD += dij * dij
+                nC += Cx[i, jj] * Cx[i, jj]
+                vr += sig[SIG_R, i] * dij * sig[SIG_R, jj]
+        nD = math.sqrt(nD)
+        nC = math.sqrt(nC)
+        nG = math.sqrt(nG)
+        vr *= 0.5
+    else:
+        nD = np.nan
+        nC = np.nan
+        nG = np.nan
+        vr = np.nan
+        for i in range(m):
+            rec[s, gx0 + i] = np.nan
+    ww = 0.0
+    for i in range(2 * n, y.size):
+        ww += y[i] * y[i]
+    rec[s, c + 0] = nD
+    rec[s, c + 1] = math.sqrt(nDh)
+    rec[s, c + 2] = nC
+    rec[s, c + 3] = math.sqrt(nCh)
+    rec[s, c + 4] = nG
+    rec[s, c + 5] = math.sqrt(nGh)
+    rec[s, c + 6] = vr
+    rec[s, c + 7] = math.sqrt(ww)
+    rec[s, c + 8] = payload[ep]
+    rec[s, c + 9] = cond
+
+
+@njit(cache=True)
+def closed_loop_rk4(y, seg, record_every, state_bound, max_cond, Mc, Ic, wv, ppar, payload, refc, refp, R3,
+                    cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, K6, rec):
+    """RK4 closed loop over event-separated segments ``seg`` (rows t0, t1, steps), recording in place.
+
+    Returns ``(status, t_stop, samples, steps)``: status 0 success, 1 non-finite, 2 state bound
+    exceeded, 3 mass matrix not positive definite. ``y`` holds the last good state.
+    """
+    n = ipar[3]
+    N = y.size
+    k1 = K6[0]
+    k2 = K6[1]
+    k3 = K6[2]
+    k4 = K6[3]
+    yt = K6[4]
+    yn = K6[5]
+    nseg = seg.shape[0]
+    s = 0
+    record_sample(s, 0.0, y, 0, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, R3, cent, isig, blk, gain, mats,
+                  ipar, fpar, sig, J, H, a, dw, pw, pm, dD, rec)
+    s += 1
+    gstep = 0
+    for sg in range(nseg):
+        t0 = seg[sg, 0]
+        t1 = seg[sg, 1]
+        steps = int(seg[sg, 2])
+        hh = (t1 - t0) / steps
+        for i in range(steps):
+            t = t0 + i * hh
+            ok = closed_loop_rhs(t, y, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
+                                 sig, J, H, a, dw, pw, pm, k1)
+            for jj in range(N):
+                yt[jj] = y[jj] + 0.5 * hh * k1[jj]
+            ok &= closed_loop_rhs(t + 0.5 * hh, yt, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats,
+                                  ipar, fpar, sig, J, H, a, dw, pw, pm, k2)
+            for jj in range(N):
+                yt[jj] = y[jj] + 0.5 * hh * k2[jj]
+            ok &= closed_loop_rhs(t + 0.5 * hh, yt, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats,
+                                  ipar, fpar, sig, J, H, a, dw, pw, pm, k3)
+            for jj in range(N):
+                yt[jj] = y[jj] + hh * k3[jj]
+            ok &= closed_loop_rhs(t + hh, yt, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats,
+                                  ipar, fpar, sig, J, H, a, dw, pw, pm, k4)
+            for jj in range(N):
+                yn[jj] = y[jj] + (hh / 6.0) * (k1[jj] + 2.0 * k2[jj] + 2.0 * k3[jj] + k4[jj])
+            gstep += 1
+            t_now = t1 if i == steps - 1 else t0 + (i + 1) * hh
+            if not ok:
+                return 3, t_now, s, gstep
+            bad = False
+            for jj in range(N):
+                bad |= not (abs(yn[jj]) < np.inf)  # NaN or inf; an OR reduction vectorises
+            if bad:
+                return 1, t_now, s, gstep
+            big = 0.0
+            for jj in range(2 * n):
+                v = abs(yn[jj])
+                if v > big:
+                    big = v
+            if big > state_bound:
+                return 2, t_now, s, gstep
+            for jj in range(N):
+                y[jj] = yn[jj]
+            if i == steps - 1:
+                break
+            if gstep % record_every == 0:
+                record_sample(s, t_now, y, sg, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, R3, cent, isig, blk,
+                              gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, rec)
+                s += 1
+        ep = sg + 1 if sg + 1 < nseg else sg
+        record_sample(s, t1, y, ep, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, R3, cent, isig, blk, gain, mats,
+                      ipar, fpar, sig, J, H, a, dw, pw, pm, dD, rec)
+        s += 1
+    return 0, 0.0, s, gstep

@@ -4,7 +4,7 @@ The reference implementation of Ge, Hang & Woon, "Adaptive Neural Network Contro
 of Robot Manipulators in Task Space", IEEE Trans. Industrial Electronics 44(6), 1997.
 """
 
-from .controllers import ControlOutput, RBFTaskSpaceController, RowGains
+from .controllers import ControlOutput, RBFTaskSpaceController, RealtimeStepper, RowGains
 from .errors import AdaptarmError, ConfigError, MissingExtraError, ResultFileError, ShapeError, SingularityError
 from .experiments import build_scenario, ge1997_config, load_config, parse_config, reproduce, run_scenario
 from .gl import GLLayout, GLMatrix, gl_product, gl_row_product
@@ -18,7 +18,7 @@ from .taskspace import TaskSpaceDynamics, task_force, task_space_dynamics
 __version__ = "0.1.0"
 
 __all__ = [
-    "RBFTaskSpaceController", "ControlOutput", "RowGains",
+    "RBFTaskSpaceController", "ControlOutput", "RowGains", "RealtimeStepper",
     "GLLayout", "GLMatrix", "gl_product", "gl_row_product",
     "GaussianRBF", "ElementwiseRBF", "make_network",
     "RobotModel", "Ge1997TwoLink", "PlanarArm", "CartesianPointMass",

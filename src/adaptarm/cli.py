@@ -86,6 +86,32 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .experiments.sweep import load_sweep, run_sweep
+
+    cfg, base = load_sweep(args.sweep)
+    if args.workers is not None and args.workers < 1:
+        raise AdaptarmError(f"--workers: must be >= 1, got {args.workers}")
+    out = _out_dir(args.out)
+    summary = run_sweep(cfg, base, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+    st = ", ".join(f"{v} {k}" for k, v in sorted(summary["statuses"].items()))
+    print(f"{cfg.name}: {summary['runs']} runs ({summary['ran_now']} run now, the rest resumed): {st}; "
+          f"{summary['wall_s']:.1f} s; table {out / 'results.csv'}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    out = _out_dir(args.out)
+    res = run_bench(out, quick=args.quick, sweep_runs=args.sweep_runs, workers=args.workers)
+    m = res["machine"]
+    print(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, numba {m['numba']}")
+    print(res["table"])
+    print(f"wrote {out / 'bench.json'}, {out / 'bench.md'}, {out / 'scaling.png'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="adaptarm", description="Adaptive neural-network control of robot manipulators in task space.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -108,6 +134,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-figures", action="store_true", help="skip the figures")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_simulate)
+
+    w = sub.add_parser("sweep", help="sweep config fields (grid, random, Latin hypercube); resumable",
+                       description="Run a parameter sweep; killed and restarted with the same command, it resumes.")
+    w.add_argument("sweep", help="sweep TOML file (see configs/sweep_ge1997_gains.toml)")
+    w.add_argument("--out", required=True, help="output directory (runs/, results.csv, figures)")
+    w.add_argument("--workers", type=int, default=None, help="local worker processes (default: one per core)")
+    w.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a Dask cluster at ADDRESS (e.g. tcp://host:8786; extra 'distributed')")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.set_defaults(func=cmd_sweep)
+
+    b = sub.add_parser("bench", help="speed benchmarks against the numpy reference path (table + bench.json)",
+                       description="Measure the compiled paths against the plain-numpy reference in the same run.")
+    b.add_argument("--out", required=True, help="output directory (bench.json, bench.md, scaling.png)")
+    b.add_argument("--quick", action="store_true", help="fewer repeats and a 100-run sweep (a smoke run)")
+    b.add_argument("--sweep-runs", type=int, default=None, help="runs in the sweep benchmark (default 1000)")
+    b.add_argument("--workers", type=int, default=None, help="worker processes for the sweep (default: one per core)")
+    b.set_defaults(func=cmd_bench)
     return p
 
 

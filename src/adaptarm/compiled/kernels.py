@@ -38,78 +38,91 @@ def chain_angles(q, phi, phid, qd):
 
 @njit(cache=True, inline="always")
 def chain_fk_jac(lengths, pose, q, x, J):
-    """Task position ``x`` and Jacobian ``J`` (m × n) of a planar chain."""
+    """Task position ``x`` and Jacobian ``J`` (m × n) of a planar chain.
+
+    ``J[:, j] = Σ_{k ≥ j} l_k (−sin φ_k, cos φ_k)``: one sine and cosine per link, then suffix sums.
+    """
     n = q.size
     phi = 0.0
     px = 0.0
     py = 0.0
     for k in range(n):
         phi += q[k]
-        px += lengths[k] * math.cos(phi)
-        py += lengths[k] * math.sin(phi)
+        c = math.cos(phi)
+        s = math.sin(phi)
+        px += lengths[k] * c
+        py += lengths[k] * s
+        J[0, k] = -lengths[k] * s
+        J[1, k] = lengths[k] * c
+        if pose:
+            J[2, k] = 1.0
     x[0] = px
     x[1] = py
     if pose:
         x[2] = phi
-    # J[:, j] = sum_{k >= j} l_k (-sin phi_k, cos phi_k)
-    sx = 0.0
-    sy = 0.0
-    for j in range(n - 1, -1, -1):
-        ph = 0.0
-        for k in range(j + 1):
-            ph += q[k]
-        sx += -lengths[j] * math.sin(ph)
-        sy += lengths[j] * math.cos(ph)
-        J[0, j] = sx
-        J[1, j] = sy
-        if pose:
-            J[2, j] = 1.0
+    for j in range(n - 2, -1, -1):
+        J[0, j] += J[0, j + 1]
+        J[1, j] += J[1, j + 1]
 
 
 @njit(cache=True)
 def chain_jdot(lengths, pose, q, qd, Jd):
+    """``J̇[:, j] = Σ_{k ≥ j} −l_k φ̇_k (cos φ_k, sin φ_k)``."""
     n = q.size
-    sx = 0.0
-    sy = 0.0
-    for j in range(n - 1, -1, -1):
-        ph = 0.0
-        phd = 0.0
-        for k in range(j + 1):
-            ph += q[k]
-            phd += qd[k]
-        sx += -lengths[j] * math.cos(ph) * phd
-        sy += -lengths[j] * math.sin(ph) * phd
-        Jd[0, j] = sx
-        Jd[1, j] = sy
+    phi = 0.0
+    phid = 0.0
+    for k in range(n):
+        phi += q[k]
+        phid += qd[k]
+        Jd[0, k] = -lengths[k] * math.cos(phi) * phid
+        Jd[1, k] = -lengths[k] * math.sin(phi) * phid
         if pose:
-            Jd[2, j] = 0.0
+            Jd[2, k] = 0.0
+    for j in range(n - 2, -1, -1):
+        Jd[0, j] += Jd[0, j + 1]
+        Jd[1, j] += Jd[1, j + 1]
 
 
 @njit(cache=True, inline="always")
 def chain_dynamics(Mc, Ic, w, g, q, qd, phi, phid, D, h, G):
-    """``D(q)``, ``h = C(q, q̇) q̇`` and ``G(q)`` of a planar chain (in place)."""
+    """``D(q)``, ``h = C(q, q̇) q̇`` and ``G(q)`` of a planar chain (in place).
+
+    With ``c_k = cos φ_k``, ``s_k = sin φ_k`` (one each per link): ``cos(φ_k − φ_k') = c_k c_k' + s_k s_k'``
+    and ``sin(φ_k − φ_k') = s_k c_k' − c_k s_k'``; ``D = S (M_c ∘ cos Δ) Sᵀ + I_c`` is then two
+    suffix sums, ``h = S c`` with ``c_k = Σ_k' (M_c)_{kk'} sin(φ_k − φ_k') φ̇_k'²``, ``G = g S (w ∘ c)``.
+    ``phi``/``phid`` receive cos φ and sin φ here (work arrays).
+    """
     n = q.size
-    chain_angles(q, phi, phid, qd)
-    # D[j, l] = sum_{k >= j} sum_{k' >= l} Mc[k, k'] cos(phi_k - phi_k') + Ic[j, l]
+    a = 0.0
+    for k in range(n):
+        a += q[k]
+        phi[k] = math.cos(a)
+        phid[k] = math.sin(a)
+    # X = Mc ∘ cos Δ into D, then suffix sums over columns and rows
+    for k in range(n):
+        for kk in range(n):
+            D[k, kk] = Mc[k, kk] * (phi[k] * phi[kk] + phid[k] * phid[kk])
+    for k in range(n):
+        for l in range(n - 2, -1, -1):
+            D[k, l] += D[k, l + 1]
+    for j in range(n - 2, -1, -1):
+        for l in range(n):
+            D[j, l] += D[j + 1, l]
     for j in range(n):
         for l in range(n):
-            s = 0.0
-            for k in range(j, n):
-                for kk in range(l, n):
-                    s += Mc[k, kk] * math.cos(phi[k] - phi[kk])
-            D[j, l] = s + Ic[j, l]
-    # h = S c, G = g S (w cos phi); S[j, k] = [j <= k]
-    for j in range(n):
-        hs = 0.0
-        gs = 0.0
-        for k in range(j, n):
-            ck = 0.0
-            for kk in range(n):
-                ck += Mc[k, kk] * math.sin(phi[k] - phi[kk]) * phid[kk] * phid[kk]
-            hs += ck
-            gs += w[k] * math.cos(phi[k])
-        h[j] = hs
-        G[j] = g * gs
+            D[j, l] += Ic[j, l]
+    # h and G: per-link terms, then suffix sums
+    for k in range(n):
+        ck = 0.0
+        vd = 0.0
+        for kk in range(n):
+            vd += qd[kk]
+            ck += Mc[k, kk] * (phid[k] * phi[kk] - phi[k] * phid[kk]) * vd * vd
+        h[k] = ck
+        G[k] = g * w[k] * phi[k]
+    for j in range(n - 2, -1, -1):
+        h[j] += h[j + 1]
+        G[j] += G[j + 1]
 
 
 @njit(cache=True)
@@ -448,7 +461,6 @@ def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, 
     Work: ``pw`` (12, M) vectors, ``pm`` (12, M, M) matrices, ``dD`` (n, n, n); no allocation.
     """
     n = ipar[3]
-    m = ipar[4]
     for i in range(n):
         pw[6, i] = y[i]
         pw[7, i] = y[n + i]
@@ -456,6 +468,19 @@ def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, 
     qd = pw[7, :n]
     ref_eval(t, refc, refp, R3[0], R3[1], R3[2])
     controller_eval(q, qd, R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw)
+    chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n], pw[2, :n], pw[3, :n])
+    record_core(s, t, y, ep, Mc, ppar, payload, max_cond, R3, ipar, sig, H, pw, pm, dD, rec)
+
+
+@njit(cache=True)
+def record_core(s, t, y, ep, Mc, ppar, payload, max_cond, R3, ipar, sig, H, pw, pm, dD, rec):
+    """The recording part of :func:`record_sample`, once the reference (``R3``), the controller
+    (``sig``, ``H``) and the plant's ``D``, ``G`` (``pm[0]``, ``pw[3]``) are evaluated at ``(t, y)``
+    — as they are right after the right-hand side's first RK4 stage, which the loop reuses."""
+    n = ipar[3]
+    m = ipar[4]
+    q = pw[6, :n]
+    qd = pw[7, :n]
     plen = ppar[2 : 2 + n]
     pose = ppar[1] != 0.0
     x = pw[8, :m]
@@ -465,7 +490,6 @@ def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, 
     C = pm[4, :n, :n]
     chain_fk_jac(plen, pose, q, x, Jp)
     chain_jdot(plen, pose, q, qd, Jd)
-    chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], D, pw[2, :n], pw[3, :n])
     chain_coriolis_matrix(Mc[ep], q, qd, pw[0, :n], pw[1, :n], dD, C)
     c = 0
     rec[s, c] = t
@@ -579,9 +603,7 @@ def closed_loop_rk4(y, seg, record_every, state_bound, max_cond, Mc, Ic, wv, ppa
     yn = K6[5]
     nseg = seg.shape[0]
     s = 0
-    record_sample(s, 0.0, y, 0, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, R3, cent, isig, blk, gain, mats,
-                  ipar, fpar, sig, J, H, a, dw, pw, pm, dD, rec)
-    s += 1
+    pending = True  # the current (t, y) is to be recorded, from the next first RK4 stage
     gstep = 0
     for sg in range(nseg):
         t0 = seg[sg, 0]
@@ -592,6 +614,10 @@ def closed_loop_rk4(y, seg, record_every, state_bound, max_cond, Mc, Ic, wv, ppa
             t = t0 + i * hh
             ok = closed_loop_rhs(t, y, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
                                  sig, J, H, a, dw, pw, pm, k1)
+            if pending:
+                record_core(s, t, y, sg, Mc, ppar, payload, max_cond, R3, ipar, sig, H, pw, pm, dD, rec)
+                s += 1
+                pending = False
             for jj in range(N):
                 yt[jj] = y[jj] + 0.5 * hh * k1[jj]
             ok &= closed_loop_rhs(t + 0.5 * hh, yt, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats,
@@ -627,11 +653,10 @@ def closed_loop_rk4(y, seg, record_every, state_bound, max_cond, Mc, Ic, wv, ppa
             if i == steps - 1:
                 break
             if gstep % record_every == 0:
-                record_sample(s, t_now, y, sg, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, R3, cent, isig, blk,
-                              gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, rec)
-                s += 1
-        ep = sg + 1 if sg + 1 < nseg else sg
-        record_sample(s, t1, y, ep, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, R3, cent, isig, blk, gain, mats,
-                      ipar, fpar, sig, J, H, a, dw, pw, pm, dD, rec)
-        s += 1
+                pending = True
+        pending = True  # the segment's end, recorded with the next epoch's plant
+    ep = nseg - 1
+    record_sample(s, seg[nseg - 1, 1], y, ep, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, R3, cent, isig, blk,
+                  gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, rec)
+    s += 1
     return 0, 0.0, s, gstep

@@ -2,5 +2,6 @@
 
 from .gains import RowGains
 from .ge1997 import ControlOutput, RBFTaskSpaceController
+from .realtime import RealtimeStepper
 
-__all__ = ["RBFTaskSpaceController", "ControlOutput", "RowGains"]
+__all__ = ["RBFTaskSpaceController", "ControlOutput", "RowGains", "RealtimeStepper"]

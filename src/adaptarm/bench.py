@@ -1,0 +1,236 @@
+"""Benchmarks behind ``adaptarm bench``: the paper's study on both paths, per-step latency,
+a 1,000-run sweep, and how cost grows with network size and joints.
+
+Every ratio is measured in the same run against the project's plain-numpy reference path.
+Times are medians over repeated runs after compilation (kernels are cached on disk, so
+only a first-ever run compiles). Nothing here is asserted by the tests.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["run_bench"]
+
+
+def _machine() -> dict:
+    cpu = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    info = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
+            "platform": platform.platform()}
+    try:
+        import numba
+
+        info["numba"] = numba.__version__
+    except ImportError:
+        info["numba"] = None
+    return info
+
+
+def _paper_case2(repeats: int, numpy_repeats: int) -> dict:
+    from .experiments import build_scenario, ge1997_config
+    from .sim import simulate
+
+    scn = build_scenario(ge1997_config(2))
+    kw = dict(q0=scn.q0, qd0=scn.qd0, t_final=10.0, dt=1e-3, events=scn.events)
+    simulate(scn.plant, scn.controller, scn.reference, backend="numba", **kw)  # load/compile
+    fast_t, fast = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fast = simulate(scn.plant, scn.controller, scn.reference, backend="numba", **kw)
+        fast_t.append(time.perf_counter() - t0)
+    slow_t, slow = [], None
+    for _ in range(numpy_repeats):
+        t0 = time.perf_counter()
+        slow = simulate(scn.plant, scn.controller, scn.reference, backend="numpy", **kw)
+        slow_t.append(time.perf_counter() - t0)
+    diff = 0.0
+    for k in slow.signals:
+        a, b = slow.signals[k], fast.signals[k]
+        if np.any(np.isfinite(a)):
+            diff = max(diff, float(np.nanmax(np.abs(a - b))))
+    return {"paper_case2_s": statistics.median(fast_t), "paper_case2_numpy_s": statistics.median(slow_t),
+            "paper_case2_speedup": statistics.median(slow_t) / statistics.median(fast_t),
+            "paper_case2_max_abs_diff": diff, "paper_case2_rhs_evaluations": fast.info["rhs_evaluations"]}
+
+
+def _step_latency(controller, steps: int, backend: str) -> np.ndarray:
+    from .controllers import RealtimeStepper
+
+    st = RealtimeStepper(controller, dt=1e-3, backend=backend)
+    w = st.init_state()
+    n, m = controller.n, controller.m
+    rng = np.random.default_rng(0)
+    q = rng.uniform(0.2, 1.2, n)
+    qd = rng.normal(size=n) * 0.1
+    xd, vd, ad = np.full(m, 0.5), np.zeros(m), np.zeros(m)
+    out = np.empty(steps)
+    pc = time.perf_counter_ns
+    for i in range(min(steps, 200)):  # warm caches
+        st.step(q, qd, xd, vd, ad, w, w)
+    for i in range(steps):
+        t0 = pc()
+        st.step(q, qd, xd, vd, ad, w, w)
+        out[i] = pc() - t0
+    return out / 1e3  # µs
+
+
+def _latency(steps: int) -> dict:
+    from .experiments import build_scenario, ge1997_config
+
+    ctl = build_scenario(ge1997_config(2)).controller
+    fast = _step_latency(ctl, steps, "numba")
+    slow = _step_latency(ctl, max(steps // 10, 200), "numpy")
+    return {"step_us_median_2link": float(np.median(fast)), "step_us_p99_2link": float(np.percentile(fast, 99)),
+            "step_us_median_2link_numpy": float(np.median(slow)),
+            "step_speedup_2link": float(np.median(slow) / np.median(fast))}
+
+
+def _sweep(runs: int, workers: int) -> dict:
+    from .experiments.sweep import SweepConfig, run_sweep
+    from .experiments.ge1997 import ge1997_config
+
+    cfg = SweepConfig.model_validate({
+        "name": f"bench_{runs}", "base": "(in memory)", "sampling": {"method": "lhs", "samples": runs, "seed": 1},
+        "parameters": [{"field": "controller.K", "low": 2.0, "high": 40.0, "log": True},
+                       {"field": "controller.Lambda", "low": 1.0, "high": 10.0},
+                       {"field": "controller.Gamma", "low": 0.005, "high": 0.1, "log": True}],
+    })
+    base = ge1997_config(2).model_dump(mode="json")
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        summary = run_sweep(cfg, base, d, workers=workers, progress=False)
+        wall = time.perf_counter() - t0
+    return {f"sweep_{runs}_s": wall, "sweep_workers": workers, "sweep_statuses": summary["statuses"]}
+
+
+def _scaling(steps: int) -> dict:
+    """Per-step controller cost against nodes per element (2-link, distinct LHS nodes) and joints."""
+    from .controllers import RBFTaskSpaceController
+    from .rbf import make_network
+    from .robots import CartesianPointMass, Ge1997TwoLink, PlanarArm
+
+    rows_nodes = []
+    arm = Ge1997TwoLink()
+    for nodes in (10, 30, 100, 300, 1000):
+        nets = (make_network(2, 2, 2, layout="lhs", nodes=nodes, ranges=[[-3, 3]] * 2, seed=0),
+                make_network(2, 2, 4, layout="lhs", nodes=2 * nodes, ranges=[[-3, 3]] * 4, seed=1),
+                make_network(2, 1, 2, layout="lhs", nodes=nodes, ranges=[[-3, 3]] * 2, seed=2))
+        ctl = RBFTaskSpaceController(arm, *nets)
+        rows_nodes.append({"nodes_per_element": nodes, "weights": ctl.n_weights,
+                           "numba_us": float(np.median(_step_latency(ctl, steps, "numba"))),
+                           "numpy_us": float(np.median(_step_latency(ctl, max(steps // 10, 200), "numpy")))})
+    rows_joints = []
+    for n in (2, 3, 6):
+        if n == 2:
+            kin, backend = Ge1997TwoLink(), "numba"
+        elif n == 3:
+            kin, backend = PlanarArm((0.5, 0.4, 0.3), (1.0, 1.0, 1.0), task="pose"), "numba"
+        else:  # no compiled 6-joint kinematics yet: a 6-D Cartesian chain on the numpy path
+            kin, backend = CartesianPointMass(mass=1.0, dim=6), "numpy"
+        nets = (make_network(n, n, n, layout="lhs", nodes=100, ranges=[[-2, 2]] * n, seed=0),
+                make_network(n, n, 2 * n, layout="lhs", nodes=200, ranges=[[-2, 2]] * (2 * n), seed=1),
+                make_network(n, 1, n, layout="lhs", nodes=100, ranges=[[-2, 2]] * n, seed=2))
+        ctl = RBFTaskSpaceController(kin, *nets)
+        row = {"joints": n, "weights": ctl.n_weights,
+               "numpy_us": float(np.median(_step_latency(ctl, max(steps // 10, 200), "numpy")))}
+        row["numba_us"] = float(np.median(_step_latency(ctl, steps, "numba"))) if backend == "numba" else None
+        rows_joints.append(row)
+    return {"scaling_nodes": rows_nodes, "scaling_joints": rows_joints}
+
+
+def _plot(out: Path, sc: dict) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 4))
+    FigureCanvasAgg(fig)
+    a1, a2 = fig.subplots(1, 2)
+    nodes = [r["nodes_per_element"] for r in sc["scaling_nodes"]]
+    a1.loglog(nodes, [r["numba_us"] for r in sc["scaling_nodes"]], "C0-o", label="compiled")
+    a1.loglog(nodes, [r["numpy_us"] for r in sc["scaling_nodes"]], "C3-s", label="numpy")
+    a1.set_xlabel("nodes per element (D, G; C has twice as many)")
+    a1.set_ylabel("controller step (µs)")
+    a1.set_title("2-link, distinct LHS centres")
+    a1.legend()
+    j = [r["joints"] for r in sc["scaling_joints"]]
+    a2.semilogy(j, [r["numpy_us"] for r in sc["scaling_joints"]], "C3-s", label="numpy")
+    jj = [(r["joints"], r["numba_us"]) for r in sc["scaling_joints"] if r["numba_us"] is not None]
+    a2.semilogy([a for a, _ in jj], [b for _, b in jj], "C0-o", label="compiled")
+    a2.set_xlabel("joints (= task dimension)")
+    a2.set_title("100/200/100 nodes per element")
+    a2.legend()
+    fig.tight_layout()
+    p = out / "scaling.png"
+    fig.savefig(p, dpi=110)
+    return p
+
+
+def _table(res: dict) -> str:
+    targets = [("paper_case2_s", "≤ 0.10 s", lambda v: v <= 0.10), ("paper_case2_speedup", "≥ 50", lambda v: v >= 50),
+               ("paper_case2_max_abs_diff", "≤ 1e-9", lambda v: v <= 1e-9),
+               ("step_us_median_2link", "≤ 10 µs", lambda v: v <= 10), ("step_us_p99_2link", "≤ 30 µs", lambda v: v <= 30),
+               ("step_us_median_ur5", "≤ 50 µs", lambda v: v <= 50)]
+    sweep_key = next((k for k in res if k.startswith("sweep_") and k.endswith("_s")), None)
+    if sweep_key:
+        targets.append((sweep_key, "≤ 120 s (1,000 runs)", lambda v: v <= 120))
+    lines = ["| figure | measured | target | met |", "|---|---|---|---|"]
+    for key, target, ok in targets:
+        v = res.get(key)
+        if v is None:
+            lines.append(f"| `{key}` | not measured ({res.get(key + '_note', 'n/a')}) | {target} | – |")
+        else:
+            lines.append(f"| `{key}` | {v:.3g} | {target} | {'yes' if ok(v) else 'no'} |")
+    lines.append("")
+    lines.append(f"numpy reference: paper Case 2 {res['paper_case2_numpy_s']:.2f} s; "
+                 f"2-link step {res['step_us_median_2link_numpy']:.1f} µs (×{res['step_speedup_2link']:.0f})")
+    lines.append("")
+    lines.append("| nodes per element | weights | compiled step (µs) | numpy step (µs) |")
+    lines.append("|---|---|---|---|")
+    for r in res["scaling_nodes"]:
+        lines.append(f"| {r['nodes_per_element']} | {r['weights']} | {r['numba_us']:.2f} | {r['numpy_us']:.1f} |")
+    lines.append("")
+    lines.append("| joints | weights | compiled step (µs) | numpy step (µs) |")
+    lines.append("|---|---|---|---|")
+    for r in res["scaling_joints"]:
+        nb = f"{r['numba_us']:.2f}" if r["numba_us"] is not None else "–"
+        lines.append(f"| {r['joints']} | {r['weights']} | {nb} | {r['numpy_us']:.1f} |")
+    return "\n".join(lines)
+
+
+def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, workers: int | None = None) -> dict:
+    """Run every benchmark, write ``bench.json``, ``bench.md`` and ``scaling.png``; return the results."""
+    from . import compiled
+    from .errors import MissingExtraError
+
+    if not compiled.available():
+        raise MissingExtraError("adaptarm bench", "fast")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    res = {"machine": _machine(), "quick": quick}
+    res.update(_paper_case2(repeats=3 if quick else 7, numpy_repeats=1 if quick else 3))
+    res.update(_latency(20_000 if quick else 200_000))
+    res["step_us_median_ur5"] = None
+    res["step_us_median_ur5_note"] = "needs URDF robots through Pinocchio (not in this build)"
+    res.update(_sweep(sweep_runs or (100 if quick else 1000), workers or os.cpu_count() or 1))
+    res.update(_scaling(2_000 if quick else 20_000))
+    res["scaling_plot"] = str(_plot(out, res))
+    table = _table(res)
+    (out / "bench.md").write_text(table + "\n")
+    (out / "bench.json").write_text(json.dumps(res, indent=2) + "\n")
+    res["table"] = table
+    return res

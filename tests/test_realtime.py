@@ -1,0 +1,72 @@
+"""The real-time stepper: forward-Euler adaptation, state in and out, both backends agree."""
+
+import numpy as np
+import pytest
+
+from adaptarm import compiled
+from adaptarm.controllers import RealtimeStepper
+from adaptarm.errors import ConfigError, ShapeError
+from adaptarm.experiments import build_scenario, ge1997_config
+
+
+@pytest.fixture(scope="module")
+def ctl():
+    return build_scenario(ge1997_config(2)).controller
+
+
+def inputs(rng, ctl):
+    q = np.array([0.1, 1.4]) + 0.05 * rng.normal(size=2)
+    qd = rng.normal(size=2)
+    ref = (np.array([1.1, 0.95]), rng.normal(size=2), rng.normal(size=2))
+    return q, qd, ref
+
+
+def test_step_is_forward_euler_of_the_adaptation_law(ctl, rng):
+    st = RealtimeStepper(ctl, dt=1e-3, backend="numpy")
+    w = rng.normal(size=ctl.n_weights) * 0.01
+    q, qd, ref = inputs(rng, ctl)
+    out = np.empty_like(w)
+    tau = st.step(q, qd, *ref, w, out)
+    ev = ctl.evaluate(0.0, q, qd, ref, w)
+    np.testing.assert_allclose(tau, ev.tau, rtol=1e-14)
+    np.testing.assert_allclose(out, w + 1e-3 * ev.dw, rtol=1e-14)
+
+
+@pytest.mark.skipif(not compiled.available(), reason="numba (extra 'fast') not installed")
+def test_compiled_step_matches_numpy_and_updates_in_place(ctl, rng):
+    fast = RealtimeStepper(ctl, dt=1e-3)
+    slow = RealtimeStepper(ctl, dt=1e-3, backend="numpy")
+    assert fast.backend == "numba"
+    w_fast = rng.normal(size=ctl.n_weights) * 0.01
+    w_slow = w_fast.copy()
+    for _ in range(50):
+        q, qd, ref = inputs(rng, ctl)
+        t1 = fast.step(q, qd, *ref, w_fast, w_fast).copy()  # in place
+        t2 = slow.step(q, qd, *ref, w_slow, w_slow)
+        np.testing.assert_allclose(t1, t2, rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(w_fast, w_slow, rtol=1e-11, atol=1e-13)
+
+
+def test_realtime_example_tracks_like_the_continuous_simulation():
+    """examples/realtime_loop.py (1 kHz, forward Euler) reaches the continuous-time Case 2 accuracy:
+    after the payload the rms error is within 20 % of the ODE result (0.0098 m)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("rt", Path(__file__).parents[1] / "examples" / "realtime_loop.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    r = mod.main(10.0)
+    assert r["rms_error"] < 0.04
+    assert abs(r["rms_error_after_4s"] - 0.0098) < 0.2 * 0.0098
+
+
+def test_bad_arguments(ctl):
+    with pytest.raises(ConfigError, match="dt"):
+        RealtimeStepper(ctl, dt=0.0)
+    st = RealtimeStepper(ctl, dt=1e-3, backend="numpy")
+    w = st.init_state()
+    with pytest.raises(ShapeError, match="q: expected"):
+        st.check_inputs(np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), w)
+    with pytest.raises(ShapeError, match="NaN"):
+        st.check_inputs(np.array([np.nan, 0.0]), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), w)

@@ -255,6 +255,9 @@ class ElementwiseRBF:
         ``stride = 0``. The values equal :meth:`evaluate`'s (tested); the compiled kernels use
         this to compute each distinct Gaussian once and to stream contiguous blocks.
         """
+        cached = getattr(self, "_node_table", None)
+        if cached is not None:
+            return cached
         distinct: list[GaussianRBF] = []
         where: list[tuple[int, int]] = []  # table offset and stride of each distinct basis
         pieces = []
@@ -276,7 +279,11 @@ class ElementwiseRBF:
                 offset += rows.shape[0]
             blocks[e] = (base, stride, b.nodes, int(b.bias))
         table = np.concatenate(pieces, axis=0) if pieces else np.zeros((0, self.input_dim + 1))
-        return np.ascontiguousarray(table[:, :-1]), np.ascontiguousarray(table[:, -1]), blocks
+        out = (np.ascontiguousarray(table[:, :-1]), np.ascontiguousarray(table[:, -1]), blocks)
+        for arr in out:
+            arr.setflags(write=False)
+        self._node_table = out  # the networks are immutable, so the table is computed once
+        return out
 
     def describe(self) -> dict:
         """A JSON-able summary (node counts, shared or not)."""

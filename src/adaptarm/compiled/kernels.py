@@ -197,7 +197,7 @@ SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE
 
 
 @njit(cache=True, fastmath=True)
-def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw):
+def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
     """One pass over all weights: ``H[kind] = [{W}ᵀ•{B}]`` (eq. 2.5, 4.14–4.16) and, if ``adapt``,
     ``dw[i] = γ_i b_i v_j r_k`` for each entry i of block (k, j) (eq. 5.6–5.8, diagonal gains).
 
@@ -206,6 +206,7 @@ def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw):
     the block loops vectorise; ``fastmath`` lets the block sums be reordered (round-off only).
     """
     uw = uint64(wbase)
+    ud = uint64(dbase)
     for e in range(blk.shape[0]):
         lo = uint64(blk[e, 0])
         base = uint64(blk[e, 1])
@@ -221,7 +222,7 @@ def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw):
             for t in range(uint64(0), ng):
                 s += w[uw + lo + t] * a[base + t]
             for t in range(uint64(0), ng):
-                dw[lo + t] = gain[lo + t] * (a[base + t] * f)
+                dw[ud + lo + t] = gain[lo + t] * (a[base + t] * f)
         else:
             b = a[base] if ng > 0 else 0.0
             acc = 0.0
@@ -230,15 +231,15 @@ def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw):
             s = acc * b
             bf = b * f
             for t in range(uint64(0), ng):
-                dw[lo + t] = gain[lo + t] * bf
+                dw[ud + lo + t] = gain[lo + t] * bf
         if blk[e, 4]:
             s += w[uw + lo + ng]
-            dw[lo + ng] = gain[lo + ng] * f
+            dw[ud + lo + ng] = gain[lo + ng] * f
         H[kind, k, j] = s
 
 
 @njit(cache=True)
-def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw):
+def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase):
     """Control law (5.4) and adaptation law (5.6)–(5.8), diagonal gains; outputs in ``sig``, ``H``, ``dw``."""
     adapt = ipar[0] != 0
     kpose = ipar[1] != 0
@@ -277,7 +278,7 @@ def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
             diff = cent[u, i] - sig[SIG_Z, i]
             s += diff * diff
         a[u] = math.exp(-s * isig[u])
-    gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw)
+    gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase)
     for i in range(m):
         s = H[2, i, 0]
         for jj in range(m):
@@ -298,14 +299,15 @@ def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
             s += J[i, jj] * sig[SIG_F, i]
         sig[SIG_TAU, jj] = s  # τ = Jᵀ F_x
     if not adapt:
-        for i in range(dw.size):
-            dw[i] = 0.0
+        nw = blk[blk.shape[0] - 1, 0] + blk[blk.shape[0] - 1, 3] + blk[blk.shape[0] - 1, 4]
+        for i in range(uint64(0), uint64(nw)):
+            dw[uint64(dbase) + i] = 0.0
 
 
 @njit(cache=True)
 def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw):
     """One sample of the controller: τ (in ``sig[SIG_TAU]``) and ``w_out = w_in + dt·ẇ`` (forward Euler)."""
-    controller_eval(q, qd, xd, vd, ad, w_in, 0, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw)
+    controller_eval(q, qd, xd, vd, ad, w_in, 0, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, 0)
     for i in range(w_in.size):
         w_out[i] = w_in[i] + dt * dw[i]
 
@@ -351,7 +353,9 @@ def closed_loop_rhs(t, y, ep, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk,
     q = pw[6, :n]
     qd = pw[7, :n]
     ref_eval(t, refc, refp, R3[0], R3[1], R3[2])
-    controller_eval(q, qd, R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw)
+    # the weight derivative goes straight into out[2n:]
+    controller_eval(q, qd, R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, out,
+                    2 * n)
     chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n], pw[2, :n], pw[3, :n])
     for i in range(n):
         pw[5, i] = sig[SIG_TAU, i] - pw[2, i] - pw[3, i]
@@ -359,9 +363,6 @@ def closed_loop_rhs(t, y, ep, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk,
     for i in range(n):
         out[i] = qd[i]
         out[n + i] = pw[4, i]
-    base = uint64(2 * n)
-    for i in range(uint64(0), uint64(dw.size)):
-        out[base + i] = dw[i]
     return ok
 
 
@@ -467,7 +468,7 @@ def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, 
     q = pw[6, :n]
     qd = pw[7, :n]
     ref_eval(t, refc, refp, R3[0], R3[1], R3[2])
-    controller_eval(q, qd, R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw)
+    controller_eval(q, qd, R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, 0)
     chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n], pw[2, :n], pw[3, :n])
     record_core(s, t, y, ep, Mc, ppar, payload, max_cond, R3, ipar, sig, H, pw, pm, dD, rec)
 

@@ -105,3 +105,20 @@ def test_auto_falls_back_to_numpy_where_there_is_no_compiled_form():
     scn = build_scenario(ge1997_config(2, t_final=0.05))
     res = simulate(scn.plant, scn.controller, scn.reference, q0=scn.q0, t_final=0.05, method="RK45")
     assert res.info["backend"] == "numpy"
+
+
+@pytest.mark.parametrize("robust", [dict(sigma_mod=0.05), dict(e_mod=0.2), dict(projection_radius=1.0),
+                                    dict(dead_zone=0.02)], ids=["sigma", "emod", "projection", "deadzone"])
+def test_noise_saturation_and_robust_adaptation_on_both_paths(robust):
+    from adaptarm.sim.faults import Faults
+
+    scn = build_scenario(ge1997_config(2))
+    c = scn.controller
+    ctl = RBFTaskSpaceController(c.kinematics, c.D_net, c.C_net, c.G_net, K=10.0, Lambda=5.0, Gamma=0.02, Q=0.1,
+                                 N=5.0, **robust)
+    faults = Faults(noise_q=1e-3, noise_qd=1e-2, seed=4, tau_max=(60.0, 15.0))
+    a, b = both(scn.plant, ctl, scn.reference, q0=scn.q0, t_final=3.0, dt=1e-3, events=scn.events, faults=faults)
+    assert a.ok and b.ok
+    assert np.abs(a.tau[:, 0]).max() <= 60.0 + 1e-12
+    d = max_diff(a, b)
+    assert max(d.values()) < TOL, sorted(d.items(), key=lambda kv: -kv[1])[:3]

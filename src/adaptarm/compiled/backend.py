@@ -71,7 +71,8 @@ def pack_controller(ctl: RBFTaskSpaceController) -> tuple:
     gain = np.concatenate([ctl.Gamma.diagonal, ctl.Q.diagonal, ctl.N.diagonal])
     mats = np.ascontiguousarray(np.stack([ctl.K, ctl.Lambda]))
     ipar = np.array([int(ctl.adapt), int(bool(kin["pose"])), SWITCHING.index(ctl.switching), n, m, *ranges], dtype=np.int64)
-    fpar = np.concatenate([[ctl.ks, ctl.boundary_layer or 1.0], kin["lengths"]]).astype(float)
+    fpar = np.concatenate([[ctl.ks, ctl.boundary_layer or 1.0, ctl.sigma_mod, ctl.e_mod, ctl.projection_radius or 0.0,
+                            ctl.dead_zone], kin["lengths"]]).astype(float)
     return (np.ascontiguousarray(np.concatenate(cents)), np.ascontiguousarray(np.concatenate(sigs)),
             np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 8)), np.ascontiguousarray(gain), mats, ipar, fpar)
 
@@ -106,7 +107,8 @@ def rec_columns(n: int, m: int) -> dict:
     return cols
 
 
-def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_later, record_every, state_bound, config):
+def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_later, record_every, state_bound, config,
+                    faults=None):
     """RK4 closed loop in compiled code; returns a :class:`SimulationResult` like the numpy path's."""
     from . import kernels
 
@@ -122,7 +124,18 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     Ic = np.ascontiguousarray(np.stack([c["Ic"] for c in chains]))
     wv = np.ascontiguousarray(np.stack([c["w"] for c in chains]))
     payload = np.array([float(getattr(p, "payload", np.nan)) for p in plants])
-    ppar = np.concatenate([[chains[0]["g"], float(chains[0]["pose"])], chains[0]["lengths"]]).astype(float)
+    from ..sim.faults import Faults
+
+    faults = faults if faults is not None else Faults()
+    ppar = np.concatenate([[chains[0]["g"], float(chains[0]["pose"]), DEFAULT_MAX_COND, state_bound],
+                           chains[0]["lengths"], faults.saturation(n)]).astype(float)
+    if faults.has_noise:
+        tab = faults.noise_table(n, t_final)
+        nz = np.zeros((tab.shape[0] + 1, 2 * n))
+        nz[0, :2] = (faults.noise_dt, 1.0)
+        nz[1:] = tab
+    else:
+        nz = np.zeros((2, max(2, 2 * n)))
     refc, refp = _ref_arrays(reference)
     cent, isig, blk, gain, mats, ipar, fpar = pack_controller(controller)
     sig, J, H, a, dw = controller_work(controller)
@@ -136,8 +149,8 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     rec = np.zeros((S, cols["_width"]))
     wall0 = time.perf_counter()
     status, t_stop, s, steps = kernels.closed_loop_rk4(
-        y, seg, int(record_every), float(state_bound), float(DEFAULT_MAX_COND), Mc, Ic, wv, ppar, payload, refc, refp,
-        R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, K6, rec,
+        y, seg, int(record_every), Mc, Ic, wv, ppar, payload, refc, refp,
+        R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, K6, rec,
     )
     wall = time.perf_counter() - wall0
     rec = rec[:s]
@@ -160,5 +173,5 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
         t=t, signals=signals, final_state=y, status=_STATUS[int(status)], message=msgs.get(int(status), ""),
         config=config or {}, events=applied,
         info={"method": "rk4", "dt": dt, "rhs_evaluations": 4 * int(steps), "steps": int(steps), "wall_s": wall,
-              "backend": "numba"},
+              "backend": "numba", "faults": faults.describe()},
     )

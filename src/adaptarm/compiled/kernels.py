@@ -189,7 +189,8 @@ def spd_solve(A, b, L, out):
 #   gain (nw,)                  diagonal adaptation gains Γ, Q, N
 #   mats (2, m, m)              K, Λ
 #   ipar int                    [adapt, kpose, switching, n, m, uD0, uD1, uC0, uC1, uG0, uG1]
-#   fpar float                  [ks, φ, l_1 … l_n]   (controller's kinematics)
+#   fpar float                  [ks, φ, σ, ν, R, δ, l_1 … l_n]: robust term, boundary layer, σ- and
+#                               e-modification, projection radius (0: off), dead zone; kinematics
 # Work: sig (10, M) rows x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z, τ, ones; J (m, n); H (3, m, m) D̂, Ĉ, Ĝ;
 #       a (U,) Gaussian values; dw (nw,).
 
@@ -248,7 +249,7 @@ def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
     m = ipar[4]
     ks = fpar[0]
     phi_bl = fpar[1]
-    klen = fpar[2 : 2 + n]
+    klen = fpar[6 : 6 + n]
     x = sig[SIG_X]
     chain_fk_jac(klen, kpose, q, x, J)
     for i in range(m):
@@ -298,10 +299,40 @@ def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
         for i in range(m):
             s += J[i, jj] * sig[SIG_F, i]
         sig[SIG_TAU, jj] = s  # τ = Jᵀ F_x
+    nw = uint64(blk[blk.shape[0] - 1, 0] + blk[blk.shape[0] - 1, 3] + blk[blk.shape[0] - 1, 4])
+    ud = uint64(dbase)
+    uw = uint64(wbase)
     if not adapt:
-        nw = blk[blk.shape[0] - 1, 0] + blk[blk.shape[0] - 1, 3] + blk[blk.shape[0] - 1, 4]
-        for i in range(uint64(0), uint64(nw)):
-            dw[uint64(dbase) + i] = 0.0
+        for i in range(uint64(0), nw):
+            dw[ud + i] = 0.0
+        return
+    # robust modifications of the adaptation law (see controllers.ge1997)
+    rn = 0.0
+    for i in range(m):
+        rn += sig[SIG_R, i] * sig[SIG_R, i]
+    rn = math.sqrt(rn)
+    if fpar[5] > 0.0 and rn < fpar[5]:  # dead zone on ‖r‖
+        for i in range(uint64(0), nw):
+            dw[ud + i] = 0.0
+        return
+    leak = fpar[2] + fpar[3] * rn  # σ + ν‖r‖
+    if leak != 0.0:
+        for i in range(uint64(0), nw):
+            dw[ud + i] -= leak * gain[i] * w[uw + i]
+    R = fpar[4]
+    if R > 0.0:  # projection onto the ball ‖ŵ‖ ≤ R
+        ww = 0.0
+        wd = 0.0
+        wgw = 0.0
+        for i in range(uint64(0), nw):
+            wi = w[uw + i]
+            ww += wi * wi
+            wd += wi * dw[ud + i]
+            wgw += wi * gain[i] * wi
+        if ww >= R * R and wd > 0.0 and wgw > 0.0:
+            c = wd / wgw
+            for i in range(uint64(0), nw):
+                dw[ud + i] -= c * gain[i] * w[uw + i]
 
 
 @njit(cache=True)
@@ -315,7 +346,9 @@ def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, cent, isig, blk, gain, mat
 # ------------------------------------------------------------------ closed loop
 #
 # Plant (planar chain): Mc (E, n, n), Ic (E, n, n), wv (E, n) per payload epoch; ppar float
-# [g, pose, l_1 … l_n]. Plant work: pw (8, n) rows φ, φ̇, h, G, q̈, rhs, q, q̇; pm (2, n, n) D, L.
+# [g, pose, max_cond, state_bound, l_1 … l_n, τmax_1 … τmax_n]. Plant work: pw (12, M) rows
+# cos φ, sin φ, h, G, q̈, rhs, q, q̇, x, –, measured q, measured q̇; pm (12, M, M) D, L, …
+# Sensor noise: nz (R + 1, 2n); row 0 = [noise_dt, on]; row 1 + ⌊t/noise_dt⌋ = [δq, δq̇].
 # Reference: refc (m,) centre, refp [radius, ω, phase, axis0, axis1].
 
 
@@ -343,8 +376,28 @@ def ref_eval(t, refc, refp, xd, vd, ad):
 
 
 @njit(cache=True, inline="always")
+def measure(t, q, qd, nz, qm, qdm):
+    """Sensor readings: the true state plus sample-and-hold seeded noise (if any)."""
+    n = q.size
+    if nz[0, 1] != 0.0:
+        row = 1 + min(int(t / nz[0, 0]), nz.shape[0] - 2)
+        for i in range(n):
+            qm[i] = q[i] + nz[row, i]
+            qdm[i] = qd[i] + nz[row, n + i]
+    else:
+        for i in range(n):
+            qm[i] = q[i]
+            qdm[i] = qd[i]
+
+
+@njit(cache=True, inline="always")
+def saturate(v, vmax):
+    return vmax if v > vmax else (-vmax if v < -vmax else v)
+
+
+@njit(cache=True, inline="always")
 def closed_loop_rhs(t, y, ep, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
-                    sig, J, H, a, dw, pw, pm, out):
+                    sig, J, H, a, dw, pw, pm, nz, out):
     """Closed-loop right-hand side ``[q̇, q̈, ẇ]`` at plant epoch ``ep``; returns False if D is not SPD."""
     n = ipar[3]
     for i in range(n):
@@ -352,13 +405,14 @@ def closed_loop_rhs(t, y, ep, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk,
         pw[7, i] = y[n + i]
     q = pw[6, :n]
     qd = pw[7, :n]
+    measure(t, q, qd, nz, pw[10, :n], pw[11, :n])
     ref_eval(t, refc, refp, R3[0], R3[1], R3[2])
     # the weight derivative goes straight into out[2n:]
-    controller_eval(q, qd, R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, out,
-                    2 * n)
+    controller_eval(pw[10, :n], pw[11, :n], R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar,
+                    sig, J, H, a, out, 2 * n)
     chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n], pw[2, :n], pw[3, :n])
     for i in range(n):
-        pw[5, i] = sig[SIG_TAU, i] - pw[2, i] - pw[3, i]
+        pw[5, i] = saturate(sig[SIG_TAU, i], ppar[4 + n + i]) - pw[2, i] - pw[3, i]
     ok = spd_solve(pm[0, :n, :n], pw[5, :n], pm[1, :n, :n], pw[4, :n])
     for i in range(n):
         out[i] = qd[i]
@@ -455,8 +509,8 @@ def _cond2(J, A):
 
 
 @njit(cache=True)
-def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, R3, cent, isig, blk, gain, mats,
-                  ipar, fpar, sig, J, H, a, dw, pw, pm, dD, rec):
+def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, refc, refp, R3, cent, isig, blk, gain, mats,
+                  ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, rec):
     """Every recorded signal at one sample into row ``s`` of ``rec`` (columns: ``backend.rec_columns``).
 
     Work: ``pw`` (12, M) vectors, ``pm`` (12, M, M) matrices, ``dD`` (n, n, n); no allocation.
@@ -467,14 +521,16 @@ def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, 
         pw[7, i] = y[n + i]
     q = pw[6, :n]
     qd = pw[7, :n]
+    measure(t, q, qd, nz, pw[10, :n], pw[11, :n])
     ref_eval(t, refc, refp, R3[0], R3[1], R3[2])
-    controller_eval(q, qd, R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, 0)
+    controller_eval(pw[10, :n], pw[11, :n], R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar,
+                    sig, J, H, a, dw, 0)
     chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n], pw[2, :n], pw[3, :n])
-    record_core(s, t, y, ep, Mc, ppar, payload, max_cond, R3, ipar, sig, H, pw, pm, dD, rec)
+    record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec)
 
 
 @njit(cache=True)
-def record_core(s, t, y, ep, Mc, ppar, payload, max_cond, R3, ipar, sig, H, pw, pm, dD, rec):
+def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec):
     """The recording part of :func:`record_sample`, once the reference (``R3``), the controller
     (``sig``, ``H``) and the plant's ``D``, ``G`` (``pm[0]``, ``pw[3]``) are evaluated at ``(t, y)``
     — as they are right after the right-hand side's first RK4 stage, which the loop reuses."""
@@ -482,7 +538,8 @@ def record_core(s, t, y, ep, Mc, ppar, payload, max_cond, R3, ipar, sig, H, pw, 
     m = ipar[4]
     q = pw[6, :n]
     qd = pw[7, :n]
-    plen = ppar[2 : 2 + n]
+    max_cond = ppar[2]
+    plen = ppar[4 : 4 + n]
     pose = ppar[1] != 0.0
     x = pw[8, :m]
     Jp = pm[2, :m, :n]
@@ -498,7 +555,7 @@ def record_core(s, t, y, ep, Mc, ppar, payload, max_cond, R3, ipar, sig, H, pw, 
     for i in range(n):
         rec[s, c + i] = q[i]
         rec[s, c + n + i] = qd[i]
-        rec[s, c + 2 * n + i] = sig[SIG_TAU, i]
+        rec[s, c + 2 * n + i] = saturate(sig[SIG_TAU, i], ppar[4 + n + i])
     c += 3 * n
     for i in range(m):
         xdot = 0.0
@@ -587,8 +644,8 @@ def record_core(s, t, y, ep, Mc, ppar, payload, max_cond, R3, ipar, sig, H, pw, 
 
 
 @njit(cache=True)
-def closed_loop_rk4(y, seg, record_every, state_bound, max_cond, Mc, Ic, wv, ppar, payload, refc, refp, R3,
-                    cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, K6, rec):
+def closed_loop_rk4(y, seg, record_every, Mc, Ic, wv, ppar, payload, refc, refp, R3,
+                    cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, K6, rec):
     """RK4 closed loop over event-separated segments ``seg`` (rows t0, t1, steps), recording in place.
 
     Returns ``(status, t_stop, samples, steps)``: status 0 success, 1 non-finite, 2 state bound
@@ -596,6 +653,7 @@ def closed_loop_rk4(y, seg, record_every, state_bound, max_cond, Mc, Ic, wv, ppa
     """
     n = ipar[3]
     N = y.size
+    state_bound = ppar[3]
     k1 = K6[0]
     k2 = K6[1]
     k3 = K6[2]
@@ -614,23 +672,23 @@ def closed_loop_rk4(y, seg, record_every, state_bound, max_cond, Mc, Ic, wv, ppa
         for i in range(steps):
             t = t0 + i * hh
             ok = closed_loop_rhs(t, y, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
-                                 sig, J, H, a, dw, pw, pm, k1)
+                                 sig, J, H, a, dw, pw, pm, nz, k1)
             if pending:
-                record_core(s, t, y, sg, Mc, ppar, payload, max_cond, R3, ipar, sig, H, pw, pm, dD, rec)
+                record_core(s, t, y, sg, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec)
                 s += 1
                 pending = False
             for jj in range(N):
                 yt[jj] = y[jj] + 0.5 * hh * k1[jj]
             ok &= closed_loop_rhs(t + 0.5 * hh, yt, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats,
-                                  ipar, fpar, sig, J, H, a, dw, pw, pm, k2)
+                                  ipar, fpar, sig, J, H, a, dw, pw, pm, nz, k2)
             for jj in range(N):
                 yt[jj] = y[jj] + 0.5 * hh * k2[jj]
             ok &= closed_loop_rhs(t + 0.5 * hh, yt, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats,
-                                  ipar, fpar, sig, J, H, a, dw, pw, pm, k3)
+                                  ipar, fpar, sig, J, H, a, dw, pw, pm, nz, k3)
             for jj in range(N):
                 yt[jj] = y[jj] + hh * k3[jj]
             ok &= closed_loop_rhs(t + hh, yt, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats,
-                                  ipar, fpar, sig, J, H, a, dw, pw, pm, k4)
+                                  ipar, fpar, sig, J, H, a, dw, pw, pm, nz, k4)
             for jj in range(N):
                 yn[jj] = y[jj] + (hh / 6.0) * (k1[jj] + 2.0 * k2[jj] + 2.0 * k3[jj] + k4[jj])
             gstep += 1
@@ -657,7 +715,7 @@ def closed_loop_rk4(y, seg, record_every, state_bound, max_cond, Mc, Ic, wv, ppa
                 pending = True
         pending = True  # the segment's end, recorded with the next epoch's plant
     ep = nseg - 1
-    record_sample(s, seg[nseg - 1, 1], y, ep, Mc, Ic, wv, ppar, payload, max_cond, refc, refp, R3, cent, isig, blk,
-                  gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, rec)
+    record_sample(s, seg[nseg - 1, 1], y, ep, Mc, Ic, wv, ppar, payload, refc, refp, R3, cent, isig, blk,
+                  gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, rec)
     s += 1
     return 0, 0.0, s, gstep

@@ -24,6 +24,19 @@ with the block form 5.13–5.15 when gains are block diagonal):
    \dot{\hat\alpha}_k = Q_k\bullet\{\zeta_k(z)\}\,\dot x_r\, r_k,\qquad
    \dot{\hat\beta}_k = N_k\,\eta_k(q)\, r_k.
 
+Robust adaptation (options; each replaces :math:`\dot{\hat w} = \Gamma\tau` above, with
+:math:`\Gamma\tau` the law (5.6)–(5.8) and :math:`\hat w` the weight vector):
+
+* σ-modification (Ioannou & Kokotovic, *Automatica* 20(5), 1984):
+  :math:`\dot{\hat w} = \Gamma\tau - \sigma\Gamma\hat w`;
+* e-modification (Narendra & Annaswamy, *IEEE TAC* 32(2), 1987):
+  :math:`\dot{\hat w} = \Gamma\tau - \nu\|r\|\Gamma\hat w`;
+* projection onto the ball :math:`\|\hat w\| \le R` (Ioannou & Sun, *Robust Adaptive Control*, 1996,
+  §4.11.3): when :math:`\|\hat w\| \ge R` and :math:`\hat w^T\Gamma\tau > 0`,
+  :math:`\dot{\hat w} = \Gamma\tau - \Gamma\hat w\,\hat w^T\Gamma\tau / (\hat w^T\Gamma\hat w)`;
+* dead zone (Peterson & Narendra, *IEEE TAC* 27(6), 1982): :math:`\dot{\hat w} = 0` while
+  :math:`\|r\| < \delta`.
+
 The controller knows only the arm's kinematics (``kinematics.forward_kinematics`` and
 ``kinematics.jacobian``); it never sees :math:`D, C, G`. Its state is the flat weight
 vector ``[θ̂ | α̂ | β̂]``; :meth:`output` and :meth:`state_derivative` are pure functions
@@ -105,6 +118,10 @@ class RBFTaskSpaceController:
         N=5.0,
         adapt: bool = True,
         initial_weights=None,
+        sigma_mod: float = 0.0,
+        e_mod: float = 0.0,
+        projection_radius: float | None = None,
+        dead_zone: float = 0.0,
     ):
         self.kinematics = kinematics
         n = int(kinematics.n_joints)
@@ -135,6 +152,13 @@ class RBFTaskSpaceController:
             raise ConfigError("controller.switching", f"expected one of {', '.join(SWITCHING)}, got {switching!r}")
         if switching != "sign" and not (np.isfinite(boundary_layer) and boundary_layer > 0):
             raise ConfigError("controller.boundary_layer", f"must be > 0 for switching={switching!r}")
+        for name, v in (("sigma_mod", sigma_mod), ("e_mod", e_mod), ("dead_zone", dead_zone)):
+            if not (np.isfinite(v) and v >= 0):
+                raise ConfigError(f"controller.{name}", f"must be a finite number >= 0, got {v}")
+        if projection_radius is not None and not (np.isfinite(projection_radius) and projection_radius > 0):
+            raise ConfigError("controller.projection_radius", f"must be > 0, got {projection_radius}")
+        self.sigma_mod, self.e_mod, self.dead_zone = float(sigma_mod), float(e_mod), float(dead_zone)
+        self.projection_radius = None if projection_radius is None else float(projection_radius)
         self.ks = float(ks)
         self.switching = switching
         self.boundary_layer = float(boundary_layer)
@@ -207,10 +231,33 @@ class RBFTaskSpaceController:
             dtheta = self.Gamma.apply(xi * (xr_ddot[self._D_col] * r[self._D_row]))  # (5.6)
             dalpha = self.Q.apply(zeta * (xr_dot[self._C_col] * r[self._C_row]))  # (5.7)
             dbeta = self.N.apply(eta * r[self._G_row])  # (5.8)
-            dw = np.concatenate([dtheta, dalpha, dbeta])
+            dw = self._robust(np.concatenate([dtheta, dalpha, dbeta]), w, r)
         else:
             dw = np.zeros(self.n_weights)
         return ControlOutput(tau, Fx, dw, x, xdot, e, r, xr_dot, xr_ddot, Dx_hat, Cx_hat, Gx_hat)
+
+    def _gain_times(self, v):
+        th, al, be = self.split_weights(v)
+        return np.concatenate([self.Gamma.apply(th), self.Q.apply(al), self.N.apply(be)])
+
+    def _robust(self, dw, w, r):
+        """σ-, e-modification, projection and dead zone (see the module docstring)."""
+        if not (self.sigma_mod or self.e_mod or self.projection_radius or self.dead_zone):
+            return dw
+        rn = float(np.linalg.norm(r))
+        if self.dead_zone and rn < self.dead_zone:
+            return np.zeros_like(dw)
+        leak = self.sigma_mod + self.e_mod * rn
+        if leak:
+            dw = dw - leak * self._gain_times(w)
+        R = self.projection_radius
+        if R is not None and float(w @ w) >= R * R:
+            wd = float(w @ dw)
+            gw = self._gain_times(w)
+            wgw = float(w @ gw)
+            if wd > 0 and wgw > 0:
+                dw = dw - (wd / wgw) * gw
+        return dw
 
     def output(self, t, q, qd, ref, w) -> np.ndarray:
         """Joint torque :math:`\\tau = J^T F_x` (eq. 5.4 and 4.6)."""
@@ -236,6 +283,8 @@ class RBFTaskSpaceController:
             "ks": self.ks,
             "switching": self.switching,
             "boundary_layer": self.boundary_layer,
+            "sigma_mod": self.sigma_mod, "e_mod": self.e_mod, "projection_radius": self.projection_radius,
+            "dead_zone": self.dead_zone,
             "networks": {"D": self.D_net.describe(), "C": self.C_net.describe(), "G": self.G_net.describe()},
             "n_weights": self.n_weights,
         }

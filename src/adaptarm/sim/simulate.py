@@ -44,7 +44,9 @@ class _Stop(Exception):
 class _Recorder:
     """Computes and stores the recorded signals at sample times."""
 
-    def __init__(self, controller, reference, n, ideal_weights):
+    def __init__(self, controller, reference, n, ideal_weights, measure, actuate):
+        self.measure = measure
+        self.actuate = actuate
         self.controller = controller
         self.reference = reference
         self.n = n
@@ -56,7 +58,9 @@ class _Recorder:
         n = self.n
         q, qd, s = y[:n], y[n : 2 * n], y[2 * n :]
         ref = self.reference.evaluate(t)
-        out = self.controller.evaluate(t, q, qd, ref, s)
+        qm, qdm = self.measure(t, q, qd)
+        out = self.controller.evaluate(t, qm, qdm, ref, s)
+        tau = self.actuate(out.tau)
         ts = task_space_dynamics(plant, q, qd, on_singular="nan")
         x = plant.forward_kinematics(q)
         xdot = plant.jacobian(q) @ qd
@@ -72,7 +76,7 @@ class _Recorder:
             V = np.nan
         row = {
             "q": q, "qd": qd, "x": x, "xdot": xdot, "x_d": ref[0], "xdot_d": ref[1],
-            "tau": out.tau, "Fx": out.Fx, "r": r, "e": ref[0] - x,
+            "tau": tau, "Fx": out.Fx, "r": r, "e": ref[0] - x,
             "Dx_norm": np.linalg.norm(ts.Dx), "Dx_hat_norm": np.linalg.norm(Dx_hat),
             "Cx_norm": np.linalg.norm(ts.Cx), "Cx_hat_norm": np.linalg.norm(Cx_hat),
             "Gx_norm": np.linalg.norm(ts.Gx), "Gx_hat_norm": np.linalg.norm(Gx_hat),
@@ -106,6 +110,7 @@ def simulate(
     progress: Callable[[float, float], None] | None = None,
     config: dict | None = None,
     backend: str = "auto",
+    faults=None,
 ) -> SimulationResult:
     """Simulate the closed loop from rest (or ``qd0``) at ``q0`` for ``t_final`` seconds.
 
@@ -113,7 +118,8 @@ def simulate(
     every k-th RK4 step (the scipy solvers record on the grid ``k·dt``);
     ``ideal_weights`` (if the plant's ideal network weights are known) lets the
     full Lyapunov function (5.9) be recorded; ``progress(t, t_final)`` is called
-    as the run advances; ``config`` is embedded in the result.
+    as the run advances; ``config`` is embedded in the result; ``faults`` is a
+    :class:`~adaptarm.sim.faults.Faults` (noise, delay, saturation, friction, external force).
 
     ``backend``: ``"numpy"`` is the readable reference path; ``"numba"`` the compiled
     twin (RK4 only; needs the ``fast`` extra); ``"auto"`` (default) takes the compiled
@@ -141,6 +147,12 @@ def simulate(
         raise ConfigError("solver.backend", f"expected 'auto', 'numpy' or 'numba', got {backend!r}")
     if reference.dim != getattr(controller, "m", reference.dim):
         raise ShapeError(f"reference is {reference.dim}-D, the controller's task is {controller.m}-D")
+    from .faults import Faults
+
+    faults = faults if faults is not None else Faults()
+    if faults.delay and (method != "rk4" or faults.delay < dt - 1e-15):
+        raise ConfigError("faults.delay", f"a measurement delay needs the rk4 solver and delay >= dt ({dt:g} s)")
+    tau_max = faults.saturation(n)
     events = sorted(events, key=lambda e: e.t)
     for ev in events:
         if ev.t <= 0:
@@ -158,6 +170,8 @@ def simulate(
             reason = f"solver {method!r} runs on the numpy path (the compiled path is RK4)"
         elif ideal_weights is not None:
             reason = "recording V with ideal weights runs on the numpy path"
+        elif faults.delay or faults.has_ext_force or np.any(np.asarray(faults.viscous)) or np.any(np.asarray(faults.coulomb)):
+            reason = "delay, friction and external forces run on the numpy path"
         elif not compiled.available():
             reason = "numba is not installed"
         else:
@@ -169,7 +183,7 @@ def simulate(
 
                 res = run_closed_loop(
                     plant, controller, reference, y0=y, t_final=float(t_final), dt=float(dt), events_later=later,
-                    record_every=int(record_every), state_bound=float(state_bound), config=config,
+                    record_every=int(record_every), state_bound=float(state_bound), config=config, faults=faults,
                 )
                 if progress is not None:
                     progress(float(res.t[-1]), t_final)
@@ -180,14 +194,44 @@ def simulate(
 
                 raise MissingExtraError("the compiled backend", "fast")
             raise ConfigError("solver.backend", f"no compiled form: {reason}")
-    recorder = _Recorder(controller, reference, n, ideal_weights)
+    hist_t, hist_q, hist_qd = [0.0], [q0.copy()], [qd0.copy()]
+
+    def measure(t, q, qd):
+        """What the controller's sensors report at time t (delay, then noise)."""
+        if faults.delay:
+            td = t - faults.delay
+            if td <= 0.0:
+                q, qd = hist_q[0], hist_qd[0]
+            else:
+                i = min(max(int(np.searchsorted(hist_t, td)) - 1, 0), len(hist_t) - 2)
+                t0_, t1_ = hist_t[i], hist_t[i + 1]
+                h_ = t1_ - t0_
+                u = (td - t0_) / h_
+                p0, p1, v0, v1 = hist_q[i], hist_q[i + 1], hist_qd[i], hist_qd[i + 1]
+                h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
+                q = h00 * p0 + h10 * h_ * v0 + h01 * p1 + h11 * h_ * v1
+                dh00, dh10, dh01, dh11 = 6 * u**2 - 6 * u, 3 * u**2 - 4 * u + 1, -6 * u**2 + 6 * u, 3 * u**2 - 2 * u
+                qd = (dh00 * p0 + dh01 * p1) / h_ + dh10 * v0 + dh11 * v1
+        if faults.has_noise:
+            nz = faults.noise_at(t, n, t_final)
+            q, qd = q + nz[:n], qd + nz[n:]
+        return q, qd
+
+    def actuate(tau):
+        return np.clip(tau, -tau_max, tau_max) if faults.tau_max is not None else tau
+
+    recorder = _Recorder(controller, reference, n, ideal_weights, measure, actuate)
     current = {"plant": plant}
     counts = {"rhs": 0, "steps": 0}
 
     def rhs(t, yy):
         q, qd, s = yy[:n], yy[n : 2 * n], yy[2 * n :]
-        out = controller.evaluate(t, q, qd, reference.evaluate(t), s)
-        qdd = current["plant"].forward_dynamics(q, qd, out.tau)
+        qm, qdm = measure(t, q, qd)
+        out = controller.evaluate(t, qm, qdm, reference.evaluate(t), s)
+        tau = actuate(out.tau)
+        if faults.active:
+            tau = faults.plant_torque(current["plant"], t, q, qd, tau)
+        qdd = current["plant"].forward_dynamics(q, qd, tau)
         counts["rhs"] += 1
         return np.concatenate([qd, qdd, out.dw])
 
@@ -216,6 +260,10 @@ def simulate(
                         t_now = t1 if i == steps - 1 else t0 + (i + 1) * h
                         check(t_now, y_new)
                         y = y_new
+                        if faults.delay:
+                            hist_t.append(t_now)
+                            hist_q.append(y[:n].copy())
+                            hist_qd.append(y[n : 2 * n].copy())
                         if i == steps - 1:
                             break
                         if counts["steps"] % record_every == 0:
@@ -257,5 +305,5 @@ def simulate(
         config=config or {},
         events=applied,
         info={"method": method, "dt": dt, "rhs_evaluations": counts["rhs"], "steps": counts["steps"], "wall_s": wall,
-              "backend": "numpy"},
+              "backend": "numpy", "faults": faults.describe()},
     )

@@ -13,13 +13,18 @@ import numpy as np
 from ._checks import finite_array
 from .errors import ShapeError
 
-__all__ = ["Reference", "Circle", "Setpoint", "Ge1997Circle"]
+__all__ = ["Reference", "Circle", "Setpoint", "Polyline", "Ge1997Circle"]
 
 
 class Reference:
-    """Base class: ``evaluate(t) -> (x_d, ẋ_d, ẍ_d)``, each of length :attr:`dim`."""
+    """Base class: ``evaluate(t) -> (x_d, ẋ_d, ẍ_d)``, each of length :attr:`dim`.
+
+    ``smoothness`` is how many times the path is continuously differentiable; the controllers
+    need ẍ_d, so the simulator refuses references with ``smoothness < 2``.
+    """
 
     dim: int
+    smoothness: int = 2
 
     def evaluate(self, t: float):  # pragma: no cover - interface
         raise NotImplementedError
@@ -99,6 +104,39 @@ class Setpoint(Reference):
 
     def describe(self):
         return {"type": "setpoint", "target": list(self.target)}
+
+
+@dataclass(frozen=True, eq=False)
+class Polyline(Reference):
+    """Straight segments through ``points`` at ``times`` (held after the last). Continuous but not
+    differentiable at its corners (``smoothness = 0``): ẍ_d does not exist there."""
+
+    times: tuple
+    points: tuple
+    smoothness: int = 0
+
+    def __post_init__(self):
+        t = finite_array("times", self.times, (None,))
+        p = finite_array("points", self.points, (t.size, None))
+        if t.size < 2 or np.any(np.diff(t) <= 0):
+            raise ShapeError("times: need at least two strictly increasing times")
+        object.__setattr__(self, "_t", t)
+        object.__setattr__(self, "_p", p)
+
+    @property
+    def dim(self) -> int:
+        return self._p.shape[1]
+
+    def evaluate(self, t):
+        i = int(np.clip(np.searchsorted(self._t, t, side="right") - 1, 0, self._t.size - 2))
+        if t >= self._t[-1]:
+            return self._p[-1].copy(), np.zeros(self.dim), np.zeros(self.dim)
+        u = (t - self._t[i]) / (self._t[i + 1] - self._t[i])
+        v = (self._p[i + 1] - self._p[i]) / (self._t[i + 1] - self._t[i])
+        return self._p[i] + u * (self._p[i + 1] - self._p[i]), v, np.zeros(self.dim)
+
+    def describe(self):
+        return {"type": "polyline", "times": self._t.tolist(), "points": self._p.tolist()}
 
 
 def Ge1997Circle() -> Circle:

@@ -1,7 +1,12 @@
-"""Controllers: the paper's adaptive RBF task-space controller and its gains."""
+"""Controllers: the paper's adaptive RBF task-space controller, its real-time stepper and the baselines."""
 
+from .computed_torque import ComputedTorque
 from .gains import RowGains
 from .ge1997 import ControlOutput, RBFTaskSpaceController
+from .lewis_nn import LewisNN
+from .pd import TaskSpacePD
 from .realtime import RealtimeStepper
+from .slotine_li import SlotineLi2Link
 
-__all__ = ["RBFTaskSpaceController", "ControlOutput", "RowGains", "RealtimeStepper"]
+__all__ = ["RBFTaskSpaceController", "ControlOutput", "RowGains", "RealtimeStepper", "TaskSpacePD", "ComputedTorque",
+           "SlotineLi2Link", "LewisNN"]

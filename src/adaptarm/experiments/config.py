@@ -15,7 +15,7 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, NonNegativeFloat, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, PositiveFloat, NonNegativeFloat, Tag, ValidationError, field_validator
 
 from ..errors import ConfigError
 from ..rbf import LAYOUTS
@@ -85,7 +85,15 @@ class SetpointConfig(_Strict):
     target: Annotated[list[float], Field(min_length=1)]
 
 
-ReferenceConfig = Annotated[Union[CircleConfig, SetpointConfig], Field(discriminator="type")]
+class PolylineConfig(_Strict):
+    """Straight segments through waypoints — not twice differentiable (refused by the controllers)."""
+
+    type: Literal["polyline"]
+    times: Annotated[list[float], Field(min_length=2)]
+    points: Annotated[list[list[float]], Field(min_length=2)]
+
+
+ReferenceConfig = Annotated[Union[CircleConfig, SetpointConfig, PolylineConfig], Field(discriminator="type")]
 
 
 class EventConfig(_Strict):
@@ -123,8 +131,13 @@ class NetworksConfig(_Strict):
     G: NetworkConfig = NetworkConfig(nodes=100)
 
 
-class ControllerConfig(_Strict):
-    """The paper's controller (eq. 5.4, 5.6–5.8)."""
+class _ControllerBase(_Strict):
+    # the controller's kinematic model: the arm's link lengths unless given (a wrong-lengths fault)
+    kinematics_lengths: Annotated[list[PositiveFloat], Field(min_length=1)] | None = None
+
+
+class ControllerConfig(_ControllerBase):
+    """The paper's controller (eq. 5.4, 5.6–5.8), with optional robust adaptation."""
 
     type: Literal["ge1997"] = "ge1997"
     adapt: bool = True
@@ -137,6 +150,85 @@ class ControllerConfig(_Strict):
     Q: RowGainSpec = 0.1
     N: RowGainSpec = 5.0
     networks: NetworksConfig = NetworksConfig()
+    sigma_mod: NonNegativeFloat = 0.0
+    e_mod: NonNegativeFloat = 0.0
+    projection_radius: PositiveFloat | None = None
+    dead_zone: NonNegativeFloat = 0.0
+
+
+class PDConfig(_ControllerBase):
+    """Task-space PD, F_x = K r (the paper's Case 1)."""
+
+    type: Literal["pd"]
+    K: GainSpec = 10.0
+    Lambda: GainSpec = 5.0
+
+
+class ComputedTorqueConfig(_ControllerBase):
+    """Computed torque with the arm's model (payload ``model_payload``), using J⁻¹."""
+
+    type: Literal["computed_torque"]
+    Kp: GainSpec = 100.0
+    Kd: GainSpec = 20.0
+    model_payload: NonNegativeFloat = 0.0
+
+
+class SlotineLiConfig(_ControllerBase):
+    """Slotine–Li adaptive control with the 2-link regressor."""
+
+    type: Literal["slotine_li"]
+    K: GainSpec = 10.0
+    Lambda: GainSpec = 5.0
+    Gamma: Union[PositiveGain, Annotated[list[PositiveGain], Field(min_length=5, max_length=5)]] = 1.0
+    initial_params: Annotated[list[float], Field(min_length=5, max_length=5)] | None = None
+
+
+class LewisNNConfig(_ControllerBase):
+    """One RBF network for the whole dynamics, e-modification (Lewis et al. 1995)."""
+
+    type: Literal["lewis_nn"]
+    K: GainSpec = 10.0
+    Lambda: GainSpec = 5.0
+    nodes: Annotated[int, Field(ge=1)] = 100
+    sigma2: PositiveFloat = 20.0
+    F: PositiveFloat = 50.0
+    kappa: NonNegativeFloat = 0.01
+    seed: int = 0
+    ranges: list[tuple[float, float]] | None = None
+
+
+def _controller_tag(v):
+    return (v.get("type", "ge1997") if isinstance(v, dict) else getattr(v, "type", "ge1997"))
+
+
+AnyController = Annotated[
+    Union[
+        Annotated[ControllerConfig, Tag("ge1997")],
+        Annotated[PDConfig, Tag("pd")],
+        Annotated[ComputedTorqueConfig, Tag("computed_torque")],
+        Annotated[SlotineLiConfig, Tag("slotine_li")],
+        Annotated[LewisNNConfig, Tag("lewis_nn")],
+    ],
+    Discriminator(_controller_tag),
+]
+
+
+class FaultsConfig(_Strict):
+    """Faults and disturbances (see :mod:`adaptarm.sim.faults`)."""
+
+    noise_q: NonNegativeFloat = 0.0
+    noise_qd: NonNegativeFloat = 0.0
+    noise_dt: PositiveFloat = 1e-3
+    seed: int = 0
+    delay: NonNegativeFloat = 0.0
+    tau_max: Union[PositiveFloat, list[PositiveFloat], None] = None
+    ext_force_step: list[float] | None = None
+    ext_force_step_time: NonNegativeFloat = 0.0
+    ext_force_amplitude: list[float] | None = None
+    ext_force_omega: float = 0.0
+    viscous: Union[NonNegativeFloat, list[NonNegativeFloat]] = 0.0
+    coulomb: Union[NonNegativeFloat, list[NonNegativeFloat]] = 0.0
+    coulomb_eps: PositiveFloat = 0.01
 
 
 class SolverConfig(_Strict):
@@ -162,12 +254,14 @@ class ScenarioConfig(_Strict):
     initial: InitialConfig = InitialConfig()
     reference: ReferenceConfig
     events: list[EventConfig] = []
-    controller: ControllerConfig = ControllerConfig()
+    controller: AnyController = ControllerConfig()
+    faults: FaultsConfig = FaultsConfig()
     solver: SolverConfig = SolverConfig()
     metrics: MetricsConfig = MetricsConfig()
 
 
-_UNION_TAGS = {"float", "int", "str", "bool", "ge1997_two_link", "planar", "circle", "setpoint"}
+_UNION_TAGS = {"float", "int", "str", "bool", "ge1997_two_link", "planar", "circle", "setpoint", "polyline", "ge1997",
+               "pd", "computed_torque", "slotine_li", "lewis_nn"}
 
 
 def _field_path(loc) -> str:
@@ -206,7 +300,7 @@ def parse_config(data: dict) -> ScenarioConfig:
         if b <= a:
             raise ConfigError(f"metrics.windows.{i}", f"window end {b} must be after its start {a}")
     c = cfg.controller
-    if c.switching != "sign" and c.boundary_layer <= 0:
+    if c.type == "ge1997" and c.switching != "sign" and c.boundary_layer <= 0:
         raise ConfigError("controller.boundary_layer", f"must be > 0 with switching = {c.switching!r}")
     return cfg
 

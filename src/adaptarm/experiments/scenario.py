@@ -11,16 +11,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..controllers import RBFTaskSpaceController
+from ..controllers import ComputedTorque, LewisNN, RBFTaskSpaceController, SlotineLi2Link, TaskSpacePD
 from ..errors import ConfigError, ShapeError
 from ..rbf import make_network
-from ..references import Circle, Reference, Setpoint
+from ..references import Circle, Polyline, Reference, Setpoint
 from ..results import SimulationResult, load_result
 from ..robots import Ge1997TwoLink, PlanarArm, RobotModel
 from ..sim import PayloadChange, simulate
+from ..sim.faults import Faults
 from .config import NetworkConfig, ScenarioConfig
 
-__all__ = ["Scenario", "build_scenario", "run_scenario", "build_robot"]
+__all__ = ["Scenario", "build_scenario", "build_controller", "run_scenario", "build_robot"]
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,7 @@ class Scenario:
     events: tuple
     q0: np.ndarray
     qd0: np.ndarray
+    faults: Faults = Faults()
 
 
 def build_robot(cfg) -> RobotModel:
@@ -102,32 +104,94 @@ def _reference(cfg, m: int) -> Reference:
         if not all(0 <= a < m for a in r.axes) or r.axes[0] == r.axes[1]:
             raise ConfigError("reference.axes", f"need two distinct task axes below {m}")
         return Circle(center=tuple(r.center), radius=r.radius, omega=r.omega, phase=r.phase, axes=tuple(r.axes))
+    if r.type == "polyline":
+        if any(len(p) != m for p in r.points):
+            raise ConfigError("reference.points", f"every waypoint needs {m} coordinates")
+        try:
+            return Polyline(tuple(r.times), tuple(tuple(p) for p in r.points))
+        except ShapeError as exc:
+            raise ConfigError("reference", str(exc)) from None
     if len(r.target) != m:
         raise ConfigError("reference.target", f"the task is {m}-D, the target has {len(r.target)} entries")
     return Setpoint(tuple(r.target))
 
 
-def build_scenario(cfg: ScenarioConfig) -> Scenario:
-    """Build plant, controller, reference and events; checks everything that depends on the robot."""
-    plant = build_robot(cfg.robot)
-    n, m = plant.n_joints, plant.task_dim
-    kinematics = plant.with_payload(0.0)
+def _kinematics(cfg, plant):
+    """The controller's knowledge of the arm: its kinematics, with ``kinematics_lengths`` if given."""
+    kin = plant.with_payload(0.0)
+    lengths = cfg.controller.kinematics_lengths
+    if lengths is None:
+        return kin
+    if len(lengths) != plant.n_joints:
+        raise ConfigError("controller.kinematics_lengths", f"expected {plant.n_joints} lengths, got {len(lengths)}")
+    if isinstance(kin, Ge1997TwoLink):
+        return kin.with_lengths(*lengths)
+    return kin.with_lengths(tuple(lengths))
+
+
+def build_controller(cfg: ScenarioConfig, plant: RobotModel):
+    """The scenario's controller, of any ``controller.type``."""
     c = cfg.controller
-    nets = c.networks
-    D = _network(nets.D, "D", m, m, n, n)
-    C = _network(nets.C, "C", m, m, 2 * n, n)
-    G = _network(nets.G, "G", m, 1, n, n)
+    n, m = plant.n_joints, plant.task_dim
+    kin = _kinematics(cfg, plant)
     try:
-        controller = RBFTaskSpaceController(
-            kinematics, D, C, G, K=c.K, Lambda=c.Lambda, ks=c.ks, switching=c.switching,
-            boundary_layer=c.boundary_layer, Gamma=c.Gamma, Q=c.Q, N=c.N, adapt=c.adapt,
-        )
+        if c.type == "ge1997":
+            nets = c.networks
+            D = _network(nets.D, "D", m, m, n, n)
+            C = _network(nets.C, "C", m, m, 2 * n, n)
+            G = _network(nets.G, "G", m, 1, n, n)
+            return RBFTaskSpaceController(
+                kin, D, C, G, K=c.K, Lambda=c.Lambda, ks=c.ks, switching=c.switching,
+                boundary_layer=c.boundary_layer, Gamma=c.Gamma, Q=c.Q, N=c.N, adapt=c.adapt,
+                sigma_mod=c.sigma_mod, e_mod=c.e_mod, projection_radius=c.projection_radius, dead_zone=c.dead_zone,
+            )
+        if c.type == "pd":
+            return TaskSpacePD(kin, K=c.K, Lambda=c.Lambda)
+        if c.type == "computed_torque":
+            model = plant.with_payload(c.model_payload)
+            if c.kinematics_lengths is not None:
+                model = _kinematics(cfg, plant).with_payload(c.model_payload)
+            return ComputedTorque(model, Kp=c.Kp, Kd=c.Kd)
+        if c.type == "slotine_li":
+            return SlotineLi2Link(kin, K=c.K, Lambda=c.Lambda, Gamma=c.Gamma, initial_params=c.initial_params)
+        return LewisNN(kin, K=c.K, Lambda=c.Lambda, nodes=c.nodes, sigma2=c.sigma2, F=c.F, kappa=c.kappa, seed=c.seed,
+                       ranges=c.ranges)
     except ShapeError as exc:
         raise ConfigError("controller", str(exc)) from None
+
+
+def _faults(cfg) -> Faults:
+    f = cfg.faults
+    tup = lambda v: tuple(v) if isinstance(v, list) else v
+    try:
+        faults = Faults(noise_q=f.noise_q, noise_qd=f.noise_qd, noise_dt=f.noise_dt, seed=f.seed, delay=f.delay,
+                        tau_max=tup(f.tau_max), ext_force_step=tup(f.ext_force_step),
+                        ext_force_step_time=f.ext_force_step_time, ext_force_amplitude=tup(f.ext_force_amplitude),
+                        ext_force_omega=f.ext_force_omega, viscous=tup(f.viscous), coulomb=tup(f.coulomb),
+                        coulomb_eps=f.coulomb_eps)
+    except ShapeError as exc:
+        field, _, msg = str(exc).partition(": ")
+        raise ConfigError(field, msg) from None
+    return faults
+
+
+def build_scenario(cfg: ScenarioConfig) -> Scenario:
+    """Build plant, controller, reference, events and faults; checks everything that depends on the robot."""
+    plant = build_robot(cfg.robot)
+    n, m = plant.n_joints, plant.task_dim
+    controller = build_controller(cfg, plant)
     reference = _reference(cfg, m)
     q0, qd0 = _initial(cfg, plant)
     events = tuple(PayloadChange(e.t, e.payload) for e in cfg.events)
-    return Scenario(cfg.name, cfg, plant, controller, reference, events, q0, qd0)
+    faults = _faults(cfg)
+    f = cfg.faults
+    for name, v, size in (("tau_max", f.tau_max, n), ("viscous", f.viscous, n), ("coulomb", f.coulomb, n),
+                          ("ext_force_step", f.ext_force_step, m), ("ext_force_amplitude", f.ext_force_amplitude, m)):
+        if isinstance(v, list) and len(v) != size:
+            raise ConfigError(f"faults.{name}", f"expected {size} values, got {len(v)}")
+    if f.delay and f.delay < cfg.solver.dt:
+        raise ConfigError("faults.delay", f"must be 0 or at least solver.dt = {cfg.solver.dt}")
+    return Scenario(cfg.name, cfg, plant, controller, reference, events, q0, qd0, faults)
 
 
 def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
@@ -136,5 +200,5 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
     return simulate(
         scn.plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, dt=s.dt,
         method=s.method, events=scn.events, record_every=s.record_every, rtol=s.rtol, atol=s.atol,
-        state_bound=s.state_bound, progress=progress, config=scn.config.model_dump(mode="json"),
+        state_bound=s.state_bound, progress=progress, config=scn.config.model_dump(mode="json"), faults=scn.faults,
     )

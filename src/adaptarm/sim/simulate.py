@@ -142,6 +142,14 @@ def simulate(
         raise ShapeError(f"controller is built for {controller.n} joints, the plant has {n}")
     if reference.dim != plant.task_dim:
         raise ShapeError(f"reference is {reference.dim}-D, the plant's task is {plant.task_dim}-D")
+    if getattr(reference, "smoothness", 2) < 2:
+        raise ConfigError("reference.type", f"{type(reference).__name__} is not twice differentiable, but the controller"
+                          " needs ẍ_d; use a smooth reference (circle, set-point)")
+    ref0 = reference.evaluate(0.0)
+    if len(ref0) != 3 or any(np.shape(r) != (plant.task_dim,) for r in ref0):
+        raise ShapeError(f"reference.evaluate(t) must return (x_d, ẋ_d, ẍ_d), each of shape ({plant.task_dim},)")
+    if not all(np.all(np.isfinite(r)) for r in ref0):
+        raise ShapeError("reference: x_d, ẋ_d or ẍ_d is NaN or inf at t = 0")
 
     if backend not in ("auto", "numpy", "numba"):
         raise ConfigError("solver.backend", f"expected 'auto', 'numpy' or 'numba', got {backend!r}")

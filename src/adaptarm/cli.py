@@ -100,6 +100,33 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from .experiments.compare import load_comparison, run_comparison
+
+    name, base, controllers = load_comparison(args.config)
+    out = _out_dir(args.out)
+    rows = run_comparison(name, base, controllers, out, progress=_progress_factory(not args.quiet))
+    w = max(len(r["controller"]) for r in rows)
+    print(f"{'controller':<{w}}  status     rms err   after change  peak |τ|")
+    for r in rows:
+        print(f"{r['controller']:<{w}}  {r['status']:<9} {r['rms_error']:8.4f}   {r['rms_error_after_change']:10.4f}  {r['peak_torque']:8.1f}")
+    print(f"wrote {out / 'comparison.csv'} and figures")
+    return 0
+
+
+def cmd_stress(args) -> int:
+    from .experiments.stress import run_stress
+
+    out = _out_dir(args.out)
+    summary = run_stress(out, progress=_progress_factory(not args.quiet))
+    w = max(len(e["name"]) for e in summary["cases"])
+    print(f"{'case':<{w}}  {'status':<9} {'pass':<4}  criterion")
+    for e in summary["cases"]:
+        print(f"{e['name']:<{w}}  {e['status']:<9} {'yes' if e['passed'] else 'NO':<4}  {e['criterion']}")
+    print(f"{summary['passed']} passed, {summary['failed']} failed; wrote {out / 'stress.json'}")
+    return 0 if summary["failed"] == 0 else 1
+
+
 def cmd_bench(args) -> int:
     from .bench import run_bench
 
@@ -144,6 +171,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run on a Dask cluster at ADDRESS (e.g. tcp://host:8786; extra 'distributed')")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=cmd_sweep)
+
+    c = sub.add_parser("compare", help="run several controllers on one scenario (comparison.csv + figures)",
+                       description="Run every controller of a comparison file on its base scenario.")
+    c.add_argument("config", help="comparison TOML file (see configs/compare_ge1997.toml)")
+    c.add_argument("--out", required=True, help="output directory")
+    c.add_argument("--quiet", action="store_true", help="no progress bars")
+    c.set_defaults(func=cmd_compare)
+
+    st = sub.add_parser("stress", help="fixed seeded stress suite (noise, saturation, disturbances, singularity…)",
+                        description="Run the stress suite; writes stress.json and one result file per case.")
+    st.add_argument("--out", required=True, help="output directory")
+    st.add_argument("--quiet", action="store_true", help="no progress bars")
+    st.set_defaults(func=cmd_stress)
 
     b = sub.add_parser("bench", help="speed benchmarks against the numpy reference path (table + bench.json)",
                        description="Measure the compiled paths against the plain-numpy reference in the same run.")

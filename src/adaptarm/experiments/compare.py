@@ -1,0 +1,157 @@
+"""Several controllers on one scenario: ``adaptarm compare``.
+
+A comparison file names a base scenario and the controllers to run on it::
+
+    name = "compare_ge1997"
+    base = "ge1997_case2.toml"        # relative to this file
+    [controllers.paper_adaptive]      # a controller table, as in a scenario (empty: the base's)
+    [controllers.pd]
+    type = "pd"
+    K = 10.0
+    Lambda = 5.0
+
+Every controller sees the same plant, reference, events, faults and solver. Written to the output
+directory: ``comparison.csv`` (one row per controller: status, rms and max error, error after the
+first payload change, rms and peak torque), ``comparison.json``, each run as ``NAME.npz``, and
+overlay figures of the tracking error, the torque and the end-effector path.
+"""
+
+from __future__ import annotations
+
+import csv
+import tomllib
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+from pydantic import Field, TypeAdapter, ValidationError
+
+from ..errors import ConfigError
+from ..results import SimulationResult, tracking_metrics, write_json
+from .config import AnyController, _Strict, format_validation_error, load_config, parse_config
+from .scenario import build_scenario, run_scenario
+
+__all__ = ["load_comparison", "run_comparison", "comparison_row"]
+
+
+class CompareConfig(_Strict):
+    name: Annotated[str, Field(min_length=1)]
+    base: str
+    controllers: Annotated[dict[str, dict], Field(min_length=1)]
+
+
+def load_comparison(path):
+    """Read a comparison file; returns ``(name, base scenario mapping, {controller name: controller mapping})``."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError("", f"{path}: no such comparison file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError("", f"{path}: cannot read comparison file ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("", f"{path}: not valid TOML ({exc})") from None
+    try:
+        cfg = CompareConfig.model_validate(data)
+    except ValidationError as exc:
+        raise format_validation_error(exc) from None
+    base_path = path.parent / cfg.base if not Path(cfg.base).is_absolute() else Path(cfg.base)
+    base = load_config(base_path).model_dump(mode="json")
+    adapter = TypeAdapter(AnyController)
+    controllers = {}
+    for name, table in cfg.controllers.items():
+        if not table:
+            controllers[name] = base["controller"]
+            continue
+        try:
+            controllers[name] = adapter.validate_python(table).model_dump(mode="json")
+        except ValidationError as exc:
+            err = format_validation_error(exc)
+            raise ConfigError(f"controllers.{name}.{err.field}".rstrip("."), err.message) from None
+    return cfg.name, base, controllers
+
+
+def comparison_row(name: str, kind: str, res: SimulationResult, windows) -> dict:
+    m = tracking_metrics(res, windows)
+    err = res.error_norm
+    t = res.t
+    t_ev = res.events[0]["t"] if res.events else None
+    after = t >= t_ev if t_ev is not None else np.zeros_like(t, dtype=bool)
+    tau = res.tau
+    return {
+        "controller": name, "type": kind, "status": res.status, "message": res.message,
+        "rms_error": m["rms_error"], "max_error": m["max_error"], "max_error_after_1s": m["max_error_after_1s"],
+        "final_error": m["final_error"],
+        "rms_error_after_change": float(np.sqrt(np.mean(err[after] ** 2))) if np.any(after) else float("nan"),
+        "max_error_after_change": float(err[after].max()) if np.any(after) else float("nan"),
+        "rms_torque": float(np.sqrt(np.mean(np.sum(tau**2, axis=1)))) if t.size else float("nan"),
+        "peak_torque": float(np.abs(tau).max()) if t.size else float("nan"),
+        "t_reached": float(t[-1]) if t.size else 0.0,
+    }
+
+
+def _figures(out: Path, runs: dict) -> list[Path]:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    made = []
+    fig = Figure(figsize=(8, 6.5))
+    FigureCanvasAgg(fig)
+    a1, a2 = fig.subplots(2, 1, sharex=True)
+    for i, (name, res) in enumerate(runs.items()):
+        a1.semilogy(res.t, np.maximum(res.error_norm, 1e-6), f"C{i}", lw=1, label=name)
+        a2.plot(res.t, np.linalg.norm(res.tau, axis=1), f"C{i}", lw=1, label=name)
+    for ev in next(iter(runs.values())).events:
+        for ax in (a1, a2):
+            ax.axvline(ev["t"], color="0.6", ls=":", lw=0.8)
+    a1.set_ylabel("‖x_d − x‖ (m)")
+    a2.set_ylabel("‖τ‖ (N·m)")
+    a2.set_xlabel("time (s)")
+    a1.legend(fontsize=8, ncol=2)
+    fig.suptitle("Tracking error and torque, all controllers")
+    fig.tight_layout()
+    p = out / "compare_error_torque.png"
+    fig.savefig(p, dpi=110)
+    made.append(p)
+    fig = Figure(figsize=(6, 6))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    first = next(iter(runs.values()))
+    ax.plot(first.x_d[:, 0], first.x_d[:, 1], "k--", lw=1, label="desired")
+    for i, (name, res) in enumerate(runs.items()):
+        ax.plot(res.x[:, 0], res.x[:, 1], f"C{i}", lw=0.8, label=name)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x₁ (m)")
+    ax.set_ylabel("x₂ (m)")
+    ax.legend(fontsize=8)
+    ax.set_title("End-effector path")
+    fig.tight_layout()
+    p = out / "compare_path.png"
+    fig.savefig(p, dpi=110)
+    made.append(p)
+    return made
+
+
+def run_comparison(name: str, base: dict, controllers: dict, out_dir, progress=None) -> list[dict]:
+    """Run every controller on the base scenario; write the table, the runs and the figures."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, runs = [], {}
+    for cname, ctable in controllers.items():
+        cfg_dict = dict(base, controller=ctable, name=f"{name}:{cname}")
+        cfg = parse_config(cfg_dict)
+        scn = build_scenario(cfg)
+        res = run_scenario(scn, progress=progress(cname) if progress else None)
+        res.save(out / f"{cname}.npz")
+        runs[cname] = res
+        rows.append(comparison_row(cname, ctable.get("type", "ge1997"), res, cfg.metrics.windows))
+    header = list(rows[0])
+    with open(out / "comparison.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=header)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    write_json(out / "comparison.json", {"name": name, "rows": rows})
+    _figures(out, runs)
+    return rows

@@ -33,7 +33,8 @@ Robust adaptation (options; each replaces :math:`\dot{\hat w} = \Gamma\tau` abov
   :math:`\dot{\hat w} = \Gamma\tau - \nu\|r\|\Gamma\hat w`;
 * projection onto the ball :math:`\|\hat w\| \le R` (Ioannou & Sun, *Robust Adaptive Control*, 1996,
   §4.11.3): when :math:`\|\hat w\| \ge R` and :math:`\hat w^T\Gamma\tau > 0`,
-  :math:`\dot{\hat w} = \Gamma\tau - \Gamma\hat w\,\hat w^T\Gamma\tau / (\hat w^T\Gamma\hat w)`;
+  :math:`\dot{\hat w} = \Gamma\tau - \Gamma\hat w\,\hat w^T\Gamma\tau / (\hat w^T\Gamma\hat w)`
+  (the flow is then tangent to the sphere; a fixed-step integrator creeps outward by O(dt²) per step);
 * dead zone (Peterson & Narendra, *IEEE TAC* 27(6), 1982): :math:`\dot{\hat w} = 0` while
   :math:`\|r\| < \delta`.
 

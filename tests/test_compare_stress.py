@@ -1,0 +1,63 @@
+"""``adaptarm compare`` and ``adaptarm stress`` end to end (headless), asserting their results."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "adaptarm", *args], capture_output=True, text=True, timeout=900)
+
+
+def test_compare_all_controllers_on_the_papers_study(tmp_path):
+    """The shipped comparison on a 6 s horizon (payload at 4 s): every controller runs; the paper's
+    adaptive controller beats PD by far; computed torque with the payload-free model is hurt by
+    the payload while the adaptive ones are not."""
+    base = (ROOT / "configs" / "ge1997_case2.toml").read_text().replace("t_final = 10.0", "t_final = 6.0")
+    base = base.replace("[[0.0, 4.0], [4.0, 10.0]]", "[[0.0, 4.0], [4.0, 6.0]]")
+    (tmp_path / "ge1997_case2.toml").write_text(base)
+    (tmp_path / "cmp.toml").write_text((ROOT / "configs" / "compare_ge1997.toml").read_text())
+    out = tmp_path / "out"
+    r = run_cli("compare", str(tmp_path / "cmp.toml"), "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    with open(out / "comparison.csv") as fh:
+        rows = {row["controller"]: row for row in csv.DictReader(fh)}
+    assert set(rows) == {"ge1997_adaptive", "ge1997_emod", "pd", "computed_torque", "slotine_li", "lewis_nn"}
+    assert all(row["status"] == "success" for row in rows.values())
+    err = {k: float(v["rms_error_after_change"]) for k, v in rows.items()}
+    assert err["ge1997_adaptive"] < 0.05 * err["pd"]
+    assert err["ge1997_adaptive"] < err["computed_torque"]
+    assert err["slotine_li"] < err["computed_torque"]
+    for k in ("rms_error", "max_error", "rms_torque", "peak_torque"):
+        assert float(rows["pd"][k]) > 0
+    assert (out / "compare_error_torque.png").is_file() and (out / "compare_path.png").is_file()
+    assert (out / "slotine_li.npz").is_file()
+
+
+def test_compare_bad_file(tmp_path):
+    (tmp_path / "b.toml").write_text('name = "x"\nbase = "nope.toml"\n[controllers.a]\n')
+    r = run_cli("compare", str(tmp_path / "b.toml"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "no such config" in r.stderr and "Traceback" not in r.stderr
+    (tmp_path / "ge1997_case2.toml").write_text((ROOT / "configs" / "ge1997_case2.toml").read_text())
+    (tmp_path / "c.toml").write_text('name = "x"\nbase = "ge1997_case2.toml"\n[controllers.a]\ntype = "pd"\nK = -1.0\n')
+    r = run_cli("compare", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "controller.K" in r.stderr, r.stderr
+
+
+def test_stress_suite(tmp_path):
+    """The whole seeded suite: every case meets its stated criterion, stopped runs keep their data."""
+    r = run_cli("stress", "--out", str(tmp_path), "--quiet")
+    summary = json.loads((tmp_path / "stress.json").read_text())
+    failed = [(c["name"], c["metrics"]) for c in summary["cases"] if not c["passed"]]
+    assert r.returncode == 0 and not failed, failed
+    cases = {c["name"]: c for c in summary["cases"]}
+    assert cases["noise_600s_plain"]["metrics"]["final_weight_norm"] > 2 * cases["noise_600s_sigma"]["metrics"]["final_weight_norm"]
+    assert cases["divergence"]["status"] in ("diverged", "nonfinite", "failed") and cases["divergence"]["message"]
+    for c in summary["cases"]:
+        assert (tmp_path / f"{c['name']}.npz").is_file()

@@ -1,0 +1,225 @@
+r"""URDF robots through Pinocchio (extra ``robots``: PyPI ``pin``, ``example-robot-data-loaders``).
+
+:class:`PinocchioRobot` gives the :class:`RobotModel` interface for any URDF arm with revolute
+or prismatic joints: :math:`D` by CRBA (``pinocchio.crba``, symmetrised from its upper
+triangle), :math:`C` by ``computeCoriolisMatrix`` (the Christoffel-consistent factorisation, so
+:math:`\dot D - 2C` is skew-symmetric), :math:`G` by ``computeGeneralizedGravity``, and the task
+of a chosen frame:
+
+* ``"planar"`` — the frame's (x, y) position (2-D);
+* ``"position"`` — its position in the world (3-D), Jacobian rows of ``LOCAL_WORLD_ALIGNED``;
+* ``"pose"`` — position and orientation (6-D). The orientation coordinates are the rotation vector
+  :math:`\phi = \log_{SO(3)}(R_0^T R)` of the frame's rotation relative to a fixed reference
+  rotation :math:`R_0` (the initial one by default), so that :math:`e = x_d - x`, :math:`\dot x = J\dot q`
+  and :math:`r` are consistent: :math:`\dot\phi = J_{\log}(R_0^TR)\,\omega_{\text{local}}`, hence
+  the orientation rows of :math:`J` are ``Jlog3 · J_local,angular``. The coordinates are regular
+  for :math:`\|\phi\| < \pi`.
+
+:math:`\dot J` is the central difference of :math:`J` along :math:`\dot q` (step 1e-6 rad: error ~1e-9;
+it is used only for the analysis quantities :math:`D_x, C_x`).
+
+The paper's controller needs a square Jacobian. A redundant arm (Panda: 7 joints and 2 fingers)
+is made square by locking joints at given values (``lock = {"panda_joint7": 0.0, …}``, through
+``pinocchio.buildReducedModel``); nothing is done silently.
+
+Payload: a point mass (optionally with a rotational inertia) rigidly fixed at the task frame,
+added to the inertia of the frame's parent joint; ``with_payload`` returns a new model.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError, MissingExtraError, ShapeError
+from .base import RobotModel
+
+__all__ = ["PinocchioRobot", "load_example", "example_urdf"]
+
+TASKS = {"planar": 2, "position": 3, "pose": 6}
+
+
+def _pin():
+    try:
+        import pinocchio as pin
+    except ImportError:
+        raise MissingExtraError("URDF robots through Pinocchio", "robots") from None
+    return pin
+
+
+def example_urdf(name: str) -> tuple[str, str]:
+    """``(urdf text, default end-effector frame)`` of an example-robot-data robot."""
+    try:
+        import example_robot_data as erd
+    except ImportError:
+        raise MissingExtraError("example-robot-data robots", "robots") from None
+    table = {
+        "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
+        "panda": ("panda_description/urdf/panda.urdf", "panda_hand"),
+        "double_pendulum": ("double_pendulum_description/urdf/double_pendulum.urdf", "link2"),
+    }
+    if name not in table:
+        raise ConfigError("robot.name", f"unknown example robot {name!r}; known: {', '.join(sorted(table))}")
+    rel, frame = table[name]
+    path = Path(erd.getModelPath(rel)) / rel
+    if not path.is_file():
+        raise ConfigError("robot.name", f"example-robot-data has no file for {name!r} ({path})")
+    return path.read_text(), frame
+
+
+class PinocchioRobot(RobotModel):
+    """A URDF arm through Pinocchio, with the task of frame ``frame`` (see module docstring)."""
+
+    def __init__(self, urdf: str, frame: str, *, task: str = "position", lock: dict | None = None,
+                 payload: float = 0.0, payload_inertia: float = 0.0, gravity=(0.0, 0.0, -9.81),
+                 orientation_reference=None, name: str = "urdf", _model=None):
+        pin = _pin()
+        if task not in TASKS:
+            raise ConfigError("robot.task", f"expected one of {', '.join(TASKS)}, got {task!r}")
+        self.urdf, self.frame, self.task, self.name = urdf, frame, task, name
+        self.lock = dict(lock or {})
+        if _model is None:
+            from .urdf import strip_meshes
+
+            try:
+                model = pin.buildModelFromXML(strip_meshes(urdf))
+            except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError for bad URDF
+                raise ConfigError("robot.urdf", f"Pinocchio cannot read this URDF ({str(exc).splitlines()[0]})") from None
+            if self.lock:
+                ids, q_ref = [], pin.neutral(model)
+                for jname, val in self.lock.items():
+                    if not model.existJointName(jname):
+                        raise ConfigError("robot.lock", f"no joint named {jname!r}")
+                    jid = model.getJointId(jname)
+                    q_ref[model.joints[jid].idx_q] = float(val)
+                    ids.append(jid)
+                model = pin.buildReducedModel(model, ids, q_ref)
+            model.gravity.linear = np.asarray(gravity, dtype=float)
+            self._base_model = model
+        else:
+            self._base_model = _model
+        model = self._base_model
+        if model.nq != model.nv:
+            raise ConfigError("robot", "only revolute and prismatic joints are supported (nq must equal nv)")
+        if not model.existFrame(frame):
+            raise ConfigError("robot.frame", f"no frame named {frame!r}")
+        self.fid = model.getFrameId(frame)
+        self.n_joints = int(model.nv)
+        self.task_dim = TASKS[task]
+        if not (np.isfinite(payload) and payload >= 0 and np.isfinite(payload_inertia) and payload_inertia >= 0):
+            raise ShapeError("payload: must be a non-negative finite mass (and inertia)")
+        self.payload, self.payload_inertia = float(payload), float(payload_inertia)
+        self.gravity_vector = np.asarray(gravity, dtype=float)
+        self.model = pin.Model(model)
+        if payload > 0 or payload_inertia > 0:
+            f = self.model.frames[self.fid]
+            jid = f.parentJoint if hasattr(f, "parentJoint") else f.parent
+            extra = pin.Inertia(payload, f.placement.translation.copy(), payload_inertia * np.eye(3))
+            self.model.inertias[jid] = self.model.inertias[jid] + extra
+        self.data = self.model.createData()
+        self._pin = pin
+        if orientation_reference is None:
+            R0 = self._rotation(pin.neutral(self.model))
+        else:
+            R0 = np.asarray(orientation_reference, dtype=float)
+        self.R0 = R0
+
+    # ------------------------------------------------------------ construction
+    @classmethod
+    def from_example(cls, name: str, frame: str | None = None, **kw) -> "PinocchioRobot":
+        urdf, default_frame = example_urdf(name)
+        return cls(urdf, frame or default_frame, name=name, **kw)
+
+    @classmethod
+    def from_urdf_file(cls, path, frame: str, **kw) -> "PinocchioRobot":
+        p = Path(path)
+        if not p.is_file():
+            raise ConfigError("robot.urdf", f"{p}: no such URDF file")
+        return cls(p.read_text(), frame, name=p.stem, **kw)
+
+    def _clone(self, **changes) -> "PinocchioRobot":
+        kw = dict(task=self.task, lock=self.lock, payload=self.payload, payload_inertia=self.payload_inertia,
+                  gravity=self.gravity_vector, orientation_reference=self.R0, name=self.name)
+        kw.update(changes)
+        return PinocchioRobot(self.urdf, self.frame, _model=self._base_model, **kw)
+
+    def with_payload(self, mass: float) -> "PinocchioRobot":
+        return self._clone(payload=float(mass))
+
+    def with_orientation_reference(self, R0) -> "PinocchioRobot":
+        return self._clone(orientation_reference=np.asarray(R0, dtype=float))
+
+    # ------------------------------------------------------------ dynamics
+    def mass_matrix(self, q):
+        M = self._pin.crba(self.model, self.data, np.asarray(q, dtype=float))
+        return np.triu(M) + np.triu(M, 1).T
+
+    def coriolis_matrix(self, q, qd):
+        return self._pin.computeCoriolisMatrix(self.model, self.data, np.asarray(q, float), np.asarray(qd, float)).copy()
+
+    def gravity(self, q):
+        return self._pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float)).copy()
+
+    def potential_energy(self, q):
+        return float(self._pin.computePotentialEnergy(self.model, self.data, np.asarray(q, dtype=float)))
+
+    def forward_dynamics(self, q, qd, tau):
+        return self._pin.aba(self.model, self.data, np.asarray(q, float), np.asarray(qd, float),
+                             np.asarray(tau, float)).copy()
+
+    # ------------------------------------------------------------ kinematics
+    def _placement(self, q):
+        pin = self._pin
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return self.data.oMf[self.fid]
+
+    def _rotation(self, q):
+        return self._placement(q).rotation.copy()
+
+    def forward_kinematics(self, q):
+        M = self._placement(q)
+        p = M.translation.copy()
+        if self.task == "planar":
+            return p[:2]
+        if self.task == "position":
+            return p
+        return np.concatenate([p, self._pin.log3(self.R0.T @ M.rotation)])
+
+    def jacobian(self, q):
+        pin = self._pin
+        q = np.asarray(q, dtype=float)
+        Jw = pin.computeFrameJacobian(self.model, self.data, q, self.fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        if self.task == "planar":
+            return Jw[:2].copy()
+        if self.task == "position":
+            return Jw[:3].copy()
+        Jl = pin.computeFrameJacobian(self.model, self.data, q, self.fid, pin.ReferenceFrame.LOCAL)
+        R = self.data.oMf[self.fid].rotation
+        return np.vstack([Jw[:3], pin.Jlog3(self.R0.T @ R) @ Jl[3:]])
+
+    def jacobian_dot(self, q, qd, h: float = 1e-6):
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        return (self.jacobian(q + h * qd) - self.jacobian(q - h * qd)) / (2 * h)
+
+    def neutral(self) -> np.ndarray:
+        return self._pin.neutral(self.model)
+
+    def inverse_kinematics(self, x, q_guess, iters: int = 200, tol: float = 1e-10) -> np.ndarray:
+        """Damped least-squares IK for the task coordinates ``x`` from ``q_guess``."""
+        q = np.asarray(q_guess, dtype=float).copy()
+        for _ in range(iters):
+            err = np.asarray(x, float) - self.forward_kinematics(q)
+            if np.linalg.norm(err) < tol:
+                return q
+            J = self.jacobian(q)
+            q += J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(J.shape[0]), err)
+        raise ShapeError(f"inverse kinematics did not converge (residual {np.linalg.norm(err):.2e})")
+
+    def describe(self):
+        return {**super().describe(), "name": self.name, "frame": self.frame, "task": self.task,
+                "lock": self.lock, "payload": self.payload}
+
+
+def load_example(name: str, **kw) -> PinocchioRobot:
+    return PinocchioRobot.from_example(name, **kw)

@@ -81,8 +81,11 @@ class SimulationResult:
 
     @property
     def error_norm(self) -> np.ndarray:
-        """Euclidean task-position error ‖x_d − x‖ per sample (m)."""
-        return np.linalg.norm(self.signals["x_d"] - self.signals["x"], axis=1)
+        """Euclidean task-*position* error per sample (m): the position coordinates of the task only
+        (all of a planar or spatial position task; the first 2 of a planar pose, the first 3 of a
+        spatial pose — orientation errors are in ``e``)."""
+        k = int(self.info.get("position_dims", self.signals["x"].shape[1]))
+        return np.linalg.norm(self.signals["x_d"][:, :k] - self.signals["x"][:, :k], axis=1)
 
     # ------------------------------------------------------------ files
     def save(self, path) -> Path:

@@ -59,7 +59,21 @@ class PlanarRobotConfig(_Strict):
     task: Literal["position", "pose"] = "position"
 
 
-RobotConfig = Annotated[Union[TwoLinkRobotConfig, PlanarRobotConfig], Field(discriminator="model")]
+class UrdfRobotConfig(_Strict):
+    """A URDF arm through Pinocchio: an example-robot-data ``name`` or a URDF ``path``."""
+
+    model: Literal["urdf"]
+    name: str | None = None
+    path: str | None = None
+    frame: str | None = None
+    task: Literal["planar", "position", "pose"] = "position"
+    lock: dict[str, float] = {}
+    payload: NonNegativeFloat = 0.0
+    payload_inertia: NonNegativeFloat = 0.0
+    gravity: Annotated[list[float], Field(min_length=3, max_length=3)] = [0.0, 0.0, -9.81]
+
+
+RobotConfig = Annotated[Union[TwoLinkRobotConfig, PlanarRobotConfig, UrdfRobotConfig], Field(discriminator="model")]
 
 
 class InitialConfig(_Strict):
@@ -232,6 +246,11 @@ class FaultsConfig(_Strict):
 
 
 class SolverConfig(_Strict):
+    # "internal": the project's integrators on the robot model; "mujoco": MuJoCo as the plant with
+    # the controller sampled every control_dt (zero-order hold), physics every physics_dt
+    plant: Literal["internal", "mujoco"] = "internal"
+    control_dt: PositiveFloat = 1e-3
+    physics_dt: PositiveFloat = 1e-3
     method: Literal["rk4", "RK45", "DOP853", "LSODA", "Radau", "BDF"] = "rk4"
     dt: PositiveFloat = 1e-3
     t_final: PositiveFloat = 10.0
@@ -260,7 +279,7 @@ class ScenarioConfig(_Strict):
     metrics: MetricsConfig = MetricsConfig()
 
 
-_UNION_TAGS = {"float", "int", "str", "bool", "ge1997_two_link", "planar", "circle", "setpoint", "polyline", "ge1997",
+_UNION_TAGS = {"float", "int", "str", "bool", "ge1997_two_link", "planar", "urdf", "circle", "setpoint", "polyline", "ge1997",
                "pd", "computed_torque", "slotine_li", "lewis_nn"}
 
 

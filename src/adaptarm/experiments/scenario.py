@@ -38,6 +38,21 @@ class Scenario:
 
 
 def build_robot(cfg) -> RobotModel:
+    if cfg.model == "urdf":
+        from ..robots.pinocchio_robot import PinocchioRobot
+
+        if (cfg.name is None) == (cfg.path is None):
+            raise ConfigError("robot", "give exactly one of robot.name (example-robot-data) or robot.path (URDF file)")
+        kw = dict(task=cfg.task, lock=cfg.lock, payload=cfg.payload, payload_inertia=cfg.payload_inertia,
+                  gravity=tuple(cfg.gravity))
+        try:
+            if cfg.name is not None:
+                return PinocchioRobot.from_example(cfg.name, cfg.frame, **kw)
+            if cfg.frame is None:
+                raise ConfigError("robot.frame", "a URDF file needs the end-effector frame name")
+            return PinocchioRobot.from_urdf_file(cfg.path, cfg.frame, **kw)
+        except ShapeError as exc:
+            raise ConfigError("robot", str(exc)) from None
     try:
         if cfg.model == "ge1997_two_link":
             return Ge1997TwoLink(P=tuple(cfg.P), l1=cfg.l1, l2=cfg.l2, g=cfg.g, payload=cfg.payload)
@@ -82,6 +97,8 @@ def _initial(cfg: ScenarioConfig, plant: RobotModel):
             raise ConfigError("initial.q", f"expected {n} joint angles, got {len(ini.q)}")
         q0 = np.array(ini.q, dtype=float)
     elif ini.x is not None:
+        if hasattr(plant, "inverse_kinematics") and not isinstance(plant, Ge1997TwoLink):
+            raise ConfigError("initial.x", "give initial.q for this robot (its task start follows from q)")
         if not isinstance(plant, Ge1997TwoLink):
             raise ConfigError("initial.x", "a task-space start is supported for the 2-link model only; give initial.q")
         try:
@@ -179,9 +196,12 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
     """Build plant, controller, reference, events and faults; checks everything that depends on the robot."""
     plant = build_robot(cfg.robot)
     n, m = plant.n_joints, plant.task_dim
+    q0, qd0 = _initial(cfg, plant)
+    if getattr(plant, "task", None) == "pose" and hasattr(plant, "with_orientation_reference"):
+        # orientation coordinates relative to the initial rotation: φ(q0) = 0, far from |φ| = π
+        plant = plant.with_orientation_reference(plant._rotation(q0))
     controller = build_controller(cfg, plant)
     reference = _reference(cfg, m)
-    q0, qd0 = _initial(cfg, plant)
     events = tuple(PayloadChange(e.t, e.payload) for e in cfg.events)
     faults = _faults(cfg)
     f = cfg.faults
@@ -194,9 +214,50 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
     return Scenario(cfg.name, cfg, plant, controller, reference, events, q0, qd0, faults)
 
 
+def mujoco_plant(scn: Scenario):
+    """MuJoCo model of the scenario's arm (the paper's arm as MJCF, others from their URDF)."""
+    from ..robots.pinocchio_robot import PinocchioRobot
+    from ..robots.urdf import planar_urdf
+    from ..sim.mujoco_plant import MujocoPlant, ge1997_mjcf
+
+    s = scn.config.solver
+    plant = scn.plant
+    if isinstance(plant, Ge1997TwoLink):
+        xml, extra = ge1997_mjcf(plant.P, plant.l1, plant.l2, plant.g)
+        return MujocoPlant(xml, physics_dt=s.physics_dt, payload=plant.payload, extra_weight=extra)
+    if isinstance(plant, PlanarArm):
+        mj = MujocoPlant.from_urdf(planar_urdf(plant), f"link{plant.n_joints}", (plant.lengths[-1], 0.0, 0.0),
+                                   physics_dt=s.physics_dt, payload=plant.payload, payload_inertia=plant.payload_inertia)
+        mj.model.opt.gravity[:] = (0.0, -plant.g, 0.0)
+        return mj
+    if isinstance(plant, PinocchioRobot):
+        f = plant.model.frames[plant.fid]
+        jid = f.parentJoint if hasattr(f, "parentJoint") else f.parent
+        body = plant.model.names[jid]
+        # the URDF child link of that joint is the MuJoCo body carrying the frame
+        link = next((fr.name for fr in plant.model.frames if fr.name != plant.model.names[jid] and
+                     (fr.parentJoint if hasattr(fr, "parentJoint") else fr.parent) == jid and str(fr.type) == "BODY"), body)
+        placement = plant.model.frames[plant.fid].placement
+        link_frame = plant.model.frames[plant.model.getFrameId(link)].placement
+        offset = (link_frame.inverse() * placement).translation
+        mj = MujocoPlant.from_urdf(plant.urdf, link, offset, physics_dt=s.physics_dt, payload=plant.payload,
+                                   payload_inertia=plant.payload_inertia)
+        mj.model.opt.gravity[:] = plant.gravity_vector
+        return mj
+    raise ConfigError("solver.plant", f"no MuJoCo model for {type(plant).__name__}")
+
+
 def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
     """Simulate a built scenario with its solver settings; the config is embedded in the result."""
     s = scn.config.solver
+    if s.plant == "mujoco":
+        from ..sim.mujoco_plant import simulate_mujoco
+
+        return simulate_mujoco(
+            mujoco_plant(scn), scn.plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final,
+            control_dt=s.control_dt, physics_dt=s.physics_dt, events=scn.events, faults=scn.faults,
+            state_bound=s.state_bound, config=scn.config.model_dump(mode="json"), progress=progress,
+        )
     return simulate(
         scn.plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, dt=s.dt,
         method=s.method, events=scn.events, record_every=s.record_every, rtol=s.rtol, atol=s.atol,

@@ -28,6 +28,11 @@ class RobotModel(abc.ABC):
     task_dim: int
     payload: float
 
+    @property
+    def position_dims(self) -> int:
+        """How many leading task coordinates are positions (metres); the rest are orientations."""
+        return self.task_dim
+
     # ---- dynamics (eq. 4.1)
     @abc.abstractmethod
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:

@@ -202,6 +202,10 @@ class PinocchioRobot(RobotModel):
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         return (self.jacobian(q + h * qd) - self.jacobian(q - h * qd)) / (2 * h)
 
+    @property
+    def position_dims(self) -> int:
+        return 3 if self.task == "pose" else self.task_dim
+
     def neutral(self) -> np.ndarray:
         return self._pin.neutral(self.model)
 

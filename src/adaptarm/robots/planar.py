@@ -156,6 +156,10 @@ class PlanarArm(RobotModel):
             Jd = np.vstack([Jd, np.zeros(self.n_joints)])
         return Jd
 
+    @property
+    def position_dims(self) -> int:
+        return 2
+
     def chain_parameters(self) -> dict:
         """Constant sums :math:`M_c, I_c, w` with lengths, g and task (used by the compiled backend)."""
         return {"Mc": self._Mc.copy(), "Ic": self._Ic.copy(), "w": self._w.copy(), "lengths": self._l.copy(),

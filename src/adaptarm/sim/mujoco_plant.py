@@ -79,10 +79,13 @@ class MujocoPlant:
     def __init__(self, xml: str, *, physics_dt: float = 1e-3, payload_body: str = "payload", payload: float = 0.0,
                  payload_inertia: float = 0.0, extra_weight: dict | None = None):
         mujoco = _mj()
-        try:
-            self.model = mujoco.MjModel.from_xml_string(xml)
-        except Exception as exc:  # MuJoCo reports XML problems as ValueError with a long message
-            raise ConfigError("robot", f"MuJoCo cannot load this model ({str(exc).splitlines()[0]})") from None
+        if isinstance(xml, str):
+            try:
+                self.model = mujoco.MjModel.from_xml_string(xml)
+            except Exception as exc:  # MuJoCo reports XML problems as ValueError with a long message
+                raise ConfigError("robot", f"MuJoCo cannot load this model ({str(exc).splitlines()[0]})") from None
+        else:
+            self.model = xml
         if not (np.isfinite(physics_dt) and physics_dt > 0):
             raise ConfigError("solver.physics_dt", f"must be > 0, got {physics_dt}")
         self.model.opt.timestep = float(physics_dt)
@@ -109,6 +112,7 @@ class MujocoPlant:
         from ..robots.urdf import strip_meshes
 
         spec = mujoco.MjSpec.from_string(strip_meshes(urdf))
+        spec.compiler.fusestatic = False  # keep the welded payload body (and URDF fixed links) as bodies
         body = spec.body(frame_body)
         if body is None:
             raise ConfigError("robot.frame", f"MuJoCo has no body {frame_body!r} for the payload")
@@ -118,7 +122,11 @@ class MujocoPlant:
         child.mass = 1e-9
         child.inertia = np.full(3, 1e-12)
         child.explicitinertial = True
-        return cls(spec.to_xml(), **kw)
+        try:
+            model = spec.compile()
+        except Exception as exc:
+            raise ConfigError("robot", f"MuJoCo cannot load this URDF ({str(exc).splitlines()[0]})") from None
+        return cls(model, **kw)
 
     def set_payload(self, mass: float, inertia: float = 0.0):
         self.model.body_mass[self.pid] = max(float(mass), 1e-9)
@@ -241,5 +249,6 @@ def simulate_mujoco(mj: MujocoPlant, analysis_model, controller, reference, *, q
         final_state=np.concatenate([*mj.state(), w]), status=status, message=message, config=config or {},
         events=applied,
         info={"method": "mujoco", "control_dt": control_dt, "physics_dt": physics_dt, "backend": "mujoco",
-              "wall_s": time.perf_counter() - wall0, "faults": faults.describe()},
+              "wall_s": time.perf_counter() - wall0, "faults": faults.describe(),
+              "position_dims": int(getattr(analysis_model, "position_dims", len(reference.evaluate(0.0)[0])))},
     )

@@ -195,6 +195,7 @@ def simulate(
                 )
                 if progress is not None:
                     progress(float(res.t[-1]), t_final)
+                res.info["position_dims"] = int(plant.position_dims)
                 return res
         if backend == "numba":
             if reason == "numba is not installed":
@@ -313,5 +314,5 @@ def simulate(
         config=config or {},
         events=applied,
         info={"method": method, "dt": dt, "rhs_evaluations": counts["rhs"], "steps": counts["steps"], "wall_s": wall,
-              "backend": "numpy", "faults": faults.describe()},
+              "backend": "numpy", "faults": faults.describe(), "position_dims": int(plant.position_dims)},
     )

@@ -100,6 +100,32 @@ def _latency(steps: int) -> dict:
             "step_speedup_2link": float(np.median(slow) / np.median(fast))}
 
 
+def _ur5_controller():
+    from .controllers import RBFTaskSpaceController
+    from .rbf import make_network
+    from .robots.pinocchio_robot import PinocchioRobot
+
+    ur = PinocchioRobot.from_example("ur5", task="pose")
+    q0 = np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])
+    ur = ur.with_orientation_reference(ur._rotation(q0))
+    nets = (make_network(6, 6, 6, layout="lhs", nodes=100, ranges=[[-3, 3]] * 6, seed=0),
+            make_network(6, 6, 12, layout="lhs", nodes=200, ranges=[[-3, 3]] * 12, seed=1),
+            make_network(6, 1, 6, layout="lhs", nodes=100, ranges=[[-3, 3]] * 6, seed=2))
+    return RBFTaskSpaceController(ur, *nets)
+
+
+def _latency_ur5(steps: int) -> dict:
+    """UR5, 6-D pose task, 100/200/100-node networks: Pinocchio kinematics plus the compiled law."""
+    try:
+        ctl = _ur5_controller()
+    except Exception as exc:  # the robots extra is optional: say why the figure is missing
+        return {"step_us_median_ur5": None, "step_us_median_ur5_note": f"{type(exc).__name__}: {exc}"}
+    fast = _step_latency(ctl, steps, "numba")
+    slow = _step_latency(ctl, max(steps // 10, 200), "numpy")
+    return {"step_us_median_ur5": float(np.median(fast)), "step_us_p99_ur5": float(np.percentile(fast, 99)),
+            "step_us_median_ur5_numpy": float(np.median(slow)), "ur5_weights": ctl.n_weights}
+
+
 def _sweep(runs: int, workers: int) -> dict:
     from .experiments.sweep import SweepConfig, run_sweep
     from .experiments.ge1997 import ge1997_config
@@ -140,8 +166,15 @@ def _scaling(steps: int) -> dict:
             kin, backend = Ge1997TwoLink(), "numba"
         elif n == 3:
             kin, backend = PlanarArm((0.5, 0.4, 0.3), (1.0, 1.0, 1.0), task="pose"), "numba"
-        else:  # no compiled 6-joint kinematics yet: a 6-D Cartesian chain on the numpy path
-            kin, backend = CartesianPointMass(mass=1.0, dim=6), "numpy"
+        else:  # UR5 pose task (Pinocchio kinematics + compiled law), or a 6-D point mass without it
+            try:
+                ctl = _ur5_controller()
+                rows_joints.append({"joints": 6, "weights": ctl.n_weights, "robot": "ur5",
+                                    "numpy_us": float(np.median(_step_latency(ctl, max(steps // 10, 200), "numpy"))),
+                                    "numba_us": float(np.median(_step_latency(ctl, steps, "numba")))})
+                continue
+            except Exception:
+                kin, backend = CartesianPointMass(mass=1.0, dim=6), "numpy"
         nets = (make_network(n, n, n, layout="lhs", nodes=100, ranges=[[-2, 2]] * n, seed=0),
                 make_network(n, n, 2 * n, layout="lhs", nodes=200, ranges=[[-2, 2]] * (2 * n), seed=1),
                 make_network(n, 1, n, layout="lhs", nodes=100, ranges=[[-2, 2]] * n, seed=2))
@@ -196,8 +229,10 @@ def _table(res: dict) -> str:
         else:
             lines.append(f"| `{key}` | {v:.3g} | {target} | {'yes' if ok(v) else 'no'} |")
     lines.append("")
+    ur5 = (f"; UR5 step {res['step_us_median_ur5_numpy']:.0f} µs (×{res['step_us_median_ur5_numpy'] / res['step_us_median_ur5']:.0f})"
+           if res.get("step_us_median_ur5") else "")
     lines.append(f"numpy reference: paper Case 2 {res['paper_case2_numpy_s']:.2f} s; "
-                 f"2-link step {res['step_us_median_2link_numpy']:.1f} µs (×{res['step_speedup_2link']:.0f})")
+                 f"2-link step {res['step_us_median_2link_numpy']:.1f} µs (×{res['step_speedup_2link']:.0f}){ur5}")
     lines.append("")
     lines.append("| nodes per element | weights | compiled step (µs) | numpy step (µs) |")
     lines.append("|---|---|---|---|")
@@ -224,8 +259,7 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
     res = {"machine": _machine(), "quick": quick}
     res.update(_paper_case2(repeats=3 if quick else 7, numpy_repeats=1 if quick else 3))
     res.update(_latency(20_000 if quick else 200_000))
-    res["step_us_median_ur5"] = None
-    res["step_us_median_ur5_note"] = "needs URDF robots through Pinocchio (not in this build)"
+    res.update(_latency_ur5(5_000 if quick else 50_000))
     res.update(_sweep(sweep_runs or (100 if quick else 1000), workers or os.cpu_count() or 1))
     res.update(_scaling(2_000 if quick else 20_000))
     res["scaling_plot"] = str(_plot(out, res))

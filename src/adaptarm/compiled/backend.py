@@ -49,7 +49,7 @@ def supports(plant, controller, reference, events) -> tuple[bool, str]:
 def pack_controller(ctl: RBFTaskSpaceController) -> tuple:
     """``(cent, isig, blk, gain, mats, ipar, fpar)`` — the layout documented in :mod:`.kernels`."""
     n, m = ctl.n, ctl.m
-    kin = _chain(ctl.kinematics)
+    kin = _chain(ctl.kinematics) or {"lengths": np.zeros(n), "pose": False}  # x, J supplied by the caller
     cents, sigs, blks = [], [], []
     ranges = []
     u0 = 0

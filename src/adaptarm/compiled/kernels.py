@@ -241,17 +241,25 @@ def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
 
 @njit(cache=True)
 def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase):
-    """Control law (5.4) and adaptation law (5.6)–(5.8), diagonal gains; outputs in ``sig``, ``H``, ``dw``."""
+    """Control law (5.4) and adaptation law (5.6)–(5.8), diagonal gains; outputs in ``sig``, ``H``, ``dw``.
+
+    The controller's kinematics is a planar chain (lengths in ``fpar``); see :func:`controller_core`
+    for the same law with x and J given (any robot).
+    """
+    n = ipar[3]
+    chain_fk_jac(fpar[6 : 6 + n], ipar[1] != 0, q, sig[SIG_X, : ipar[4]], J)
+    controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase)
+
+
+@njit(cache=True)
+def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase):
+    """The law given the task position ``sig[SIG_X]`` and Jacobian ``J`` already filled in."""
     adapt = ipar[0] != 0
-    kpose = ipar[1] != 0
     switching = ipar[2]
     n = ipar[3]
     m = ipar[4]
     ks = fpar[0]
     phi_bl = fpar[1]
-    klen = fpar[6 : 6 + n]
-    x = sig[SIG_X]
-    chain_fk_jac(klen, kpose, q, x, J)
     for i in range(m):
         s = 0.0
         for jj in range(n):
@@ -333,6 +341,14 @@ def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
             c = wd / wgw
             for i in range(uint64(0), nw):
                 dw[ud + i] -= c * gain[i] * w[uw + i]
+
+
+@njit(cache=True)
+def realtime_step_xj(q, qd, xd, vd, ad, w_in, w_out, dt, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw):
+    """As :func:`realtime_step`, with ``sig[SIG_X]`` and ``J`` filled in by the caller (e.g. Pinocchio)."""
+    controller_core(q, qd, xd, vd, ad, w_in, 0, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, 0)
+    for i in range(w_in.size):
+        w_out[i] = w_in[i] + dt * dw[i]
 
 
 @njit(cache=True)

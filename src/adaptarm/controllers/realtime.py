@@ -49,13 +49,16 @@ class RealtimeStepper:
         if backend != "numpy":
             from .. import compiled
 
-            ok = compiled.available() and hasattr(controller.kinematics, "chain_parameters") and all(
+            ok = compiled.available() and type(controller) is RBFTaskSpaceController and all(
                 g.kind == "diagonal" for g in (controller.Gamma, controller.Q, controller.N))
             if ok:
                 from ..compiled import kernels
                 from ..compiled.backend import controller_work, pack_controller
 
-                self._kernel = kernels.realtime_step
+                # planar chains: kinematics inside the kernel; any other robot (e.g. Pinocchio):
+                # x and J from the robot model in Python, the law in the kernel
+                self._chain = hasattr(controller.kinematics, "chain_parameters")
+                self._kernel = kernels.realtime_step if self._chain else kernels.realtime_step_xj
                 self._packed = pack_controller(controller)
                 self._work = controller_work(controller)
                 self._tau = self._work[0][kernels.SIG_TAU, : controller.n]
@@ -65,7 +68,7 @@ class RealtimeStepper:
                 n, m = controller.n, controller.m
                 self.step(np.zeros(n), np.zeros(n), np.zeros(m), np.zeros(m), np.zeros(m), w, w.copy())
             elif backend == "numba":
-                raise ConfigError("backend", "no compiled form for this controller (needs numba and planar-chain kinematics)")
+                raise ConfigError("backend", "no compiled form for this controller (needs numba and diagonal gains)")
 
     def init_state(self) -> np.ndarray:
         return self.controller.init_state()
@@ -78,6 +81,10 @@ class RealtimeStepper:
         if self.backend == "numba":
             cent, isig, blk, gain, mats, ipar, fpar = self._packed
             sig, J, H, a, dw = self._work
+            if not self._chain:
+                kin = self.controller.kinematics
+                sig[0, : self.controller.m] = kin.forward_kinematics(q)
+                J[:, :] = kin.jacobian(q)
             self._kernel(q, qd, x_d, xd_d, xdd_d, state, out, self.dt, cent, isig, blk, gain, mats, ipar, fpar,
                          sig, J, H, a, dw)
             return self._tau

@@ -64,7 +64,7 @@ def ge1997_mjcf(P=(1.66, 0.42, 0.63, 3.75, 1.25), l1: float = 1.0, l2: float = 1
         <joint name="joint2" type="hinge" axis="0 0 1" damping="0" armature="0"/>
         <inertial pos="{c2!r} 0 0" mass="{m2!r}" diaginertia="1e-6 {I2!r} {I2!r}"/>
         <body name="payload" pos="{l2!r} 0 0">
-          <inertial pos="0 0 0" mass="1e-9" diaginertia="1e-12 1e-12 1e-12"/>
+          <inertial pos="0 0 0" mass="1e-12" diaginertia="1e-12 1e-12 1e-12"/>
         </body>
       </body>
     </body>
@@ -119,7 +119,9 @@ class MujocoPlant:
         child = body.add_body()
         child.name = "payload"
         child.pos = np.asarray(offset, dtype=float)
-        child.mass = 1e-9
+        child.ipos = np.zeros(3)  # centre of mass at the body origin (the frame), set explicitly
+        child.iquat = np.array([1.0, 0.0, 0.0, 0.0])
+        child.mass = 1e-12
         child.inertia = np.full(3, 1e-12)
         child.explicitinertial = True
         try:
@@ -129,7 +131,7 @@ class MujocoPlant:
         return cls(model, **kw)
 
     def set_payload(self, mass: float, inertia: float = 0.0):
-        self.model.body_mass[self.pid] = max(float(mass), 1e-9)
+        self.model.body_mass[self.pid] = max(float(mass), 1e-12)
         self.model.body_inertia[self.pid] = max(float(inertia), 1e-12)
         self.payload = float(mass)
 

@@ -19,7 +19,6 @@ overlay figures of the tracking error, the torque and the end-effector path.
 from __future__ import annotations
 
 import csv
-import tomllib
 from pathlib import Path
 from typing import Annotated
 
@@ -28,7 +27,7 @@ from pydantic import Field, TypeAdapter, ValidationError
 
 from ..errors import ConfigError
 from ..results import SimulationResult, tracking_metrics, write_json
-from .config import AnyController, _Strict, format_validation_error, load_config, parse_config
+from .config import AnyController, _Strict, format_validation_error, load_config, parse_config, read_toml
 from .scenario import build_scenario, run_scenario
 
 __all__ = ["load_comparison", "run_comparison", "comparison_row"]
@@ -43,15 +42,7 @@ class CompareConfig(_Strict):
 def load_comparison(path):
     """Read a comparison file; returns ``(name, base scenario mapping, {controller name: controller mapping})``."""
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError("", f"{path}: no such comparison file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError("", f"{path}: cannot read comparison file ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("", f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "comparison")
     try:
         cfg = CompareConfig.model_validate(data)
     except ValidationError as exc:

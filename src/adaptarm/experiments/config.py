@@ -324,18 +324,22 @@ def parse_config(data: dict) -> ScenarioConfig:
     return cfg
 
 
-def load_config(path) -> ScenarioConfig:
-    """Read and validate a scenario TOML file."""
+def read_toml(path, what: str = "config") -> dict:
+    """Read a TOML file; a missing, unreadable or malformed file is a one-line :class:`ConfigError`."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            return tomllib.load(fh)
     except FileNotFoundError:
-        raise ConfigError("", f"{path}: no such config file") from None
+        raise ConfigError("", f"{path}: no such {what} file") from None
     except (IsADirectoryError, PermissionError, OSError) as exc:
-        raise ConfigError("", f"{path}: cannot read config ({exc.strerror or exc})") from None
+        raise ConfigError("", f"{path}: cannot read {what} ({exc.strerror or exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("", f"{path}: not valid TOML ({exc})") from None
     except UnicodeDecodeError:
         raise ConfigError("", f"{path}: not valid TOML (not UTF-8 text)") from None
-    return parse_config(data)
+
+
+def load_config(path) -> ScenarioConfig:
+    """Read and validate a scenario TOML file."""
+    return parse_config(read_toml(path, "config"))

@@ -37,7 +37,6 @@ import hashlib
 import json
 import math
 import os
-import tomllib
 import traceback
 from pathlib import Path
 from typing import Annotated, Literal
@@ -47,7 +46,7 @@ from pydantic import Field, ValidationError, model_validator
 from scipy.stats import qmc
 
 from ..errors import ConfigError, MissingExtraError
-from .config import _Strict, format_validation_error, load_config, parse_config
+from .config import _Strict, format_validation_error, load_config, parse_config, read_toml
 
 __all__ = ["SweepConfig", "load_sweep", "sweep_points", "run_sweep"]
 
@@ -96,15 +95,7 @@ class SweepConfig(_Strict):
 def load_sweep(path) -> tuple[SweepConfig, dict]:
     """Read a sweep file; returns it with the base scenario as a plain (validated) mapping."""
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError("", f"{path}: no such sweep file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError("", f"{path}: cannot read sweep file ({exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("", f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "sweep")
     try:
         cfg = SweepConfig.model_validate(data)
     except ValidationError as exc:

@@ -70,3 +70,15 @@ def test_bad_arguments(ctl):
         st.check_inputs(np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), w)
     with pytest.raises(ShapeError, match="NaN"):
         st.check_inputs(np.array([np.nan, 0.0]), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), w)
+
+
+def test_quickstart_example_reproduces_case_2():
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("qs", Path(__file__).parents[1] / "examples" / "quickstart.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    m = mod.main()
+    assert m["status"] == "success"
+    assert m["rms_error"] == pytest.approx(0.0268, abs=0.001) and m["rms_error_4_10"] < 0.012

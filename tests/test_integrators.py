@@ -1,7 +1,6 @@
 """RK4's convergence order, events landing on their time, and the scipy solver path."""
 
 import numpy as np
-import pytest
 
 from adaptarm.controllers import RBFTaskSpaceController
 from adaptarm.experiments import build_scenario, ge1997_config, run_scenario

@@ -1,6 +1,5 @@
 """Result files and metrics."""
 
-import json
 
 import numpy as np
 import pytest

@@ -168,7 +168,7 @@ def test_sweep_on_a_local_dask_cluster(tmp_path):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         summary = run_sweep(cfg, base, tmp_path / "dask", scheduler=cluster.scheduler_address, progress=False)
     assert summary["statuses"] == {"success": 6}
-    local = run_sweep(cfg, base, tmp_path / "local", workers=1, progress=False)
+    run_sweep(cfg, base, tmp_path / "local", workers=1, progress=False)
     a = {r["id"]: r["rms_error"] for r in read_csv(tmp_path / "dask" / "results.csv")}
     b = {r["id"]: r["rms_error"] for r in read_csv(tmp_path / "local" / "results.csv")}
     assert a == b  # same runs, same numbers, wherever they ran

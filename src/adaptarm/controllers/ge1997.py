@@ -54,7 +54,7 @@ from .._checks import finite_array, gain_matrix
 from ..errors import ConfigError, ShapeError
 from ..gl import _flat_gl_product
 from ..rbf import ElementwiseRBF
-from .gains import RowGains, as_row_gains
+from .gains import as_row_gains
 
 __all__ = ["RBFTaskSpaceController", "ControlOutput", "SWITCHING"]
 

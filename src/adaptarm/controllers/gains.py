@@ -93,8 +93,11 @@ class RowGains:
         return total
 
     def describe(self):
-        if self.kind == "diagonal" and np.all(self._diag == self._diag[0]) if self._diag.size else True:
-            return float(self._diag[0]) if self._diag.size else None
+        """A scalar when every gain is the same, else the kind and the diagonal."""
+        if self._diag.size == 0:
+            return None
+        if self.kind == "diagonal" and np.all(self._diag == self._diag[0]):
+            return float(self._diag[0])
         return {"kind": self.kind, "diagonal": self._diag.tolist()}
 
 

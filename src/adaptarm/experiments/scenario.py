@@ -7,7 +7,7 @@ The scenario keeps the *plant* (true model, payload schedule) apart from the
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -34,7 +34,7 @@ class Scenario:
     events: tuple
     q0: np.ndarray
     qd0: np.ndarray
-    faults: Faults = Faults()
+    faults: Faults = field(default_factory=Faults)
 
 
 def build_robot(cfg) -> RobotModel:

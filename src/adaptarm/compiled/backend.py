@@ -160,7 +160,8 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
         if name in ("_width", "t"):
             continue
         sl = spec[0]
-        signals[name] = rec[:, sl].copy() if name in vectors else rec[:, sl.start].copy()
+        # one copy each (contiguous), out of the recording matrix
+        signals[name] = np.ascontiguousarray(rec[:, sl]) if name in vectors else rec[:, sl.start].copy()
     signals["V"] = np.full(s, np.nan)
     msgs = {
         1: f"state became non-finite at t={t_stop:.6g} s",

@@ -130,7 +130,11 @@ def chain_coriolis_matrix(Mc, q, qd, phi, phid, dD, C):
     """Full Christoffel ``C(q, q̇)`` (for recording task-space quantities only)."""
     n = q.size
     chain_angles(q, phi, phid, qd)
-    # dD[l, j, m] = sum_{k>=j, k'>=m} -Mc sin(phi_k - phi_k') ([l<=k] - [l<=k'])
+    # B = −Mc ∘ sin Δ, kept in C until C itself is formed (one sine per pair of links)
+    for k in range(n):
+        for kk in range(n):
+            C[k, kk] = -Mc[k, kk] * math.sin(phi[k] - phi[kk]) if k != kk else 0.0
+    # dD[l, j, m] = sum_{k>=j, k'>=m} B[k, k'] ([l<=k] - [l<=k'])
     for l in range(n):
         for j in range(n):
             for m in range(n):
@@ -139,7 +143,7 @@ def chain_coriolis_matrix(Mc, q, qd, phi, phid, dD, C):
                     for kk in range(m, n):
                         sel = (1.0 if l <= k else 0.0) - (1.0 if l <= kk else 0.0)
                         if sel != 0.0:
-                            s += -Mc[k, kk] * math.sin(phi[k] - phi[kk]) * sel
+                            s += C[k, kk] * sel
                 dD[l, j, m] = s
     for k in range(n):
         for j in range(n):
@@ -705,15 +709,15 @@ def closed_loop_rk4(y, seg, record_every, Mc, Ic, wv, ppar, payload, refc, refp,
                 yt[jj] = y[jj] + hh * k3[jj]
             ok &= closed_loop_rhs(t + hh, yt, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats,
                                   ipar, fpar, sig, J, H, a, dw, pw, pm, nz, k4)
+            bad = False
             for jj in range(N):
-                yn[jj] = y[jj] + (hh / 6.0) * (k1[jj] + 2.0 * k2[jj] + 2.0 * k3[jj] + k4[jj])
+                v = y[jj] + (hh / 6.0) * (k1[jj] + 2.0 * k2[jj] + 2.0 * k3[jj] + k4[jj])
+                yn[jj] = v
+                bad |= not (abs(v) < np.inf)  # NaN or inf; an OR reduction vectorises
             gstep += 1
             t_now = t1 if i == steps - 1 else t0 + (i + 1) * hh
             if not ok:
                 return 3, t_now, s, gstep
-            bad = False
-            for jj in range(N):
-                bad |= not (abs(yn[jj]) < np.inf)  # NaN or inf; an OR reduction vectorises
             if bad:
                 return 1, t_now, s, gstep
             big = 0.0

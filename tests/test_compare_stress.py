@@ -49,6 +49,15 @@ def test_compare_bad_file(tmp_path):
     assert r.returncode == 2 and "controller.K" in r.stderr, r.stderr
 
 
+def test_compare_refuses_an_inapplicable_controller_before_running(tmp_path):
+    (tmp_path / "planar3_circle.toml").write_text((ROOT / "configs" / "planar3_circle.toml").read_text())
+    (tmp_path / "c.toml").write_text('name = "x"\nbase = "planar3_circle.toml"\n[controllers.paper]\n'
+                                     '[controllers.sl]\ntype = "slotine_li"\n')
+    r = run_cli("compare", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "controllers.sl" in r.stderr and "2-link" in r.stderr
+    assert not (tmp_path / "o" / "paper.npz").exists()  # nothing ran
+
+
 def test_stress_suite(tmp_path):
     """The whole seeded suite: every case meets its stated criterion, stopped runs keep their data."""
     r = run_cli("stress", "--out", str(tmp_path), "--quiet")

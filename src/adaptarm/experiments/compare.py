@@ -129,10 +129,16 @@ def run_comparison(name: str, base: dict, controllers: dict, out_dir, progress=N
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows, runs = [], {}
+    # build (and so validate) every controller before running any
+    built = {}
     for cname, ctable in controllers.items():
-        cfg_dict = dict(base, controller=ctable, name=f"{name}:{cname}")
-        cfg = parse_config(cfg_dict)
-        scn = build_scenario(cfg)
+        cfg = parse_config(dict(base, controller=ctable, name=f"{name}:{cname}"))
+        try:
+            built[cname] = (cfg, build_scenario(cfg))
+        except ConfigError as exc:
+            raise ConfigError(f"controllers.{cname}.{exc.field}".rstrip("."), exc.message) from None
+    for cname, ctable in controllers.items():
+        cfg, scn = built[cname]
         res = run_scenario(scn, progress=progress(cname) if progress else None)
         res.save(out / f"{cname}.npz")
         runs[cname] = res

@@ -416,20 +416,28 @@ def saturate(v, vmax):
 
 
 @njit(cache=True, inline="always")
-def closed_loop_rhs(t, y, ep, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
-                    sig, J, H, a, dw, pw, pm, nz, out):
-    """Closed-loop right-hand side ``[q̇, q̈, ẇ]`` at plant epoch ``ep``; returns False if D is not SPD."""
+def sense_and_control(t, y, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, pw, nz, dw, dbase):
+    """State ``y`` into ``pw`` (true q, q̇ in rows 6–7, measured in 10–11), the reference into ``R3``,
+    then the controller on the measurements; the weight derivative goes to ``dw[dbase:]``."""
     n = ipar[3]
     for i in range(n):
         pw[6, i] = y[i]
         pw[7, i] = y[n + i]
+    measure(t, pw[6, :n], pw[7, :n], nz, pw[10, :n], pw[11, :n])
+    ref_eval(t, refc, refp, R3[0], R3[1], R3[2])
+    controller_eval(pw[10, :n], pw[11, :n], R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar,
+                    sig, J, H, a, dw, dbase)
+
+
+@njit(cache=True, inline="always")
+def closed_loop_rhs(t, y, ep, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
+                    sig, J, H, a, dw, pw, pm, nz, out):
+    """Closed-loop right-hand side ``[q̇, q̈, ẇ]`` at plant epoch ``ep``; returns False if D is not SPD."""
+    n = ipar[3]
+    # the weight derivative goes straight into out[2n:]
+    sense_and_control(t, y, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, pw, nz, out, 2 * n)
     q = pw[6, :n]
     qd = pw[7, :n]
-    measure(t, q, qd, nz, pw[10, :n], pw[11, :n])
-    ref_eval(t, refc, refp, R3[0], R3[1], R3[2])
-    # the weight derivative goes straight into out[2n:]
-    controller_eval(pw[10, :n], pw[11, :n], R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar,
-                    sig, J, H, a, out, 2 * n)
     chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n], pw[2, :n], pw[3, :n])
     for i in range(n):
         pw[5, i] = saturate(sig[SIG_TAU, i], ppar[4 + n + i]) - pw[2, i] - pw[3, i]
@@ -536,15 +544,9 @@ def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, refc, refp, R3, cent, 
     Work: ``pw`` (12, M) vectors, ``pm`` (12, M, M) matrices, ``dD`` (n, n, n); no allocation.
     """
     n = ipar[3]
-    for i in range(n):
-        pw[6, i] = y[i]
-        pw[7, i] = y[n + i]
+    sense_and_control(t, y, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, pw, nz, dw, 0)
     q = pw[6, :n]
     qd = pw[7, :n]
-    measure(t, q, qd, nz, pw[10, :n], pw[11, :n])
-    ref_eval(t, refc, refp, R3[0], R3[1], R3[2])
-    controller_eval(pw[10, :n], pw[11, :n], R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar,
-                    sig, J, H, a, dw, 0)
     chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n], pw[2, :n], pw[3, :n])
     record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec)
 

@@ -27,7 +27,7 @@ from pydantic import Field, TypeAdapter, ValidationError
 
 from ..errors import ConfigError
 from ..results import SimulationResult, tracking_metrics, write_json
-from .config import AnyController, _Strict, format_validation_error, load_config, parse_config, read_toml
+from .config import AnyController, _Strict, format_validation_error, load_config, parse_config, read_toml, validate
 from .scenario import build_scenario, run_scenario
 
 __all__ = ["load_comparison", "run_comparison", "comparison_row"]
@@ -43,10 +43,7 @@ def load_comparison(path):
     """Read a comparison file; returns ``(name, base scenario mapping, {controller name: controller mapping})``."""
     path = Path(path)
     data = read_toml(path, "comparison")
-    try:
-        cfg = CompareConfig.model_validate(data)
-    except ValidationError as exc:
-        raise format_validation_error(exc) from None
+    cfg = validate(CompareConfig, data)
     base_path = path.parent / cfg.base if not Path(cfg.base).is_absolute() else Path(cfg.base)
     base = load_config(base_path).model_dump(mode="json")
     adapter = TypeAdapter(AnyController)

@@ -305,12 +305,17 @@ def format_validation_error(exc: ValidationError) -> ConfigError:
     return ConfigError(field, f"{msg}{extra}")
 
 
-def parse_config(data: dict) -> ScenarioConfig:
-    """Validate a config mapping (as read from TOML)."""
+def validate(model, data):
+    """``model.model_validate(data)``, with a failure as a one-line :class:`ConfigError`."""
     try:
-        cfg = ScenarioConfig.model_validate(data)
+        return model.model_validate(data)
     except ValidationError as exc:
         raise format_validation_error(exc) from None
+
+
+def parse_config(data: dict) -> ScenarioConfig:
+    """Validate a config mapping (as read from TOML)."""
+    cfg = validate(ScenarioConfig, data)
     if cfg.solver.dt > cfg.solver.t_final:
         raise ConfigError("solver.dt", f"step {cfg.solver.dt} is longer than the horizon {cfg.solver.t_final}")
     if not math.isfinite(cfg.solver.t_final):

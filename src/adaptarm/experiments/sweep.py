@@ -42,11 +42,11 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, model_validator
 from scipy.stats import qmc
 
 from ..errors import ConfigError, MissingExtraError
-from .config import _Strict, format_validation_error, load_config, parse_config, read_toml
+from .config import _Strict, load_config, parse_config, read_toml, validate
 
 __all__ = ["SweepConfig", "load_sweep", "sweep_points", "run_sweep"]
 
@@ -96,10 +96,7 @@ def load_sweep(path) -> tuple[SweepConfig, dict]:
     """Read a sweep file; returns it with the base scenario as a plain (validated) mapping."""
     path = Path(path)
     data = read_toml(path, "sweep")
-    try:
-        cfg = SweepConfig.model_validate(data)
-    except ValidationError as exc:
-        raise format_validation_error(exc) from None
+    cfg = validate(SweepConfig, data)
     base_path = (path.parent / cfg.base) if not Path(cfg.base).is_absolute() else Path(cfg.base)
     base = load_config(base_path).model_dump(mode="json")
     if cfg.sampling.method == "grid":

@@ -15,7 +15,7 @@ from .robots import CartesianPointMass, Ge1997TwoLink, PlanarArm, RobotModel
 from .sim import PayloadChange, simulate
 from .taskspace import TaskSpaceDynamics, task_force, task_space_dynamics
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 __all__ = [
     "RBFTaskSpaceController", "ControlOutput", "RowGains", "RealtimeStepper",

@@ -2,7 +2,9 @@
 
 Exit codes: 0 success; 1 a simulation ran but ended early (diverged, non-finite,
 solver failure — what it computed is saved); 2 a user error (bad config, bad file,
-missing extra), reported on one line without a traceback.
+missing extra, an output folder that cannot be written, a size past the limits), reported
+on one line without a traceback; 130 interrupted (Ctrl-C; a sweep writes the table of the
+runs that finished).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ._io import os_error_message, prepare_output_dir
 from .errors import AdaptarmError
 
 STUDIES = ("ge1997",)
@@ -39,21 +42,34 @@ def _progress_factory(enabled: bool):
 
 
 def _out_dir(path: str) -> Path:
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise AdaptarmError(f"--out: {out} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    return out
+    """The output folder, created and proven writable before any work starts."""
+    return prepare_output_dir(path, "--out")
+
+
+def _save_or_say(what: str, path: Path, write) -> bool:
+    """Run ``write()``; on an OS error say on stderr what was not written, and return False."""
+    try:
+        write()
+        return True
+    except OSError as exc:
+        print(f"adaptarm: error: {what} not written: {os_error_message(exc, path)}", file=sys.stderr)
+        return False
 
 
 def cmd_reproduce(args) -> int:
     from .experiments.ge1997 import reproduce
 
-    out = _out_dir(args.out)
     if not (args.t_final > 0 and args.t_final < float("inf")):
         raise AdaptarmError(f"--t-final: must be finite and > 0, got {args.t_final}")
     if not (args.dt > 0 and args.dt < args.t_final):
         raise AdaptarmError(f"--dt: must be > 0 and shorter than the horizon, got {args.dt}")
+    from .limits import check_run_size
+
+    try:
+        check_run_size(args.t_final, args.dt, 1, 2, 2)
+    except AdaptarmError as exc:
+        raise AdaptarmError(f"--dt/--t-final: {str(exc).partition(': ')[2]}") from None
+    out = _out_dir(args.out)
     metrics = reproduce(out, t_final=args.t_final, dt=args.dt, elbow=args.elbow,
                         progress=_progress_factory(not args.quiet))
     for name, m in metrics["cases"].items():
@@ -74,12 +90,15 @@ def cmd_simulate(args) -> int:
     out = _out_dir(args.out)
     factory = _progress_factory(not args.quiet)
     res = run_scenario(scn, progress=factory(cfg.name) if factory else None)
-    res.save(out / "result.npz")
     m = tracking_metrics(res, cfg.metrics.windows)
-    write_json(out / "metrics.json", {"cases": {cfg.name: m}})
-    if not args.no_figures:
-        scenario_figures(res, out, cfg.name)
     print(f"{cfg.name}: rms error {m['rms_error']:.4f} m, max after 1 s {m['max_error_after_1s']:.4f} m [{res.status}]")
+    saved = _save_or_say("result.npz (all signals)", out / "result.npz", lambda: res.save(out / "result.npz"))
+    saved &= _save_or_say("metrics.json", out / "metrics.json",
+                          lambda: write_json(out / "metrics.json", {"cases": {cfg.name: m}}))
+    if not args.no_figures:
+        saved &= _save_or_say("figures", out, lambda: scenario_figures(res, out, cfg.name))
+    if not saved:
+        return 2
     if not res.ok:
         print(f"adaptarm: run stopped early: {res.status}: {res.message} (results up to then saved in {out})", file=sys.stderr)
         return 1
@@ -94,10 +113,23 @@ def cmd_sweep(args) -> int:
         raise AdaptarmError(f"--workers: must be >= 1, got {args.workers}")
     out = _out_dir(args.out)
     summary = run_sweep(cfg, base, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
-    st = ", ".join(f"{v} {k}" for k, v in sorted(summary["statuses"].items()))
-    print(f"{cfg.name}: {summary['runs']} runs ({summary['ran_now']} run now, the rest resumed): {st}; "
-          f"{summary['wall_s']:.1f} s; table {out / 'results.csv'}")
+    print(sweep_line(summary, out))
     return 0
+
+
+def sweep_line(summary: dict, out: Path) -> str:
+    """One line saying what a sweep did: run now, reused, and earlier records not reused."""
+    st = ", ".join(f"{v} {k}" for k, v in sorted(summary["statuses"].items()))
+    parts = [f"{summary['ran_now']} run now"]
+    if summary["reused"]:
+        parts.append(f"{summary['reused']} reused from earlier runs")
+    if summary["not_reused"]:
+        parts.append(f"{summary['not_reused']} earlier records not reused (the base scenario or adaptarm's version"
+                     " changed)")
+    if summary["damaged"]:
+        parts.append(f"{summary['damaged']} damaged records rerun")
+    return (f"{summary['name']}: {summary['runs']} runs ({'; '.join(parts)}): {st or 'none finished'}; "
+            f"{summary['wall_s']:.1f} s; table {out / 'results.csv'}")
 
 
 def cmd_compare(args) -> int:
@@ -204,8 +236,15 @@ def main(argv=None) -> int:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"adaptarm: error: {msg}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("adaptarm: interrupted", file=sys.stderr)
+    except OSError as exc:  # a file system refusal (permissions, disk full, a file where a folder should be)
+        print(f"adaptarm: error: {os_error_message(exc)}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("adaptarm: error: out of memory (see the size limits in adaptarm.limits)", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as exc:
+        detail = f": {exc}" if str(exc) else ""
+        print(f"adaptarm: interrupted{detail}", file=sys.stderr)
         return 130
 
 

@@ -325,6 +325,19 @@ def make_network(
     counts = np.broadcast_to(np.asarray(nodes), (rows, cols))
     if not np.issubdtype(counts.dtype, np.integer) or np.any(counts < 0):
         raise ShapeError(f"nodes: expected non-negative integers, got {nodes!r}")
+    from .limits import MAX_NODES
+
+    try:
+        pts = np.broadcast_to(np.asarray(points, dtype=float), (input_dim,)) if layout == "lattice" else None
+    except (TypeError, ValueError):
+        pts = None  # a malformed 'points' is reported by lattice_centres
+    if pts is not None:
+        total, what = float(np.prod(pts)) * rows * cols, "points"
+    else:
+        total, what = float(np.sum(counts, dtype=float)), "nodes"
+    if total > MAX_NODES:
+        raise ShapeError(f"{what}: the network would have {total:.3g} Gaussian nodes, more than the {MAX_NODES:.0e}"
+                         " allowed for one matrix")
 
     def centres_for(count: int, element_seed: int) -> np.ndarray:
         if layout == "paper":

@@ -14,14 +14,13 @@ Euclidean norm of the vector.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ._io import atomic_path, atomic_write
 from .errors import ResultFileError
 
 __all__ = ["SimulationResult", "SIGNALS", "tracking_metrics", "load_result", "write_json", "FORMAT", "FORMAT_VERSION"]
@@ -103,17 +102,11 @@ class SimulationResult:
             "signals": sorted(self.signals),
         }
         arrays = {f"signal.{k}": np.asarray(v) for k, v in self.signals.items()}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
-        os.close(fd)
-        try:
+        with atomic_path(path, suffix=".tmp.npz") as tmp:
             np.savez_compressed(
                 tmp, __meta__=np.array(json.dumps(meta, default=_json_default)), t=self.t,
                 final_state=self.final_state, **arrays,
             )
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
         return path
 
 
@@ -125,29 +118,102 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+#: Largest result file :func:`load_result` opens: the arrays' total size once decompressed, and the
+#: metadata entry's. A 10 s run at 1 kHz of a 6-joint arm is about 10 MB; the limits leave room for
+#: day-long runs while refusing a zip bomb before anything is decompressed.
+MAX_RESULT_BYTES = 4 * 2**30
+MAX_META_BYTES = 64 * 2**20
+
+_VECTOR_SIGNALS = ("q", "qd", "tau", "x", "xdot", "x_d", "xdot_d", "Fx", "r", "e", "Gx", "Gx_hat")
+
+
+def _npz_entries(path: Path) -> dict:
+    """``{name: (shape, dtype)}`` of an ``.npz`` read from each entry's ``.npy`` header only (no data)."""
+    out = {}
+    total = 0
+    with zipfile.ZipFile(path) as zf:
+        for info in zf.infolist():
+            if not info.filename.endswith(".npy"):
+                raise ResultFileError(f"{path}: not an adaptarm results file (entry {info.filename[:60]!r})")
+            with zf.open(info) as fh:
+                version = np.lib.format.read_magic(fh)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+                else:
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+            if dtype.hasobject:
+                raise ResultFileError(f"{path}: entry {info.filename!r} holds Python objects, not numbers")
+            nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize if shape else dtype.itemsize
+            name = info.filename[:-4]
+            if name == "__meta__" and nbytes > MAX_META_BYTES:
+                raise ResultFileError(f"{path}: metadata entry of {nbytes} bytes exceeds {MAX_META_BYTES}")
+            total += nbytes
+            if total > MAX_RESULT_BYTES:
+                raise ResultFileError(f"{path}: arrays would take more than {MAX_RESULT_BYTES} bytes decompressed"
+                                      " (refused before reading)")
+            out[name] = (tuple(shape), dtype)
+    return out
+
+
+def _check_meta(path: Path, meta) -> dict:
+    if not isinstance(meta, dict):
+        raise ResultFileError(f"{path}: metadata is a {type(meta).__name__}, not a mapping")
+    if meta.get("format") != FORMAT:
+        raise ResultFileError(f"{path}: not an adaptarm results file")
+    if meta.get("version") != FORMAT_VERSION:
+        raise ResultFileError(f"{path}: results format version {meta.get('version')} is not supported")
+    kinds = {"status": str, "message": str, "config": dict, "events": list, "info": dict, "signals": list}
+    for key, kind in kinds.items():
+        if key == "info" and key not in meta:
+            continue
+        if not isinstance(meta.get(key), kind):
+            raise ResultFileError(f"{path}: metadata field {key!r} is missing or not a {kind.__name__}")
+    if not all(isinstance(k, str) for k in meta["signals"]):
+        raise ResultFileError(f"{path}: metadata field 'signals' must list signal names")
+    absent = [k for k in SIGNALS if k not in meta["signals"]]
+    if absent:
+        raise ResultFileError(f"{path}: signal {absent[0]!r} is missing")
+    return meta
+
+
 def load_result(path) -> SimulationResult:
-    """Read a result written by :meth:`SimulationResult.save`."""
+    """Read a result written by :meth:`SimulationResult.save`.
+
+    Every entry is checked before use — sizes (from the array headers, before decompressing),
+    metadata types, and the shapes of the time base, the final state and each signal — so a
+    damaged, hostile or foreign file is a one-line :class:`~adaptarm.errors.ResultFileError`.
+    """
     path = Path(path)
     if not path.is_file():
         raise ResultFileError(f"{path}: no such results file")
     try:
+        entries = _npz_entries(path)
+        if "__meta__" not in entries:
+            raise ResultFileError(f"{path}: not an adaptarm results file (no metadata)")
         with np.load(path, allow_pickle=False) as z:
-            if "__meta__" not in z.files:
-                raise ResultFileError(f"{path}: not an adaptarm results file (no metadata)")
-            meta = json.loads(str(z["__meta__"]))
-            if meta.get("format") != FORMAT:
-                raise ResultFileError(f"{path}: not an adaptarm results file")
-            if meta.get("version") != FORMAT_VERSION:
-                raise ResultFileError(f"{path}: results format version {meta.get('version')} is not supported")
+            meta = _check_meta(path, json.loads(str(z["__meta__"])))
+            missing = [k for k in ("t", "final_state", *(f"signal.{k}" for k in meta["signals"])) if k not in entries]
+            if missing:
+                raise ResultFileError(f"{path}: entry {missing[0]!r} is listed but missing")
             signals = {k: z[f"signal.{k}"] for k in meta["signals"]}
             t = z["t"]
             final_state = z["final_state"]
     except ResultFileError:
         raise
-    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError, json.JSONDecodeError) as exc:
+    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError, json.JSONDecodeError, RecursionError) as exc:
         raise ResultFileError(f"{path}: unreadable or truncated results file ({type(exc).__name__})") from None
-    if any(v.shape[0] != t.shape[0] for v in signals.values()):
-        raise ResultFileError(f"{path}: signals and time base have different lengths")
+    if t.ndim != 1 or not np.issubdtype(t.dtype, np.number):
+        raise ResultFileError(f"{path}: time base 't' has shape {t.shape}, expected one dimension")
+    if final_state.ndim != 1:
+        raise ResultFileError(f"{path}: 'final_state' has shape {final_state.shape}, expected one dimension")
+    for k, v in signals.items():
+        if v.ndim == 0 or v.shape[0] != t.shape[0]:
+            raise ResultFileError(f"{path}: signal {k!r} has shape {v.shape}, expected {t.shape[0]} samples")
+        if k in _VECTOR_SIGNALS and v.ndim != 2:
+            raise ResultFileError(f"{path}: signal {k!r} has shape {v.shape}, expected (samples, components)")
+    for k in ("q", "qd"):
+        if k in signals and signals[k].shape[1:] != signals.get("q", signals[k]).shape[1:]:
+            raise ResultFileError(f"{path}: signals 'q' and 'qd' have different widths")
     return SimulationResult(
         t=t, signals=signals, final_state=final_state, status=meta["status"], message=meta["message"],
         config=meta["config"], events=meta["events"], info=meta.get("info", {}),
@@ -217,7 +283,4 @@ def write_json(path, obj) -> Path:
     """Write strict JSON (non-finite numbers become ``null``) atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
-    os.replace(tmp, path)
-    return path
+    return atomic_write(path, json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")

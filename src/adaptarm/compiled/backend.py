@@ -107,9 +107,18 @@ def rec_columns(n: int, m: int) -> dict:
     return cols
 
 
+#: Steps per call into the compiled loop: between calls Python sees Ctrl-C and reports progress.
+CHUNK_STEPS = 20_000
+
+
 def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_later, record_every, state_bound, config,
-                    faults=None):
-    """RK4 closed loop in compiled code; returns a :class:`SimulationResult` like the numpy path's."""
+                    faults=None, progress=None, chunk_steps: int = CHUNK_STEPS):
+    """RK4 closed loop in compiled code; returns a :class:`SimulationResult` like the numpy path's.
+
+    The loop advances ``chunk_steps`` steps per call into :func:`kernels.closed_loop_rk4` and
+    resumes exactly where it paused, so a long run reports ``progress(t, t_final)`` and stops on
+    Ctrl-C (``KeyboardInterrupt``) within one chunk; the result does not depend on the chunk size.
+    """
     from . import kernels
 
     n, m = plant.n_joints, plant.task_dim
@@ -148,10 +157,16 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     S = 1 + int(seg[:, 2].sum()) // record_every + len(seg)
     rec = np.zeros((S, cols["_width"]))
     wall0 = time.perf_counter()
-    status, t_stop, s, steps = kernels.closed_loop_rk4(
-        y, seg, int(record_every), Mc, Ic, wv, ppar, payload, refc, refp,
-        R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, K6, rec,
-    )
+    cur = np.array([0, 0, 0, 0, 1], dtype=np.int64)
+    while True:
+        status, t_stop, s, steps = kernels.closed_loop_rk4(
+            y, seg, int(record_every), Mc, Ic, wv, ppar, payload, refc, refp,
+            R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, K6, rec, cur, int(chunk_steps),
+        )
+        if status != 4:
+            break
+        if progress is not None:
+            progress(float(t_stop), float(t_final))
     wall = time.perf_counter() - wall0
     rec = rec[:s]
     vectors = {"q", "qd", "tau", "x", "xdot", "x_d", "xdot_d", "Fx", "r", "e", "Gx_hat", "Gx"}

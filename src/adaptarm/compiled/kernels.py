@@ -497,43 +497,54 @@ def _inverse(A, Ainv, W):
 
 @njit(cache=True)
 def _cond2(J, A):
-    """2-norm condition number of square ``J``: √(λmax/λmin) of JᵀJ by cyclic Jacobi rotations."""
+    """2-norm condition number of square ``J`` as σ_max/σ_min, the singular values by one-sided
+    (Hestenes) Jacobi rotations of J's columns in the work matrix ``A``.
+
+    Rotating the columns of J itself, never forming JᵀJ, keeps the small singular values to
+    full relative accuracy, so the result agrees with ``numpy.linalg.cond`` (LAPACK SVD) to
+    round-off up to and beyond the singularity cut-off of 1e8 (tested at the boundary).
+    """
     n = J.shape[0]
-    _matmul(J, J, A, True)
-    for sweep in range(60):
-        off = 0.0
-        for i in range(n):
-            for j in range(i + 1, n):
-                off += A[i, j] * A[i, j]
-        if off <= 1e-300:
-            break
+    for i in range(n):
+        for j in range(n):
+            A[i, j] = J[i, j]
+    for sweep in range(80):
+        rotated = False
         for p in range(n):
             for q in range(p + 1, n):
-                if A[p, q] == 0.0:
+                alpha = 0.0
+                beta = 0.0
+                gamma = 0.0
+                for k in range(n):
+                    alpha += A[k, p] * A[k, p]
+                    beta += A[k, q] * A[k, q]
+                    gamma += A[k, p] * A[k, q]
+                if gamma == 0.0 or abs(gamma) <= 1e-16 * math.sqrt(alpha * beta):
                     continue
-                theta = (A[q, q] - A[p, p]) / (2.0 * A[p, q])
-                t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
-                c = 1.0 / math.sqrt(t * t + 1.0)
-                s = t * c
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = (1.0 if zeta >= 0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = c * t
                 for k in range(n):
                     akp = A[k, p]
                     akq = A[k, q]
                     A[k, p] = c * akp - s * akq
                     A[k, q] = s * akp + c * akq
-                for k in range(n):
-                    apk = A[p, k]
-                    aqk = A[q, k]
-                    A[p, k] = c * apk - s * aqk
-                    A[q, k] = s * apk + c * aqk
+        if not rotated:
+            break
     lo = np.inf
     hi = 0.0
-    for i in range(n):
-        v = A[i, i]
+    for j in range(n):
+        v = 0.0
+        for k in range(n):
+            v += A[k, j] * A[k, j]
+        v = math.sqrt(v)
         lo = min(lo, v)
         hi = max(hi, v)
     if lo <= 0.0:
         return np.inf
-    return math.sqrt(hi / lo)
+    return hi / lo
 
 
 @njit(cache=True)
@@ -667,11 +678,15 @@ def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, re
 
 @njit(cache=True)
 def closed_loop_rk4(y, seg, record_every, Mc, Ic, wv, ppar, payload, refc, refp, R3,
-                    cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, K6, rec):
+                    cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, K6, rec, cur, budget):
     """RK4 closed loop over event-separated segments ``seg`` (rows t0, t1, steps), recording in place.
 
     Returns ``(status, t_stop, samples, steps)``: status 0 success, 1 non-finite, 2 state bound
-    exceeded, 3 mass matrix not positive definite. ``y`` holds the last good state.
+    exceeded, 3 mass matrix not positive definite, 4 paused after ``budget`` steps. ``y`` holds the
+    last good state. ``cur`` (int64: segment, step in it, samples, steps so far, sample pending)
+    is where the loop starts and, when paused, where it stopped: calling again with the same
+    arrays continues exactly where it left off (the caller checks for Ctrl-C and reports progress
+    between calls; the result does not depend on ``budget``, tested).
     """
     n = ipar[3]
     N = y.size
@@ -683,16 +698,26 @@ def closed_loop_rk4(y, seg, record_every, Mc, Ic, wv, ppar, payload, refc, refp,
     yt = K6[4]
     yn = K6[5]
     nseg = seg.shape[0]
-    s = 0
-    pending = True  # the current (t, y) is to be recorded, from the next first RK4 stage
-    gstep = 0
-    for sg in range(nseg):
+    sg0 = cur[0]
+    s = cur[2]
+    gstep = cur[3]
+    pending = cur[4] != 0  # the current (t, y) is to be recorded, from the next first RK4 stage
+    done = 0
+    for sg in range(sg0, nseg):
         t0 = seg[sg, 0]
         t1 = seg[sg, 1]
         steps = int(seg[sg, 2])
         hh = (t1 - t0) / steps
-        for i in range(steps):
+        for i in range(cur[1] if sg == sg0 else 0, steps):
             t = t0 + i * hh
+            if done >= budget:
+                cur[0] = sg
+                cur[1] = i
+                cur[2] = s
+                cur[3] = gstep
+                cur[4] = 1 if pending else 0
+                return 4, t, s, gstep
+            done += 1
             ok = closed_loop_rhs(t, y, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
                                  sig, J, H, a, dw, pw, pm, nz, k1)
             if pending:

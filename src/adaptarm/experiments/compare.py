@@ -19,24 +19,39 @@ overlay figures of the tracking error, the torque and the end-effector path.
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 from typing import Annotated
 
 import numpy as np
-from pydantic import Field, TypeAdapter, ValidationError
+from pydantic import AfterValidator, Field, TypeAdapter, ValidationError
 
 from ..errors import ConfigError
 from ..results import SimulationResult, tracking_metrics, write_json
-from .config import AnyController, _Strict, format_validation_error, load_config, parse_config, read_toml, validate
+from .config import AnyController, SafeName, _Strict, format_validation_error, load_config, parse_config, read_toml, validate
 from .scenario import build_scenario, run_scenario
 
 __all__ = ["load_comparison", "run_comparison", "comparison_row"]
 
 
+_FILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")
+
+
+def _file_name(v: str) -> str:
+    """Controller names become file names (``NAME.npz``): refuse separators, ``..`` and the like."""
+    if not _FILE_NAME.fullmatch(v) or ".." in v:
+        raise ValueError(f"controller name {v[:80]!r} must be 1–64 letters, digits and _ . + - (starting with a letter"
+                         " or digit, no '..'): it names the run's file")
+    return v
+
+
+ControllerName = Annotated[str, AfterValidator(_file_name)]
+
+
 class CompareConfig(_Strict):
-    name: Annotated[str, Field(min_length=1)]
+    name: SafeName
     base: str
-    controllers: Annotated[dict[str, dict], Field(min_length=1)]
+    controllers: Annotated[dict[ControllerName, dict], Field(min_length=1)]
 
 
 def load_comparison(path):
@@ -129,7 +144,11 @@ def run_comparison(name: str, base: dict, controllers: dict, out_dir, progress=N
     # build (and so validate) every controller before running any
     built = {}
     for cname, ctable in controllers.items():
-        cfg = parse_config(dict(base, controller=ctable, name=f"{name}:{cname}"))
+        try:
+            _file_name(cname)
+        except ValueError as exc:
+            raise ConfigError(f"controllers.{cname[:80]}", str(exc)) from None
+        cfg = parse_config(dict(base, controller=ctable, name=f"{name}:{cname}"[:128]))
         try:
             built[cname] = (cfg, build_scenario(cfg))
         except ConfigError as exc:

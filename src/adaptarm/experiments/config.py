@@ -15,16 +15,38 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, PositiveFloat, NonNegativeFloat, Tag, ValidationError, field_validator
+from pydantic import (AfterValidator, BaseModel, ConfigDict, Discriminator, Field, PositiveFloat, NonNegativeFloat, Tag,
+                      ValidationError, field_validator, model_validator)
 
+from .._io import read_user_file
 from ..errors import ConfigError
+from ..limits import MAX_CONFIG_BYTES, MAX_NAME_CHARS, MAX_TOML_DEPTH
 from ..rbf import LAYOUTS
 
-__all__ = ["ScenarioConfig", "load_config", "parse_config", "format_validation_error"]
+__all__ = ["ScenarioConfig", "load_config", "parse_config", "format_validation_error", "SafeName"]
 
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+def _no_control(v: str) -> str:
+    bad = next((c for c in v if (ord(c) < 32 and c not in "\t") or 0x7F <= ord(c) < 0xA0), None)
+    if bad is not None:
+        raise ValueError(f"contains the control character {bad!r}; use printable text")
+    return v
+
+
+def _no_control_multiline(v: str) -> str:
+    return _no_control(v.replace("\n", " "))
+
+
+#: A name shown on the terminal and in figures: 1–128 printable characters.
+SafeName = Annotated[str, Field(min_length=1, max_length=MAX_NAME_CHARS), AfterValidator(_no_control)]
+#: Free text (descriptions): up to 4,000 printable characters and newlines.
+SafeText = Annotated[str, Field(max_length=4000), AfterValidator(_no_control_multiline)]
+#: A robot, frame or joint name: printable, at most 256 characters.
+Identifier = Annotated[str, Field(min_length=1, max_length=256), AfterValidator(_no_control)]
 
 
 PositiveGain = Annotated[float, Field(gt=0)]
@@ -43,6 +65,15 @@ class TwoLinkRobotConfig(_Strict):
     l2: PositiveFloat = 1.0
     g: float = 9.8
     payload: NonNegativeFloat = 0.0
+
+    @model_validator(mode="after")
+    def _definite(self):
+        from ..robots.two_link import check_lumped_parameters
+
+        problem = check_lumped_parameters(self.P)
+        if problem:
+            raise ValueError(problem)
+        return self
 
 
 class PlanarRobotConfig(_Strict):
@@ -63,11 +94,11 @@ class UrdfRobotConfig(_Strict):
     """A URDF arm through Pinocchio: an example-robot-data ``name`` or a URDF ``path``."""
 
     model: Literal["urdf"]
-    name: str | None = None
-    path: str | None = None
-    frame: str | None = None
+    name: Identifier | None = None
+    path: Annotated[str, Field(min_length=1, max_length=4096), AfterValidator(_no_control)] | None = None
+    frame: Identifier | None = None
     task: Literal["planar", "position", "pose"] = "position"
-    lock: dict[str, float] = {}
+    lock: dict[Identifier, float] = {}
     payload: NonNegativeFloat = 0.0
     payload_inertia: NonNegativeFloat = 0.0
     gravity: Annotated[list[float], Field(min_length=3, max_length=3)] = [0.0, 0.0, -9.81]
@@ -129,7 +160,7 @@ class NetworkConfig(_Strict):
     points: Union[Annotated[int, Field(ge=1)], list[Annotated[int, Field(ge=1)]], None] = None
     seed: int = 0
     per_element: bool = False
-    samples_from: str | None = None
+    samples_from: Annotated[str, Field(min_length=1, max_length=4096), AfterValidator(_no_control)] | None = None
 
     @field_validator("layout")
     @classmethod
@@ -267,8 +298,8 @@ class MetricsConfig(_Strict):
 class ScenarioConfig(_Strict):
     """A whole scenario: plant, initial state, reference, events, controller, solver, metrics."""
 
-    name: Annotated[str, Field(min_length=1)]
-    description: str = ""
+    name: SafeName
+    description: SafeText = ""
     robot: RobotConfig
     initial: InitialConfig = InitialConfig()
     reference: ReferenceConfig
@@ -329,20 +360,38 @@ def parse_config(data: dict) -> ScenarioConfig:
     return cfg
 
 
+def _depth(obj) -> int:
+    """Nesting depth of tables and arrays, iteratively (no recursion on hostile input)."""
+    deepest = 0
+    stack = [(obj, 1)]
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        if d > MAX_TOML_DEPTH:
+            break
+        children = node.values() if isinstance(node, dict) else node if isinstance(node, list) else ()
+        stack.extend((c, d + 1) for c in children if isinstance(c, (dict, list)))
+    return deepest
+
+
 def read_toml(path, what: str = "config") -> dict:
-    """Read a TOML file; a missing, unreadable or malformed file is a one-line :class:`ConfigError`."""
+    """Read a TOML file; a missing, unreadable, oversized, non-regular or malformed file is a
+    one-line :class:`ConfigError` (limits in :mod:`adaptarm.limits`)."""
     path = Path(path)
+    raw = read_user_file(path, what, MAX_CONFIG_BYTES)
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError("", f"{path}: no such {what} file") from None
-    except (IsADirectoryError, PermissionError, OSError) as exc:
-        raise ConfigError("", f"{path}: cannot read {what} ({exc.strerror or exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("", f"{path}: not valid TOML ({exc})") from None
+        text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError("", f"{path}: not valid TOML (not UTF-8 text)") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("", f"{path}: not valid TOML ({str(exc).splitlines()[0]})") from None
+    except RecursionError:
+        raise ConfigError("", f"{path}: nested too deeply (more than {MAX_TOML_DEPTH} levels)") from None
+    if _depth(data) > MAX_TOML_DEPTH:
+        raise ConfigError("", f"{path}: nested too deeply (more than {MAX_TOML_DEPTH} levels)")
+    return data
 
 
 def load_config(path) -> ScenarioConfig:

@@ -17,9 +17,18 @@ A sweep file names a base scenario and the fields to vary::
     field = "controller.networks.G.sigma2"
     values = [1.0, 10.0]                # a grid axis (grid sampling only)
 
-Each run is identified by a hash of its values and written atomically to
-``DIR/runs/<id>.json`` (values, status, message, metrics), so a sweep killed and started again
-with the same command skips what is done and loses nothing. A run whose config is invalid,
+Each run is identified by its content: a hash of the fully resolved scenario it runs (the base
+with the point's values applied, every default filled in) and adaptarm's version. Its record is
+written atomically to ``DIR/runs/<id>.json`` (values, status, message, metrics), so a sweep
+killed and started again with the same command skips what is done and loses nothing, while a
+changed base scenario (or another version of adaptarm) gives new ids and reruns — the summary
+counts the earlier records it did not reuse. Records are never deleted: going back to an
+earlier base reuses its runs.
+
+One sweep at a time holds ``DIR`` (a lock file, released when the sweep ends or dies); a second
+sweep into the same folder refuses, naming the holder. Ctrl-C cancels queued runs, stops
+running ones, writes the table of what finished and exits with 130; worker processes end when
+the sweep process dies, however it dies. A run whose config is invalid,
 that diverges or that raises is recorded with its status and message; the sweep goes on. At
 the end ``DIR/results.csv`` (and ``results.parquet`` when pandas with a Parquet engine is
 installed) hold one row per run with the swept values and every scalar metric, and figures
@@ -34,9 +43,15 @@ from __future__ import annotations
 import copy
 import csv
 import hashlib
+import io
 import json
 import math
 import os
+import signal
+import socket
+import sys
+import threading
+import time
 import traceback
 from pathlib import Path
 from typing import Annotated, Literal
@@ -45,10 +60,15 @@ import numpy as np
 from pydantic import Field, model_validator
 from scipy.stats import qmc
 
+from .._io import OutputError, atomic_write
+from .._version import __version__
 from ..errors import ConfigError, MissingExtraError
-from .config import _Strict, load_config, parse_config, read_toml, validate
+from ..limits import MAX_RUNS
+from .config import SafeName, _Strict, load_config, parse_config, read_toml, validate
 
-__all__ = ["SweepConfig", "load_sweep", "sweep_points", "run_sweep"]
+__all__ = ["SweepConfig", "load_sweep", "sweep_points", "run_sweep", "run_identity", "SweepInterrupted", "MAX_RUNS"]
+
+
 
 
 class ParameterConfig(_Strict):
@@ -85,7 +105,7 @@ class PlotConfig(_Strict):
 
 
 class SweepConfig(_Strict):
-    name: Annotated[str, Field(min_length=1)]
+    name: SafeName
     base: str
     sampling: SamplingConfig = SamplingConfig()
     parameters: Annotated[list[ParameterConfig], Field(min_length=1)]
@@ -103,8 +123,13 @@ def load_sweep(path) -> tuple[SweepConfig, dict]:
         for i, p in enumerate(cfg.parameters):
             if p.values is None:
                 raise ConfigError(f"parameters.{i}.values", "grid sampling needs a list of values for every field")
+        total = math.prod(len(p.values) for p in cfg.parameters)
+        if total > MAX_RUNS:
+            raise ConfigError("parameters", f"the grid has {total:.3g} points, more than the {MAX_RUNS} runs a sweep may have")
     elif cfg.sampling.samples is None:
         raise ConfigError("sampling.samples", f"{cfg.sampling.method} sampling needs a number of samples")
+    elif cfg.sampling.samples > MAX_RUNS:
+        raise ConfigError("sampling.samples", f"{cfg.sampling.samples} samples, more than the {MAX_RUNS} runs a sweep may have")
     for i, p in enumerate(cfg.parameters):
         _check_path(base, p.field, f"parameters.{i}.field")
     for i, pl in enumerate(cfg.plots):
@@ -166,30 +191,44 @@ def sweep_points(cfg: SweepConfig) -> list[dict]:
     return points
 
 
-def run_id(point: dict) -> str:
-    return hashlib.sha1(json.dumps(point, sort_keys=True, default=str).encode()).hexdigest()[:16]
+def _point_config(base: dict, point: dict) -> dict:
+    cfg_dict = copy.deepcopy(base)
+    for f, v in point.items():
+        _set(cfg_dict, f, v)
+    return cfg_dict
+
+
+def run_identity(base: dict, point: dict) -> str:
+    """The id of one run: a hash of everything that determines its result.
+
+    That is the fully resolved scenario (``base`` with the point applied, validated, every default
+    filled in) and adaptarm's version. A point whose scenario is invalid is identified by the
+    unresolved mapping (it is recorded as ``invalid`` without running).
+    """
+    cfg_dict = _point_config(base, point)
+    try:
+        resolved = parse_config(cfg_dict).model_dump(mode="json")
+    except ConfigError:
+        resolved = {"unresolved": cfg_dict}
+    key = json.dumps({"adaptarm": __version__, "scenario": resolved}, sort_keys=True, default=str, separators=(",", ":"))
+    return hashlib.sha256(key.encode()).hexdigest()[:20]
 
 
 def _atomic_json(path: Path, obj):
     from ..results import _clean
 
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(_clean(obj), allow_nan=False))
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(_clean(obj), allow_nan=False))
 
 
-def run_point(base: dict, point: dict, runs_dir: str) -> dict:
+def run_point(base: dict, point: dict, runs_dir: str, rid: str | None = None) -> dict:
     """Run one sweep point and write its record atomically; never raises for a bad run."""
     from ..results import tracking_metrics
     from .scenario import build_scenario, run_scenario
 
-    rid = run_id(point)
-    record = {"id": rid, "values": point, "status": "success", "message": "", "metrics": {}}
+    rid = rid or run_identity(base, point)
+    record = {"id": rid, "values": point, "status": "success", "message": "", "metrics": {}, "adaptarm": __version__}
     try:
-        cfg_dict = copy.deepcopy(base)
-        for f, v in point.items():
-            _set(cfg_dict, f, v)
-        cfg = parse_config(cfg_dict)
+        cfg = parse_config(_point_config(base, point))
         res = run_scenario(build_scenario(cfg))
         m = tracking_metrics(res, cfg.metrics.windows)
         record["status"], record["message"] = res.status, res.message
@@ -203,6 +242,20 @@ def run_point(base: dict, point: dict, runs_dir: str) -> dict:
         record["traceback"] = traceback.format_exc(limit=5)
     _atomic_json(Path(runs_dir) / f"{rid}.json", record)
     return record
+
+
+def _valid_record(rec, rid: str | None = None) -> bool:
+    """A record as :func:`run_point` writes it (anything else is rerun)."""
+    return (isinstance(rec, dict) and isinstance(rec.get("id"), str) and (rid is None or rec["id"] == rid)
+            and isinstance(rec.get("values"), dict) and isinstance(rec.get("status"), str)
+            and isinstance(rec.get("message"), str) and isinstance(rec.get("metrics"), dict))
+
+
+def _read_record(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError, RecursionError):
+        return None
 
 
 def _flatten_metrics(m: dict) -> dict:
@@ -230,19 +283,21 @@ def write_table(out_dir: Path, cfg: SweepConfig, records: list[dict]) -> list[Pa
     header = ["id", *fields, "status", "message", *metric_keys]
     written = []
     path = out_dir / "results.csv"
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=header)
-        w.writeheader()
-        for row in rows:
-            w.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in header})
-    os.replace(tmp, path)
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=header)
+    w.writeheader()
+    for row in rows:
+        w.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in header})
+    atomic_write(path, buf.getvalue())
     written.append(path)
     try:
         import pandas as pd
 
+        from .._io import atomic_path
+
         df = pd.DataFrame(rows, columns=header)
-        df.to_parquet(out_dir / "results.parquet", index=False)
+        with atomic_path(out_dir / "results.parquet") as tmp:
+            df.to_parquet(tmp, index=False)
         written.append(out_dir / "results.parquet")
     except Exception:  # pandas or a Parquet engine missing: CSV only (documented)
         pass
@@ -308,78 +363,224 @@ def sweep_figures(out_dir: Path, cfg: SweepConfig, records: list[dict]) -> list[
         ax.set_title(f"{cfg.name}: {pl.metric}{note}", fontsize=10)
         fig.tight_layout()
         p = out_dir / f"plot_{i + 1}_{pl.metric}_vs_{'_'.join(f.split('.')[-1] for f in pl.fields)}.png"
-        fig.savefig(p, dpi=110)
+        from .._io import atomic_path
+
+        with atomic_path(p, suffix=".png") as tmp:
+            fig.savefig(tmp, dpi=110)
         made.append(p)
     return made
 
 
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a sweep: queued runs cancelled, running ones stopped, the table of what
+    finished written. ``summary`` is the summary of the finished runs."""
+
+    def __init__(self, summary: dict):
+        self.summary = summary
+        super().__init__(f"sweep interrupted: {summary['finished']} of {summary['runs']} runs finished;"
+                         f" table of those written to {summary['tables'][0] if summary['tables'] else '(nothing)'}")
+
+
+class _FolderLock:
+    """An exclusive lock on a sweep folder (``fcntl.flock`` on ``DIR/.sweep.lock``).
+
+    The kernel releases it when the holder exits or dies, so a killed sweep never leaves a stale
+    lock. The file names the holder (host, pid, start time, command) for the refusal message.
+    """
+
+    def __init__(self, folder: Path):
+        self.path = folder / ".sweep.lock"
+        self.fh = None
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:  # no flock (not POSIX): sweeps are not locked
+            return self
+        try:
+            fh = open(self.path, "a+")
+        except OSError as exc:
+            raise OutputError(f"{self.path}: cannot create the sweep lock ({exc.strerror or exc})") from None
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = " ".join(fh.read().split())[:200] or "another process"
+            fh.close()
+            raise OutputError(f"{self.path.parent}: another sweep is running into this folder ({holder});"
+                              " wait for it to finish or choose another --out") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"host {socket.gethostname()} pid {os.getpid()} since {time.strftime('%Y-%m-%d %H:%M:%S')}"
+                 f" command {' '.join(sys.argv)[:120]}\n")
+        fh.flush()
+        self.fh = fh
+        return self
+
+    def __exit__(self, *exc):
+        if self.fh is not None:
+            self.fh.close()  # closing releases the flock
+            self.fh = None
+
+
+def _worker_init(parent_pid: int):
+    """In each local worker: leave Ctrl-C to the parent, and exit when the parent dies.
+
+    On Linux ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` has the kernel kill the worker the moment the
+    parent dies; everywhere, a daemon thread also polls the parent's pid twice a second.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent_pid:  # the parent died before the hook was set
+        os._exit(1)
+
+    def watch():
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, name="adaptarm-parent-watch", daemon=True).start()
+
+
+def _stop_pool(pool, futures):
+    """Cancel what is queued, kill what is running, and reap the workers (Ctrl-C)."""
+    for f in futures:
+        f.cancel()
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        try:
+            p.kill()
+        except (OSError, AttributeError):
+            pass
+    for p in procs:
+        p.join(timeout=2.0)
+
+
 def run_sweep(cfg: SweepConfig, base: dict, out_dir, *, workers: int | None = None, scheduler: str | None = None,
               progress: bool = True) -> dict:
-    """Run (or resume) a sweep into ``out_dir``; returns a summary."""
+    """Run (or resume) a sweep into ``out_dir``; returns a summary.
+
+    The summary has ``runs`` (points of the sweep), ``ran_now``, ``reused`` (records of identical
+    runs found in ``runs/``), ``not_reused`` (records in ``runs/`` for the same swept values whose
+    base scenario or adaptarm version differ — kept, not used), ``damaged`` (unreadable records,
+    rerun), ``statuses``, ``wall_s``, ``tables`` and ``figures``. Ctrl-C raises
+    :class:`SweepInterrupted` after writing the table of the finished runs.
+    """
     out = Path(out_dir)
     runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        runs_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{runs_dir}: cannot create ({exc.strerror or exc})") from None
+    with _FolderLock(out):
+        return _run_locked(cfg, base, out, runs_dir, workers, scheduler, progress)
+
+
+def _run_locked(cfg, base, out, runs_dir, workers, scheduler, progress):
+    for tmp in runs_dir.glob(".*.tmp"):  # left by a run killed while writing (atomic writes)
+        tmp.unlink(missing_ok=True)
     points = sweep_points(cfg)
-    ids = [run_id(p) for p in points]
+    ids = [run_identity(base, p) for p in points]
+    wanted = set(ids)
     done = {}
-    for rid in set(ids):
+    damaged = 0
+    for rid in wanted:
         f = runs_dir / f"{rid}.json"
         if f.is_file():
-            try:
-                done[rid] = json.loads(f.read_text())
-            except (json.JSONDecodeError, OSError):
-                pass  # a damaged record is run again
-    todo = [(rid, p) for rid, p in zip(ids, points) if rid not in done]
-    todo = list({rid: p for rid, p in todo}.items())
+            rec = _read_record(f)
+            if _valid_record(rec, rid):
+                done[rid] = rec
+            else:
+                damaged += 1  # a damaged or foreign record is run again
+    reused = len(done)
+    values_now = {json.dumps(p, sort_keys=True, default=str) for p in points}
+    not_reused = 0
+    for f in runs_dir.glob("*.json"):
+        if f.stem in wanted:
+            continue
+        rec = _read_record(f)
+        if _valid_record(rec) and json.dumps(rec["values"], sort_keys=True, default=str) in values_now:
+            not_reused += 1
+    todo = list({rid: p for rid, p in zip(ids, points) if rid not in done}.items())
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(set(ids)), initial=len(done), desc=cfg.name, unit="run")
-    import time
+        bar = tqdm(total=len(wanted), initial=len(done), desc=cfg.name, unit="run")
+
+    def finished(rec):
+        done[rec["id"]] = rec
+        if bar:
+            bar.update(1)
 
     t0 = time.perf_counter()
-    if todo:
-        if scheduler:
-            try:
-                from dask.distributed import Client, as_completed
-            except ImportError:
-                raise MissingExtraError("running a sweep on a Dask cluster", "distributed") from None
-            with Client(scheduler) as client:
-                futures = client.map(run_point, [base] * len(todo), [p for _, p in todo], [str(runs_dir)] * len(todo),
-                                     pure=False)
-                for fut in as_completed(futures):
-                    rec = fut.result()
-                    done[rec["id"]] = rec
-                    if bar:
-                        bar.update(1)
-        else:
-            from concurrent.futures import ProcessPoolExecutor, as_completed as cf_completed
-
-            workers = workers or os.cpu_count() or 1
-            if workers == 1:
-                for rid, p in todo:
-                    done[rid] = run_point(base, p, str(runs_dir))
-                    if bar:
-                        bar.update(1)
-            else:
-                with ProcessPoolExecutor(max_workers=workers) as pool:
-                    futs = [pool.submit(run_point, base, p, str(runs_dir)) for _, p in todo]
-                    for fut in cf_completed(futs):
-                        rec = fut.result()
-                        done[rec["id"]] = rec
-                        if bar:
-                            bar.update(1)
-    if bar:
-        bar.close()
+    interrupted = False
+    try:
+        if todo and scheduler:
+            _run_dask(scheduler, base, todo, runs_dir, finished)
+        elif todo:
+            _run_local(base, todo, runs_dir, workers, finished)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        if bar:
+            bar.close()
     wall = time.perf_counter() - t0
-    records = [done[rid] for rid in dict.fromkeys(ids)]
+    records = [done[rid] for rid in dict.fromkeys(ids) if rid in done]
     tables = write_table(out, cfg, records)
-    figs = sweep_figures(out, cfg, records)
+    figs = [] if interrupted else sweep_figures(out, cfg, records)
     statuses: dict[str, int] = {}
     for r in records:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
-    summary = {"name": cfg.name, "runs": len(records), "ran_now": len(todo), "statuses": statuses, "wall_s": wall,
+    summary = {"name": cfg.name, "runs": len(wanted), "finished": len(records), "ran_now": len(records) - reused,
+               "reused": reused, "not_reused": not_reused, "damaged": damaged, "interrupted": interrupted,
+               "statuses": statuses, "wall_s": wall, "adaptarm": __version__,
                "tables": [str(p) for p in tables], "figures": [str(p) for p in figs]}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    if interrupted:
+        raise SweepInterrupted(summary)
     return summary
+
+
+def _run_local(base, todo, runs_dir, workers, finished):
+    workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))
+    if workers == 1:
+        for rid, p in todo:
+            finished(run_point(base, p, str(runs_dir), rid))
+        return
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init, initargs=(os.getpid(),))
+    futs = []
+    try:
+        futs = [pool.submit(run_point, base, p, str(runs_dir), rid) for rid, p in todo]
+        for fut in as_completed(futs):
+            finished(fut.result())
+    except BaseException:
+        _stop_pool(pool, futs)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _run_dask(scheduler, base, todo, runs_dir, finished):
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError:
+        raise MissingExtraError("running a sweep on a Dask cluster", "distributed") from None
+    with Client(scheduler) as client:
+        futures = client.map(run_point, [base] * len(todo), [p for _, p in todo], [str(runs_dir)] * len(todo),
+                             [rid for rid, _ in todo], pure=False)
+        try:
+            for fut in as_completed(futures):
+                finished(fut.result())
+        except BaseException:
+            client.cancel(futures, force=True)
+            raise

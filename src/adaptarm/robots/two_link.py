@@ -29,9 +29,25 @@ from .._checks import finite_array
 from ..errors import ShapeError
 from .base import RobotModel
 
-__all__ = ["Ge1997TwoLink", "PAPER_P"]
+__all__ = ["Ge1997TwoLink", "PAPER_P", "check_lumped_parameters"]
 
 PAPER_P = (1.66, 0.42, 0.63, 3.75, 1.25)
+
+
+def check_lumped_parameters(P) -> str:
+    """Why ``P`` gives no physical arm, or ``""``.
+
+    ``D(q)`` is positive definite for every ``q`` iff ``p2 > 0`` and ``p1 p2 > p3²``: its
+    lower-right entry is ``p2`` and ``det D = p1 p2 − p3² cos² q2 ≥ p1 p2 − p3²``. A tip payload
+    keeps both true (it adds ``p_l l²`` terms whose own determinant is zero).
+    """
+    p1, p2, p3 = (float(v) for v in P[:3])
+    if not p2 > 0:
+        return f"P[1] = {p2:g} must be > 0: D(q) would not be positive definite"
+    if not p1 * p2 > p3 * p3:
+        return (f"P[0]·P[1] = {p1 * p2:g} must exceed P[2]² = {p3 * p3:g}: D(q) would not be positive definite"
+                " (det D = p1 p2 − p3² cos² q2)")
+    return ""
 
 
 @dataclass(frozen=True)
@@ -48,6 +64,9 @@ class Ge1997TwoLink(RobotModel):
 
     def __post_init__(self):
         P = finite_array("P", self.P, (5,))
+        problem = check_lumped_parameters(P)
+        if problem:
+            raise ShapeError(f"P: {problem}")
         object.__setattr__(self, "P", tuple(float(p) for p in P))
         for name in ("l1", "l2"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):

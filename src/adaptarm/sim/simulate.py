@@ -26,6 +26,7 @@ from scipy.integrate import solve_ivp
 
 from .._checks import finite_array
 from ..errors import AdaptarmError, ConfigError, ShapeError
+from ..limits import check_run_size
 from ..results import SimulationResult
 from ..taskspace import task_space_dynamics
 from .integrators import rk4_step, step_count
@@ -138,6 +139,7 @@ def simulate(
         raise ConfigError("solver.method", f"expected one of {', '.join(SOLVERS)}, got {method!r}")
     if int(record_every) < 1:
         raise ConfigError("solver.record_every", "must be >= 1")
+    check_run_size(float(t_final), float(dt), int(record_every), n, int(plant.task_dim))
     if getattr(controller, "n", n) != n:
         raise ShapeError(f"controller is built for {controller.n} joints, the plant has {n}")
     if reference.dim != plant.task_dim:
@@ -192,6 +194,7 @@ def simulate(
                 res = run_closed_loop(
                     plant, controller, reference, y0=y, t_final=float(t_final), dt=float(dt), events_later=later,
                     record_every=int(record_every), state_bound=float(state_bound), config=config, faults=faults,
+                    progress=progress,
                 )
                 if progress is not None:
                     progress(float(res.t[-1]), t_final)

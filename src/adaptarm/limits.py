@@ -1,0 +1,64 @@
+"""Size limits checked before any work starts, so a mistyped number is refused at once.
+
+A run is estimated up front — integration steps, recorded samples and the memory they take,
+network nodes — and refused past these limits with the estimate in the message
+(:class:`~adaptarm.errors.ConfigError`, exit 2 on the command line). They are far above what
+any study needs (the paper's is 1e4 steps, 1e4 samples, 400 nodes) and below what this kind
+of machine (24 GiB) can hold or finish in a day.
+
+=====================  ==========  ==============================================================
+limit                  value       what it bounds
+=====================  ==========  ==============================================================
+``MAX_STEPS``          2e8         integration steps of one run (t_final / dt; 55 h at 1 ms)
+``MAX_RECORD_BYTES``   4 GiB       recorded signals of one run (samples × bytes per sample)
+``MAX_NODES``          1e6         Gaussian nodes of one matrix's networks (sum over elements)
+``MAX_RUNS``           1e6         runs of one sweep (see :mod:`adaptarm.experiments.sweep`)
+``MAX_CONFIG_BYTES``   1 MiB       size of a TOML config, sweep or comparison file
+``MAX_TOML_DEPTH``     32          nesting of tables and arrays in such a file
+``MAX_NAME_CHARS``     128         a scenario, sweep, comparison or controller name
+=====================  ==========  ==============================================================
+"""
+
+from __future__ import annotations
+
+import math
+
+from .errors import ConfigError
+
+__all__ = ["MAX_STEPS", "MAX_RECORD_BYTES", "MAX_NODES", "MAX_RUNS", "MAX_CONFIG_BYTES", "MAX_TOML_DEPTH", "MAX_NAME_CHARS",
+           "check_run_size"]
+
+MAX_STEPS = 200_000_000
+MAX_RECORD_BYTES = 4 * 2**30
+MAX_NODES = 1_000_000
+MAX_RUNS = 1_000_000
+MAX_CONFIG_BYTES = 2**20
+MAX_TOML_DEPTH = 32
+MAX_NAME_CHARS = 128
+
+# bytes per recorded sample: the numeric columns plus, on the numpy path, one small array object
+# per signal (about 112 bytes each for the 23 signals)
+_SAMPLE_OVERHEAD = 23 * 112
+
+
+def _human(nbytes: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if nbytes < 1024 or unit == "TiB":
+            return f"{nbytes:.3g} {unit}"
+        nbytes /= 1024
+    return f"{nbytes:.3g} TiB"  # pragma: no cover
+
+
+def check_run_size(t_final: float, dt: float, record_every: int, n: int, m: int, *, dt_field: str = "solver.dt"):
+    """Refuse a run whose step count or recording would exceed the limits; returns ``(steps, samples, bytes)``."""
+    steps = math.ceil(t_final / dt - 1e-9)
+    if steps > MAX_STEPS:
+        raise ConfigError(dt_field, f"t_final / dt = {t_final:g} / {dt:g} is {steps:.3g} steps, more than the"
+                          f" {MAX_STEPS:.0e} a run may take; lengthen dt or shorten t_final")
+    samples = steps // max(1, int(record_every)) + 2
+    width = 1 + 3 * n + 9 * m + 10
+    nbytes = samples * (8 * width + _SAMPLE_OVERHEAD)
+    if nbytes > MAX_RECORD_BYTES:
+        raise ConfigError("solver.record_every", f"recording {samples:.3g} samples would take about {_human(nbytes)},"
+                          f" more than the {_human(MAX_RECORD_BYTES)} allowed; raise record_every")
+    return steps, samples, nbytes

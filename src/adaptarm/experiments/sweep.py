@@ -534,6 +534,11 @@ def _run_locked(cfg, base, out, runs_dir, workers, scheduler, progress):
         if bar:
             bar.close()
     wall = time.perf_counter() - t0
+    if interrupted:  # runs whose records landed before their results reached this process
+        for rid in wanted - set(done):
+            rec = _read_record(runs_dir / f"{rid}.json") if (runs_dir / f"{rid}.json").is_file() else None
+            if _valid_record(rec, rid):
+                done[rid] = rec
     records = [done[rid] for rid in dict.fromkeys(ids) if rid in done]
     tables = write_table(out, cfg, records)
     figs = [] if interrupted else sweep_figures(out, cfg, records)

@@ -91,13 +91,21 @@ def test_robust_laws(rng):
     np.testing.assert_allclose(em.dw, raw.dw - 0.7 * np.linalg.norm(raw.r) * gw, rtol=1e-12, atol=1e-15)
     dz = _paper_ctl(dead_zone=np.linalg.norm(raw.r) * 1.01).evaluate(0.0, q, qd, ref, w)
     assert not dz.dw.any()
-    # projection: on the ball's surface with an outward law, the weight norm stops growing (wᵀẇ = 0)
+    # projection, both branches. The paper's law does not depend on the weights, so ±w see the same
+    # raw ẇ: at w_out it points out of the ball, at w_in = −w_out into it.
+    w_out = w if w @ raw.dw > 0 else -w
+    w_in = -w_out
+    assert base.evaluate(0.0, q, qd, ref, w_in).dw @ w_in < 0 < base.evaluate(0.0, q, qd, ref, w_out).dw @ w_out
     R = 0.999 * float(np.linalg.norm(w))  # just inside the weights' norm: the projection is active
-    pr = _paper_ctl(projection_radius=R).evaluate(0.0, q, qd, ref, w)
-    if w @ raw.dw > 0:
-        assert abs(w @ pr.dw) < 1e-10 * np.linalg.norm(raw.dw) * R
-    else:
-        np.testing.assert_array_equal(pr.dw, raw.dw)
+    proj = _paper_ctl(projection_radius=R)
+    # outward on the surface: the normal component is removed and the norm stops growing (wᵀẇ = 0)
+    pr = proj.evaluate(0.0, q, qd, ref, w_out)
+    assert abs(w_out @ pr.dw) < 1e-10 * np.linalg.norm(raw.dw) * R
+    assert np.linalg.norm(pr.dw - raw.dw) > 1e-3 * np.linalg.norm(raw.dw)  # it did act
+    # inward: the law is left alone
+    np.testing.assert_array_equal(proj.evaluate(0.0, q, qd, ref, w_in).dw, raw.dw)
+    # inside the ball: left alone whatever the direction
+    np.testing.assert_array_equal(_paper_ctl(projection_radius=2 * R).evaluate(0.0, q, qd, ref, w_out).dw, raw.dw)
 
 
 def test_projection_keeps_weights_in_the_ball():

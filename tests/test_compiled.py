@@ -14,7 +14,7 @@ from adaptarm.errors import ConfigError
 from adaptarm.experiments import build_scenario, ge1997_config
 from adaptarm.rbf import make_network
 from adaptarm.references import Circle, Setpoint
-from adaptarm.robots import CartesianPointMass, PlanarArm
+from adaptarm.robots import CartesianPointMass, Ge1997TwoLink, PlanarArm
 from adaptarm.sim import PayloadChange, simulate
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="numba (extra 'fast') not installed")
@@ -122,3 +122,91 @@ def test_noise_saturation_and_robust_adaptation_on_both_paths(robust):
     assert np.abs(a.tau[:, 0]).max() <= 60.0 + 1e-12
     d = max_diff(a, b)
     assert max(d.values()) < TOL, sorted(d.items(), key=lambda kv: -kv[1])[:3]
+
+
+@pytest.mark.parametrize("switching,layer", [("sign", 0.0), ("sat", 0.05), ("tanh", 0.05)])
+def test_robust_term_every_switching_on_both_paths(switching, layer):
+    """k_s·s(r) (5.4) with k_s > 0 in each of its forms, against numpy: a sign error in any compiled
+    branch moves F_x by 2 k_s."""
+    scn = build_scenario(ge1997_config(2, t_final=1.5))
+    c = scn.controller
+    ctl = RBFTaskSpaceController(c.kinematics, c.D_net, c.C_net, c.G_net, K=10.0, Lambda=5.0, ks=3.0,
+                                 switching=switching, boundary_layer=layer, Gamma=0.02, Q=0.1, N=5.0)
+    a, b = both(scn.plant, ctl, scn.reference, q0=scn.q0, t_final=1.5, dt=1e-3)
+    assert a.ok and b.ok
+    d = max_diff(a, b)
+    assert max(d.values()) < TOL, sorted(d.items(), key=lambda kv: -kv[1])[:3]
+    # the term is really there: it changes the run against k_s = 0
+    plain = simulate(scn.plant, RBFTaskSpaceController(c.kinematics, c.D_net, c.C_net, c.G_net, K=10.0, Lambda=5.0,
+                                                       Gamma=0.02, Q=0.1, N=5.0), scn.reference, q0=scn.q0,
+                     t_final=1.5, backend="numba")
+    assert np.abs(plain.Fx - b.Fx).max() > 0.5
+
+
+def test_chunked_compiled_loop_is_exact_and_reports_progress():
+    """The compiled loop paused every few steps and resumed gives bit-identical results."""
+    from adaptarm.compiled.backend import run_closed_loop
+
+    scn = build_scenario(ge1997_config(2, t_final=1.0))
+    y0 = np.concatenate([scn.q0, np.zeros(2), scn.controller.init_state()])
+    kw = dict(y0=y0, t_final=1.0, dt=1e-3, events_later=[PayloadChange(0.4, 0.5)], record_every=3,
+              state_bound=1e4, config={})
+    whole = run_closed_loop(scn.plant, scn.controller, scn.reference, **kw)
+    seen = []
+    pieces = run_closed_loop(scn.plant, scn.controller, scn.reference, chunk_steps=7,
+                             progress=lambda t, T: seen.append(t), **kw)
+    np.testing.assert_array_equal(whole.t, pieces.t)
+    for k in whole.signals:
+        np.testing.assert_array_equal(whole.signals[k], pieces.signals[k], err_msg=k)
+    np.testing.assert_array_equal(whole.final_state, pieces.final_state)
+    assert len(seen) > 100 and seen == sorted(seen) and 0 < seen[-1] < 1.0
+
+
+def test_condition_number_agrees_with_numpy_through_the_singularity_cut_off():
+    """The compiled cond(J) (one-sided Jacobi on J) on the 2-link Jacobian as q₂ → 0 (cond ≈ 5/q₂),
+    across the 1e8 cut-off, against the exact condition number of the floating-point J (from its
+    Frobenius norm and determinant in exact rational arithmetic) and against numpy's SVD. Any
+    backward-stable method computes σ_min with an absolute error of order ε·σ_max, so cond's
+    relative error is of order ε·cond (observed: ≤ 0.3·ε·cond for both): the bounds are ε·cond
+    against the exact value and 2·ε·cond between the two paths (2e-8 and 4e-8 at the cut-off)."""
+    from decimal import Decimal, getcontext
+    from fractions import Fraction
+
+    from adaptarm.compiled import kernels
+
+    getcontext().prec = 60
+    arm = Ge1997TwoLink()
+    A = np.zeros((2, 2))
+    eps = np.finfo(float).eps
+    for q2 in np.geomspace(1e-1, 1e-10, 91):
+        J = arm.jacobian(np.array([0.3, q2]))
+        a, b, c, d = (Fraction(float(v)) for v in J.ravel())
+        F, det = a * a + b * b + c * c + d * d, abs(a * d - b * c)
+        Fd, dd = (Decimal(x.numerator) / Decimal(x.denominator) for x in (F, det))
+        exact = float((Fd + (Fd * Fd - 4 * dd * dd).sqrt()) / (2 * dd))
+        got = kernels._cond2(J, A)
+        ref = np.linalg.cond(J)
+        assert abs(got - exact) <= max(1e-13, eps * exact) * exact, (q2, got, exact)
+        assert abs(ref - exact) <= max(1e-13, eps * exact) * exact, (q2, ref, exact)
+        assert abs(got - ref) <= max(1e-13, 2 * eps * ref) * ref, (q2, got, ref)
+    # a 6×6 pose-task Jacobian of a planar arm padded with an ill-conditioned block
+    rng = np.random.default_rng(0)
+    U, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    for smallest in (1e-3, 1e-7, 1.2e-8, 9e-9):
+        J = U @ np.diag([1.0, 0.7, 0.3, 0.1, 0.05, smallest]) @ V.T
+        assert abs(kernels._cond2(J, np.zeros((6, 6))) - np.linalg.cond(J)) <= 1e-6 * np.linalg.cond(J)
+
+
+def test_both_paths_flag_the_same_samples_singular_at_the_boundary():
+    """Starting where cond(J) sits just past 1e8 (q₂ = 4.06e-8, the case that once split the paths):
+    numpy and the compiled path agree on which samples are singular (NaN) and on the values."""
+    from adaptarm.robots import Ge1997TwoLink as Arm
+
+    scn = build_scenario(ge1997_config(1, t_final=0.01))
+    c = scn.controller
+    arm = Arm()
+    for q2 in (4.06e-8, 3.9e-8, 4.2e-8, 2.1e-8):
+        a, b = both(arm, c, Setpoint((1.9, 0.1)), q0=[0.05, q2], t_final=0.002, dt=1e-3)
+        assert np.array_equal(np.isnan(a.Dx_norm), np.isnan(b.Dx_norm)), (q2, a.cond_J, b.cond_J)
+        np.testing.assert_allclose(a.cond_J, b.cond_J, rtol=1e-6)

@@ -1,4 +1,8 @@
-"""The paper's study (Section VI), full 10 s horizon, headless: what the paper reports must hold."""
+"""The paper's study (Section VI), full 10 s horizon, headless: what the paper reports must hold.
+
+Thresholds sit about 10 % beyond the values measured on this repository (RK4, dt = 1 ms; the
+README's table), so that a real regression fails while integration round-off cannot: the exact
+trajectories are pinned separately (``test_reference_run.py``)."""
 
 import numpy as np
 
@@ -10,12 +14,14 @@ def test_adaptation_cuts_the_tracking_error(paper_runs):
     m1 = tracking_metrics(paper_runs["nonadaptive"])
     m2 = tracking_metrics(paper_runs["adaptive"])
     assert m1["status"] == m2["status"] == "success"
-    assert m2["rms_error"] < 0.1 * m1["rms_error"]
-    assert m2["rms_error_4_10"] < 0.05 * m1["rms_error_4_10"]
-    assert m2["max_error_after_1s"] < 0.05  # a few cm at most once learning has started
-    assert m2["final_error"] < 0.02
-    # Case 1 is PD only: gravity is uncompensated and the arm sags by tens of centimetres
-    assert m1["rms_error"] > 0.3
+    # measured: Case 2 rms 0.0268, 4–10 s 0.0098, max after 1 s 0.0161, final 0.0100 (m)
+    assert m2["rms_error"] < 0.0295
+    assert m2["rms_error_4_10"] < 0.0108
+    assert m2["max_error_after_1s"] < 0.0178
+    assert m2["final_error"] < 0.011
+    # Case 1 is PD only: gravity is uncompensated and the arm sags (measured rms 0.708, 4–10 s 0.739)
+    assert 0.64 < m1["rms_error"] < 0.78
+    assert 0.66 < m1["rms_error_4_10"] < 0.81
 
 
 def test_payload_is_rejected_by_adaptation(paper_runs):
@@ -25,7 +31,7 @@ def test_payload_is_rejected_by_adaptation(paper_runs):
     err = res.error_norm
     before = err[(res.t >= 3.0) & (res.t < 4.0)].max()
     late = err[res.t >= 8.0].max()
-    assert late <= before * 1.2
+    assert late <= before * 1.05  # measured: 0.0151 after, 0.0154 before
 
 
 def test_gx_hat_converges_but_dx_hat_and_cx_hat_need_not(paper_runs):
@@ -33,16 +39,20 @@ def test_gx_hat_converges_but_dx_hat_and_cx_hat_need_not(paper_runs):
     res = paper_runs["adaptive"]
     late = res.t >= 8.0
     rel = lambda a, b: np.mean(np.abs(res.signals[a][late] - res.signals[b][late]) / np.abs(res.signals[a][late]))
-    assert rel("Gx_norm", "Gx_hat_norm") < 0.1
-    assert tracking_metrics(res)["gx_final_relative_error"] < 0.1
-    assert rel("Dx_norm", "Dx_hat_norm") > 0.2
-    assert rel("Cx_norm", "Cx_hat_norm") > 0.2
+    # measured over the last 2 s: Ĝ_x 4.5 % off, D̂_x 42 % off, Ĉ_x 255 % off; final Ĝ_x 3.0 %
+    assert rel("Gx_norm", "Gx_hat_norm") < 0.05
+    assert tracking_metrics(res)["gx_final_relative_error"] < 0.033
+    # "do not converge" means learned but not to the truth: bounded on both sides, so a D or C
+    # network that learns nothing (relative error 1) or learns with a broken law fails here
+    assert 0.37 < rel("Dx_norm", "Dx_hat_norm") < 0.46
+    assert 2.3 < rel("Cx_norm", "Cx_hat_norm") < 2.8
+    assert res.Dx_hat_norm[late].min() > 0.2 * res.Dx_norm[late].min() and res.Cx_hat_norm[late].max() > 0.1
 
 
 def test_weights_stay_bounded_and_nonadaptive_weights_stay_zero(paper_runs):
     assert np.all(paper_runs["nonadaptive"].weight_norm == 0.0)
     w = paper_runs["adaptive"].weight_norm
-    assert np.all(np.isfinite(w)) and w.max() < 100.0
+    assert np.all(np.isfinite(w)) and 6.1 < w.max() < 7.5 and 4.4 < w[-1] < 5.4  # measured 6.81, 4.90
 
 
 def test_initial_state_is_the_papers(paper_runs):

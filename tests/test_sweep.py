@@ -142,7 +142,7 @@ low = 5.0
 high = 20.0
 """, horizon=1.0)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "adaptarm", "sweep", str(p), "--out", str(out), "--workers", "1", "--quiet"]
+    cmd = [sys.executable, "-m", "adaptarm", "sweep", str(p), "--out", str(out), "--workers", "2", "--quiet"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     runs = out / "runs"
     deadline = time.time() + 240

@@ -1,7 +1,7 @@
 """A 1 kHz control loop around the paper's controller, with the plant standing in for a robot.
 
 The controller runs one sample at a time through RealtimeStepper (forward-Euler adaptation,
-state in and state out, no allocation per step); the "robot" is the 2-link arm integrated with
+weights held inside); the "robot" is the 2-link arm integrated with
 RK4 over each 1 ms period under a zero-order hold. Prints the tracking error and the median
 controller latency.
 
@@ -20,8 +20,7 @@ from adaptarm.sim.integrators import rk4_step
 def main(seconds: float = 10.0) -> dict:
     scn = aa.build_scenario(aa.ge1997_config(2))
     plant = scn.plant
-    stepper = aa.RealtimeStepper(scn.controller, dt=1e-3)
-    w = stepper.init_state()
+    stepper = aa.RealtimeStepper(scn.controller, dt=1e-3)  # holds the weights
     q, qd = scn.q0.copy(), np.zeros(2)
     errors, lat = [], []
     steps = int(round(seconds / 1e-3))
@@ -29,9 +28,10 @@ def main(seconds: float = 10.0) -> dict:
         t = k * 1e-3
         if t >= 4.0 and plant.payload == 0.0:
             plant = plant.with_payload(0.5)  # the paper's payload at 4 s
-        x_d, v_d, a_d = scn.reference.evaluate(t)
+        ref = scn.reference.evaluate(t)
+        x_d = ref[0]
         t0 = time.perf_counter()
-        tau = stepper.step(q, qd, x_d, v_d, a_d, w, w).copy()
+        tau = stepper.step(q, qd, ref)
         lat.append(time.perf_counter() - t0)
         # the robot: one 1 ms period with the torque held
         y = rk4_step(lambda s, yy: np.concatenate([yy[2:], plant.forward_dynamics(yy[:2], yy[2:], tau)]), t,

@@ -26,10 +26,16 @@ def test_step_is_forward_euler_of_the_adaptation_law(ctl, rng):
     w = rng.normal(size=ctl.n_weights) * 0.01
     q, qd, ref = inputs(rng, ctl)
     out = np.empty_like(w)
-    tau = st.step(q, qd, *ref, w, out)
+    tau = st.advance(q, qd, ref, w, out)
     ev = ctl.evaluate(0.0, q, qd, ref, w)
     np.testing.assert_allclose(tau, ev.tau, rtol=1e-14)
     np.testing.assert_allclose(out, w + 1e-3 * ev.dw, rtol=1e-14)
+    # the held-weights form: two steps equal two advances
+    st.reset(w)
+    st.step(q, qd, ref)
+    tau2 = st.step(q, qd, ref)
+    np.testing.assert_allclose(tau2, ctl.evaluate(0.0, q, qd, ref, out).tau, rtol=1e-14)
+    np.testing.assert_allclose(st.weights, out + 1e-3 * ctl.evaluate(0.0, q, qd, ref, out).dw, rtol=1e-14)
 
 
 @pytest.mark.skipif(not compiled.available(), reason="numba (extra 'fast') not installed")
@@ -41,10 +47,30 @@ def test_compiled_step_matches_numpy_and_updates_in_place(ctl, rng):
     w_slow = w_fast.copy()
     for _ in range(50):
         q, qd, ref = inputs(rng, ctl)
-        t1 = fast.step(q, qd, *ref, w_fast, w_fast).copy()  # in place
-        t2 = slow.step(q, qd, *ref, w_slow, w_slow)
+        t1 = fast.advance(q, qd, ref, w_fast, w_fast)  # in place
+        t2 = slow.advance(q, qd, ref, w_slow, w_slow)
         np.testing.assert_allclose(t1, t2, rtol=1e-11, atol=1e-11)
+        a, b = fast.last(), slow.last()
+        for k in ("Fx", "r", "Dx_hat", "Cx_hat", "Gx_hat"):
+            np.testing.assert_allclose(getattr(a, k), getattr(b, k), rtol=1e-11, atol=1e-11, err_msg=k)
     np.testing.assert_allclose(w_fast, w_slow, rtol=1e-11, atol=1e-13)
+
+
+@pytest.mark.skipif(not compiled.available(), reason="numba (extra 'fast') not installed")
+def test_lists_and_float32_are_converted_and_tau_is_safe_to_keep(ctl, rng):
+    st = RealtimeStepper(ctl, dt=1e-3)
+    ref = (np.array([1.125, 0.875]), np.zeros(2), np.zeros(2))  # exact in float32 too
+    t_list = st.step([0.125, 1.5], [0.0, 0.0], ([1.125, 0.875], [0.0, 0.0], [0.0, 0.0]))
+    kept = t_list.copy()
+    st.reset()
+    t32 = st.step(np.array([0.125, 1.5], np.float32), np.zeros(2, np.float32), tuple(r.astype(np.float32) for r in ref))
+    np.testing.assert_array_equal(t_list, t32)
+    st.step([0.25, 1.0], [0.5, 0.5], ref)  # a later call does not change an earlier result
+    np.testing.assert_array_equal(t_list, kept)
+    # float32 inputs run the compiled kernel without a new compilation
+    sigs = len(st._kernel.signatures)
+    st.step(np.array([0.25, 1.0], np.float32), np.zeros(2, np.float32), tuple(np.asarray(r, np.float32) for r in ref))
+    assert len(st._kernel.signatures) == sigs
 
 
 def test_realtime_example_tracks_like_the_continuous_simulation():
@@ -65,11 +91,17 @@ def test_bad_arguments(ctl):
     with pytest.raises(ConfigError, match="dt"):
         RealtimeStepper(ctl, dt=0.0)
     st = RealtimeStepper(ctl, dt=1e-3, backend="numpy")
-    w = st.init_state()
-    with pytest.raises(ShapeError, match="q: expected"):
-        st.check_inputs(np.zeros(3), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), w)
+    z = np.zeros(2)
+    with pytest.raises(ShapeError, match="q: expected 2 numbers"):
+        st.step(np.zeros(3), z, (z, z, z))
+    with pytest.raises(ShapeError, match="x_d: expected 2"):
+        st.step(z, z, (np.zeros(3), z, z))
+    with pytest.raises(ShapeError, match="ref"):
+        st.step(z, z, (z, z))
+    with pytest.raises(ShapeError, match="state"):
+        st.advance(z, z, (z, z, z), np.zeros(5), np.zeros(5))
     with pytest.raises(ShapeError, match="NaN"):
-        st.check_inputs(np.array([np.nan, 0.0]), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), w)
+        st.check_inputs(np.array([np.nan, 0.0]), z, (z, z, z))
 
 
 def test_quickstart_example_reproduces_case_2():

@@ -138,7 +138,7 @@ def test_papers_study_same_metrics_with_mujoco():
     internal = tracking_metrics(run_scenario(build_scenario(ge1997_config(2))))
     with open(ROOT / "configs" / "ge1997_mujoco.toml", "rb") as fh:
         res = run_scenario(build_scenario(parse_config(tomllib.load(fh))))
-    assert res.ok and res.info["backend"] == "mujoco"
+    assert res.ok and res.info["plant"] == "MujocoPlant" and res.info["mode"] == "sampled"
     mj = tracking_metrics(res)
     for k in ("rms_error", "rms_error_0_4", "rms_error_4_10", "final_error"):
         assert mj[k] == pytest.approx(internal[k], rel=0.02), k

@@ -72,19 +72,18 @@ def _step_latency(controller, steps: int, backend: str) -> np.ndarray:
     from .controllers import RealtimeStepper
 
     st = RealtimeStepper(controller, dt=1e-3, backend=backend)
-    w = st.init_state()
     n, m = controller.n, controller.m
     rng = np.random.default_rng(0)
     q = rng.uniform(0.2, 1.2, n)
     qd = rng.normal(size=n) * 0.1
-    xd, vd, ad = np.full(m, 0.5), np.zeros(m), np.zeros(m)
+    ref = (np.full(m, 0.5), np.zeros(m), np.zeros(m))
     out = np.empty(steps)
     pc = time.perf_counter_ns
     for i in range(min(steps, 200)):  # warm caches
-        st.step(q, qd, xd, vd, ad, w, w)
+        st.step(q, qd, ref)
     for i in range(steps):
         t0 = pc()
-        st.step(q, qd, xd, vd, ad, w, w)
+        st.step(q, qd, ref)
         out[i] = pc() - t0
     return out / 1e3  # µs
 

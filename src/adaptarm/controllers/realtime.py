@@ -6,23 +6,33 @@ sample period :math:`T`, the usual sample-and-hold implementation:
 .. math:: \hat w_{k+1} = \hat w_k + T\,\dot{\hat w}(q_k, \dot q_k, x_d(t_k), \hat w_k),
           \qquad \tau_k = J^T(q_k) F_x(q_k, \dot q_k, \hat w_k)
 
-(5.4), with :math:`\tau_k` held over the sample. State goes in and comes out: ``step`` reads
-``state`` and writes the next state into ``out`` (which may be ``state`` itself), with no
-allocation per call. The returned torque is a view of an internal buffer, overwritten by
-the next call — copy it if you keep it.
+(5.4), with :math:`\tau_k` held over the sample.
+
+Two ways to call it:
+
+* ``tau = stepper.step(q, qd, ref)`` — the weights live inside the stepper (``stepper.weights``,
+  ``stepper.reset()``); ``ref`` is ``(x_d, ẋ_d, ẍ_d)``.
+* ``tau = stepper.advance(q, qd, ref, state, out)`` — state in, state out: reads the weights
+  ``state``, writes the next ones into ``out`` (which may be ``state`` itself). For a batch, a
+  solver or a replay.
+
+Inputs may be lists or any float dtype: each is converted to float64 once per call (no copy
+when it already is one) and its shape checked, so a float32 array never triggers a recompile.
+The returned τ is a fresh array, safe to keep. :meth:`last` gives the rest of the sample's
+output (F_x, r, D̂_x, Ĉ_x, Ĝ_x) for logging.
 
 Example::
 
     stepper = RealtimeStepper(controller, dt=1e-3)
-    w = stepper.init_state()
     while running:
         q, qd = read_sensors()
-        x_d, v_d, a_d = reference.evaluate(t)
-        tau = stepper.step(q, qd, x_d, v_d, a_d, w, w)   # w updated in place
+        tau = stepper.step(q, qd, reference.evaluate(t))
         send_torques(tau)
 
-With numba installed (extra ``fast``) and a planar-chain kinematics, each call runs one
-compiled kernel; otherwise it falls back to :meth:`RBFTaskSpaceController.evaluate`.
+With numba installed (extra ``fast``) each call runs one compiled kernel: with a planar-chain
+kinematics the kernel computes x and J itself; with any other kinematics (e.g. Pinocchio) x and J
+come from the kinematics object and the law runs compiled. Otherwise it falls back to
+:meth:`RBFTaskSpaceController.evaluate`. Both give the same τ and weights to round-off (tested).
 """
 
 from __future__ import annotations
@@ -32,73 +42,141 @@ import numpy as np
 from ..errors import ConfigError, ShapeError
 from .ge1997 import RBFTaskSpaceController
 
-__all__ = ["RealtimeStepper"]
+__all__ = ["RealtimeStepper", "StepOutput"]
+
+
+class StepOutput:
+    """The last sample's task-space output: ``Fx``, ``r``, ``Dx_hat``, ``Cx_hat``, ``Gx_hat`` (copies)."""
+
+    __slots__ = ("Fx", "r", "Dx_hat", "Cx_hat", "Gx_hat")
+
+    def __init__(self, Fx, r, Dx_hat, Cx_hat, Gx_hat):
+        self.Fx, self.r, self.Dx_hat, self.Cx_hat, self.Gx_hat = Fx, r, Dx_hat, Cx_hat, Gx_hat
+
+
+def _vec(name: str, v, size: int) -> np.ndarray:
+    a = np.asarray(v, dtype=np.float64)
+    if a.shape != (size,):
+        raise ShapeError(f"{name}: expected {size} numbers, got shape {a.shape}")
+    return a
 
 
 class RealtimeStepper:
-    """Fixed-rate, allocation-free stepping of an :class:`RBFTaskSpaceController`."""
+    """Fixed-rate stepping of an :class:`RBFTaskSpaceController` (see the module docstring)."""
 
     def __init__(self, controller: RBFTaskSpaceController, dt: float, backend: str = "auto"):
         if not (np.isfinite(dt) and dt > 0):
             raise ConfigError("dt", f"sample period must be finite and > 0, got {dt}")
         if backend not in ("auto", "numpy", "numba"):
             raise ConfigError("backend", f"expected 'auto', 'numpy' or 'numba', got {backend!r}")
+        if not isinstance(controller, RBFTaskSpaceController):
+            raise ConfigError("controller", f"the real-time stepper runs the paper's controller, not"
+                              f" {type(controller).__name__}")
         self.controller = controller
         self.dt = float(dt)
+        self.n, self.m, self.n_weights = controller.n, controller.m, controller.n_weights
         self.backend = "numpy"
+        self.fallback_reason = ""
+        self._last = None
         if backend != "numpy":
             from .. import compiled
 
-            ok = compiled.available() and type(controller) is RBFTaskSpaceController and all(
-                g.kind == "diagonal" for g in (controller.Gamma, controller.Q, controller.N))
-            if ok:
+            if not compiled.available():
+                self.fallback_reason = "numba is not installed (extra 'fast')"
+            elif type(controller) is not RBFTaskSpaceController:
+                self.fallback_reason = f"{type(controller).__name__} has no compiled form"
+            elif not all(g.kind == "diagonal" for g in (controller.Gamma, controller.Q, controller.N)):
+                self.fallback_reason = "full-block adaptation gains run on the numpy path"
+            if self.fallback_reason:
+                if backend == "numba":
+                    raise ConfigError("solver.backend", f"no compiled form: {self.fallback_reason}")
+            else:
                 from ..compiled import kernels
                 from ..compiled.backend import controller_work, pack_controller
 
-                # planar chains: kinematics inside the kernel; any other robot (e.g. Pinocchio):
-                # x and J from the robot model in Python, the law in the kernel
-                self._chain = hasattr(controller.kinematics, "chain_parameters")
+                self._k = kernels
+                self._chain = hasattr(controller.kinematics, "chain_parameters") and \
+                    controller.kinematics.chain_parameters() is not None
                 self._kernel = kernels.realtime_step if self._chain else kernels.realtime_step_xj
                 self._packed = pack_controller(controller)
                 self._work = controller_work(controller)
-                self._tau = self._work[0][kernels.SIG_TAU, : controller.n]
                 self.backend = "numba"
                 # compile (or load from cache) now, not in the first control period
-                w = self.init_state()
-                n, m = controller.n, controller.m
-                self.step(np.zeros(n), np.zeros(n), np.zeros(m), np.zeros(m), np.zeros(m), w, w.copy())
-            elif backend == "numba":
-                raise ConfigError("backend", "no compiled form for this controller (needs numba and diagonal gains)")
+                w = controller.init_state()
+                zn, zm = np.zeros(self.n), np.zeros(self.m)
+                self._advance(zn, zn, (zm, zm, zm), w, w.copy())
+        self._w = controller.init_state()
+        self._w_next = self._w.copy()
 
+    # ------------------------------------------------------------ state
     def init_state(self) -> np.ndarray:
+        """A fresh copy of the controller's initial weights."""
         return self.controller.init_state()
 
-    def step(self, q, qd, x_d, xd_d, xdd_d, state, out) -> np.ndarray:
-        """Torque for this sample; the next controller state is written into ``out``.
+    @property
+    def weights(self) -> np.ndarray:
+        """A copy of the weights held by :meth:`step`."""
+        return self._w.copy()
 
-        All arguments are float64 arrays (``q``, ``qd``: n; references: m; states: n_weights).
-        """
+    def reset(self, weights=None) -> None:
+        """Start :meth:`step` again from the initial weights (or from ``weights``)."""
+        self._w = self.init_state() if weights is None else _vec("weights", weights, self.n_weights).copy()
+        self._w_next = self._w.copy()
+
+    # ------------------------------------------------------------ stepping
+    def step(self, q, qd, ref) -> np.ndarray:
+        """τ for this sample, advancing the stepper's own weights by one period."""
+        tau = self.advance(q, qd, ref, self._w, self._w_next)
+        self._w, self._w_next = self._w_next, self._w
+        return tau
+
+    def advance(self, q, qd, ref, state, out) -> np.ndarray:
+        """τ for this sample; the next weights are written into ``out`` (may be ``state``)."""
+        n, m = self.n, self.m
+        q, qd = _vec("q", q, n), _vec("qd", qd, n)
+        if len(ref) != 3:
+            raise ShapeError("ref: expected (x_d, ẋ_d, ẍ_d)")
+        ref = (_vec("x_d", ref[0], m), _vec("xd_d", ref[1], m), _vec("xdd_d", ref[2], m))
+        state = np.asarray(state)
+        if state.shape != (self.n_weights,) or state.dtype != np.float64:
+            raise ShapeError(f"state: expected a float64 array of {self.n_weights} weights, got {state.dtype} {state.shape}")
+        if not isinstance(out, np.ndarray) or out.shape != (self.n_weights,) or out.dtype != np.float64:
+            raise ShapeError(f"out: expected a float64 array of {self.n_weights} weights")
+        return self._advance(q, qd, ref, state, out)
+
+    def _advance(self, q, qd, ref, state, out) -> np.ndarray:
         if self.backend == "numba":
             cent, isig, blk, gain, mats, ipar, fpar = self._packed
             sig, J, H, a, dw = self._work
             if not self._chain:
                 kin = self.controller.kinematics
-                sig[0, : self.controller.m] = kin.forward_kinematics(q)
+                sig[0, : self.m] = kin.forward_kinematics(q)
                 J[:, :] = kin.jacobian(q)
-            self._kernel(q, qd, x_d, xd_d, xdd_d, state, out, self.dt, cent, isig, blk, gain, mats, ipar, fpar,
+            self._kernel(q, qd, ref[0], ref[1], ref[2], state, out, self.dt, cent, isig, blk, gain, mats, ipar, fpar,
                          sig, J, H, a, dw)
-            return self._tau
-        res = self.controller.evaluate(0.0, q, qd, (x_d, xd_d, xdd_d), state)
+            self._last = None
+            return sig[self._k.SIG_TAU, : self.n].copy()
+        res = self.controller.evaluate(0.0, q, qd, ref, state)
         np.add(state, self.dt * res.dw, out=out)
-        return res.tau
+        self._last = res
+        return np.array(res.tau, dtype=float)
 
-    def check_inputs(self, q, qd, x_d, xd_d, xdd_d, state) -> None:
-        """Shape and finiteness checks (kept out of :meth:`step`'s hot path; call once at start-up)."""
-        n, m, nw = self.controller.n, self.controller.m, self.controller.n_weights
-        for name, v, size in (("q", q, n), ("qd", qd, n), ("x_d", x_d, m), ("xd_d", xd_d, m), ("xdd_d", xdd_d, m),
-                              ("state", state, nw)):
-            a = np.asarray(v)
-            if a.shape != (size,) or a.dtype != np.float64:
-                raise ShapeError(f"{name}: expected a float64 array of shape ({size},), got {a.dtype} {a.shape}")
-            if not np.all(np.isfinite(a)):
+    def last(self) -> StepOutput:
+        """F_x, r, D̂_x, Ĉ_x, Ĝ_x of the last sample (copies)."""
+        if self.backend == "numba":
+            k = self._k
+            sig, _, H, _, _ = self._work
+            m = self.m
+            return StepOutput(sig[k.SIG_F, :m].copy(), sig[k.SIG_R, :m].copy(), H[0].copy(), H[1].copy(),
+                              H[2, :, 0].copy())
+        r = self._last
+        if r is None:
+            raise ShapeError("no sample has been computed yet")
+        return StepOutput(r.Fx.copy(), r.r.copy(), r.Dx_hat.copy(), r.Cx_hat.copy(), r.Gx_hat.copy())
+
+    def check_inputs(self, q, qd, ref, state=None) -> None:
+        """Finiteness checks of one sample's inputs (shapes are checked on every call anyway)."""
+        for name, v in (("q", q), ("qd", qd), ("x_d", ref[0]), ("xd_d", ref[1]), ("xdd_d", ref[2]),
+                        ("state", self._w if state is None else state)):
+            if not np.all(np.isfinite(np.asarray(v, dtype=float))):
                 raise ShapeError(f"{name}: contains NaN or inf")

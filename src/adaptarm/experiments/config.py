@@ -116,21 +116,32 @@ class InitialConfig(_Strict):
     qd: list[float] | None = None
 
 
-class CircleConfig(_Strict):
+class _ReferenceBase(_Strict):
+    # check before the run that the whole path is inside the workspace, away from singularities
+    check_reach: bool = True
+
+
+class CircleConfig(_ReferenceBase):
+    """A circle on two task axes; ``center = "start"`` puts it at x(q0) + ``offset``."""
+
     type: Literal["circle"]
-    center: Annotated[list[float], Field(min_length=2)]
+    center: Union[Annotated[list[float], Field(min_length=2)], Literal["start"]]
+    offset: list[float] | None = None
     radius: NonNegativeFloat
     omega: float
     phase: float = 0.0
     axes: tuple[int, int] = (0, 1)
 
 
-class SetpointConfig(_Strict):
+class SetpointConfig(_ReferenceBase):
+    """A fixed target; ``target = "start"`` holds x(q0) + ``offset``."""
+
     type: Literal["setpoint"]
-    target: Annotated[list[float], Field(min_length=1)]
+    target: Union[Annotated[list[float], Field(min_length=1)], Literal["start"]]
+    offset: list[float] | None = None
 
 
-class PolylineConfig(_Strict):
+class PolylineConfig(_ReferenceBase):
     """Straight segments through waypoints — not twice differentiable (refused by the controllers)."""
 
     type: Literal["polyline"]
@@ -276,12 +287,29 @@ class FaultsConfig(_Strict):
     coulomb_eps: PositiveFloat = 0.01
 
 
+PathText = Annotated[str, Field(min_length=1, max_length=4096), AfterValidator(_no_control)]
+JointValues = Union[NonNegativeFloat, list[NonNegativeFloat], None]
+
+
 class SolverConfig(_Strict):
-    # "internal": the project's integrators on the robot model; "mujoco": MuJoCo as the plant with
-    # the controller sampled every control_dt (zero-order hold), physics every physics_dt
+    # "internal": the project's own plant (the robot model); "mujoco": MuJoCo as the plant
     plant: Literal["internal", "mujoco"] = "internal"
+    # "continuous": the paper's co-simulation (weights in the ODE state, RK4 at dt); "sampled": the
+    # controller every control_dt under a zero-order hold, forward-Euler adaptation. Default:
+    # continuous for the internal plant, sampled for MuJoCo (the only mode MuJoCo runs in)
+    mode: Literal["continuous", "sampled"] | None = None
+    # the controller's code path: "auto" compiled where it can, else numpy (and says why)
+    backend: Literal["auto", "numpy", "numba"] = "auto"
     control_dt: PositiveFloat = 1e-3
-    physics_dt: PositiveFloat = 1e-3
+    # plant sub-step of the sampled mode; for a user MJCF, unset keeps the model's own timestep
+    physics_dt: PositiveFloat | None = None
+    # a MuJoCo model (MJCF) to use as the plant instead of one generated from the robot's URDF
+    mjcf: PathText | None = None
+    # the arm's joints in the MuJoCo model, in the robot's joint order (default: the robot's names)
+    joints: list[Identifier] | None = None
+    # joint armature (kg·m²) and damping (N·m·s/rad) set on the MuJoCo model: one value or one per joint
+    armature: JointValues = None
+    damping: JointValues = None
     method: Literal["rk4", "RK45", "DOP853", "LSODA", "Radau", "BDF"] = "rk4"
     dt: PositiveFloat = 1e-3
     t_final: PositiveFloat = 10.0
@@ -394,6 +422,34 @@ def read_toml(path, what: str = "config") -> dict:
     return data
 
 
+def _resolve_paths(data: dict, folder: Path) -> dict:
+    """File paths in a config (``robot.path``, ``solver.mjcf``, networks' ``samples_from``) taken
+    relative to the config file's folder, as a user reading the file expects."""
+
+    def fix(table, key):
+        if isinstance(table, dict) and isinstance(table.get(key), str) and table[key]:
+            p = Path(table[key]).expanduser()
+            if not p.is_absolute():
+                table[key] = str(folder / p)
+
+    fix(data.get("robot"), "path")
+    fix(data.get("solver"), "mjcf")
+    nets = data.get("controller", {}).get("networks") if isinstance(data.get("controller"), dict) else None
+    if isinstance(nets, dict):
+        for table in nets.values():
+            fix(table, "samples_from")
+    return data
+
+
 def load_config(path) -> ScenarioConfig:
-    """Read and validate a scenario TOML file."""
-    return parse_config(read_toml(path, "config"))
+    """Read and validate a scenario TOML file; relative file paths in it are relative to its folder.
+
+    A comparison or sweep file given by mistake is named as such, with the command that takes it.
+    """
+    path = Path(path)
+    data = read_toml(path, "config")
+    if "robot" not in data and "base" in data:
+        kind = "comparison" if "controllers" in data else "sweep" if "parameters" in data else "comparison or sweep"
+        cmd = {"comparison": "adaptarm compare", "sweep": "adaptarm sweep"}.get(kind, "adaptarm compare / adaptarm sweep")
+        raise ConfigError("", f"{path} is a {kind} file, not a scenario: run it with {cmd}")
+    return parse_config(_resolve_paths(data, path.parent.resolve()))

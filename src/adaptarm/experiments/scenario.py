@@ -48,8 +48,6 @@ def build_robot(cfg) -> RobotModel:
         try:
             if cfg.name is not None:
                 return PinocchioRobot.from_example(cfg.name, cfg.frame, **kw)
-            if cfg.frame is None:
-                raise ConfigError("robot.frame", "a URDF file needs the end-effector frame name")
             return PinocchioRobot.from_urdf_file(cfg.path, cfg.frame, **kw)
         except ShapeError as exc:
             raise ConfigError("robot", str(exc)) from None
@@ -113,14 +111,29 @@ def _initial(cfg: ScenarioConfig, plant: RobotModel):
     return q0, qd0
 
 
-def _reference(cfg, m: int) -> Reference:
+def _anchor(value, offset, x0, m: int, field: str):
+    """A reference point: a list, or ``"start"`` = x(q0) (+ ``offset``)."""
+    if isinstance(value, str):  # "start"
+        point = np.array(x0, dtype=float)
+        if offset is not None:
+            if len(offset) != m:
+                raise ConfigError(f"reference.offset", f"the task is {m}-D, the offset has {len(offset)} entries")
+            point = point + np.asarray(offset, dtype=float)
+        return tuple(float(v) for v in point)
+    if offset is not None:
+        raise ConfigError("reference.offset", f"an offset needs {field} = \"start\"")
+    if len(value) != m:
+        raise ConfigError(f"reference.{field}", f"the task is {m}-D, the {field} has {len(value)} entries")
+    return tuple(value)
+
+
+def _reference(cfg, m: int, x0=None) -> Reference:
     r = cfg.reference
     if r.type == "circle":
-        if len(r.center) != m:
-            raise ConfigError("reference.center", f"the task is {m}-D, the circle's centre has {len(r.center)} entries")
+        center = _anchor(r.center, r.offset, x0, m, "center")
         if not all(0 <= a < m for a in r.axes) or r.axes[0] == r.axes[1]:
             raise ConfigError("reference.axes", f"need two distinct task axes below {m}")
-        return Circle(center=tuple(r.center), radius=r.radius, omega=r.omega, phase=r.phase, axes=tuple(r.axes))
+        return Circle(center=center, radius=r.radius, omega=r.omega, phase=r.phase, axes=tuple(r.axes))
     if r.type == "polyline":
         if any(len(p) != m for p in r.points):
             raise ConfigError("reference.points", f"every waypoint needs {m} coordinates")
@@ -128,9 +141,7 @@ def _reference(cfg, m: int) -> Reference:
             return Polyline(tuple(r.times), tuple(tuple(p) for p in r.points))
         except ShapeError as exc:
             raise ConfigError("reference", str(exc)) from None
-    if len(r.target) != m:
-        raise ConfigError("reference.target", f"the task is {m}-D, the target has {len(r.target)} entries")
-    return Setpoint(tuple(r.target))
+    return Setpoint(_anchor(r.target, r.offset, x0, m, "target"))
 
 
 def _kinematics(cfg, plant):
@@ -201,7 +212,11 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
         # orientation coordinates relative to the initial rotation: φ(q0) = 0, far from |φ| = π
         plant = plant.with_orientation_reference(plant._rotation(q0))
     controller = build_controller(cfg, plant)
-    reference = _reference(cfg, m)
+    reference = _reference(cfg, m, plant.forward_kinematics(q0))
+    if cfg.reference.check_reach and getattr(reference, "smoothness", 2) >= 2:
+        from ..reach import check_reachable
+
+        check_reachable(plant, reference, q0, cfg.solver.t_final)
     events = tuple(PayloadChange(e.t, e.payload) for e in cfg.events)
     faults = _faults(cfg)
     f = cfg.faults
@@ -215,51 +230,125 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
 
 
 def mujoco_plant(scn: Scenario):
-    """MuJoCo model of the scenario's arm (the paper's arm as MJCF, others from their URDF)."""
+    """MuJoCo model of the scenario's arm: ``solver.mjcf`` if given, else the paper's arm as MJCF or
+    the robot's URDF (locked joints fixed) with a payload body at the end-effector."""
     from ..robots.pinocchio_robot import PinocchioRobot
     from ..robots.urdf import planar_urdf
     from ..sim.mujoco_plant import MujocoPlant, ge1997_mjcf
 
     s = scn.config.solver
     plant = scn.plant
+    shape = dict(armature=s.armature, damping=s.damping)
+    if s.mjcf is not None:
+        return _user_mjcf(scn, shape)
+    if s.joints is not None:
+        raise ConfigError("solver.joints", "a joint map is for a user MJCF (solver.mjcf); the generated model has"
+                          " exactly the robot's joints")
+    dt = s.physics_dt if s.physics_dt is not None else 1e-3
     if isinstance(plant, Ge1997TwoLink):
         xml, extra = ge1997_mjcf(plant.P, plant.l1, plant.l2, plant.g)
-        return MujocoPlant(xml, physics_dt=s.physics_dt, payload=plant.payload, extra_weight=extra)
+        return MujocoPlant(xml, physics_dt=dt, integrator="RK4", payload=plant.payload, extra_weight=extra, **shape)
     if isinstance(plant, PlanarArm):
         mj = MujocoPlant.from_urdf(planar_urdf(plant), f"link{plant.n_joints}", (plant.lengths[-1], 0.0, 0.0),
-                                   physics_dt=s.physics_dt, payload=plant.payload, payload_inertia=plant.payload_inertia)
+                                   physics_dt=dt, payload=plant.payload, payload_inertia=plant.payload_inertia, **shape)
         mj.model.opt.gravity[:] = (0.0, -plant.g, 0.0)
         return mj
     if isinstance(plant, PinocchioRobot):
-        f = plant.model.frames[plant.fid]
-        jid = f.parentJoint if hasattr(f, "parentJoint") else f.parent
-        body = plant.model.names[jid]
-        # the URDF child link of that joint is the MuJoCo body carrying the frame
-        link = next((fr.name for fr in plant.model.frames if fr.name != plant.model.names[jid] and
-                     (fr.parentJoint if hasattr(fr, "parentJoint") else fr.parent) == jid and str(fr.type) == "BODY"), body)
-        placement = plant.model.frames[plant.fid].placement
-        link_frame = plant.model.frames[plant.model.getFrameId(link)].placement
-        offset = (link_frame.inverse() * placement).translation
-        mj = MujocoPlant.from_urdf(plant.urdf, link, offset, physics_dt=s.physics_dt, payload=plant.payload,
-                                   payload_inertia=plant.payload_inertia)
+        link, offset = _frame_body(plant)
+        mj = MujocoPlant.from_urdf(plant.model_urdf, link, offset, physics_dt=dt, payload=plant.payload,
+                                   payload_inertia=plant.payload_inertia, joints=_urdf_joints(plant), **shape)
         mj.model.opt.gravity[:] = plant.gravity_vector
         return mj
     raise ConfigError("solver.plant", f"no MuJoCo model for {type(plant).__name__}")
 
 
-def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
-    """Simulate a built scenario with its solver settings; the config is embedded in the result."""
-    s = scn.config.solver
-    if s.plant == "mujoco":
-        from ..sim.mujoco_plant import simulate_mujoco
+def _urdf_joints(plant) -> list[str]:
+    """The robot's moving joints in its own (Pinocchio) order."""
+    return [plant.model.names[j] for j in range(1, plant.model.njoints)]
 
-        return simulate_mujoco(
-            mujoco_plant(scn), scn.plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final,
-            control_dt=s.control_dt, physics_dt=s.physics_dt, events=scn.events, faults=scn.faults,
-            state_bound=s.state_bound, config=scn.config.model_dump(mode="json"), progress=progress,
+
+def _frame_body(plant):
+    """The URDF link (a MuJoCo body) carrying the end-effector frame, and the frame's offset in it."""
+    model = plant.model
+    f = model.frames[plant.fid]
+    jid = f.parentJoint if hasattr(f, "parentJoint") else f.parent
+    body = model.names[jid]
+    link = next((fr.name for fr in model.frames if fr.name != model.names[jid] and
+                 (fr.parentJoint if hasattr(fr, "parentJoint") else fr.parent) == jid and str(fr.type) == "BODY"), body)
+    placement = model.frames[plant.fid].placement
+    link_frame = model.frames[model.getFrameId(link)].placement
+    return link, (link_frame.inverse() * placement).translation
+
+
+def _user_mjcf(scn: Scenario, shape: dict):
+    """``solver.mjcf``: the user's MuJoCo model; its arm joints (``solver.joints`` or the robot's
+    joint names) must match the robot's, in number and order."""
+    from .._io import read_user_file
+    from ..sim.mujoco_plant import MujocoPlant
+
+    s = scn.config.solver
+    try:
+        xml = read_user_file(s.mjcf, "MJCF", 64 * 2**20).decode("utf-8")
+    except ConfigError as exc:
+        raise ConfigError("solver.mjcf", exc.message) from None
+    except UnicodeDecodeError:
+        raise ConfigError("solver.mjcf", f"{s.mjcf}: not an MJCF file (not UTF-8 text)") from None
+    plant = scn.plant
+    n = plant.n_joints
+    if s.joints is not None:
+        joints = s.joints
+        if len(joints) != n:
+            raise ConfigError("solver.joints", f"names {len(joints)} joints, the robot has {n}")
+    elif hasattr(plant, "model") and hasattr(plant.model, "names"):
+        joints = _urdf_joints(plant)
+    else:
+        joints = None
+    try:
+        import os
+
+        cwd = os.getcwd()
+        os.chdir(os.path.dirname(os.path.abspath(s.mjcf)))  # MJCF includes and assets are relative to the file
+        try:
+            mj = MujocoPlant(xml, physics_dt=s.physics_dt, payload=getattr(plant, "payload", 0.0), joints=joints, **shape)
+        finally:
+            os.chdir(cwd)
+    except ConfigError as exc:
+        if exc.field == "solver.joints" and s.joints is None:
+            raise ConfigError("solver.mjcf", f"the MJCF's joints do not match the robot's: {exc.message}") from None
+        raise
+    if mj.n_joints != n:
+        raise ConfigError("solver.mjcf", f"the MJCF's arm has {mj.n_joints} joints, the robot has {n}; name them in"
+                          " solver.joints")
+    return mj
+
+
+def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
+    """Simulate a built scenario with its solver settings; the config is embedded in the result.
+
+    ``solver.mode`` picks the paper's continuous co-simulation or the sampled-data loop
+    (:func:`adaptarm.sim.plant.simulate_sampled`); MuJoCo always runs sampled.
+    """
+    from ..sim.plant import ModelPlant, simulate_sampled
+
+    s = scn.config.solver
+    mode = s.mode or ("sampled" if s.plant == "mujoco" else "continuous")
+    config = scn.config.model_dump(mode="json")
+    if s.plant == "mujoco" and mode != "sampled":
+        raise ConfigError("solver.mode", "MuJoCo runs in sampled-data mode only (the controller every control_dt)")
+    if s.plant != "mujoco":
+        for key in ("mjcf", "joints", "armature", "damping"):
+            if getattr(s, key) is not None:
+                raise ConfigError(f"solver.{key}", "applies to the MuJoCo plant only (solver.plant = \"mujoco\")")
+    if mode == "sampled":
+        plant = mujoco_plant(scn) if s.plant == "mujoco" else ModelPlant(
+            scn.plant, physics_dt=s.physics_dt if s.physics_dt is not None else min(s.dt, s.control_dt))
+        return simulate_sampled(
+            plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, control_dt=s.control_dt,
+            analysis_model=scn.plant, events=scn.events, faults=scn.faults, state_bound=s.state_bound, config=config,
+            progress=progress, backend=s.backend, record_every=s.record_every,
         )
     return simulate(
         scn.plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, dt=s.dt,
         method=s.method, events=scn.events, record_every=s.record_every, rtol=s.rtol, atol=s.atol,
-        state_bound=s.state_bound, progress=progress, config=scn.config.model_dump(mode="json"), faults=scn.faults,
+        state_bound=s.state_bound, progress=progress, config=config, faults=scn.faults, backend=s.backend,
     )

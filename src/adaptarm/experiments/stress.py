@@ -101,7 +101,8 @@ def _crit_payload(res, ctx):
 
 def _case_workspace(controller=None):
     d = ge1997_config_dict(2)
-    d["reference"] = {"type": "circle", "center": [1.4, 0.6], "radius": 0.8, "omega": 1.0}
+    # leaving the workspace is the point of this case: the reachability check is turned off
+    d["reference"] = {"type": "circle", "center": [1.4, 0.6], "radius": 0.8, "omega": 1.0, "check_reach": False}
     if controller:
         d["controller"] = controller
     d["solver"]["state_bound"] = 1e3

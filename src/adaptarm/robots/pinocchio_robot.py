@@ -19,8 +19,11 @@ of a chosen frame:
 it is used only for the analysis quantities :math:`D_x, C_x`).
 
 The paper's controller needs a square Jacobian. A redundant arm (Panda: 7 joints and 2 fingers)
-is made square by locking joints at given values (``lock = {"panda_joint7": 0.0, …}``, through
-``pinocchio.buildReducedModel``); nothing is done silently.
+is made square by locking joints at given values (``lock = {"panda_joint7": 0.0, …}``): the URDF
+itself is rewritten with those joints fixed at their values (:func:`~adaptarm.robots.urdf.lock_joints`),
+and that one text builds the Pinocchio model and, for the MuJoCo plant, the MuJoCo model — the
+same reduced arm everywhere (tested against ``pinocchio.buildReducedModel``). Nothing is done
+silently.
 
 Payload: a point mass (optionally with a rotational inertia) rigidly fixed at the task frame,
 added to the inertia of the frame's parent joint; ``with_payload`` returns a new model.
@@ -49,23 +52,12 @@ def _pin():
 
 
 def example_urdf(name: str) -> tuple[str, str]:
-    """``(urdf text, default end-effector frame)`` of an example-robot-data robot."""
-    try:
-        import example_robot_data as erd
-    except ImportError:
-        raise MissingExtraError("example-robot-data robots", "robots") from None
-    table = {
-        "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
-        "panda": ("panda_description/urdf/panda.urdf", "panda_hand"),
-        "double_pendulum": ("double_pendulum_description/urdf/double_pendulum.urdf", "link2"),
-    }
-    if name not in table:
-        raise ConfigError("robot.name", f"unknown example robot {name!r}; known: {', '.join(sorted(table))}")
-    rel, frame = table[name]
-    path = Path(erd.getModelPath(rel)) / rel
-    if not path.is_file():
-        raise ConfigError("robot.name", f"example-robot-data has no file for {name!r} ({path})")
-    return path.read_text(), frame
+    """``(urdf text, default end-effector frame)`` of an arm of the installed example-robot-data
+    registry (see :mod:`adaptarm.robots.registry`)."""
+    from .registry import default_frame, example_robot
+
+    text = example_robot(name)
+    return text, default_frame(text)
 
 
 class PinocchioRobot(RobotModel):
@@ -80,30 +72,24 @@ class PinocchioRobot(RobotModel):
         self.urdf, self.frame, self.task, self.name = urdf, frame, task, name
         self.lock = dict(lock or {})
         if _model is None:
-            from .urdf import strip_meshes
+            from .urdf import lock_joints, strip_meshes
 
+            # the URDF of the arm that is simulated and controlled: locked joints made fixed
+            self.model_urdf = strip_meshes(lock_joints(urdf, self.lock))
             try:
-                model = pin.buildModelFromXML(strip_meshes(urdf))
+                model = pin.buildModelFromXML(self.model_urdf)
             except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError for bad URDF
-                raise ConfigError("robot.urdf", f"Pinocchio cannot read this URDF ({str(exc).splitlines()[0]})") from None
-            if self.lock:
-                ids, q_ref = [], pin.neutral(model)
-                for jname, val in self.lock.items():
-                    if not model.existJointName(jname):
-                        raise ConfigError("robot.lock", f"no joint named {jname!r}")
-                    jid = model.getJointId(jname)
-                    q_ref[model.joints[jid].idx_q] = float(val)
-                    ids.append(jid)
-                model = pin.buildReducedModel(model, ids, q_ref)
+                raise ConfigError("robot.path", f"Pinocchio cannot read this URDF ({str(exc).splitlines()[0]})") from None
             model.gravity.linear = np.asarray(gravity, dtype=float)
             self._base_model = model
         else:
-            self._base_model = _model
+            self._base_model, self.model_urdf = _model
         model = self._base_model
         if model.nq != model.nv:
             raise ConfigError("robot", "only revolute and prismatic joints are supported (nq must equal nv)")
         if not model.existFrame(frame):
-            raise ConfigError("robot.frame", f"no frame named {frame!r}")
+            bodies = [f.name for f in model.frames if str(f.type) == "BODY"]
+            raise ConfigError("robot.frame", f"no frame named {frame!r}; the arm's links are {', '.join(bodies[-12:])}")
         self.fid = model.getFrameId(frame)
         self.n_joints = int(model.nv)
         self.task_dim = TASKS[task]
@@ -128,21 +114,37 @@ class PinocchioRobot(RobotModel):
     # ------------------------------------------------------------ construction
     @classmethod
     def from_example(cls, name: str, frame: str | None = None, **kw) -> "PinocchioRobot":
-        urdf, default_frame = example_urdf(name)
-        return cls(urdf, frame or default_frame, name=name, **kw)
+        """An arm of the installed example-robot-data registry by name, at its default
+        end-effector frame unless ``frame`` is given."""
+        from .registry import default_frame, example_robot
+
+        urdf = example_robot(name)
+        return cls(urdf, frame or default_frame(urdf), name=name, **kw)
 
     @classmethod
     def from_urdf_file(cls, path, frame: str, **kw) -> "PinocchioRobot":
+        from .._io import read_user_file
+
         p = Path(path)
         if not p.is_file():
-            raise ConfigError("robot.urdf", f"{p}: no such URDF file")
-        return cls(p.read_text(), frame, name=p.stem, **kw)
+            raise ConfigError("robot.path", f"{p}: no such URDF file")
+        try:
+            text = read_user_file(p, "URDF", 64 * 2**20).decode("utf-8")
+        except UnicodeDecodeError:
+            raise ConfigError("robot.path", f"{p}: not a URDF (not UTF-8 text)") from None
+        except ConfigError as exc:
+            raise ConfigError("robot.path", exc.message) from None
+        if frame is None:
+            from .registry import default_frame
+
+            frame = default_frame(text)
+        return cls(text, frame, name=p.stem, **kw)
 
     def _clone(self, **changes) -> "PinocchioRobot":
         kw = dict(task=self.task, lock=self.lock, payload=self.payload, payload_inertia=self.payload_inertia,
                   gravity=self.gravity_vector, orientation_reference=self.R0, name=self.name)
         kw.update(changes)
-        return PinocchioRobot(self.urdf, self.frame, _model=self._base_model, **kw)
+        return PinocchioRobot(self.urdf, self.frame, _model=(self._base_model, self.model_urdf), **kw)
 
     def with_payload(self, mass: float) -> "PinocchioRobot":
         return self._clone(payload=float(mass))

@@ -1,16 +1,23 @@
-"""URDF text helpers: a planar n-link arm written as URDF, and URDF without meshes.
+"""URDF text helpers: a planar n-link arm written as URDF, URDF without meshes, locked joints.
 
 ``planar_urdf`` writes the arm of :class:`~adaptarm.robots.PlanarArm` (revolute joints about z,
 links along x, centre of mass at ``com`` along the link, inertia about z) so that Pinocchio and
 MuJoCo can be checked against the analytic model. ``strip_meshes`` removes ``<visual>`` and
 ``<collision>`` elements, whose ``package://`` mesh paths a physics plant does not need.
+``lock_joints`` turns joints into fixed ones at given values, so that Pinocchio, MuJoCo and any
+other URDF reader build the same reduced arm from the same text.
 """
 
 from __future__ import annotations
 
 import re
+import xml.etree.ElementTree as ET
 
-__all__ = ["planar_urdf", "strip_meshes"]
+import numpy as np
+
+from ..errors import ConfigError
+
+__all__ = ["planar_urdf", "strip_meshes", "lock_joints", "joint_names"]
 
 
 def planar_urdf(arm, name: str = "planar_arm") -> str:
@@ -47,3 +54,98 @@ def strip_meshes(urdf: str) -> str:
     out = re.sub(r"<visual\b.*?</visual>", "", urdf, flags=re.S)
     out = re.sub(r"<collision\b.*?</collision>", "", out, flags=re.S)
     return out
+
+
+def _floats(text, default, n=3):
+    if text is None:
+        return np.array(default, dtype=float)
+    vals = np.array([float(v) for v in text.split()], dtype=float)
+    if vals.shape != (n,):
+        raise ConfigError("robot.path", f"URDF attribute {text!r} should have {n} numbers")
+    return vals
+
+
+def _rpy_matrix(rpy):
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    # URDF: R = Rz(yaw) Ry(pitch) Rx(roll)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _matrix_rpy(R):
+    pitch = np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0]))
+    if np.hypot(R[0, 0], R[1, 0]) < 1e-12:  # gimbal lock: put all of the rotation about z in yaw
+        return np.array([0.0, pitch, np.arctan2(-R[0, 1], R[1, 1])])
+    return np.array([np.arctan2(R[2, 1], R[2, 2]), pitch, np.arctan2(R[1, 0], R[0, 0])])
+
+
+def _axis_rotation(axis, angle):
+    a = axis / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def joint_names(urdf: str, moving_only: bool = True) -> list[str]:
+    """Names of the URDF's joints (only revolute, continuous and prismatic ones by default)."""
+    root = ET.fromstring(urdf)
+    return [j.get("name") for j in root.findall("joint")
+            if not moving_only or j.get("type") in ("revolute", "continuous", "prismatic")]
+
+
+def lock_joints(urdf: str, lock: dict) -> str:
+    """The URDF with each joint of ``lock`` (name → value, rad or m) made fixed at that value.
+
+    A revolute joint's child frame is ``origin · Rot(axis, θ)``: the fixed joint keeps the origin's
+    position and gets the rotation ``R(rpy) · Rot(axis, θ)`` written back as roll-pitch-yaw; a
+    prismatic joint's origin moves by ``R(rpy) · axis · d``. Mimic joints that follow a locked
+    joint are locked at the value they would take. Unknown or already fixed joints are one-line
+    :class:`~adaptarm.errors.ConfigError` naming ``robot.lock``.
+    """
+    if not lock:
+        return urdf
+    try:
+        root = ET.fromstring(urdf)
+    except ET.ParseError as exc:
+        raise ConfigError("robot.path", f"not a valid URDF (XML error: {exc})") from None
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    values = {str(k): float(v) for k, v in lock.items()}
+    for j in joints.values():  # mimic joints follow the joint they copy
+        mimic = j.find("mimic")
+        if mimic is not None and mimic.get("joint") in values and j.get("name") not in values:
+            values[j.get("name")] = float(mimic.get("multiplier", 1.0)) * values[mimic.get("joint")] + float(
+                mimic.get("offset", 0.0))
+    moving = [n for n, j in joints.items() if j.get("type") in ("revolute", "continuous", "prismatic")]
+    for name, value in values.items():
+        j = joints.get(name)
+        if j is None:
+            raise ConfigError(f"robot.lock.{name}", f"the URDF has no joint {name!r}; its moving joints are "
+                              f"{', '.join(moving)}")
+        kind = j.get("type")
+        if kind not in ("revolute", "continuous", "prismatic"):
+            raise ConfigError(f"robot.lock.{name}", f"joint {name!r} is {kind}, not a moving joint")
+        if not np.isfinite(value):
+            raise ConfigError(f"robot.lock.{name}", "the lock value must be finite")
+        origin = j.find("origin")
+        if origin is None:
+            origin = ET.SubElement(j, "origin")
+        xyz = _floats(origin.get("xyz"), (0.0, 0.0, 0.0))
+        R = _rpy_matrix(_floats(origin.get("rpy"), (0.0, 0.0, 0.0)))
+        axis_el = j.find("axis")
+        axis = _floats(axis_el.get("xyz") if axis_el is not None else None, (1.0, 0.0, 0.0))
+        if kind == "prismatic":
+            xyz = xyz + R @ (axis / np.linalg.norm(axis)) * value
+        else:
+            R = R @ _axis_rotation(axis, value)
+        origin.set("xyz", " ".join(repr(float(v)) for v in xyz))
+        origin.set("rpy", " ".join(repr(float(v)) for v in _matrix_rpy(R)))
+        j.set("type", "fixed")
+        for tag in ("axis", "limit", "dynamics", "mimic", "safety_controller", "calibration"):
+            for el in j.findall(tag):
+                j.remove(el)
+    for j in joints.values():  # a mimic of a joint that is now fixed would point at nothing
+        mimic = j.find("mimic")
+        if mimic is not None and mimic.get("joint") in values:
+            j.remove(mimic)
+    return ET.tostring(root, encoding="unicode")

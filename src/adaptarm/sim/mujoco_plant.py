@@ -1,15 +1,22 @@
-r"""MuJoCo as the plant (extra ``mujoco``), with a sampled-data controller.
+r"""MuJoCo as the plant (extra ``mujoco``): a :class:`~adaptarm.sim.plant.Plant`.
 
-The controller runs at the control period :math:`T_c` under a zero-order hold: at each sample it
-reads only :math:`q, \dot q` from MuJoCo (plus seeded sensor noise if asked), computes
-:math:`x`, :math:`J` from its *own* kinematics, returns :math:`\tau` (saturated if asked), and its
-adaptation law is advanced by forward Euler (:class:`~adaptarm.controllers.RealtimeStepper`'s
-discretisation). MuJoCo integrates the arm with its own RK4 at the physics step :math:`T_p`
-(:math:`T_c` a multiple of :math:`T_p`) with the torque applied through ``qfrc_applied``. Payload
-changes set the mass (and inertia) of a payload body welded at the end-effector, at the sample
-boundary where they fall. Results have the project's form, so metrics, figures and comparisons
-work unchanged; the task-space analysis quantities (D_x, C_x, G_x) are those of the scenario's own
-robot model (checked equal to MuJoCo's in the tests).
+:class:`MujocoPlant` wraps an ``MjModel`` — generated from the arm's URDF (meshes removed, locked
+joints already fixed in the URDF, a welded payload body added at the end-effector), the paper's
+arm as MJCF (:func:`ge1997_mjcf`), or a user's own MJCF — and plays the plant of the sampled-data
+loop (:func:`~adaptarm.sim.plant.simulate_sampled`): ``reset``, ``advance(τ, T)`` (``T / timestep``
+``mj_step`` calls with the torque held), ``state``.
+
+* **Joint map**: the arm's joints are picked by name (``joints=[…]``; by default every hinge and
+  slide joint of the model, which must then be exactly the arm's), so a model may hold more — a
+  target's slide joints, an object — and those are left alone.
+* **Actuators**: when the model has a motor-type actuator (fixed gain, no bias) on every arm
+  joint, τ goes through them: ``ctrl = τ / gear``, clipped to ``ctrlrange``, and MuJoCo's own
+  ``forcerange``; ``applied_torque`` reports what was applied, so the result counts saturated
+  samples. Without actuators the torque goes to ``qfrc_applied``.
+* **Shaping**: joint ``armature`` and ``damping`` (scalar or per joint) are set on the model;
+  ``physics_dt`` and the integrator are the model's own unless given.
+
+Payload changes set the mass (and inertia) of the body ``payload`` welded at the end-effector.
 
 The paper's lumped 2-link arm as MJCF (:func:`ge1997_mjcf`): the paper's P is not a rigid-body
 parameter set (a rigid link 2 needs :math:`p_3 = l_1 p_5`, but 0.63 ≠ 1.25), so the MJCF matches the
@@ -24,14 +31,11 @@ matrix and bias forces against eq. 6.1.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from ..errors import ConfigError, MissingExtraError
-from ..results import SimulationResult
 
-__all__ = ["MujocoPlant", "ge1997_mjcf", "simulate_mujoco"]
+__all__ = ["MujocoPlant", "ge1997_mjcf"]
 
 
 def _mj():
@@ -74,36 +78,129 @@ def ge1997_mjcf(P=(1.66, 0.42, 0.63, 3.75, 1.25), l1: float = 1.0, l2: float = 1
 
 
 class MujocoPlant:
-    """A MuJoCo model of the arm with a payload body at the end-effector; ``q``, ``q̇`` in, τ applied."""
+    """A MuJoCo model as the plant of the sampled-data loop (see the module docstring)."""
 
-    def __init__(self, xml: str, *, physics_dt: float = 1e-3, payload_body: str = "payload", payload: float = 0.0,
-                 payload_inertia: float = 0.0, extra_weight: dict | None = None):
+    def __init__(self, xml, *, physics_dt: float | None = None, integrator: str | None = None,
+                 payload_body: str = "payload", payload: float = 0.0, payload_inertia: float = 0.0,
+                 extra_weight: dict | None = None, joints=None, armature=None, damping=None,
+                 use_actuators: bool = True):
         mujoco = _mj()
         if isinstance(xml, str):
             try:
                 self.model = mujoco.MjModel.from_xml_string(xml)
             except Exception as exc:  # MuJoCo reports XML problems as ValueError with a long message
-                raise ConfigError("robot", f"MuJoCo cannot load this model ({str(exc).splitlines()[0]})") from None
+                raise ConfigError("solver.mjcf", f"MuJoCo cannot load this model ({str(exc).splitlines()[0]})") from None
         else:
             self.model = xml
-        if not (np.isfinite(physics_dt) and physics_dt > 0):
-            raise ConfigError("solver.physics_dt", f"must be > 0, got {physics_dt}")
-        self.model.opt.timestep = float(physics_dt)
-        self.model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-        self.data = mujoco.MjData(self.model)
+        model = self.model
+        if physics_dt is not None:
+            if not (np.isfinite(physics_dt) and physics_dt > 0):
+                raise ConfigError("solver.physics_dt", f"must be > 0, got {physics_dt}")
+            model.opt.timestep = float(physics_dt)
+        if integrator is not None:
+            model.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
+        self.physics_dt = float(model.opt.timestep)
         self._mj = mujoco
-        self.pid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, payload_body)
-        if self.pid < 0:
-            raise ConfigError("robot", f"the MuJoCo model has no payload body {payload_body!r}")
-        self.n_joints = int(self.model.nv)
+        self._map_joints(joints)
+        self._shape("armature", armature, model.dof_armature)
+        self._shape("damping", damping, model.dof_damping)
+        self.data = mujoco.MjData(model)
+        self._actuators(use_actuators)
+        self.pid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, payload_body)
         # constant extra weights (a factor of a body's own weight, applied at its centre of mass)
-        self._xfrc = np.zeros((self.model.nbody, 6))
+        self._xfrc = np.zeros((model.nbody, 6))
         for name, k in (extra_weight or {}).items():
-            bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+            bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
             if bid < 0:
                 raise ConfigError("robot", f"the MuJoCo model has no body {name!r}")
-            self._xfrc[bid, :3] = k * self.model.body_mass[bid] * self.model.opt.gravity
-        self.set_payload(payload, payload_inertia)
+            self._xfrc[bid, :3] = k * model.body_mass[bid] * model.opt.gravity
+        self.payload = float(payload)
+        if self.pid >= 0:
+            self.set_payload(payload, payload_inertia)
+        elif payload:
+            raise ConfigError("robot.payload", f"the MuJoCo model has no body {payload_body!r} to carry a payload")
+        self.applied_torque = np.zeros(self.n_joints)
+
+    # ------------------------------------------------------------ construction helpers
+    def _map_joints(self, joints):
+        mj, model = self._mj, self.model
+        kinds = {int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE)}
+        if joints is None:
+            ids = [j for j in range(model.njnt) if int(model.jnt_type[j]) in kinds]
+            names = [mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, j) for j in ids]
+            others = model.njnt - len(ids)
+            if others:
+                raise ConfigError("solver.joints", f"the MuJoCo model has {others} free or ball joints; name the"
+                                  " arm's joints in solver.joints")
+        else:
+            names = [str(j) for j in joints]
+            ids = []
+            for name in names:
+                j = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, name)
+                if j < 0:
+                    have = [mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, i) for i in range(model.njnt)]
+                    raise ConfigError("solver.joints", f"the MuJoCo model has no joint {name!r}; it has {', '.join(have)}")
+                if int(model.jnt_type[j]) not in kinds:
+                    raise ConfigError("solver.joints", f"joint {name!r} is not a hinge or slide joint")
+                ids.append(j)
+            if len(set(ids)) != len(ids):
+                raise ConfigError("solver.joints", "a joint is named twice")
+        if not ids:
+            raise ConfigError("solver.joints", "the MuJoCo model has no hinge or slide joints")
+        self.joint_names = tuple(names)
+        self.joint_ids = np.array(ids, dtype=int)
+        self.qadr = np.array([model.jnt_qposadr[j] for j in ids], dtype=int)
+        self.dadr = np.array([model.jnt_dofadr[j] for j in ids], dtype=int)
+        self.n_joints = len(ids)
+
+    def _shape(self, what: str, value, target):
+        if value is None:
+            return
+        v = np.broadcast_to(np.asarray(value, dtype=float), (self.n_joints,)) if np.ndim(value) == 0 else np.asarray(value, float)
+        if v.shape != (self.n_joints,):
+            raise ConfigError(f"solver.{what}", f"expected one value or {self.n_joints}, got {v.shape[0]}")
+        if not np.all(np.isfinite(v)) or np.any(v < 0):
+            raise ConfigError(f"solver.{what}", "must be finite and >= 0")
+        target[self.dadr] = v
+
+    def _actuators(self, use: bool):
+        mj, model = self._mj, self.model
+        self.act_ids = None
+        if not use or model.nu == 0:
+            return
+        by_joint = {}
+        for a in range(model.nu):
+            if int(model.actuator_trntype[a]) == int(mj.mjtTrn.mjTRN_JOINT):
+                by_joint.setdefault(int(model.actuator_trnid[a, 0]), []).append(a)
+        mine = [by_joint.get(int(j), []) for j in self.joint_ids]
+        if not any(mine):
+            return  # no actuators on the arm: torques through qfrc_applied
+        missing = [n for n, a in zip(self.joint_names, mine) if len(a) != 1]
+        if missing:
+            raise ConfigError("solver.joints", f"joint {missing[0]!r} has {len(mine[self.joint_names.index(missing[0])])}"
+                              " actuators; every arm joint needs exactly one (or none at all)")
+        acts = np.array([a[0] for a in mine], dtype=int)
+        for a, name in zip(acts, self.joint_names):
+            motor = (int(model.actuator_gaintype[a]) == int(mj.mjtGain.mjGAIN_FIXED)
+                     and int(model.actuator_biastype[a]) == int(mj.mjtBias.mjBIAS_NONE)
+                     and int(model.actuator_dyntype[a]) == int(mj.mjtDyn.mjDYN_NONE))
+            if not motor:
+                raise ConfigError("solver.joints", f"the actuator of joint {name!r} is not a motor (fixed gain, no bias):"
+                                  " a torque cannot be sent through it")
+        self.act_ids = acts
+        self.gear = model.actuator_gear[acts, 0] * model.actuator_gainprm[acts, 0]
+        if np.any(self.gear == 0):
+            raise ConfigError("solver.joints", "an arm actuator has zero gear")
+        lo = np.where(model.actuator_ctrllimited[acts] != 0, model.actuator_ctrlrange[acts, 0], -np.inf)
+        hi = np.where(model.actuator_ctrllimited[acts] != 0, model.actuator_ctrlrange[acts, 1], np.inf)
+        self.ctrl_range = np.stack([lo, hi], axis=1)
+
+    @property
+    def torque_limits(self):
+        """The largest torque each arm actuator can apply (``inf`` where unlimited), or ``None``."""
+        if self.act_ids is None:
+            return None
+        return np.maximum(np.abs(self.ctrl_range[:, 0]), np.abs(self.ctrl_range[:, 1])) * np.abs(self.gear)
 
     @classmethod
     def from_urdf(cls, urdf: str, frame_body: str, offset, **kw) -> "MujocoPlant":
@@ -128,129 +225,68 @@ class MujocoPlant:
             model = spec.compile()
         except Exception as exc:
             raise ConfigError("robot", f"MuJoCo cannot load this URDF ({str(exc).splitlines()[0]})") from None
+        kw.setdefault("integrator", "RK4")
+        kw.setdefault("physics_dt", 1e-3)
         return cls(model, **kw)
 
+    # ------------------------------------------------------------ the Plant protocol
     def set_payload(self, mass: float, inertia: float = 0.0):
+        if self.pid < 0:
+            raise ConfigError("events", "the MuJoCo model has no body 'payload' to carry a payload")
         self.model.body_mass[self.pid] = max(float(mass), 1e-12)
         self.model.body_inertia[self.pid] = max(float(inertia), 1e-12)
         self.payload = float(mass)
 
     def reset(self, q0, qd0):
-        self.data.qpos[:] = q0
-        self.data.qvel[:] = qd0
-        self.data.qfrc_applied[:] = 0.0
-        self.data.xfrc_applied[:] = self._xfrc
-        self._mj.mj_forward(self.model, self.data)
+        mj, d = self._mj, self.data
+        mj.mj_resetData(self.model, d)
+        d.qpos[self.qadr] = q0
+        d.qvel[self.dadr] = qd0
+        d.qfrc_applied[:] = 0.0
+        d.xfrc_applied[:] = self._xfrc
+        mj.mj_forward(self.model, d)
 
     def state(self):
-        return self.data.qpos.copy(), self.data.qvel.copy()
+        return self.data.qpos[self.qadr].copy(), self.data.qvel[self.dadr].copy()
+
+    def advance(self, tau, dt: float):
+        n_steps = int(round(dt / self.physics_dt))
+        if n_steps < 1 or abs(n_steps * self.physics_dt - dt) > 1e-9 * dt:
+            raise ConfigError("solver.control_dt", f"must be a multiple of the MuJoCo timestep {self.physics_dt:g} s")
+        tau = np.asarray(tau, dtype=float)
+        d = self.data
+        if self.act_ids is None:
+            d.qfrc_applied[self.dadr] = tau
+            self.applied_torque = tau.copy()
+        else:
+            d.ctrl[self.act_ids] = np.clip(tau / self.gear, self.ctrl_range[:, 0], self.ctrl_range[:, 1])
+        for _ in range(n_steps):
+            self._mj.mj_step(self.model, d)
+        if self.act_ids is not None:
+            # the joint receives gear × actuator force (the force after MuJoCo's forcerange)
+            self.applied_torque = d.actuator_force[self.act_ids] * self.model.actuator_gear[self.act_ids, 0]
 
     def step(self, tau, n_steps: int):
-        self.data.qfrc_applied[:] = tau
-        for _ in range(n_steps):
-            self._mj.mj_step(self.model, self.data)
+        """Hold ``tau`` for ``n_steps`` MuJoCo steps (as :meth:`advance`)."""
+        self.advance(tau, n_steps * self.physics_dt)
 
+    # ------------------------------------------------------------ the model's dynamics, for tests
     def mass_matrix(self, q):
-        self.data.qpos[:] = q
-        self._mj.mj_forward(self.model, self.data)
-        M = np.zeros((self.n_joints, self.n_joints))
-        self._mj.mj_fullM(self.model, self.data, M)
-        return M
+        d = self.data
+        d.qpos[self.qadr] = q
+        self._mj.mj_forward(self.model, d)
+        M = np.zeros((self.model.nv, self.model.nv))
+        self._mj.mj_fullM(self.model, d, M)
+        return M[np.ix_(self.dadr, self.dadr)]
 
     def bias(self, q, qd):
         """C(q, q̇)q̇ + G(q) as MuJoCo's dynamics see it: ``qfrc_bias`` minus the generalised extra weights."""
-        mj = self._mj
-        self.data.qpos[:] = q
-        self.data.qvel[:] = qd
-        mj.mj_forward(self.model, self.data)
-        extra = np.zeros(self.n_joints)
+        mj, d = self._mj, self.data
+        d.qpos[self.qadr] = q
+        d.qvel[self.dadr] = qd
+        mj.mj_forward(self.model, d)
+        extra = np.zeros(self.model.nv)
         for b in range(self.model.nbody):
             if np.any(self._xfrc[b]):
-                mj.mj_applyFT(self.model, self.data, self._xfrc[b, :3], self._xfrc[b, 3:], self.data.xipos[b], b, extra)
-        return self.data.qfrc_bias.copy() - extra
-
-
-def simulate_mujoco(mj: MujocoPlant, analysis_model, controller, reference, *, q0, qd0=None, t_final: float,
-                    control_dt: float = 1e-3, physics_dt: float = 1e-3, events=(), faults=None,
-                    state_bound: float = 1e4, config=None, progress=None) -> SimulationResult:
-    """Closed loop with MuJoCo as the plant and the controller sampled at ``control_dt`` (ZOH)."""
-    from ..controllers.realtime import RealtimeStepper
-    from ..taskspace import task_space_dynamics
-    from .faults import Faults
-
-    faults = faults if faults is not None else Faults()
-    if faults.delay or faults.has_ext_force or np.any(np.asarray(faults.viscous)) or np.any(np.asarray(faults.coulomb)):
-        raise ConfigError("faults", "with the MuJoCo plant only sensor noise and torque saturation are supported")
-    ratio = control_dt / physics_dt
-    if not (control_dt > 0 and physics_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
-        raise ConfigError("solver.control_dt", f"must be a positive multiple of physics_dt ({physics_dt:g} s)")
-    sub = int(round(ratio))
-    n = mj.n_joints
-    qd0 = np.zeros(n) if qd0 is None else np.asarray(qd0, float)
-    steps = int(round(t_final / control_dt))
-    ev = sorted(events, key=lambda e: e.t)
-    ev_steps = {}
-    for e in ev:
-        k = e.t / control_dt
-        if abs(k - round(k)) > 1e-9:
-            raise ConfigError("events", f"event at t={e.t} is not on the control grid ({control_dt:g} s)")
-        ev_steps.setdefault(int(round(k)), []).append(e)
-    stepper = RealtimeStepper(controller, dt=control_dt)
-    w = stepper.init_state()
-    tau_max = faults.saturation(n)
-    mj.reset(q0, qd0)
-    plant_model = analysis_model
-    rows: dict[str, list] = {}
-    t_list = []
-    status, message = "success", ""
-    applied = []
-    wall0 = time.perf_counter()
-    for k in range(steps + 1):
-        t = k * control_dt
-        for e in ev_steps.get(k, []):
-            plant_model = e.apply(plant_model)
-            mj.set_payload(plant_model.payload, getattr(plant_model, "payload_inertia", 0.0))
-            applied.append(e.describe())
-        q, qd = mj.state()
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
-            status, message = "nonfinite", f"state became non-finite at t={t:.6g} s"
-            break
-        if np.max(np.abs(np.concatenate([q, qd]))) > state_bound:
-            status, message = "diverged", f"|q| or |q̇| exceeded state_bound={state_bound:g} at t={t:.6g} s"
-            break
-        qm, qdm = q, qd
-        if faults.has_noise:
-            nz = faults.noise_at(t, n, t_final)
-            qm, qdm = q + nz[:n], qd + nz[n:]
-        x_d, v_d, a_d = reference.evaluate(t)
-        ev_out = controller.evaluate(t, qm, qdm, (x_d, v_d, a_d), w)
-        tau = np.clip(ev_out.tau, -tau_max, tau_max)
-        ts = task_space_dynamics(plant_model, q, qd, on_singular="nan")
-        x = plant_model.forward_kinematics(q)
-        row = {"q": q, "qd": qd, "x": x, "xdot": plant_model.jacobian(q) @ qd, "x_d": x_d, "xdot_d": v_d, "tau": tau,
-               "Fx": ev_out.Fx, "r": ev_out.r, "e": x_d - x, "Dx_norm": np.linalg.norm(ts.Dx),
-               "Dx_hat_norm": np.linalg.norm(ev_out.Dx_hat), "Cx_norm": np.linalg.norm(ts.Cx),
-               "Cx_hat_norm": np.linalg.norm(ev_out.Cx_hat), "Gx_norm": np.linalg.norm(ts.Gx),
-               "Gx_hat_norm": np.linalg.norm(ev_out.Gx_hat), "Gx": ts.Gx, "Gx_hat": ev_out.Gx_hat,
-               "V_r": 0.5 * float(ev_out.r @ ts.Dx @ ev_out.r), "V": np.nan, "weight_norm": np.linalg.norm(w),
-               "payload": mj.payload, "cond_J": ts.cond}
-        t_list.append(t)
-        for key, v in row.items():
-            rows.setdefault(key, []).append(np.array(v, dtype=float, copy=True))
-        if k == steps:
-            break
-        w = w + control_dt * ev_out.dw  # forward-Euler adaptation (the real-time discretisation)
-        mj.step(tau, sub)
-        if progress is not None and k % max(1, steps // 100) == 0:
-            progress(t, t_final)
-    if progress is not None:
-        progress(t_final, t_final)
-    del stepper
-    return SimulationResult(
-        t=np.asarray(t_list), signals={k: np.asarray(v) for k, v in rows.items()},
-        final_state=np.concatenate([*mj.state(), w]), status=status, message=message, config=config or {},
-        events=applied,
-        info={"method": "mujoco", "control_dt": control_dt, "physics_dt": physics_dt, "backend": "mujoco",
-              "wall_s": time.perf_counter() - wall0, "faults": faults.describe(),
-              "position_dims": int(getattr(analysis_model, "position_dims", len(reference.evaluate(0.0)[0])))},
-    )
+                mj.mj_applyFT(self.model, d, self._xfrc[b, :3], self._xfrc[b, 3:], d.xipos[b], b, extra)
+        return (d.qfrc_bias.copy() - extra)[self.dadr]

@@ -1,0 +1,86 @@
+r"""Is a reference inside the arm's workspace? Checked before a run, not discovered after it.
+
+:func:`check_reachable` samples the reference over the horizon and follows it with damped
+least-squares inverse kinematics from the start configuration (each sample warm-started from
+the last, so the arm's branch is kept), on the *plant's* kinematics:
+
+.. math:: \Delta q = J^T (J J^T + \lambda^2 I)^{-1} (x_d - x(q)),
+
+with :math:`\lambda` adapted Levenberg–Marquardt style. A sample whose residual stays above the
+tolerance is outside the workspace; a sample reached only where :math:`\operatorname{cond}(J)`
+exceeds ``max_cond`` passes (too near) a singularity, where the task-space controller's gains
+blow up. Either is a one-line :class:`~adaptarm.errors.ConfigError` naming ``reference`` and the
+time and point; ``reference.check_reach = false`` turns the check off for studies that leave the
+workspace on purpose.
+
+This is a numerical check, not a proof: a point the local solver cannot reach from the previous
+sample (across a workspace hole) is reported as unreachable — which, for a tracking controller
+that starts at q0 and follows the path continuously, is the right answer.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ConfigError
+
+__all__ = ["check_reachable", "REACH_SAMPLES", "REACH_MAX_COND", "REACH_TOL"]
+
+REACH_SAMPLES = 200
+REACH_MAX_COND = 1e4
+REACH_TOL = 1e-4
+
+
+def _fmt(x) -> str:
+    return "[" + ", ".join(f"{v:.4g}" for v in np.asarray(x, float)) + "]"
+
+
+def _solve(kin, x_d, q, iters: int = 60, tol: float = REACH_TOL):
+    """Damped least squares from ``q``; returns ``(q, residual norm)``."""
+    lam = 1e-3
+    err = x_d - kin.forward_kinematics(q)
+    res = float(np.linalg.norm(err))
+    for _ in range(iters):
+        if res <= tol * 1e-2:
+            break
+        J = kin.jacobian(q)
+        m = J.shape[0]
+        dq = J.T @ np.linalg.solve(J @ J.T + lam**2 * np.eye(m), err)
+        step = np.linalg.norm(dq)
+        if step > 0.5:  # keep steps small enough to stay on the arm's branch
+            dq *= 0.5 / step
+        q_new = q + dq
+        err_new = x_d - kin.forward_kinematics(q_new)
+        res_new = float(np.linalg.norm(err_new))
+        if res_new < res:
+            q, err, res = q_new, err_new, res_new
+            lam = max(lam * 0.3, 1e-9)
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+    return q, res
+
+
+def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_SAMPLES,
+                    max_cond: float = REACH_MAX_COND, tol: float = REACH_TOL) -> dict:
+    """Refuse a reference that leaves the workspace or passes near a singularity (module docstring).
+
+    Returns ``{"max_residual", "max_cond", "samples"}`` when the reference is fine.
+    """
+    q = np.asarray(q0, dtype=float).copy()
+    worst_res, worst_cond = 0.0, 0.0
+    with np.errstate(all="ignore"):
+        for t in np.linspace(0.0, float(t_final), int(samples)):
+            x_d = np.asarray(reference.evaluate(float(t))[0], dtype=float)
+            q, res = _solve(kin, x_d, q, tol=tol)
+            if not np.isfinite(res) or res > tol:
+                raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)} is outside the arm's workspace (the"
+                                  f" closest pose found is {res:.3g} away); set reference.check_reach = false to run anyway")
+            J = kin.jacobian(q)
+            c = float(np.linalg.cond(J)) if J.shape[0] == J.shape[1] else float(np.linalg.cond(J @ J.T)) ** 0.5
+            if not np.isfinite(c) or c > max_cond:
+                raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)} is reached only near a singularity"
+                                  f" (cond(J) = {c:.3g} > {max_cond:g}); set reference.check_reach = false to run anyway")
+            worst_res, worst_cond = max(worst_res, res), max(worst_cond, c)
+    return {"max_residual": worst_res, "max_cond": worst_cond, "samples": int(samples)}

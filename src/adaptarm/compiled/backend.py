@@ -188,6 +188,6 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     return SimulationResult(
         t=t, signals=signals, final_state=y, status=_STATUS[int(status)], message=msgs.get(int(status), ""),
         config=config or {}, events=applied,
-        info={"method": "rk4", "dt": dt, "rhs_evaluations": 4 * int(steps), "steps": int(steps), "wall_s": wall,
+        info={"method": "rk4", "mode": "continuous", "dt": dt, "rhs_evaluations": 4 * int(steps), "steps": int(steps), "wall_s": wall,
               "backend": "numba", "faults": faults.describe()},
     )

@@ -314,6 +314,9 @@ class SolverConfig(_Strict):
     dt: PositiveFloat = 1e-3
     t_final: PositiveFloat = 10.0
     record_every: Annotated[int, Field(ge=1)] = 1
+    # sampled mode: record the plant's D_x, C_x, G_x (figures 8–10, V_r, the Ĝ_x metric) at every
+    # recorded sample; false leaves them NaN where speed matters
+    record_analysis: bool = True
     rtol: PositiveFloat = 1e-8
     atol: PositiveFloat = 1e-10
     state_bound: PositiveFloat = 1e4

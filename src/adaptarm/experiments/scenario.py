@@ -345,7 +345,7 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
         return simulate_sampled(
             plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, control_dt=s.control_dt,
             analysis_model=scn.plant, events=scn.events, faults=scn.faults, state_bound=s.state_bound, config=config,
-            progress=progress, backend=s.backend, record_every=s.record_every,
+            progress=progress, backend=s.backend, record_every=s.record_every, record_analysis=s.record_analysis,
         )
     return simulate(
         scn.plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, dt=s.dt,

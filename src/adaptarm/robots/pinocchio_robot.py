@@ -105,6 +105,7 @@ class PinocchioRobot(RobotModel):
             self.model.inertias[jid] = self.model.inertias[jid] + extra
         self.data = self.model.createData()
         self._pin = pin
+        self._kin_key, self._kin_val = None, None
         if orientation_reference is None:
             R0 = self._rotation(pin.neutral(self.model))
         else:
@@ -179,26 +180,40 @@ class PinocchioRobot(RobotModel):
     def _rotation(self, q):
         return self._placement(q).rotation.copy()
 
-    def forward_kinematics(self, q):
-        M = self._placement(q)
+    def _kinematics_at(self, q):
+        """``(x, J)`` at ``q`` from one pass of ``computeJointJacobians`` (forward kinematics included),
+        the frame's placement and its LOCAL Jacobian, kept for the last ``q``:
+        the controller, the recorder and the analysis ask for the same configuration several
+        times per sample. LOCAL_WORLD_ALIGNED linear rows are ``R · J_local,linear``."""
+        q = np.ascontiguousarray(q, dtype=float)
+        key = q.tobytes()
+        if key == self._kin_key:
+            return self._kin_val
+        pin = self._pin
+        pin.computeJointJacobians(self.model, self.data, q)
+        M = pin.updateFramePlacement(self.model, self.data, self.fid)
+        Jl = pin.getFrameJacobian(self.model, self.data, self.fid, pin.ReferenceFrame.LOCAL)
+        R = M.rotation
         p = M.translation.copy()
+        Jv = R @ Jl[:3]
         if self.task == "planar":
-            return p[:2]
-        if self.task == "position":
-            return p
-        return np.concatenate([p, self._pin.log3(self.R0.T @ M.rotation)])
+            x, J = p[:2], Jv[:2]
+        elif self.task == "position":
+            x, J = p, Jv
+        else:
+            Rrel = self.R0.T @ R
+            x = np.concatenate([p, pin.log3(Rrel)])
+            J = np.vstack([Jv, pin.Jlog3(Rrel) @ Jl[3:]])
+        x.setflags(write=False)
+        J.setflags(write=False)
+        self._kin_key, self._kin_val = key, (x, J)
+        return x, J
+
+    def forward_kinematics(self, q):
+        return self._kinematics_at(q)[0].copy()
 
     def jacobian(self, q):
-        pin = self._pin
-        q = np.asarray(q, dtype=float)
-        Jw = pin.computeFrameJacobian(self.model, self.data, q, self.fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        if self.task == "planar":
-            return Jw[:2].copy()
-        if self.task == "position":
-            return Jw[:3].copy()
-        Jl = pin.computeFrameJacobian(self.model, self.data, q, self.fid, pin.ReferenceFrame.LOCAL)
-        R = self.data.oMf[self.fid].rotation
-        return np.vstack([Jw[:3], pin.Jlog3(self.R0.T @ R) @ Jl[3:]])
+        return self._kinematics_at(q)[1].copy()
 
     def jacobian_dot(self, q, qd, h: float = 1e-6):
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)

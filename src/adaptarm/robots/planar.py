@@ -75,6 +75,9 @@ class PlanarArm(RobotModel):
             object.__setattr__(self, name, tuple(float(v) for v in arr))
         object.__setattr__(self, "n_joints", n)
         object.__setattr__(self, "task_dim", 2 if self.task == "position" else 3)
+        from .kinematics import PlanarKinematics
+
+        object.__setattr__(self, "_kin", PlanarKinematics(self.lengths, self.task))
 
         # constant body sums (see module docstring)
         S = np.triu(np.ones((n, n)))
@@ -135,26 +138,13 @@ class PlanarArm(RobotModel):
 
     # ------------------------------------------------------------ kinematics
     def forward_kinematics(self, q):
-        phi = self._phi(q)
-        pos = np.array([self._l @ np.cos(phi), self._l @ np.sin(phi)])
-        if self.task == "pose":
-            return np.append(pos, phi[-1])
-        return pos
+        return self._kin.forward_kinematics(q)
 
     def jacobian(self, q):
-        phi = self._phi(q)
-        J = np.vstack([-self._l * np.sin(phi), self._l * np.cos(phi)]) @ self._S.T
-        if self.task == "pose":
-            J = np.vstack([J, np.ones(self.n_joints)])
-        return J
+        return self._kin.jacobian(q)
 
     def jacobian_dot(self, q, qd):
-        phi = self._phi(q)
-        phid = np.cumsum(qd)
-        Jd = np.vstack([-self._l * np.cos(phi) * phid, -self._l * np.sin(phi) * phid]) @ self._S.T
-        if self.task == "pose":
-            Jd = np.vstack([Jd, np.zeros(self.n_joints)])
-        return Jd
+        return self._kin.jacobian_dot(q, qd)
 
     @property
     def position_dims(self) -> int:

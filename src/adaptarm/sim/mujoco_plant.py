@@ -35,7 +35,7 @@ import numpy as np
 
 from ..errors import ConfigError, MissingExtraError
 
-__all__ = ["MujocoPlant", "ge1997_mjcf"]
+__all__ = ["MujocoPlant", "ge1997_mjcf", "joint_map", "motor_actuators"]
 
 
 def _mj():
@@ -75,6 +75,72 @@ def ge1997_mjcf(P=(1.66, 0.42, 0.63, 3.75, 1.25), l1: float = 1.0, l2: float = 1
   </worldbody>
 </mujoco>
 """, {"link1": k1, "link2": k2}
+
+
+def joint_map(mj, model, joints, field: str = "solver.joints"):
+    """``(names, joint ids, qpos addresses, dof addresses)`` of the arm's joints in a MuJoCo model.
+
+    ``joints`` names them (hinge or slide joints, in the robot's order); ``None`` takes every hinge
+    and slide joint and requires that the model has no other joints.
+    """
+    kinds = {int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE)}
+    have = [mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, i) for i in range(model.njnt)]
+    if joints is None:
+        ids = [j for j in range(model.njnt) if int(model.jnt_type[j]) in kinds]
+        if model.njnt - len(ids):
+            raise ConfigError(field, f"the MuJoCo model has {model.njnt - len(ids)} free or ball joints; name the"
+                              " arm's joints")
+        names = [have[j] for j in ids]
+    else:
+        names = [str(j) for j in joints]
+        ids = []
+        for name in names:
+            j = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, name)
+            if j < 0:
+                raise ConfigError(field, f"the MuJoCo model has no joint {name!r}; it has {', '.join(map(str, have))}")
+            if int(model.jnt_type[j]) not in kinds:
+                raise ConfigError(field, f"joint {name!r} is not a hinge or slide joint")
+            ids.append(j)
+        if len(set(ids)) != len(ids):
+            raise ConfigError(field, "a joint is named twice")
+    if not ids:
+        raise ConfigError(field, "the MuJoCo model has no hinge or slide joints")
+    return (tuple(names), np.array(ids, dtype=int), np.array([model.jnt_qposadr[j] for j in ids], dtype=int),
+            np.array([model.jnt_dofadr[j] for j in ids], dtype=int))
+
+
+def motor_actuators(mj, model, joint_ids, names, field: str = "solver.joints"):
+    """``(actuator ids, joint torque per unit ctrl, ctrl ranges)`` of the motors driving the arm's
+    joints, or ``None`` when no actuator drives any of them (torques then go to ``qfrc_applied``).
+
+    Every arm joint needs exactly one motor-type actuator (fixed gain, no bias, no dynamics):
+    the joint receives ``gear · gain · ctrl``. Anything else is a one-line error naming ``field``.
+    """
+    by_joint: dict[int, list] = {}
+    for a in range(model.nu):
+        if int(model.actuator_trntype[a]) == int(mj.mjtTrn.mjTRN_JOINT):
+            by_joint.setdefault(int(model.actuator_trnid[a, 0]), []).append(a)
+    mine = [by_joint.get(int(j), []) for j in joint_ids]
+    if not any(mine):
+        return None
+    for name, acts in zip(names, mine):
+        if len(acts) != 1:
+            raise ConfigError(field, f"joint {name!r} has {len(acts)} actuators; every arm joint needs exactly one"
+                              " (or none at all)")
+    acts = np.array([a[0] for a in mine], dtype=int)
+    for a, name in zip(acts, names):
+        motor = (int(model.actuator_gaintype[a]) == int(mj.mjtGain.mjGAIN_FIXED)
+                 and int(model.actuator_biastype[a]) == int(mj.mjtBias.mjBIAS_NONE)
+                 and int(model.actuator_dyntype[a]) == int(mj.mjtDyn.mjDYN_NONE))
+        if not motor:
+            raise ConfigError(field, f"the actuator of joint {name!r} is not a motor (fixed gain, no bias): a torque"
+                              " cannot be sent through it")
+    gear = model.actuator_gear[acts, 0] * model.actuator_gainprm[acts, 0]
+    if np.any(gear == 0):
+        raise ConfigError(field, "an arm actuator has zero gear")
+    lo = np.where(model.actuator_ctrllimited[acts] != 0, model.actuator_ctrlrange[acts, 0], -np.inf)
+    hi = np.where(model.actuator_ctrllimited[acts] != 0, model.actuator_ctrlrange[acts, 1], np.inf)
+    return acts, gear, np.stack([lo, hi], axis=1)
 
 
 class MujocoPlant:
@@ -123,35 +189,8 @@ class MujocoPlant:
 
     # ------------------------------------------------------------ construction helpers
     def _map_joints(self, joints):
-        mj, model = self._mj, self.model
-        kinds = {int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE)}
-        if joints is None:
-            ids = [j for j in range(model.njnt) if int(model.jnt_type[j]) in kinds]
-            names = [mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, j) for j in ids]
-            others = model.njnt - len(ids)
-            if others:
-                raise ConfigError("solver.joints", f"the MuJoCo model has {others} free or ball joints; name the"
-                                  " arm's joints in solver.joints")
-        else:
-            names = [str(j) for j in joints]
-            ids = []
-            for name in names:
-                j = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, name)
-                if j < 0:
-                    have = [mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, i) for i in range(model.njnt)]
-                    raise ConfigError("solver.joints", f"the MuJoCo model has no joint {name!r}; it has {', '.join(have)}")
-                if int(model.jnt_type[j]) not in kinds:
-                    raise ConfigError("solver.joints", f"joint {name!r} is not a hinge or slide joint")
-                ids.append(j)
-            if len(set(ids)) != len(ids):
-                raise ConfigError("solver.joints", "a joint is named twice")
-        if not ids:
-            raise ConfigError("solver.joints", "the MuJoCo model has no hinge or slide joints")
-        self.joint_names = tuple(names)
-        self.joint_ids = np.array(ids, dtype=int)
-        self.qadr = np.array([model.jnt_qposadr[j] for j in ids], dtype=int)
-        self.dadr = np.array([model.jnt_dofadr[j] for j in ids], dtype=int)
-        self.n_joints = len(ids)
+        (self.joint_names, self.joint_ids, self.qadr, self.dadr) = joint_map(self._mj, self.model, joints)
+        self.n_joints = len(self.joint_ids)
 
     def _shape(self, what: str, value, target):
         if value is None:
@@ -164,36 +203,11 @@ class MujocoPlant:
         target[self.dadr] = v
 
     def _actuators(self, use: bool):
-        mj, model = self._mj, self.model
         self.act_ids = None
-        if not use or model.nu == 0:
-            return
-        by_joint = {}
-        for a in range(model.nu):
-            if int(model.actuator_trntype[a]) == int(mj.mjtTrn.mjTRN_JOINT):
-                by_joint.setdefault(int(model.actuator_trnid[a, 0]), []).append(a)
-        mine = [by_joint.get(int(j), []) for j in self.joint_ids]
-        if not any(mine):
-            return  # no actuators on the arm: torques through qfrc_applied
-        missing = [n for n, a in zip(self.joint_names, mine) if len(a) != 1]
-        if missing:
-            raise ConfigError("solver.joints", f"joint {missing[0]!r} has {len(mine[self.joint_names.index(missing[0])])}"
-                              " actuators; every arm joint needs exactly one (or none at all)")
-        acts = np.array([a[0] for a in mine], dtype=int)
-        for a, name in zip(acts, self.joint_names):
-            motor = (int(model.actuator_gaintype[a]) == int(mj.mjtGain.mjGAIN_FIXED)
-                     and int(model.actuator_biastype[a]) == int(mj.mjtBias.mjBIAS_NONE)
-                     and int(model.actuator_dyntype[a]) == int(mj.mjtDyn.mjDYN_NONE))
-            if not motor:
-                raise ConfigError("solver.joints", f"the actuator of joint {name!r} is not a motor (fixed gain, no bias):"
-                                  " a torque cannot be sent through it")
-        self.act_ids = acts
-        self.gear = model.actuator_gear[acts, 0] * model.actuator_gainprm[acts, 0]
-        if np.any(self.gear == 0):
-            raise ConfigError("solver.joints", "an arm actuator has zero gear")
-        lo = np.where(model.actuator_ctrllimited[acts] != 0, model.actuator_ctrlrange[acts, 0], -np.inf)
-        hi = np.where(model.actuator_ctrllimited[acts] != 0, model.actuator_ctrlrange[acts, 1], np.inf)
-        self.ctrl_range = np.stack([lo, hi], axis=1)
+        if use:
+            found = motor_actuators(self._mj, self.model, self.joint_ids, self.joint_names)
+            if found is not None:
+                self.act_ids, self.gear, self.ctrl_range = found
 
     @property
     def torque_limits(self):

@@ -22,6 +22,7 @@ weights integrated with the arm by RK4) stays :func:`~adaptarm.sim.simulate`'s d
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Protocol, runtime_checkable
 
@@ -101,20 +102,19 @@ class ModelPlant:
         self._y = y
 
 
-def _nan_like(m):
-    return np.full((m, m), np.nan)
-
-
 def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: float, control_dt: float | None = None,
                      analysis_model=None, events=(), faults=None, state_bound: float = 1e4, config=None,
-                     progress=None, backend: str = "auto", record_every: int = 1) -> SimulationResult:
+                     progress=None, backend: str = "auto", record_every: int = 1,
+                     record_analysis: bool = True) -> SimulationResult:
     """Closed loop in sampled-data mode: the controller every ``control_dt`` (ZOH), any :class:`Plant`.
 
     ``analysis_model`` (a robot model of the plant, e.g. the scenario's) supplies the recorded
     task-space quantities x, ẋ, D_x, C_x, G_x; without it x and ẋ come from the controller's
     kinematics and the D_x, C_x, G_x signals are NaN. ``backend`` picks the controller's path
     (``"auto"``, ``"numpy"``, ``"numba"``; the paper's controller only — others run their own
-    ``evaluate``). The result's ``info`` records ``mode = "sampled"``, the backend, and how many
+    ``evaluate``). ``record_analysis=False`` skips the plant's D_x, C_x, G_x at each recorded
+    sample (their signals, V_r and the Ĝ_x error metric are then NaN): on a URDF arm they cost
+    several times the control law. The result's ``info`` records ``mode = "sampled"``, the backend, and how many
     samples the actuators saturated (``saturated_samples``).
     """
     from ..controllers.ge1997 import RBFTaskSpaceController
@@ -151,6 +151,10 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
         if abs(k - round(k)) > 1e-9:
             raise ConfigError("events", f"event at t={e.t} is not on the control grid ({control_dt:g} s)")
         ev_steps.setdefault(int(round(k)), []).append(e)
+    max_time = getattr(plant, "max_time", None)
+    if max_time is not None and t_final > max_time + 1e-9:
+        raise ConfigError("solver.t_final", f"{t_final:g} s is longer than the environment's episode ({max_time:g} s);"
+                          " make the environment with a larger max_episode_steps")
     if ev_steps and not hasattr(plant, "set_payload"):
         raise ConfigError("events", f"{type(plant).__name__} cannot change its payload (it has no set_payload)")
 
@@ -169,9 +173,9 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
     tau_max = faults.saturation(n)
     kin = controller.kinematics
     model = analysis_model
+    tsd = task_space_dynamics if record_analysis else None
     plant.reset(q0, qd0)
-    rows: dict[str, list] = {}
-    t_list: list[float] = []
+    rec = _Recorder(steps // record_every + 2, n, m, kin, tsd)
     status, message = "success", ""
     applied = []
     saturated = 0
@@ -206,18 +210,22 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
             tau_cmd, out, dw = np.asarray(ev.tau, float), ev, ev.dw
         tau = np.clip(tau_cmd, -tau_max, tau_max)
         if k == steps:
-            _record(rows, t_list, t, q, qd, ref, tau, out, w, kin, model, task_space_dynamics,
-                    getattr(plant, "payload", np.nan), m)
+            rec(t, q, qd, ref, tau, out, w, model, getattr(plant, "payload", np.nan))
             break
-        plant.advance(tau, control_dt)
+        try:
+            plant.advance(tau, control_dt)
+        except (ArithmeticError, np.linalg.LinAlgError) as exc:  # EnvTerminated, a solver failure
+            status = getattr(exc, "status", "failed")
+            message = f"{exc}" if status != "failed" else f"{type(exc).__name__}: {exc}"
+            rec(t, q, qd, ref, tau, out, w, model, getattr(plant, "payload", np.nan))
+            break
         # what the actuators really applied over this period (their limits, if any, included)
         tau_applied = np.asarray(plant.applied_torque, dtype=float) if applied_attr else tau
         if np.any(tau_applied != tau_cmd) and (applied_attr or faults.tau_max is not None):
-            if np.any(np.abs(tau_applied - tau_cmd) > 1e-9 * (1.0 + np.abs(tau_cmd))):
+            if np.any(np.abs(tau_applied - tau_cmd) > 1e-5 * (1.0 + np.abs(tau_cmd))):  # float32 actions round
                 saturated += 1
         if k % record_every == 0:
-            _record(rows, t_list, t, q, qd, ref, tau_applied, out, w, kin, model, task_space_dynamics,
-                    getattr(plant, "payload", np.nan), m)
+            rec(t, q, qd, ref, tau_applied, out, w, model, getattr(plant, "payload", np.nan))
         if stepper is not None:
             w, w_next = w_next, w
         else:
@@ -225,7 +233,7 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
         if progress is not None and k % report_every == 0:
             progress(t, t_final)
     if progress is not None:
-        progress(float(t_list[-1]) if t_list else 0.0, t_final)
+        progress(float(rec.t[rec.i - 1]) if rec.i else 0.0, t_final)
     q, qd = plant.state()
     info = {"method": "sampled", "mode": "sampled", "control_dt": float(control_dt), "backend": used,
             "plant": type(plant).__name__, "wall_s": time.perf_counter() - wall0, "faults": faults.describe(),
@@ -236,33 +244,54 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
     if hasattr(plant, "physics_dt"):
         info["physics_dt"] = float(plant.physics_dt)
     return SimulationResult(
-        t=np.asarray(t_list), signals={key: np.asarray(v) for key, v in rows.items()},
+        t=rec.t[: rec.i].copy(), signals=rec.signals(),
         final_state=np.concatenate([q, qd, w]), status=status, message=message, config=config or {},
         events=applied, info=info,
     )
 
 
-def _record(rows, t_list, t, q, qd, ref, tau, out, w, kin, model, tsd, payload, m):
-    x_d, v_d, _ = ref
-    src = model if model is not None else kin
-    x = src.forward_kinematics(q)
-    Jq = src.jacobian(q)
-    if model is not None:
-        ts = tsd(model, q, qd, on_singular="nan")
-        Dx, Cx, Gx, cond = ts.Dx, ts.Cx, ts.Gx, ts.cond
-    else:
-        Dx, Cx, Gx = _nan_like(m), _nan_like(m), np.full(m, np.nan)
-        cond = float(np.linalg.cond(Jq)) if Jq.shape[0] == Jq.shape[1] else np.nan
-    r = np.asarray(out.r, dtype=float)
-    nan_m = _nan_like(m)
-    Dh = getattr(out, "Dx_hat", nan_m)
-    Ch = getattr(out, "Cx_hat", nan_m)
-    Gh = getattr(out, "Gx_hat", np.full(m, np.nan))
-    row = {"q": q, "qd": qd, "x": x, "xdot": Jq @ qd, "x_d": x_d, "xdot_d": v_d, "tau": tau, "Fx": out.Fx, "r": r,
-           "e": x_d - x, "Dx_norm": np.linalg.norm(Dx), "Dx_hat_norm": np.linalg.norm(Dh), "Cx_norm": np.linalg.norm(Cx),
-           "Cx_hat_norm": np.linalg.norm(Ch), "Gx_norm": np.linalg.norm(Gx), "Gx_hat_norm": np.linalg.norm(Gh),
-           "Gx": Gx, "Gx_hat": Gh, "V_r": 0.5 * float(r @ Dx @ r), "V": np.nan, "weight_norm": np.linalg.norm(w),
-           "payload": payload, "cond_J": cond}
-    t_list.append(t)
-    for key, v in row.items():
-        rows.setdefault(key, []).append(np.array(v, dtype=float, copy=True))
+class _Recorder:
+    """Preallocated signal arrays, one row per recorded sample (no per-sample allocation)."""
+
+    def __init__(self, rows: int, n: int, m: int, kin, tsd):
+        shapes = {"q": n, "qd": n, "tau": n, "x": m, "xdot": m, "x_d": m, "xdot_d": m, "Fx": m, "r": m, "e": m,
+                  "Gx": m, "Gx_hat": m}
+        self.sig = {k: np.full((rows, w), np.nan) for k, w in shapes.items()}
+        for k in ("Dx_norm", "Dx_hat_norm", "Cx_norm", "Cx_hat_norm", "Gx_norm", "Gx_hat_norm", "V_r", "V",
+                  "weight_norm", "payload", "cond_J"):
+            self.sig[k] = np.full(rows, np.nan)
+        self.t = np.zeros(rows)
+        self.i = 0
+        self.kin, self.tsd = kin, tsd
+
+    def __call__(self, t, q, qd, ref, tau, out, w, model, payload):
+        i, S = self.i, self.sig
+        src = model if model is not None else self.kin
+        x = src.forward_kinematics(q)
+        J = src.jacobian(q)
+        x_d, v_d, _ = ref
+        r = out.r
+        self.t[i] = t
+        S["q"][i], S["qd"][i], S["tau"][i], S["x"][i], S["xdot"][i] = q, qd, tau, x, J @ qd
+        S["x_d"][i], S["xdot_d"][i], S["Fx"][i], S["r"][i], S["e"][i] = x_d, v_d, out.Fx, r, x_d - x
+        Gh = getattr(out, "Gx_hat", None)
+        if Gh is not None:
+            S["Gx_hat"][i] = Gh
+            S["Gx_hat_norm"][i] = math.sqrt(float(Gh @ Gh))
+            S["Dx_hat_norm"][i] = math.sqrt(float(np.vdot(out.Dx_hat, out.Dx_hat)))
+            S["Cx_hat_norm"][i] = math.sqrt(float(np.vdot(out.Cx_hat, out.Cx_hat)))
+        if model is not None and self.tsd is not None:
+            ts = self.tsd(model, q, qd, on_singular="nan")
+            S["Gx"][i] = ts.Gx
+            S["Dx_norm"][i], S["Cx_norm"][i], S["Gx_norm"][i] = (np.linalg.norm(ts.Dx), np.linalg.norm(ts.Cx),
+                                                                  np.linalg.norm(ts.Gx))
+            S["V_r"][i] = 0.5 * float(r @ ts.Dx @ r)
+            S["cond_J"][i] = ts.cond
+        elif J.shape[0] == J.shape[1]:
+            S["cond_J"][i] = float(np.linalg.cond(J))
+        S["weight_norm"][i] = math.sqrt(float(w @ w))
+        S["payload"][i] = payload
+        self.i = i + 1
+
+    def signals(self):
+        return {k: v[: self.i].copy() for k, v in self.sig.items()}

@@ -112,6 +112,9 @@ def simulate(
     config: dict | None = None,
     backend: str = "auto",
     faults=None,
+    mode: str | None = None,
+    control_dt: float | None = None,
+    analysis_model=None,
 ) -> SimulationResult:
     """Simulate the closed loop from rest (or ``qd0``) at ``q0`` for ``t_final`` seconds.
 
@@ -172,6 +175,7 @@ def simulate(
 
     y = np.concatenate([q0, qd0, np.asarray(controller.init_state(), dtype=float)])
 
+    fallback_reason = ""
     if backend != "numpy":
         from .. import compiled
 
@@ -200,6 +204,7 @@ def simulate(
                     progress(float(res.t[-1]), t_final)
                 res.info["position_dims"] = int(plant.position_dims)
                 return res
+        fallback_reason = reason
         if backend == "numba":
             if reason == "numba is not installed":
                 from ..errors import MissingExtraError
@@ -316,6 +321,7 @@ def simulate(
         message=message,
         config=config or {},
         events=applied,
-        info={"method": method, "dt": dt, "rhs_evaluations": counts["rhs"], "steps": counts["steps"], "wall_s": wall,
-              "backend": "numpy", "faults": faults.describe(), "position_dims": int(plant.position_dims)},
+        info={"method": method, "mode": "continuous", "dt": dt, "rhs_evaluations": counts["rhs"], "steps": counts["steps"],
+              "wall_s": wall, "backend": "numpy", "faults": faults.describe(), "position_dims": int(plant.position_dims),
+              **({"backend_note": fallback_reason} if fallback_reason else {})},
     )

@@ -1,0 +1,102 @@
+"""A Gymnasium MuJoCo environment as the plant (extra ``gym``: ``gymnasium[mujoco]``).
+
+:class:`GymPlant` closes the loop through an environment's own ``step`` at its own control rate
+(``env.unwrapped.dt`` = ``frame_skip × timestep``), so whatever the environment does each step —
+its actuators, its frame skip, its integrator — is what the controller meets:
+
+* q, q̇ are read from the environment's MuJoCo data by joint name (not decoded from the
+  observation: no atan2 or unwrapping of cos/sin features);
+* τ becomes the action through the actuators' gear (``action = τ / (gear · gain)``), clipped to
+  the action space; ``applied_torque`` is what the actuators then applied;
+* other joints of the model (a target's slide joints, an object) are left to the environment.
+
+Use it with :func:`~adaptarm.sim.plant.simulate_sampled` (or ``adaptarm.simulate(..., plant=…)``)::
+
+    env = gymnasium.make("Reacher-v5", max_episode_steps=500)
+    plant = GymPlant(env, joints=("joint0", "joint1"), seed=0)
+    res = simulate_sampled(plant, controller, reference, q0=..., t_final=10.0)
+
+The episode must last the whole run: a horizon past the environment's time limit is refused
+before the run (make the env with a larger ``max_episode_steps``), and an environment that
+terminates early ends the run with status ``"terminated"`` and what was recorded up to then.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import ConfigError, MissingExtraError
+from .mujoco_plant import joint_map, motor_actuators
+
+__all__ = ["GymPlant", "EnvTerminated"]
+
+
+class EnvTerminated(ArithmeticError):
+    """The environment reported ``terminated`` during a run (the run ends with this status)."""
+
+    status = "terminated"
+
+
+class GymPlant:
+    """A Gymnasium MuJoCo environment as a :class:`~adaptarm.sim.plant.Plant` (module docstring)."""
+
+    def __init__(self, env, joints, *, seed: int | None = 0):
+        try:
+            import mujoco
+        except ImportError:
+            raise MissingExtraError("a Gymnasium MuJoCo environment as the plant", "gym") from None
+        self.env = env
+        u = env.unwrapped
+        if not (hasattr(u, "model") and hasattr(u, "data") and hasattr(u, "set_state")):
+            raise ConfigError("env", f"{type(u).__name__} is not a Gymnasium MuJoCo environment (no model, data, set_state)")
+        self.model, self.data, self._mj = u.model, u.data, mujoco
+        self.joint_names, self.joint_ids, self.qadr, self.dadr = joint_map(mujoco, self.model, joints, field="joints")
+        self.n_joints = len(self.joint_ids)
+        found = motor_actuators(mujoco, self.model, self.joint_ids, self.joint_names, field="joints")
+        if found is None:
+            raise ConfigError("joints", "no actuator of the environment drives the named joints")
+        self.act_ids, self.gear, _ = found
+        space = env.action_space
+        shape = getattr(space, "shape", None)
+        if shape != (self.model.nu,):
+            raise ConfigError("env", f"the action space has shape {shape}, the model has {self.model.nu} actuators")
+        self.low = np.asarray(space.low, dtype=float)[self.act_ids]
+        self.high = np.asarray(space.high, dtype=float)[self.act_ids]
+        if not (np.all(np.isfinite(self.low)) and np.all(np.isfinite(self.high)) and np.all(self.low < self.high)):
+            raise ConfigError("env", "the action space must be a bounded box on the arm's actuators")
+        self.control_dt = float(u.dt)
+        self.physics_dt = float(self.model.opt.timestep)
+        self.seed = seed
+        self.steps = 0
+        self.applied_torque = np.zeros(self.n_joints)
+        self._action = np.zeros(self.model.nu, dtype=np.asarray(space.low).dtype)
+
+    @property
+    def max_time(self) -> float | None:
+        """How long an episode may last (``max_episode_steps × dt``), or ``None`` without a limit."""
+        spec = getattr(self.env, "spec", None)
+        steps = getattr(spec, "max_episode_steps", None) if spec is not None else None
+        return None if steps is None else steps * self.control_dt
+
+    def reset(self, q0, qd0) -> None:
+        self.env.reset(seed=self.seed)
+        qpos, qvel = self.data.qpos.copy(), self.data.qvel.copy()
+        qpos[self.qadr] = q0
+        qvel[self.dadr] = qd0
+        self.env.unwrapped.set_state(qpos, qvel)
+        self.steps = 0
+
+    def state(self):
+        return self.data.qpos[self.qadr].copy(), self.data.qvel[self.dadr].copy()
+
+    def advance(self, tau, dt: float) -> None:
+        if abs(dt - self.control_dt) > 1e-12 * self.control_dt:
+            raise ConfigError("solver.control_dt", f"the environment steps {self.control_dt:g} s at a time, not {dt:g} s")
+        a = self._action
+        a[:] = 0.0
+        a[self.act_ids] = np.clip(np.asarray(tau, dtype=float) / self.gear, self.low, self.high)
+        _, _, terminated, _, _ = self.env.step(a)
+        self.steps += 1
+        self.applied_torque = self.data.actuator_force[self.act_ids] * self.model.actuator_gear[self.act_ids, 0]
+        if terminated:
+            raise EnvTerminated(f"the environment terminated the episode after {self.steps} steps")

@@ -72,10 +72,11 @@ class PinocchioRobot(RobotModel):
         self.urdf, self.frame, self.task, self.name = urdf, frame, task, name
         self.lock = dict(lock or {})
         if _model is None:
-            from .urdf import lock_joints, strip_meshes
+            from .urdf import continuous_as_revolute, lock_joints, strip_meshes
 
-            # the URDF of the arm that is simulated and controlled: locked joints made fixed
-            self.model_urdf = strip_meshes(lock_joints(urdf, self.lock))
+            # the URDF of the arm that is simulated and controlled: locked joints made fixed,
+            # continuous joints given one coordinate
+            self.model_urdf = strip_meshes(continuous_as_revolute(lock_joints(urdf, self.lock)))
             try:
                 model = pin.buildModelFromXML(self.model_urdf)
             except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError for bad URDF

@@ -24,7 +24,7 @@ from ..errors import ConfigError, MissingExtraError
 
 __all__ = ["ExampleRobot", "example_robots", "arm_names", "example_robot", "default_frame", "urdf_tree"]
 
-_TOOL_NAMES = ("tool0", "tcp", "ee_link", "end_effector", "ee", "flange", "tool")
+_TOOL_NAMES = ("tool0", "tcp", "ee_link", "end_effector", "ee", "flange", "tool", "tip")
 _MOVING = {"revolute", "continuous", "prismatic"}
 
 
@@ -111,13 +111,17 @@ def default_frame(urdf_text: str) -> str:
             raise ConfigError("robot.frame", f"this robot branches into several chains at {end!r}; name the"
                               f" end-effector frame (for example one of {', '.join(leaves[:8])})")
         return end
-    fixed = []
+    fixed, leaves = [], []
     stack = [end]
     while stack:
-        for _, kind, child in children.get(stack.pop(), []):
-            if kind == "fixed":
-                fixed.append(child)
-                stack.append(child)
+        kids = [(kind, child) for _, kind, child in children.get(stack.pop(), []) if kind == "fixed"]
+        for _, child in kids:
+            fixed.append(child)
+            stack.append(child)
+            if not children.get(child):
+                leaves.append(child)
+    if len(leaves) == 1:  # one rigid chain of fixed links ends the arm: its last link is the tool
+        return leaves[0]
     for key in _TOOL_NAMES:
         for name in fixed:
             if key in name.lower():

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["planar_urdf", "strip_meshes", "lock_joints", "joint_names"]
+__all__ = ["planar_urdf", "strip_meshes", "lock_joints", "joint_names", "continuous_as_revolute"]
 
 
 def planar_urdf(arm, name: str = "planar_arm") -> str:
@@ -149,3 +149,25 @@ def lock_joints(urdf: str, lock: dict) -> str:
         if mimic is not None and mimic.get("joint") in values:
             j.remove(mimic)
     return ET.tostring(root, encoding="unicode")
+
+
+def continuous_as_revolute(urdf: str) -> str:
+    """The URDF with ``continuous`` joints written as ``revolute`` ones with limits far away
+    (±1e4 rad), so that every joint has one coordinate (Pinocchio gives a continuous joint two,
+    cos and sin). The dynamics are the same; the angle is simply not wrapped."""
+    if "continuous" not in urdf:
+        return urdf
+    root = ET.fromstring(urdf)
+    changed = False
+    for j in root.findall("joint"):
+        if j.get("type") == "continuous":
+            j.set("type", "revolute")
+            lim = j.find("limit")
+            if lim is None:
+                lim = ET.SubElement(j, "limit")
+            lim.set("lower", "-10000")
+            lim.set("upper", "10000")
+            lim.set("effort", lim.get("effort", "1e6"))
+            lim.set("velocity", lim.get("velocity", "1e6"))
+            changed = True
+    return ET.tostring(root, encoding="unicode") if changed else urdf

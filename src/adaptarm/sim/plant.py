@@ -210,14 +210,14 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
             tau_cmd, out, dw = np.asarray(ev.tau, float), ev, ev.dw
         tau = np.clip(tau_cmd, -tau_max, tau_max)
         if k == steps:
-            rec(t, q, qd, ref, tau, out, w, model, getattr(plant, "payload", np.nan))
+            rec(t, q, qd, ref, tau, out, w, model, _payload(plant, model))
             break
         try:
             plant.advance(tau, control_dt)
         except (ArithmeticError, np.linalg.LinAlgError) as exc:  # EnvTerminated, a solver failure
             status = getattr(exc, "status", "failed")
             message = f"{exc}" if status != "failed" else f"{type(exc).__name__}: {exc}"
-            rec(t, q, qd, ref, tau, out, w, model, getattr(plant, "payload", np.nan))
+            rec(t, q, qd, ref, tau, out, w, model, _payload(plant, model))
             break
         # what the actuators really applied over this period (their limits, if any, included)
         tau_applied = np.asarray(plant.applied_torque, dtype=float) if applied_attr else tau
@@ -225,7 +225,7 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
             if np.any(np.abs(tau_applied - tau_cmd) > 1e-5 * (1.0 + np.abs(tau_cmd))):  # float32 actions round
                 saturated += 1
         if k % record_every == 0:
-            rec(t, q, qd, ref, tau_applied, out, w, model, getattr(plant, "payload", np.nan))
+            rec(t, q, qd, ref, tau_applied, out, w, model, _payload(plant, model))
         if stepper is not None:
             w, w_next = w_next, w
         else:
@@ -248,6 +248,14 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
         final_state=np.concatenate([q, qd, w]), status=status, message=message, config=config or {},
         events=applied, info=info,
     )
+
+
+def _payload(plant, model) -> float:
+    """The payload carried now: the plant's own figure, else the analysis model's."""
+    p = getattr(plant, "payload", None)
+    if p is None and model is not None:
+        p = getattr(model, "payload", None)
+    return np.nan if p is None else float(p)
 
 
 class _Recorder:

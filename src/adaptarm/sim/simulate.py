@@ -130,7 +130,32 @@ def simulate(
     path when numba is installed and the loop has a compiled form
     (:func:`adaptarm.compiled.backend.supports`), else numpy. Both give the same
     result to round-off (tested).
+
+    ``mode``: ``"continuous"`` (default for a robot model) is the paper's co-simulation above;
+    ``"sampled"`` runs the controller every ``control_dt`` under a zero-order hold with
+    forward-Euler adaptation (:func:`~adaptarm.sim.plant.simulate_sampled`). ``plant`` may then
+    be any :class:`~adaptarm.sim.plant.Plant` — MuJoCo, a Gymnasium environment, your own — and a
+    robot model is wrapped in :class:`~adaptarm.sim.plant.ModelPlant` (RK4 sub-steps of ``dt``).
+    A plant that is not a robot model implies ``mode="sampled"``.
     """
+    from .plant import ModelPlant, Plant, simulate_sampled
+
+    is_model = hasattr(plant, "forward_dynamics") and hasattr(plant, "mass_matrix")
+    if mode not in (None, "continuous", "sampled"):
+        raise ConfigError("solver.mode", f"expected 'continuous' or 'sampled', got {mode!r}")
+    if not is_model and not isinstance(plant, Plant):
+        raise ShapeError(f"plant: {type(plant).__name__} is neither a robot model nor a plant (reset, advance, state)")
+    if mode == "sampled" or not is_model:
+        if mode == "continuous":
+            raise ConfigError("solver.mode", f"{type(plant).__name__} is not a robot model: it runs sampled only")
+        if method != "rk4":
+            raise ConfigError("solver.method", "the sampled-data mode integrates the model plant with RK4")
+        sampled_plant = ModelPlant(plant, physics_dt=dt) if is_model else plant
+        return simulate_sampled(
+            sampled_plant, controller, reference, q0=q0, qd0=qd0, t_final=t_final, control_dt=control_dt,
+            analysis_model=analysis_model if analysis_model is not None else (plant if is_model else None),
+            events=events, faults=faults, state_bound=state_bound, config=config, progress=progress,
+            backend=backend, record_every=record_every)
     n = int(plant.n_joints)
     q0 = finite_array("q0", q0, (n,))
     qd0 = np.zeros(n) if qd0 is None else finite_array("qd0", qd0, (n,))

@@ -125,6 +125,50 @@ def _latency_ur5(steps: int) -> dict:
             "step_us_median_ur5_numpy": float(np.median(slow)), "ur5_weights": ctl.n_weights}
 
 
+def _real_arms(repeats: int) -> dict:
+    """``configs/ur5_circle.toml`` (UR5, MuJoCo plant, 10 s at 1 kHz) on the compiled and the numpy
+    path of the sampled loop, with and without the per-sample task-space analysis, and the same
+    scenario on the project's own plant (Pinocchio ABA, RK4 sub-steps) in sampled mode."""
+    try:
+        from .experiments import build_scenario, load_config, parse_config, run_scenario
+
+        base = load_config(Path(__file__).resolve().parents[2] / "configs" / "ur5_circle.toml").model_dump(mode="json")
+    except Exception as exc:  # the robots / mujoco extras are optional, and so are the shipped configs
+        return {"ur5_circle_mujoco_s": None, "ur5_circle_mujoco_s_note": f"{type(exc).__name__}: {exc}"}
+
+    def timed(**solver):
+        d = json.loads(json.dumps(base))
+        d["solver"].update(solver)
+        scn = build_scenario(parse_config(d))
+        best, res = None, None
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            res = run_scenario(scn)
+            wall = time.perf_counter() - t0
+            best = wall if best is None else min(best, wall)
+        return best, res
+
+    try:
+        timed(backend="numba")  # load kernels
+        out = {}
+        fast, a = timed(backend="numba")
+        slow, b = timed(backend="numpy")
+        diff = max(float(np.nanmax(np.abs(a.signals[k] - b.signals[k]))) for k in a.signals
+                   if k != "Cx_norm" and np.any(np.isfinite(a.signals[k])))
+        out.update(ur5_circle_mujoco_s=fast, ur5_circle_mujoco_numpy_s=slow, ur5_circle_mujoco_speedup=slow / fast,
+                   ur5_circle_mujoco_max_abs_diff=diff)
+        fast_na, _ = timed(backend="numba", record_analysis=False)
+        slow_na, _ = timed(backend="numpy", record_analysis=False)
+        out.update(ur5_circle_mujoco_no_analysis_s=fast_na, ur5_circle_mujoco_no_analysis_numpy_s=slow_na,
+                   ur5_circle_mujoco_no_analysis_speedup=slow_na / fast_na)
+        own, _ = timed(plant="internal", mode="sampled", backend="numba")
+        own_na, _ = timed(plant="internal", mode="sampled", backend="numba", record_analysis=False)
+        out.update(ur5_own_plant_s=own, ur5_own_plant_no_analysis_s=own_na)
+        return out
+    except Exception as exc:
+        return {"ur5_circle_mujoco_s": None, "ur5_circle_mujoco_s_note": f"{type(exc).__name__}: {exc}"}
+
+
 def _sweep(runs: int, workers: int) -> dict:
     from .experiments.sweep import SweepConfig, run_sweep
     from .experiments.ge1997 import ge1997_config
@@ -217,6 +261,11 @@ def _table(res: dict) -> str:
                ("paper_case2_max_abs_diff", "≤ 1e-9", lambda v: v <= 1e-9),
                ("step_us_median_2link", "≤ 10 µs", lambda v: v <= 10), ("step_us_p99_2link", "≤ 30 µs", lambda v: v <= 30),
                ("step_us_median_ur5", "≤ 50 µs", lambda v: v <= 50)]
+    targets += [("ur5_circle_mujoco_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
+                ("ur5_circle_mujoco_no_analysis_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
+                ("ur5_circle_mujoco_max_abs_diff", "≤ 1e-9", lambda v: v <= 1e-9),
+                ("ur5_own_plant_s", "≤ 2 s", lambda v: v <= 2.0),
+                ("ur5_own_plant_no_analysis_s", "≤ 2 s", lambda v: v <= 2.0)]
     sweep_key = next((k for k in res if k.startswith("sweep_") and k.endswith("_s")), None)
     if sweep_key:
         targets.append((sweep_key, "≤ 120 s (1,000 runs)", lambda v: v <= 120))
@@ -232,6 +281,12 @@ def _table(res: dict) -> str:
            if res.get("step_us_median_ur5") else "")
     lines.append(f"numpy reference: paper Case 2 {res['paper_case2_numpy_s']:.2f} s; "
                  f"2-link step {res['step_us_median_2link_numpy']:.1f} µs (×{res['step_speedup_2link']:.0f}){ur5}")
+    if res.get("ur5_circle_mujoco_s"):
+        lines.append(f"ur5_circle in MuJoCo (10 s, 1 kHz): compiled {res['ur5_circle_mujoco_s']:.2f} s, numpy"
+                     f" {res['ur5_circle_mujoco_numpy_s']:.2f} s; without the task-space analysis"
+                     f" {res['ur5_circle_mujoco_no_analysis_s']:.2f} s and {res['ur5_circle_mujoco_no_analysis_numpy_s']:.2f} s;"
+                     f" own plant (sampled, compiled) {res['ur5_own_plant_s']:.2f} s ({res['ur5_own_plant_no_analysis_s']:.2f} s"
+                     " without the analysis)")
     lines.append("")
     lines.append("| nodes per element | weights | compiled step (µs) | numpy step (µs) |")
     lines.append("|---|---|---|---|")
@@ -259,6 +314,7 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
     res.update(_paper_case2(repeats=3 if quick else 7, numpy_repeats=1 if quick else 3))
     res.update(_latency(20_000 if quick else 200_000))
     res.update(_latency_ur5(5_000 if quick else 50_000))
+    res.update(_real_arms(1 if quick else 3))
     res.update(_sweep(sweep_runs or (100 if quick else 1000), workers or os.cpu_count() or 1))
     res.update(_scaling(2_000 if quick else 20_000))
     res["scaling_plot"] = str(_plot(out, res))

@@ -90,6 +90,8 @@ def cmd_simulate(args) -> int:
     out = _out_dir(args.out)
     factory = _progress_factory(not args.quiet)
     res = run_scenario(scn, progress=factory(cfg.name) if factory else None)
+    if res.info.get("backend_note") and cfg.solver.backend == "auto":
+        print(f"adaptarm: note: the controller ran on the numpy path: {res.info['backend_note']}", file=sys.stderr)
     m = tracking_metrics(res, cfg.metrics.windows)
     print(f"{cfg.name}: rms error {m['rms_error']:.4f} m, max after 1 s {m['max_error_after_1s']:.4f} m [{res.status}]")
     saved = _save_or_say("result.npz (all signals)", out / "result.npz", lambda: res.save(out / "result.npz"))

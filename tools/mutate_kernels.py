@@ -1,0 +1,94 @@
+"""Mutation testing of the compiled kernels (``src/adaptarm/compiled/kernels.py``).
+
+mutmut 3 does not mutate decorated functions, and every kernel is ``@njit``, so this script does
+for the kernels what mutmut does elsewhere: it applies one source mutation at a time — each a
+change that a wrong port of an equation would make (a flipped sign, a dropped term, a swapped
+index, an off-by-one) — runs the tests that pin the compiled path to the numpy reference, and
+reports which mutants the suite kills. Each mutant compiles into its own numba cache, so the
+project's cache is never polluted, and the file is restored afterwards whatever happens.
+
+    python tools/mutate_kernels.py            # all mutants, prints a table, exit 1 if any survives
+    python tools/mutate_kernels.py --list     # the mutants only
+
+Takes about a minute per mutant on a 2-core machine (the kernels recompile each time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+KERNELS = ROOT / "src" / "adaptarm" / "compiled" / "kernels.py"
+TESTS = ["tests/test_compiled.py", "tests/test_reference_run.py", "tests/test_study.py", "tests/test_realtime.py"]
+
+# (name, text in kernels.py, replacement): each text must occur exactly once
+MUTANTS = [
+    ("ks sign branch flipped", "s += ks * (1.0 if ri > 0 else (-1.0 if ri < 0 else 0.0))",
+     "s -= ks * (1.0 if ri > 0 else (-1.0 if ri < 0 else 0.0))"),
+    ("ks sat branch flipped", "s += ks * (1.0 if v > 1.0 else (-1.0 if v < -1.0 else v))",
+     "s -= ks * (1.0 if v > 1.0 else (-1.0 if v < -1.0 else v))"),
+    ("ks tanh branch flipped", "s += ks * math.tanh(ri / phi_bl)", "s -= ks * math.tanh(ri / phi_bl)"),
+    ("C network fed [q; 0]", "        sig[SIG_Z, n + i] = qd[i]", "        sig[SIG_Z, n + i] = 0.0 * qd[i]"),
+    ("e = x - x_d (5.1 sign)", "sig[SIG_E, i] = xd[i] - sig[SIG_X, i]  # (5.1)",
+     "sig[SIG_E, i] = sig[SIG_X, i] - xd[i]  # (5.1)"),
+    ("r = ẋ - ẋ_r (5.3 sign)", "sig[SIG_R, i] = s1 - sig[SIG_XDOT, i]  # (5.3)",
+     "sig[SIG_R, i] = sig[SIG_XDOT, i] - s1  # (5.3)"),
+    ("adaptation law sign (5.6–5.8)", "dw[ud + lo + t] = gain[lo + t] * (a[base + t] * f)",
+     "dw[ud + lo + t] = -gain[lo + t] * (a[base + t] * f)"),
+    ("adaptation of collapsed nodes sign", "dw[ud + lo + t] = gain[lo + t] * bf",
+     "dw[ud + lo + t] = -gain[lo + t] * bf"),
+    ("D row uses ẋ_r instead of ẍ_r", "vrow = SIG_XRDD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)",
+     "vrow = SIG_XRD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)"),
+    ("Gaussian width doubled", "a[u] = math.exp(-s * isig[u])", "a[u] = math.exp(-2.0 * s * isig[u])"),
+    ("bias node dropped", "            s += w[uw + lo + ng]\n", "            s += 0.0 * w[uw + lo + ng]\n"),
+    ("forward Euler step halved", "        w_out[i] = w_in[i] + dt * dw[i]\n\n\n@njit(cache=True)\ndef realtime_step(",
+     "        w_out[i] = w_in[i] + 0.5 * dt * dw[i]\n\n\n@njit(cache=True)\ndef realtime_step("),
+    ("RK4 weights 1-2-2-1 → 1-1-1-1",
+     "v = y[jj] + (hh / 6.0) * (k1[jj] + 2.0 * k2[jj] + 2.0 * k3[jj] + k4[jj])",
+     "v = y[jj] + (hh / 4.0) * (k1[jj] + k2[jj] + k3[jj] + k4[jj])"),
+    ("condition number: no rotation", "                rotated = True\n", "                rotated = False\n                continue\n"),
+]
+
+
+def run(selected: list[tuple[str, str, str]]) -> int:
+    original = KERNELS.read_text()
+    for name, old, _ in selected:
+        if original.count(old) != 1:
+            print(f"mutant {name!r}: its text occurs {original.count(old)} times in kernels.py; fix the list")
+            return 2
+    rows = []
+    try:
+        for i, (name, old, new) in enumerate(selected, 1):
+            KERNELS.write_text(original.replace(old, new))
+            with tempfile.TemporaryDirectory() as cache:
+                env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+                r = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *TESTS],
+                                   cwd=ROOT, env=env, capture_output=True, text=True)
+            killed = r.returncode != 0
+            rows.append((name, killed))
+            print(f"[{i}/{len(selected)}] {'killed  ' if killed else 'SURVIVED'}  {name}", flush=True)
+    finally:
+        KERNELS.write_text(original)
+    survived = [n for n, k in rows if not k]
+    print(f"\n{len(rows) - len(survived)} killed, {len(survived)} survived of {len(rows)} kernel mutants")
+    return 1 if survived else 0
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--list", action="store_true", help="list the mutants and exit")
+    args = p.parse_args()
+    if args.list:
+        for name, old, new in MUTANTS:
+            print(f"- {name}: `{old.strip()}` → `{new.strip()}`")
+        return 0
+    return run(MUTANTS)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -124,6 +124,22 @@ def test_cli_reproduce_short_horizon(tmp_path):
                 "gx_final_relative_error", "max_torque"} <= set(case)
         assert case["rms_error_4_10"] is None  # the window lies beyond a 1 s horizon: null, not a number
     assert m["cases"]["adaptive"]["rms_error"] < m["cases"]["nonadaptive"]["rms_error"]
+    assert "rms 4–10 s n/a m" in r.stdout and "nan" not in r.stdout  # the console says what metrics.json says
+
+
+def test_cli_version_no_figures_and_exit_codes_in_help(tmp_path):
+    from adaptarm import __version__
+
+    r = run_cli("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"adaptarm {__version__}"
+    assert "exit codes" in run_cli("--help").stdout
+    out = tmp_path / "nofig"
+    r = run_cli("reproduce", "ge1997", "--out", str(out), "--t-final", "0.2", "--quiet", "--no-figures")
+    assert r.returncode == 0, r.stderr
+    assert (out / "metrics.json").is_file() and not list(out.glob("*.png"))
+    cmp_file = ROOT / "configs" / "compare_ge1997.toml"
+    r = run_cli("simulate", str(cmp_file), "--out", str(tmp_path / "x"))
+    assert r.returncode == 2 and "is a comparison file" in r.stderr and "adaptarm compare" in r.stderr
 
 
 def test_cli_reproduce_bad_arguments(tmp_path):
@@ -135,3 +151,16 @@ def test_cli_reproduce_bad_arguments(tmp_path):
     assert r.returncode == 2 and "not a directory" in r.stderr
     r = run_cli("reproduce", "nope", "--out", str(tmp_path / "x"))
     assert r.returncode == 2
+
+
+def test_cli_plot_redraws_a_saved_result(tmp_path):
+    out = tmp_path / "rep"
+    assert run_cli("reproduce", "ge1997", "--out", str(out), "--t-final", "0.2", "--quiet", "--no-figures").returncode == 0
+    r = run_cli("plot", str(out / "adaptive.npz"), "--out", str(tmp_path / "fig"))
+    assert r.returncode == 0, r.stderr
+    made = sorted(p.name for p in (tmp_path / "fig").glob("*.png"))
+    assert {"position.png", "velocity.png", "torques.png", "norm_D.png"} <= set(made)
+    assert all((tmp_path / "fig" / m).stat().st_size > 10_000 for m in made)
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    r = run_cli("plot", str(tmp_path / "bad.npz"), "--out", str(tmp_path / "fig2"))
+    assert r.returncode == 2 and "unreadable" in r.stderr and "Traceback" not in r.stderr

@@ -160,16 +160,26 @@ def _wait_records(runs, k, proc, deadline=240):
     assert len(list(runs.glob("*.json"))) >= k
 
 
+def _start_sweep(tmp_path, runs: int, workers: int, wait_for: int):
+    """A CLI sweep of ``runs`` 1 s runs in the background, once ``wait_for`` records are written."""
+    p = write_sweep(tmp_path, RANDOM.format(n=runs), horizon=1.0)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "adaptarm", "sweep", str(p), "--out", str(out), "--workers",
+                             str(workers), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        _wait_records(out / "runs", wait_for, proc)
+    except BaseException:
+        proc.kill()
+        raise
+    return p, out, proc
+
+
 needs_proc = pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
 
 
 @needs_proc
 def test_ctrl_c_stops_a_two_worker_sweep_within_two_seconds_and_writes_the_table(tmp_path):
-    p = write_sweep(tmp_path, RANDOM.format(n=200), horizon=1.0)
-    out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "adaptarm", "sweep", str(p), "--out", str(out), "--workers", "2",
-                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    _wait_records(out / "runs", 4, proc)
+    p, out, proc = _start_sweep(tmp_path, runs=200, workers=2, wait_for=4)
     kids = _children(proc.pid)
     assert kids, "the sweep should run in worker processes"
     t0 = time.time()
@@ -196,11 +206,7 @@ def test_ctrl_c_stops_a_two_worker_sweep_within_two_seconds_and_writes_the_table
 
 @needs_proc
 def test_sigkill_of_the_sweep_ends_its_workers(tmp_path):
-    p = write_sweep(tmp_path, RANDOM.format(n=200), horizon=1.0)
-    out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "adaptarm", "sweep", str(p), "--out", str(out), "--workers", "2",
-                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-    _wait_records(out / "runs", 2, proc)
+    p, out, proc = _start_sweep(tmp_path, runs=200, workers=2, wait_for=2)
     kids = _children(proc.pid)
     assert len(kids) >= 2
     proc.send_signal(signal.SIGKILL)
@@ -256,12 +262,8 @@ def test_ctrl_c_in_process_and_on_dask(tmp_path):
 
 
 def test_a_second_sweep_into_the_same_folder_refuses_naming_the_holder(tmp_path):
-    p = write_sweep(tmp_path, RANDOM.format(n=100), horizon=1.0)
-    out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "adaptarm", "sweep", str(p), "--out", str(out), "--workers", "1",
-                             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    p, out, proc = _start_sweep(tmp_path, runs=100, workers=1, wait_for=1)
     try:
-        _wait_records(out / "runs", 1, proc)
         r = run_cli("sweep", str(p), "--out", str(out), "--workers", "1", "--quiet")
         line = one_line_error(r, "another sweep is running")
         assert f"pid {proc.pid}" in line

@@ -56,6 +56,42 @@ def test_compiled_step_matches_numpy_and_updates_in_place(ctl, rng):
     np.testing.assert_allclose(w_fast, w_slow, rtol=1e-11, atol=1e-13)
 
 
+class OpaqueKinematics:
+    """The 2-link kinematics behind the bare protocol (no chain parameters): the compiled stepper
+    then takes x and J from Python and runs only the law (``realtime_step_xj``)."""
+
+    n_joints = 2
+    task_dim = 2
+
+    def __init__(self, arm):
+        self._arm = arm
+
+    def forward_kinematics(self, q):
+        return self._arm.forward_kinematics(q)
+
+    def jacobian(self, q):
+        return self._arm.jacobian(q)
+
+
+@pytest.mark.skipif(not compiled.available(), reason="numba (extra 'fast') not installed")
+def test_compiled_law_with_kinematics_from_python_matches_numpy(ctl, rng):
+    from adaptarm.controllers import RBFTaskSpaceController
+
+    opaque = RBFTaskSpaceController(OpaqueKinematics(ctl.kinematics), ctl.D_net, ctl.C_net, ctl.G_net, K=10.0,
+                                    Lambda=5.0, Gamma=0.02, Q=0.1, N=5.0)
+    fast = RealtimeStepper(opaque, dt=1e-3)
+    slow = RealtimeStepper(opaque, dt=1e-3, backend="numpy")
+    assert fast.backend == "numba" and not fast._chain
+    w0 = rng.normal(size=opaque.n_weights) * 0.01
+    fast.reset(w0)
+    slow.reset(w0)
+    for _ in range(50):
+        q, qd, ref = inputs(rng, opaque)
+        np.testing.assert_allclose(fast.step(q, qd, ref), slow.step(q, qd, ref), rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(fast.weights, slow.weights, rtol=1e-11, atol=1e-13)
+    assert np.abs(fast.weights - w0).max() > 1e-6  # the weights moved: forward Euler really ran
+
+
 @pytest.mark.skipif(not compiled.available(), reason="numba (extra 'fast') not installed")
 def test_lists_and_float32_are_converted_and_tau_is_safe_to_keep(ctl, rng):
     st = RealtimeStepper(ctl, dt=1e-3)

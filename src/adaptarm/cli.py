@@ -10,6 +10,7 @@ runs that finished).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -46,6 +47,11 @@ def _out_dir(path: str) -> Path:
     return prepare_output_dir(path, "--out")
 
 
+def _num(v, fmt: str) -> str:
+    """A metric for the console: ``n/a`` where ``metrics.json`` has ``null`` (NaN or a window past the run)."""
+    return "n/a" if v is None or not math.isfinite(v) else format(v, fmt)
+
+
 def _save_or_say(what: str, path: Path, write) -> bool:
     """Run ``write()``; on an OS error say on stderr what was not written, and return False."""
     try:
@@ -71,11 +77,11 @@ def cmd_reproduce(args) -> int:
         raise AdaptarmError(f"--dt/--t-final: {str(exc).partition(': ')[2]}") from None
     out = _out_dir(args.out)
     metrics = reproduce(out, t_final=args.t_final, dt=args.dt, elbow=args.elbow,
-                        progress=_progress_factory(not args.quiet))
+                        progress=_progress_factory(not args.quiet), figures=not args.no_figures)
     for name, m in metrics["cases"].items():
-        print(f"{name:>12}: rms error {m['rms_error']:.4f} m, rms 4–10 s {m.get('rms_error_4_10', float('nan')):.4f} m,"
-              f" ‖Ĝx‖ final rel. error {m['gx_final_relative_error']:.3f}  [{m['status']}]")
-    print(f"wrote {out}/fig02.png … fig10.png, metrics.json")
+        print(f"{name:>12}: rms error {m['rms_error']:.4f} m, rms 4–10 s {_num(m.get('rms_error_4_10'), '.4f')} m,"
+              f" ‖Ĝx‖ final rel. error {_num(m['gx_final_relative_error'], '.3f')}  [{m['status']}]")
+    print(f"wrote {out}/" + ("fig02.png … fig10.png, " if not args.no_figures else "") + "metrics.json")
     bad = [n for n, m in metrics["cases"].items() if m["status"] != "success"]
     return 1 if bad else 0
 
@@ -93,7 +99,8 @@ def cmd_simulate(args) -> int:
     if res.info.get("backend_note") and cfg.solver.backend == "auto":
         print(f"adaptarm: note: the controller ran on the numpy path: {res.info['backend_note']}", file=sys.stderr)
     m = tracking_metrics(res, cfg.metrics.windows)
-    print(f"{cfg.name}: rms error {m['rms_error']:.4f} m, max after 1 s {m['max_error_after_1s']:.4f} m [{res.status}]")
+    print(f"{cfg.name}: rms error {_num(m['rms_error'], '.4f')} m, max after 1 s {_num(m['max_error_after_1s'], '.4f')} m"
+          f" [{res.status}]")
     saved = _save_or_say("result.npz (all signals)", out / "result.npz", lambda: res.save(out / "result.npz"))
     saved &= _save_or_say("metrics.json", out / "metrics.json",
                           lambda: write_json(out / "metrics.json", {"cases": {cfg.name: m}}))
@@ -104,6 +111,18 @@ def cmd_simulate(args) -> int:
     if not res.ok:
         print(f"adaptarm: run stopped early: {res.status}: {res.message} (results up to then saved in {out})", file=sys.stderr)
         return 1
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from .plots import scenario_figures
+    from .results import load_result
+
+    res = load_result(args.result)
+    out = _out_dir(args.out)
+    name = str(res.config.get("name", Path(args.result).stem))[:128] if isinstance(res.config, dict) else Path(args.result).stem
+    made = scenario_figures(res, out, "".join(c for c in name if c.isprintable()))
+    print(f"wrote {len(made)} figures to {out}")
     return 0
 
 
@@ -173,8 +192,17 @@ def cmd_bench(args) -> int:
     return 0
 
 
+EXIT_CODES = ("exit codes: 0 success; 1 a run ended early (diverged, non-finite, failed — what it computed is"
+              " saved); 2 a user or file-system error (bad config, bad file, missing extra, unwritable output,"
+              " a size past the limits), one line on stderr; 130 interrupted (Ctrl-C)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="adaptarm", description="Adaptive neural-network control of robot manipulators in task space.")
+    from ._version import __version__
+
+    p = argparse.ArgumentParser(prog="adaptarm", description="Adaptive neural-network control of robot manipulators in task space.",
+                                epilog=EXIT_CODES)
+    p.add_argument("--version", action="version", version=f"adaptarm {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     r = sub.add_parser("reproduce", help="reproduce a paper's study (figures and metrics)",
@@ -186,6 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--elbow", choices=("positive", "negative"), default="positive",
                    help="initial elbow branch: sign of q2 (default positive: q(0) = (0, π/2))")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
+    r.add_argument("--no-figures", action="store_true", help="skip the figures (metrics and results only)")
     r.set_defaults(func=cmd_reproduce)
 
     s = sub.add_parser("simulate", help="run a scenario from a TOML config",
@@ -195,6 +224,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-figures", action="store_true", help="skip the figures")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_simulate)
+
+    pl = sub.add_parser("plot", help="the figures of a saved result (RESULT.npz) again",
+                        description="Re-draw the figures that simulate makes from a saved result file.")
+    pl.add_argument("result", help="a result file written by simulate, reproduce, compare or stress (.npz)")
+    pl.add_argument("--out", required=True, help="output directory for the figures")
+    pl.set_defaults(func=cmd_plot)
 
     w = sub.add_parser("sweep", help="sweep config fields (grid, random, Latin hypercube); resumable",
                        description="Run a parameter sweep; killed and restarted with the same command, it resumes.")

@@ -75,8 +75,10 @@ FIGURES = {
 }
 
 
-def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = "positive", progress=None) -> dict:
-    """Run Cases 1 and 2, write ``fig02.png`` … ``fig10.png``, per-case results and ``metrics.json``.
+def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = "positive", progress=None,
+              figures: bool = True) -> dict:
+    """Run Cases 1 and 2, write ``fig02.png`` … ``fig10.png`` (unless ``figures=False``), per-case
+    results and ``metrics.json``.
 
     ``progress(case_name)`` may return a callback ``(t, t_final)`` for each run.
     Returns the metrics mapping written to ``metrics.json``.
@@ -90,6 +92,8 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
         res = run_scenario(scn, progress=progress(name) if progress else None)
         res.save(out / f"{name}.npz")
         cases[name] = tracking_metrics(res, cfg.metrics.windows)
+        if not figures:
+            continue
         for fname, fn, title in FIGURES[name]:
             save_figure(fn(res, title), out / fname)
         if name == "adaptive":

@@ -65,7 +65,7 @@ class PinocchioRobot(RobotModel):
 
     def __init__(self, urdf: str, frame: str, *, task: str = "position", lock: dict | None = None,
                  payload: float = 0.0, payload_inertia: float = 0.0, gravity=(0.0, 0.0, -9.81),
-                 orientation_reference=None, name: str = "urdf", _model=None):
+                 orientation_reference=None, name: str = "urdf", _model=None, _kin_cache=None):
         pin = _pin()
         if task not in TASKS:
             raise ConfigError("robot.task", f"expected one of {', '.join(TASKS)}, got {task!r}")
@@ -106,7 +106,7 @@ class PinocchioRobot(RobotModel):
             self.model.inertias[jid] = self.model.inertias[jid] + extra
         self.data = self.model.createData()
         self._pin = pin
-        self._kin_key, self._kin_val = None, None
+        self._kin_cache = [None, None] if _kin_cache is None else _kin_cache
         if orientation_reference is None:
             R0 = self._rotation(pin.neutral(self.model))
         else:
@@ -146,7 +146,9 @@ class PinocchioRobot(RobotModel):
         kw = dict(task=self.task, lock=self.lock, payload=self.payload, payload_inertia=self.payload_inertia,
                   gravity=self.gravity_vector, orientation_reference=self.R0, name=self.name)
         kw.update(changes)
-        return PinocchioRobot(self.urdf, self.frame, _model=(self._base_model, self.model_urdf), **kw)
+        same_kinematics = set(changes) <= {"payload", "payload_inertia", "gravity"}
+        return PinocchioRobot(self.urdf, self.frame, _model=(self._base_model, self.model_urdf),
+                              _kin_cache=self._kin_cache if same_kinematics else None, **kw)
 
     def with_payload(self, mass: float) -> "PinocchioRobot":
         return self._clone(payload=float(mass))
@@ -181,15 +183,17 @@ class PinocchioRobot(RobotModel):
     def _rotation(self, q):
         return self._placement(q).rotation.copy()
 
-    def _kinematics_at(self, q):
+    def _kinematics_at(self, q, keep: bool = True):
         """``(x, J)`` at ``q`` from one pass of ``computeJointJacobians`` (forward kinematics included),
-        the frame's placement and its LOCAL Jacobian, kept for the last ``q``:
-        the controller, the recorder and the analysis ask for the same configuration several
-        times per sample. LOCAL_WORLD_ALIGNED linear rows are ``R · J_local,linear``."""
+        the frame's placement and its LOCAL Jacobian. The last result is kept (``keep``) in a cache
+        shared by the payload variants of this arm (a payload changes the inertia, never the
+        kinematics): the controller, the recorder and the analysis ask for the same configuration
+        several times per sample. LOCAL_WORLD_ALIGNED linear rows are ``R · J_local,linear``."""
         q = np.ascontiguousarray(q, dtype=float)
         key = q.tobytes()
-        if key == self._kin_key:
-            return self._kin_val
+        cache = self._kin_cache
+        if key == cache[0]:
+            return cache[1]
         pin = self._pin
         pin.computeJointJacobians(self.model, self.data, q)
         M = pin.updateFramePlacement(self.model, self.data, self.fid)
@@ -207,7 +211,8 @@ class PinocchioRobot(RobotModel):
             J = np.vstack([Jv, pin.Jlog3(Rrel) @ Jl[3:]])
         x.setflags(write=False)
         J.setflags(write=False)
-        self._kin_key, self._kin_val = key, (x, J)
+        if keep:
+            cache[0], cache[1] = key, (x, J)
         return x, J
 
     def forward_kinematics(self, q):
@@ -218,7 +223,8 @@ class PinocchioRobot(RobotModel):
 
     def jacobian_dot(self, q, qd, h: float = 1e-6):
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-        return (self.jacobian(q + h * qd) - self.jacobian(q - h * qd)) / (2 * h)
+        # the two nearby configurations are not kept: they would evict q itself from the cache
+        return (self._kinematics_at(q + h * qd, keep=False)[1] - self._kinematics_at(q - h * qd, keep=False)[1]) / (2 * h)
 
     @property
     def position_dims(self) -> int:

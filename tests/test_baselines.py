@@ -90,7 +90,9 @@ def test_robust_laws(rng):
     em = _paper_ctl(e_mod=0.7).evaluate(0.0, q, qd, ref, w)
     np.testing.assert_allclose(em.dw, raw.dw - 0.7 * np.linalg.norm(raw.r) * gw, rtol=1e-12, atol=1e-15)
     dz = _paper_ctl(dead_zone=np.linalg.norm(raw.r) * 1.01).evaluate(0.0, q, qd, ref, w)
-    assert not dz.dw.any()
+    assert dz.dw.shape == raw.dw.shape and not dz.dw.any()
+    np.testing.assert_array_equal(_paper_ctl(dead_zone=np.linalg.norm(raw.r) * 0.99).evaluate(0.0, q, qd, ref, w).dw,
+                                  raw.dw)  # outside the dead zone the law is untouched
     # projection, both branches. The paper's law does not depend on the weights, so ±w see the same
     # raw ẇ: at w_out it points out of the ball, at w_in = −w_out into it.
     w_out = w if w @ raw.dw > 0 else -w
@@ -106,6 +108,11 @@ def test_robust_laws(rng):
     np.testing.assert_array_equal(proj.evaluate(0.0, q, qd, ref, w_in).dw, raw.dw)
     # inside the ball: left alone whatever the direction
     np.testing.assert_array_equal(_paper_ctl(projection_radius=2 * R).evaluate(0.0, q, qd, ref, w_out).dw, raw.dw)
+    # small weights (found by mutation testing): 0 < wᵀẇ < 1 and wᵀΓw < 1 still project
+    w_small = w_out * (0.01 / float(w_out @ raw.dw))
+    assert 0 < w_small @ raw.dw < 1 and w_small @ base._gain_times(w_small) < 1
+    pr = _paper_ctl(projection_radius=0.999 * float(np.linalg.norm(w_small))).evaluate(0.0, q, qd, ref, w_small)
+    assert abs(w_small @ pr.dw) < 1e-10 * np.linalg.norm(raw.dw) * np.linalg.norm(w_small)
 
 
 def test_projection_keeps_weights_in_the_ball():

@@ -81,3 +81,11 @@ def test_layout_mismatch_and_bad_sizes(rng):
         GLLayout(np.array([[1, -1]]))
     with pytest.raises(ShapeError, match="Gamma_0"):
         gl_row_product(np.eye(2), a, 0)
+
+
+def test_all_blocks_empty_and_no_rows():
+    """Found by mutation testing: a GL matrix whose blocks are all empty has no data, and its products are 0."""
+    M = GLMatrix.from_blocks([[[], []], [[], []]])
+    assert M.layout.total == 0 and M.data.shape == (0,) and M.data.dtype == float
+    B = GLMatrix.from_blocks([[[], []], [[], []]])
+    np.testing.assert_array_equal(gl_product(M, B), np.zeros((2, 2)))

@@ -96,3 +96,21 @@ def test_make_network_variants(rng):
         GaussianRBF(np.zeros((2, 2)), -1.0)
     with pytest.raises(ShapeError, match="NaN"):
         GaussianRBF(np.full((2, 2), np.nan))
+
+
+def test_lattice_axis_with_one_point_is_its_midpoint_and_zero_points_are_refused():
+    """Found by mutation testing: a one-point axis sits at the middle of its range; no points is an error."""
+    c = lattice_centres([[0.0, 1.0], [-1.0, 3.0]], [2, 1])
+    np.testing.assert_allclose(c, [[0.0, 1.0], [1.0, 1.0]])
+    with pytest.raises(ShapeError, match="at least one lattice point"):
+        lattice_centres([[0.0, 1.0]], 0)
+
+
+def test_kmeans_is_seeded_and_needs_enough_samples(rng):
+    """Found by mutation testing: the seed reaches the clustering; fewer samples than nodes is an error."""
+    samples = rng.normal(size=(200, 3))
+    np.testing.assert_array_equal(kmeans_centres(samples, 5, seed=3), kmeans_centres(samples, 5, seed=3))
+    assert not np.allclose(kmeans_centres(samples, 5, seed=3), kmeans_centres(samples, 5, seed=4))
+    assert kmeans_centres(samples[:5], 5, seed=0).shape == (5, 3)  # exactly as many samples as nodes is enough
+    with pytest.raises(ShapeError, match="N >= nodes"):
+        kmeans_centres(samples[:4], 5)

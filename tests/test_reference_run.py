@@ -70,6 +70,10 @@ def test_each_network_sees_its_own_input_and_each_law_its_own_sign(rng):
         return M
 
     z = np.concatenate([q, qd])
+    # the logged task-space quantities (5.1): x(q), ẋ = J q̇, e = x_d − x
+    np.testing.assert_allclose(out.x, ctl.kinematics.forward_kinematics(q), rtol=1e-15)
+    np.testing.assert_allclose(out.xdot, ctl.kinematics.jacobian(q) @ qd, rtol=1e-14)
+    np.testing.assert_allclose(out.e, ref[0] - out.x, rtol=1e-15)
     np.testing.assert_allclose(out.Cx_hat, element(ctl.C_net, al, z), rtol=1e-12, atol=1e-14)
     assert np.linalg.norm(out.Cx_hat - element(ctl.C_net, al, np.concatenate([q, 0 * qd]))) > 1e-3
     np.testing.assert_allclose(out.Dx_hat, element(ctl.D_net, th, q), rtol=1e-12, atol=1e-14)

@@ -210,3 +210,20 @@ def test_both_paths_flag_the_same_samples_singular_at_the_boundary():
         a, b = both(arm, c, Setpoint((1.9, 0.1)), q0=[0.05, q2], t_final=0.002, dt=1e-3)
         assert np.array_equal(np.isnan(a.Dx_norm), np.isnan(b.Dx_norm)), (q2, a.cond_J, b.cond_J)
         np.testing.assert_allclose(a.cond_J, b.cond_J, rtol=1e-6)
+
+
+def test_empty_elements_on_both_paths():
+    """Found by mutation testing: elements with no nodes (ragged blocks of length 0, eq. 2.1) in the
+    compiled node table, against numpy."""
+    scn = build_scenario(ge1997_config(2, t_final=0.5))
+    kin = scn.controller.kinematics
+    D = make_network(2, 2, 2, layout="lhs", nodes=np.array([[0, 3], [2, 0]]), ranges=[[-2, 2]] * 2, seed=1,
+                     per_element=True, sigma2=2.0)
+    C = make_network(2, 2, 4, layout="lhs", nodes=np.array([[4, 0], [0, 3]]), ranges=[[-2, 2]] * 4, seed=2,
+                     per_element=True, sigma2=3.0)
+    G = make_network(2, 1, 2, layout="lhs", nodes=np.array([[0], [5]]), ranges=[[-2, 2]] * 2, seed=3,
+                     per_element=True, sigma2=2.0, bias=True)
+    ctl = RBFTaskSpaceController(kin, D, C, G, K=10.0, Lambda=5.0, Gamma=0.5, Q=0.5, N=5.0)
+    a, b = both(scn.plant, ctl, scn.reference, q0=scn.q0, t_final=0.5, dt=1e-3)
+    assert a.ok and b.ok and np.abs(a.Gx_hat).max() > 1e-3
+    assert max(max_diff(a, b).values()) < TOL

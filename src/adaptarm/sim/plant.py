@@ -159,7 +159,7 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
         raise ConfigError("events", f"{type(plant).__name__} cannot change its payload (it has no set_payload)")
 
     stepper = None
-    if type(controller) is RBFTaskSpaceController or isinstance(controller, RBFTaskSpaceController):
+    if isinstance(controller, RBFTaskSpaceController):
         from ..controllers.realtime import RealtimeStepper
 
         stepper = RealtimeStepper(controller, dt=control_dt, backend=backend)
@@ -221,9 +221,8 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
             break
         # what the actuators really applied over this period (their limits, if any, included)
         tau_applied = np.asarray(plant.applied_torque, dtype=float) if applied_attr else tau
-        if np.any(tau_applied != tau_cmd) and (applied_attr or faults.tau_max is not None):
-            if np.any(np.abs(tau_applied - tau_cmd) > 1e-5 * (1.0 + np.abs(tau_cmd))):  # float32 actions round
-                saturated += 1
+        if np.any(np.abs(tau_applied - tau_cmd) > 1e-5 * (1.0 + np.abs(tau_cmd))):  # float32 actions round
+            saturated += 1
         if k % record_every == 0:
             rec(t, q, qd, ref, tau_applied, out, w, model, _payload(plant, model))
         if stepper is not None:

@@ -85,13 +85,14 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    cases = {}
+    cases, runs = {}, {}
     for name, case in CASES.items():
         cfg = ge1997_config(case, t_final=t_final, dt=dt, elbow=elbow)
         scn = build_scenario(cfg)
         res = run_scenario(scn, progress=progress(name) if progress else None)
         res.save(out / f"{name}.npz")
         cases[name] = tracking_metrics(res, cfg.metrics.windows)
+        runs[f"Case {case} ({name})"] = res
         if not figures:
             continue
         for fname, fn, title in FIGURES[name]:
@@ -100,6 +101,10 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
             save_figure(norm_comparison(res, "D", "Fig. 8 — $\\|D_x\\|_F$ vs $\\|\\hat D_x\\|_F$ (adaptive)"), out / "fig08.png")
             save_figure(norm_comparison(res, "C", "Fig. 9 — $\\|C_x\\|_F$ vs $\\|\\hat C_x\\|_F$ (adaptive)"), out / "fig09.png")
             save_figure(norm_comparison(res, "G", "Fig. 10 — $\\|G_x\\|$ vs $\\|\\hat G_x\\|$ (adaptive)"), out / "fig10.png")
+    if figures:
+        from ..plots import tracking_error
+
+        save_figure(tracking_error(runs, "Tracking error ‖x_d − x‖, both cases"), out / "error.png")
     metrics = {
         "study": "Ge, Hang & Woon (1997), Section VI",
         "norms": "Frobenius for D_x, C_x; Euclidean for G_x",

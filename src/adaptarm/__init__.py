@@ -11,8 +11,8 @@ from .gl import GLLayout, GLMatrix, gl_product, gl_row_product
 from .rbf import ElementwiseRBF, GaussianRBF, make_network
 from .references import Circle, Ge1997Circle, Setpoint
 from .results import SimulationResult, load_result, tracking_metrics
-from .robots import CartesianPointMass, Ge1997TwoLink, PlanarArm, RobotModel
-from .sim import PayloadChange, simulate
+from .robots import CartesianPointMass, Ge1997TwoLink, Kinematics, PlanarArm, PlanarKinematics, RobotModel
+from .sim import ModelPlant, PayloadChange, Plant, simulate, simulate_sampled
 from .taskspace import TaskSpaceDynamics, task_force, task_space_dynamics
 
 from ._version import __version__
@@ -21,10 +21,10 @@ __all__ = [
     "RBFTaskSpaceController", "ControlOutput", "RowGains", "RealtimeStepper",
     "GLLayout", "GLMatrix", "gl_product", "gl_row_product",
     "GaussianRBF", "ElementwiseRBF", "make_network",
-    "RobotModel", "Ge1997TwoLink", "PlanarArm", "CartesianPointMass",
+    "RobotModel", "Ge1997TwoLink", "PlanarArm", "CartesianPointMass", "Kinematics", "PlanarKinematics",
     "task_space_dynamics", "task_force", "TaskSpaceDynamics",
     "Circle", "Setpoint", "Ge1997Circle",
-    "simulate", "PayloadChange",
+    "simulate", "simulate_sampled", "Plant", "ModelPlant", "PayloadChange",
     "SimulationResult", "load_result", "tracking_metrics",
     "load_config", "parse_config", "build_scenario", "run_scenario", "ge1997_config", "reproduce",
     "AdaptarmError", "ConfigError", "ShapeError", "ResultFileError", "MissingExtraError", "SingularityError",

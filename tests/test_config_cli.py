@@ -164,3 +164,11 @@ def test_cli_plot_redraws_a_saved_result(tmp_path):
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
     r = run_cli("plot", str(tmp_path / "bad.npz"), "--out", str(tmp_path / "fig2"))
     assert r.returncode == 2 and "unreadable" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("kind,key", [("scenario", "robot"), ("sweep", "parameters"), ("comparison", "controllers")])
+def test_cli_schema_is_the_validators_json_schema(kind, key):
+    r = run_cli("schema", kind)
+    assert r.returncode == 0, r.stderr
+    schema = json.loads(r.stdout)
+    assert key in schema["properties"] and key in schema.get("required", [])

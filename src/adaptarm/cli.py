@@ -126,6 +126,18 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_schema(args) -> int:
+    import json
+
+    from .experiments.compare import CompareConfig
+    from .experiments.config import ScenarioConfig
+    from .experiments.sweep import SweepConfig
+
+    model = {"scenario": ScenarioConfig, "sweep": SweepConfig, "comparison": CompareConfig}[args.kind]
+    print(json.dumps(model.model_json_schema(), indent=2, ensure_ascii=False))
+    return 0
+
+
 def cmd_sweep(args) -> int:
     from .experiments.sweep import load_sweep, run_sweep
 
@@ -230,6 +242,12 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("result", help="a result file written by simulate, reproduce, compare or stress (.npz)")
     pl.add_argument("--out", required=True, help="output directory for the figures")
     pl.set_defaults(func=cmd_plot)
+
+    sc = sub.add_parser("schema", help="the JSON Schema of a config file (for editors and validators)",
+                        description="Print the JSON Schema of a scenario, sweep or comparison file.")
+    sc.add_argument("kind", nargs="?", choices=("scenario", "sweep", "comparison"), default="scenario",
+                    help="which file (default: scenario)")
+    sc.set_defaults(func=cmd_schema)
 
     w = sub.add_parser("sweep", help="sweep config fields (grid, random, Latin hypercube); resumable",
                        description="Run a parameter sweep; killed and restarted with the same command, it resumes.")

@@ -6,7 +6,6 @@ Model-to-model comparisons (Pinocchio's reduced model against the fixed-joint UR
 Pinocchio) are to round-off (1e-10 on quantities of order 1–100); the two code paths of the
 sampled loop differ only in operation order (1e-9, as for the continuous loop)."""
 
-import json
 import tomllib
 from pathlib import Path
 
@@ -19,7 +18,7 @@ from adaptarm.errors import ConfigError, ShapeError
 from adaptarm.experiments import build_scenario, ge1997_config, load_config, parse_config, run_scenario
 from adaptarm.rbf import make_network
 from adaptarm.results import tracking_metrics
-from adaptarm.robots import Ge1997TwoLink, Kinematics, PlanarArm, PlanarKinematics
+from adaptarm.robots import Kinematics, PlanarArm, PlanarKinematics
 from adaptarm.sim import ModelPlant, Plant, simulate_sampled
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -15,7 +15,7 @@ from .robots import CartesianPointMass, Ge1997TwoLink, Kinematics, PlanarArm, Pl
 from .sim import ModelPlant, PayloadChange, Plant, simulate, simulate_sampled
 from .taskspace import TaskSpaceDynamics, task_force, task_space_dynamics
 
-from ._version import __version__
+from ._version import __version__ as __version__  # the one source of the version
 
 __all__ = [
     "RBFTaskSpaceController", "ControlOutput", "RowGains", "RealtimeStepper",

@@ -46,3 +46,21 @@ def test_tracking_error_figure_is_log_scale_in_metres(case2):
     ax = fig.axes[0]
     assert ax.get_yscale() == "log" and ax.get_ylabel() == "$\\|x_d - x\\|$ (m)"
     np.testing.assert_allclose(ax.get_lines()[0].get_ydata()[5], max(case2.error_norm[5], 1e-12))
+
+
+def test_error_lines_do_not_clip_small_errors():
+    """The compare figure once clipped ‖e‖ at 1e-6, so computed torque's exponentially decaying
+    error looked like it stalled there; the lines now go down to ERROR_FLOOR (1e-12 m)."""
+    from types import SimpleNamespace
+
+    from matplotlib.figure import Figure
+
+    from adaptarm.plots import ERROR_FLOOR, error_lines
+
+    t = np.linspace(0.0, 4.0, 41)
+    run = SimpleNamespace(t=t, error_norm=0.2 * np.exp(-8.0 * t), events=[{"type": "payload", "mass": 0.5, "t": 2.0}])
+    ax = Figure().subplots()
+    error_lines(ax, {"computed_torque": run})
+    y = ax.get_lines()[0].get_ydata()
+    assert y.min() < 1e-6 and y.min() == max(run.error_norm.min(), ERROR_FLOOR)
+    assert ax.get_ylabel() == "$\\|x_d - x\\|$ (m)" and ax.get_yscale() == "log"

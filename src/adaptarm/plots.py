@@ -18,6 +18,7 @@ __all__ = [
     "control_torques",
     "norm_comparison",
     "tracking_error",
+    "error_lines",
     "save_figure",
     "scenario_figures",
 ]
@@ -124,17 +125,30 @@ def norm_comparison(result: SimulationResult, which: str, title: str | None = No
     return fig
 
 
-def tracking_error(results: dict, title: str = "Tracking error") -> Figure:
-    """‖e(t)‖ = ‖x_d − x‖ of the task position (m), log scale, one line per named result."""
-    fig, axes = _new(1, title, height=3.0)
-    ax = axes[0]
+ERROR_FLOOR = 1e-12
+"""Errors below this (m) are drawn at it on the log-scale error figures (an exact zero has no logarithm)."""
+
+
+def error_lines(ax, results: dict) -> None:
+    """‖x_d − x‖ of each named result on ``ax``, log scale, with the first result's events marked.
+
+    Values under :data:`ERROR_FLOOR` are drawn at the floor, far below any error a run reaches in
+    floating point on the paper's scale, so no line is flattened by the drawing.
+    """
     first = None
     for i, (name, res) in enumerate(results.items()):
-        ax.semilogy(res.t, np.maximum(res.error_norm, 1e-12), f"C{i}", lw=1.1, label=name)
+        ax.semilogy(res.t, np.maximum(res.error_norm, ERROR_FLOOR), f"C{i}", lw=1.1, label=name)
         first = first or res
     if first is not None:
         _mark_events(ax, first)
     ax.set_ylabel("$\\|x_d - x\\|$ (m)")
+
+
+def tracking_error(results: dict, title: str = "Tracking error") -> Figure:
+    """‖e(t)‖ = ‖x_d − x‖ of the task position (m), log scale, one line per named result."""
+    fig, axes = _new(1, title, height=3.0)
+    ax = axes[0]
+    error_lines(ax, results)
     ax.set_xlabel("time (s)")
     ax.legend(loc="best", fontsize=8)
     return fig

@@ -98,17 +98,17 @@ def _figures(out: Path, runs: dict) -> list[Path]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    from ..plots import error_lines
+
     made = []
     fig = Figure(figsize=(8, 6.5))
     FigureCanvasAgg(fig)
     a1, a2 = fig.subplots(2, 1, sharex=True)
+    error_lines(a1, runs)
     for i, (name, res) in enumerate(runs.items()):
-        a1.semilogy(res.t, np.maximum(res.error_norm, 1e-6), f"C{i}", lw=1, label=name)
         a2.plot(res.t, np.linalg.norm(res.tau, axis=1), f"C{i}", lw=1, label=name)
     for ev in next(iter(runs.values())).events:
-        for ax in (a1, a2):
-            ax.axvline(ev["t"], color="0.6", ls=":", lw=0.8)
-    a1.set_ylabel("‖x_d − x‖ (m)")
+        a2.axvline(ev["t"], color="0.6", ls=":", lw=0.8)
     a2.set_ylabel("‖τ‖ (N·m)")
     a2.set_xlabel("time (s)")
     a1.legend(fontsize=8, ncol=2)

@@ -172,3 +172,12 @@ def test_cli_schema_is_the_validators_json_schema(kind, key):
     assert r.returncode == 0, r.stderr
     schema = json.loads(r.stdout)
     assert key in schema["properties"] and key in schema.get("required", [])
+    assert "description" in schema["properties"]["name"]  # editors show the key's meaning
+
+
+def test_cli_schema_markdown_is_the_docs_reference():
+    from adaptarm.experiments.configdoc import config_reference
+
+    r = run_cli("schema", "--markdown")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout == config_reference() and "| `tau_max` |" in r.stdout

@@ -133,6 +133,11 @@ def cmd_schema(args) -> int:
     from .experiments.config import ScenarioConfig
     from .experiments.sweep import SweepConfig
 
+    if args.markdown:
+        from .experiments.configdoc import config_reference
+
+        sys.stdout.write(config_reference())
+        return 0
     model = {"scenario": ScenarioConfig, "sweep": SweepConfig, "comparison": CompareConfig}[args.kind]
     print(json.dumps(model.model_json_schema(), indent=2, ensure_ascii=False))
     return 0
@@ -247,6 +252,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Print the JSON Schema of a scenario, sweep or comparison file.")
     sc.add_argument("kind", nargs="?", choices=("scenario", "sweep", "comparison"), default="scenario",
                     help="which file (default: scenario)")
+    sc.add_argument("--markdown", action="store_true",
+                    help="print the reference of every file kind as Markdown instead (docs/config.md)")
     sc.set_defaults(func=cmd_schema)
 
     w = sub.add_parser("sweep", help="sweep config fields (grid, random, Latin hypercube); resumable",

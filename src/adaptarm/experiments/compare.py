@@ -49,9 +49,14 @@ ControllerName = Annotated[str, AfterValidator(_file_name)]
 
 
 class CompareConfig(_Strict):
+    """A comparison file: one base scenario, several controllers run on it."""
+
     name: SafeName
+    """The comparison's name (1–128 printable characters)."""
     base: str
+    """The base scenario file, relative to the comparison file."""
     controllers: Annotated[dict[ControllerName, dict], Field(min_length=1)]
+    """One [controllers.NAME] table per run, each a controller table of the scenario reference (an empty table: the base's controller). NAME names the run's file: 1–64 of A–Z a–z 0–9 _ . + -."""
 
 
 def load_comparison(path):

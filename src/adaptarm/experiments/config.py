@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Annotated, Literal, Union
 
 from pydantic import (AfterValidator, BaseModel, ConfigDict, Discriminator, Field, PositiveFloat, NonNegativeFloat, Tag,
-                      ValidationError, field_validator, model_validator)
+                      ValidationError, model_validator)
 
 from .._io import read_user_file
 from ..errors import ConfigError
@@ -27,7 +27,7 @@ __all__ = ["ScenarioConfig", "load_config", "parse_config", "format_validation_e
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True)
 
 
 def _no_control(v: str) -> str:
@@ -60,11 +60,17 @@ class TwoLinkRobotConfig(_Strict):
     """The paper's lumped 2-link arm (Section VI)."""
 
     model: Literal["ge1997_two_link"]
+    """Selects this robot: the paper's lumped 2-link arm in the vertical plane."""
     P: Annotated[list[float], Field(min_length=5, max_length=5)] = [1.66, 0.42, 0.63, 3.75, 1.25]
+    """[kg·m², kg·m², kg·m², kg·m, kg·m] Lumped parameters p1…p5 of Section VI; D(q) ≻ 0 needs p2 > 0 and p1·p2 > p3²."""
     l1: PositiveFloat = 1.0
+    """[m] Length of link 1."""
     l2: PositiveFloat = 1.0
+    """[m] Length of link 2."""
     g: float = 9.8
+    """[m/s²] Gravity in the arm's plane."""
     payload: NonNegativeFloat = 0.0
+    """[kg] Point mass at the end effector at t = 0 (events change it later)."""
 
     @model_validator(mode="after")
     def _definite(self):
@@ -80,28 +86,46 @@ class PlanarRobotConfig(_Strict):
     """A planar n-link arm from physical link parameters."""
 
     model: Literal["planar"]
+    """Selects this robot: a planar n-link arm (vertical plane, gravity along −y)."""
     lengths: Annotated[list[PositiveFloat], Field(min_length=1)]
+    """[m] Link lengths, base to tip; their number is the number of joints."""
     masses: Annotated[list[PositiveFloat], Field(min_length=1)]
+    """[kg] Link masses, one per link."""
     com: list[float] | None = None
+    """[m] Distance of each link's centre of mass from its joint; unset: mid-link."""
     inertias: list[NonNegativeFloat] | None = None
+    """[kg·m²] Each link's inertia about its centre of mass; unset: a uniform rod, m·l²/12."""
     payload: NonNegativeFloat = 0.0
+    """[kg] Point mass at the end effector at t = 0."""
     payload_inertia: NonNegativeFloat = 0.0
+    """[kg·m²] Inertia of the payload about its own centre."""
     g: float = 9.81
+    """[m/s²] Gravity."""
     task: Literal["position", "pose"] = "position"
+    """Task coordinates: "position" (x, y of the tip) or "pose" (x, y and the angle φ)."""
 
 
 class UrdfRobotConfig(_Strict):
     """A URDF arm through Pinocchio: an example-robot-data ``name`` or a URDF ``path``."""
 
     model: Literal["urdf"]
+    """Selects this robot: a URDF arm through Pinocchio (extra "urdf")."""
     name: Identifier | None = None
+    """An example-robot-data arm by name (ur5, panda, kinova, …; an unknown name lists them). Give this or path."""
     path: Annotated[str, Field(min_length=1, max_length=4096), AfterValidator(_no_control)] | None = None
+    """A URDF file, relative to the config file's folder. Give this or name."""
     frame: Identifier | None = None
+    """The end-effector frame; unset: read off the URDF tree (the end of the moving chain)."""
     task: Literal["planar", "position", "pose"] = "position"
+    """Task coordinates: "position" (x, y, z), "pose" (position and rotation vector) or "planar" (x, y)."""
     lock: dict[Identifier, float] = {}
+    """[rad or m] Joints held fixed, by name, at these values (the URDF is rewritten with them fixed)."""
     payload: NonNegativeFloat = 0.0
+    """[kg] Point mass at the end-effector frame at t = 0."""
     payload_inertia: NonNegativeFloat = 0.0
+    """[kg·m²] Rotational inertia of the payload about each axis (I·1₃ at the frame)."""
     gravity: Annotated[list[float], Field(min_length=3, max_length=3)] = [0.0, 0.0, -9.81]
+    """[m/s²] Gravity vector in the base frame."""
 
 
 RobotConfig = Annotated[Union[TwoLinkRobotConfig, PlanarRobotConfig, UrdfRobotConfig], Field(discriminator="model")]
@@ -111,42 +135,59 @@ class InitialConfig(_Strict):
     """Initial state: joint angles ``q``, or a task position ``x`` with the elbow branch (2-link)."""
 
     q: list[float] | None = None
+    """[rad or m] Initial joint positions, one per joint; unset: from x (2-link) or the robot's zero."""
     x: list[float] | None = None
+    """[m] Initial task position of the 2-link arm (inverse kinematics on the elbow branch); not with q."""
     elbow: Literal["positive", "negative"] = "positive"
+    """Elbow branch for x: the sign of q2 ("positive": q(0) = (0, π/2) at x = (1, 1))."""
     qd: list[float] | None = None
+    """[rad/s or m/s] Initial joint velocities; unset: at rest."""
 
 
 class _ReferenceBase(_Strict):
-    # check before the run that the whole path is inside the workspace, away from singularities
     check_reach: bool = True
+    """Check before the run that the whole path is reachable and away from singularities (cond J ≤ 1e4)."""
 
 
 class CircleConfig(_ReferenceBase):
     """A circle on two task axes; ``center = "start"`` puts it at x(q0) + ``offset``."""
 
     type: Literal["circle"]
+    """Selects this reference: x_d = c + ρ(cos(ωt + φ₀), sin(ωt + φ₀)) on two task axes."""
     center: Union[Annotated[list[float], Field(min_length=2)], Literal["start"]]
+    """[m] Centre c, all task coordinates (the others are held there); "start": x(q0) + offset."""
     offset: list[float] | None = None
+    """[m] Added to the start pose when center = "start"."""
     radius: NonNegativeFloat
+    """[m] Radius ρ."""
     omega: float
+    """[rad/s] Angular rate ω (the paper: π)."""
     phase: float = 0.0
+    """[rad] Phase φ₀ at t = 0."""
     axes: tuple[int, int] = (0, 1)
+    """The two task axes (0-based) the circle lies on."""
 
 
 class SetpointConfig(_ReferenceBase):
     """A fixed target; ``target = "start"`` holds x(q0) + ``offset``."""
 
     type: Literal["setpoint"]
+    """Selects this reference: a fixed target x_d (ẋ_d = ẍ_d = 0)."""
     target: Union[Annotated[list[float], Field(min_length=1)], Literal["start"]]
+    """[m, rad] Target in task coordinates; "start": x(q0) + offset."""
     offset: list[float] | None = None
+    """[m, rad] Added to the start pose when target = "start"."""
 
 
 class PolylineConfig(_ReferenceBase):
     """Straight segments through waypoints — not twice differentiable (refused by the controllers)."""
 
     type: Literal["polyline"]
+    """Selects this reference: straight segments through waypoints (not twice differentiable)."""
     times: Annotated[list[float], Field(min_length=2)]
+    """[s] Increasing waypoint times."""
     points: Annotated[list[list[float]], Field(min_length=2)]
+    """[m, rad] One waypoint (all task coordinates) per time."""
 
 
 ReferenceConfig = Annotated[Union[CircleConfig, SetpointConfig, PolylineConfig], Field(discriminator="type")]
@@ -156,101 +197,147 @@ class EventConfig(_Strict):
     """A payload change: at time ``t`` the payload becomes ``payload`` kg."""
 
     type: Literal["payload"] = "payload"
+    """The kind of event (payload changes are the only kind)."""
     t: NonNegativeFloat
+    """[s] When the event happens."""
     payload: NonNegativeFloat
+    """[kg] The end-effector payload from t on (0 removes it)."""
 
 
 class NetworkConfig(_Strict):
     """Centre layout and size of the element networks of one matrix (see :mod:`adaptarm.rbf`)."""
 
-    layout: str = "paper"
+    layout: Literal[LAYOUTS] = "paper"
+    """Centre layout: "paper" (every μ = 0, as published), "lattice", "random", "lhs" (Latin hypercube) or "kmeans"."""
     nodes: Union[Annotated[int, Field(ge=0)], list[list[Annotated[int, Field(ge=0)]]]] = 100
+    """Gaussian nodes per element network: one count, or a rows × cols table (0 leaves an element out). Default 100 for D and G, 200 for C (the paper's)."""
     sigma2: PositiveFloat = 10.0
+    """[input units²] Variance σ² of every Gaussian (eq. 3.2)."""
     bias: bool = False
+    """Add a constant node to every element network."""
     ranges: list[tuple[float, float]] | None = None
+    """[rad, rad/s] One [low, high] per network input (q, or q and q̇ for C); needed by lattice, random and lhs."""
     points: Union[Annotated[int, Field(ge=1)], list[Annotated[int, Field(ge=1)]], None] = None
+    """Lattice points per input axis (one count or one per axis); the node count is their product."""
     seed: int = 0
+    """Seed of the random, lhs and kmeans layouts."""
     per_element: bool = False
+    """Each element draws its own random/lhs/kmeans centres (seed + element index) instead of sharing one set."""
     samples_from: Annotated[str, Field(min_length=1, max_length=4096), AfterValidator(_no_control)] | None = None
-
-    @field_validator("layout")
-    @classmethod
-    def _layout(cls, v):
-        if v not in LAYOUTS:
-            raise ValueError(f"unknown layout {v!r}; choose one of {', '.join(LAYOUTS)}")
-        return v
+    """A recorded result (.npz) whose q (and q̇) samples the kmeans layout clusters; relative to the config file."""
 
 
 class NetworksConfig(_Strict):
+    """The three matrices' networks: D̂_x(q), Ĉ_x(q, q̇) and Ĝ_x(q) (eq. 5.5)."""
+
     D: NetworkConfig = NetworkConfig(nodes=100)
+    """Networks of D̂_x, input q."""
     C: NetworkConfig = NetworkConfig(nodes=200)
+    """Networks of Ĉ_x, input z = [q; q̇]."""
     G: NetworkConfig = NetworkConfig(nodes=100)
+    """Networks of Ĝ_x, input q."""
 
 
 class _ControllerBase(_Strict):
-    # the controller's kinematic model: the arm's link lengths unless given (a wrong-lengths fault)
     kinematics_lengths: Annotated[list[PositiveFloat], Field(min_length=1)] | None = None
+    """[m] Link lengths of the controller's kinematics (planar arms): unset uses the arm's own (set: a wrong-model fault)."""
 
 
 class ControllerConfig(_ControllerBase):
     """The paper's controller (eq. 5.4, 5.6–5.8), with optional robust adaptation."""
 
     type: Literal["ge1997"] = "ge1997"
+    """Selects the paper's controller (the default)."""
     adapt: bool = True
+    """Run the adaptation laws (5.6)–(5.8); false keeps the initial weights (the paper's Case 1)."""
     K: GainSpec = 10.0
+    """[N·s/m per task row] Feedback gain K of eq. (5.4): a scalar, a diagonal list, or a full SPD matrix."""
     Lambda: GainSpec = 5.0
+    """[1/s] Error gain Λ of ẋ_r = ẋ_d + Λe (eq. 5.2): scalar, diagonal list or full SPD matrix."""
     ks: NonNegativeFloat = 0.0
+    """[N] Robust gain k_s of the switching term k_s·s(r) in eq. (5.4)."""
     switching: Literal["sign", "sat", "tanh"] = "sign"
+    """The switching function s(r): "sign" (the paper), "sat" or "tanh" with boundary_layer."""
     boundary_layer: NonNegativeFloat = 0.0
+    """[m/s] Width of the sat/tanh boundary layer (> 0 with those)."""
     Gamma: RowGainSpec = 0.02
+    """Adaptation gain Γ_k of θ̂_k, eq. (5.6): one value, or one per task row."""
     Q: RowGainSpec = 0.1
+    """Adaptation gain Q_k of α̂_k, eq. (5.7): one value, or one per task row."""
     N: RowGainSpec = 5.0
+    """Adaptation gain N_k of β̂_k, eq. (5.8): one value, or one per task row."""
     networks: NetworksConfig = NetworksConfig()
+    """Layouts of the D, C and G networks."""
     sigma_mod: NonNegativeFloat = 0.0
+    """[1/s] σ-modification leak: ŵ̇ −= σ·Γŵ (0: off)."""
     e_mod: NonNegativeFloat = 0.0
+    """[s/m] e-modification leak: ŵ̇ −= κ‖r‖·Γŵ (0: off)."""
     projection_radius: PositiveFloat | None = None
+    """Projection: on the sphere ‖ŵ‖ = R the update's outward part is removed (unset: off)."""
     dead_zone: NonNegativeFloat = 0.0
+    """[m/s] No adaptation while ‖r‖ is below this (0: off)."""
 
 
 class PDConfig(_ControllerBase):
     """Task-space PD, F_x = K r (the paper's Case 1)."""
 
     type: Literal["pd"]
+    """Selects task-space PD."""
     K: GainSpec = 10.0
+    """[N·s/m per task row] Gain K of F_x = K r, r = ė + Λe: scalar, diagonal list or SPD matrix."""
     Lambda: GainSpec = 5.0
+    """[1/s] Error gain Λ."""
 
 
 class ComputedTorqueConfig(_ControllerBase):
     """Computed torque with the arm's model (payload ``model_payload``), using J⁻¹."""
 
     type: Literal["computed_torque"]
+    """Selects computed torque with the arm's own model."""
     Kp: GainSpec = 100.0
+    """[1/s²] Position gain of ë + K_d ė + K_p e = 0."""
     Kd: GainSpec = 20.0
+    """[1/s] Velocity gain."""
     model_payload: NonNegativeFloat = 0.0
+    """[kg] The payload the controller's model assumes (a payload event it does not know is a model error)."""
 
 
 class SlotineLiConfig(_ControllerBase):
     """Slotine–Li adaptive control with the 2-link regressor."""
 
     type: Literal["slotine_li"]
+    """Selects Slotine–Li adaptive control in task space (the 2-link arm only; uses J⁻¹)."""
     K: GainSpec = 10.0
+    """[N·s/m per task row] Feedback gain K of Jᵀ K r."""
     Lambda: GainSpec = 5.0
+    """[1/s] Error gain Λ of the sliding variable."""
     Gamma: Union[PositiveGain, Annotated[list[PositiveGain], Field(min_length=5, max_length=5)]] = 1.0
+    """Adaptation gain of the five lumped parameters: one value or five."""
     initial_params: Annotated[list[float], Field(min_length=5, max_length=5)] | None = None
+    """[as P] Initial estimate of the five lumped parameters; unset: zeros (like the paper's P̂ = 0)."""
 
 
 class LewisNNConfig(_ControllerBase):
     """One RBF network for the whole dynamics, e-modification (Lewis et al. 1995)."""
 
     type: Literal["lewis_nn"]
+    """Selects one RBF network for the whole task-space dynamics (Lewis et al. 1995)."""
     K: GainSpec = 10.0
+    """[N·s/m per task row] Feedback gain K of F_x = Ŵᵀφ(z) + K r."""
     Lambda: GainSpec = 5.0
+    """[1/s] Error gain Λ of ẋ_r = ẋ_d + Λe."""
     nodes: Annotated[int, Field(ge=1)] = 100
+    """Gaussian nodes of the network (input z = [q; q̇; ẋ_r; ẍ_r])."""
     sigma2: PositiveFloat = 20.0
+    """[input units²] Gaussian variance."""
     F: PositiveFloat = 50.0
+    """Adaptation gain F of Ŵ̇ = Fφ(z)rᵀ − κF‖r‖Ŵ."""
     kappa: NonNegativeFloat = 0.01
+    """[s/m] e-modification gain κ."""
     seed: int = 0
+    """Seed of the Latin-hypercube centres."""
     ranges: list[tuple[float, float]] | None = None
+    """One [low, high] per input of z; unset: [−π, π] for q, [−3, 3] for q̇ and ẋ_r, [−10, 10] for ẍ_r."""
 
 
 def _controller_tag(v):
@@ -273,18 +360,31 @@ class FaultsConfig(_Strict):
     """Faults and disturbances (see :mod:`adaptarm.sim.faults`)."""
 
     noise_q: NonNegativeFloat = 0.0
+    """[rad] Standard deviation of Gaussian noise on the measured q."""
     noise_qd: NonNegativeFloat = 0.0
+    """[rad/s] Standard deviation of Gaussian noise on the measured q̇."""
     noise_dt: PositiveFloat = 1e-3
+    """[s] The noise is sampled and held at this period."""
     seed: int = 0
+    """Seed of the noise."""
     delay: NonNegativeFloat = 0.0
+    """[s] Measurement delay: the controller sees q(t − d), q̇(t − d)."""
     tau_max: Union[PositiveFloat, list[PositiveFloat], None] = None
+    """[N·m] Torque limit (one value or one per joint): applied torques are clipped (unset: none)."""
     ext_force_step: list[float] | None = None
+    """[N] A constant force at the end effector (task coordinates) from ext_force_step_time on."""
     ext_force_step_time: NonNegativeFloat = 0.0
+    """[s] When the step force starts."""
     ext_force_amplitude: list[float] | None = None
+    """[N] Amplitude of a sinusoidal end-effector force, amplitude·sin(ωt)."""
     ext_force_omega: float = 0.0
+    """[rad/s] Its angular frequency ω."""
     viscous: Union[NonNegativeFloat, list[NonNegativeFloat]] = 0.0
+    """[N·m·s/rad] Viscous joint friction F_v (one value or one per joint)."""
     coulomb: Union[NonNegativeFloat, list[NonNegativeFloat]] = 0.0
+    """[N·m] Coulomb joint friction F_c, smoothed as F_c·tanh(q̇/ε)."""
     coulomb_eps: PositiveFloat = 0.01
+    """[rad/s] The smoothing velocity ε of the Coulomb friction."""
 
 
 PathText = Annotated[str, Field(min_length=1, max_length=4096), AfterValidator(_no_control)]
@@ -292,53 +392,74 @@ JointValues = Union[NonNegativeFloat, list[NonNegativeFloat], None]
 
 
 class SolverConfig(_Strict):
-    # "internal": the project's own plant (the robot model); "mujoco": MuJoCo as the plant
+    """How the closed loop is simulated: plant, mode, code path, steps and horizon."""
+
     plant: Literal["internal", "mujoco"] = "internal"
-    # "continuous": the paper's co-simulation (weights in the ODE state, RK4 at dt); "sampled": the
-    # controller every control_dt under a zero-order hold, forward-Euler adaptation. Default:
-    # continuous for the internal plant, sampled for MuJoCo (the only mode MuJoCo runs in)
+    """The plant: "internal" (the robot model itself) or "mujoco" (MuJoCo physics; extra "mujoco")."""
     mode: Literal["continuous", "sampled"] | None = None
-    # the controller's code path: "auto" compiled where it can, else numpy (and says why)
+    """"continuous": the paper's co-simulation (weights in the ODE state, one integrator); "sampled": the controller every control_dt under a zero-order hold, forward-Euler adaptation. Unset: continuous for the internal plant, sampled for MuJoCo (its only mode)."""
     backend: Literal["auto", "numpy", "numba"] = "auto"
+    """The controller's code path: "auto" compiled where it can (else numpy, and says why), "numpy", or "numba" (an error where there is no compiled form)."""
     control_dt: PositiveFloat = 1e-3
-    # plant sub-step of the sampled mode; for a user MJCF, unset keeps the model's own timestep
+    """[s] Control period of the sampled mode."""
     physics_dt: PositiveFloat | None = None
-    # a MuJoCo model (MJCF) to use as the plant instead of one generated from the robot's URDF
+    """[s] Plant sub-step of the sampled mode; unset: min(dt, control_dt) for the internal plant, 1 ms for a MuJoCo model generated from the URDF, the model's own timestep for a user MJCF."""
     mjcf: PathText | None = None
-    # the arm's joints in the MuJoCo model, in the robot's joint order (default: the robot's names)
+    """A MuJoCo model (MJCF) to use as the plant instead of one generated from the robot's URDF; relative to the config file."""
     joints: list[Identifier] | None = None
-    # joint armature (kg·m²) and damping (N·m·s/rad) set on the MuJoCo model: one value or one per joint
+    """The arm's joints in the MuJoCo model, in the robot's joint order; unset: the robot's joint names."""
     armature: JointValues = None
+    """[kg·m²] Joint armature set on the MuJoCo model (one value or one per joint); unset: the model's."""
     damping: JointValues = None
+    """[N·m·s/rad] Joint damping set on the MuJoCo model (one value or one per joint); unset: the model's."""
     method: Literal["rk4", "RK45", "DOP853", "LSODA", "Radau", "BDF"] = "rk4"
+    """Integrator of the continuous mode: fixed-step "rk4" (the paper's setting, compiled path) or a SciPy solve_ivp method."""
     dt: PositiveFloat = 1e-3
+    """[s] RK4 step (and the recording step of the SciPy methods)."""
     t_final: PositiveFloat = 10.0
+    """[s] Horizon."""
     record_every: Annotated[int, Field(ge=1)] = 1
-    # sampled mode: record the plant's D_x, C_x, G_x (figures 8–10, V_r, the Ĝ_x metric) at every
-    # recorded sample; false leaves them NaN where speed matters
+    """Record every n-th step (the first and last samples are always kept)."""
     record_analysis: bool = True
+    """Sampled mode: record the plant's D_x, C_x, G_x at every recorded sample (Figs. 8–10, the Ĝ_x metric); false leaves them NaN where speed matters."""
     rtol: PositiveFloat = 1e-8
+    """Relative tolerance of the SciPy methods."""
     atol: PositiveFloat = 1e-10
+    """Absolute tolerance of the SciPy methods."""
     state_bound: PositiveFloat = 1e4
+    """[rad, rad/s] A run whose |q| or |q̇| passes this stops as "diverged" (what it computed is kept)."""
 
 
 class MetricsConfig(_Strict):
+    """What metrics.json reports beside the whole-run error."""
+
     windows: list[tuple[NonNegativeFloat, NonNegativeFloat]] = [(0.0, 4.0), (4.0, 10.0)]
+    """[s] Time windows [start, end] of the rms-error metrics (rms_error_A_B); the paper's: before and after the payload."""
 
 
 class ScenarioConfig(_Strict):
     """A whole scenario: plant, initial state, reference, events, controller, solver, metrics."""
 
     name: SafeName
+    """The scenario's name (1–128 printable characters): shown on the console and in figures."""
     description: SafeText = ""
+    """Free text, up to 4,000 characters."""
     robot: RobotConfig
+    """The arm: model = "ge1997_two_link", "planar" or "urdf"."""
     initial: InitialConfig = InitialConfig()
+    """The initial state."""
     reference: ReferenceConfig
+    """The desired task trajectory x_d(t): type = "circle", "setpoint" or "polyline"."""
     events: list[EventConfig] = []
+    """Payload changes during the run ([[events]] tables)."""
     controller: AnyController = ControllerConfig()
+    """The controller: type = "ge1997" (default), "pd", "computed_torque", "slotine_li" or "lewis_nn"."""
     faults: FaultsConfig = FaultsConfig()
+    """Faults and disturbances the controller does not know about."""
     solver: SolverConfig = SolverConfig()
+    """How the closed loop is simulated."""
     metrics: MetricsConfig = MetricsConfig()
+    """Metric windows."""
 
 
 _UNION_TAGS = {"float", "int", "str", "bool", "ge1997_two_link", "planar", "urdf", "circle", "setpoint", "polyline", "ge1997",

@@ -72,12 +72,20 @@ __all__ = ["SweepConfig", "load_sweep", "sweep_points", "run_sweep", "run_identi
 
 
 class ParameterConfig(_Strict):
+    """One swept field: a list of values, or a range [low, high] (random and lhs sampling)."""
+
     field: Annotated[str, Field(min_length=1)]
+    """Dotted path into the scenario config, e.g. "controller.K" or "controller.networks.G.sigma2"."""
     values: list | None = None
+    """The values to take: a grid axis, or categories drawn uniformly by random and lhs sampling."""
     low: float | None = None
+    """[the field's unit] Lower end of the range."""
     high: float | None = None
+    """[the field's unit] Upper end of the range (≥ low)."""
     log: bool = False
+    """Sample the range uniformly in log(value) (needs low > 0)."""
     integer: bool = False
+    """Round sampled values to integers."""
 
     @model_validator(mode="after")
     def _spec(self):
@@ -94,22 +102,38 @@ class ParameterConfig(_Strict):
 
 
 class SamplingConfig(_Strict):
+    """How points are drawn."""
+
     method: Literal["grid", "random", "lhs"] = "grid"
+    """"grid": every combination of the values; "random": seeded uniform; "lhs": seeded Latin hypercube (scipy.stats.qmc)."""
     samples: Annotated[int, Field(ge=1)] | None = None
+    """Number of points of random and lhs sampling (at most 1e6 runs)."""
     seed: int = 0
+    """Seed of random and lhs sampling."""
 
 
 class PlotConfig(_Strict):
+    """A figure of one metric over one or two swept fields."""
+
     metric: str = "rms_error"
+    """The metric on the colour (or y) axis, a column of results.csv."""
     fields: Annotated[list[str], Field(min_length=1, max_length=2)]
+    """One or two swept fields for the axes."""
 
 
 class SweepConfig(_Strict):
+    """A sweep file: a base scenario and the fields to vary."""
+
     name: SafeName
+    """The sweep's name (1–128 printable characters)."""
     base: str
+    """The base scenario file, relative to the sweep file."""
     sampling: SamplingConfig = SamplingConfig()
+    """How points are drawn."""
     parameters: Annotated[list[ParameterConfig], Field(min_length=1)]
+    """The swept fields ([[parameters]] tables)."""
     plots: list[PlotConfig] = []
+    """Figures of the results ([[plots]] tables)."""
 
 
 def load_sweep(path) -> tuple[SweepConfig, dict]:

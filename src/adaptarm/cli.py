@@ -126,6 +126,18 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_animate(args) -> int:
+    from .animate import animate
+    from .results import load_result
+
+    res = load_result(args.result)
+    out = Path(args.out)
+    prepare_output_dir(out.parent if str(out.parent) else ".", "--out")
+    path = animate(res, out, fps=args.fps, speed=args.speed, dpi=args.dpi)
+    print(f"wrote {path}")
+    return 0
+
+
 def cmd_schema(args) -> int:
     import json
 
@@ -247,6 +259,15 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("result", help="a result file written by simulate, reproduce, compare or stress (.npz)")
     pl.add_argument("--out", required=True, help="output directory for the figures")
     pl.set_defaults(func=cmd_plot)
+
+    an = sub.add_parser("animate", help="an animation of a planar arm tracking its reference (GIF or MP4)",
+                        description="Animate a saved result of a planar arm: links, reference path, tip trace.")
+    an.add_argument("result", help="a result file (.npz) of a ge1997_two_link or planar arm")
+    an.add_argument("--out", required=True, help="the animation file: .gif (Pillow) or .mp4 (needs ffmpeg)")
+    an.add_argument("--fps", type=float, default=20.0, help="frames per second of video (default 20)")
+    an.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of video (default 1)")
+    an.add_argument("--dpi", type=int, default=80, help="resolution (default 80: 400 × 400 pixels)")
+    an.set_defaults(func=cmd_animate)
 
     sc = sub.add_parser("schema", help="the JSON Schema of a config file (for editors and validators)",
                         description="Print the JSON Schema of a scenario, sweep or comparison file.")

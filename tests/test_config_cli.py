@@ -181,3 +181,24 @@ def test_cli_schema_markdown_is_the_docs_reference():
     r = run_cli("schema", "--markdown")
     assert r.returncode == 0, r.stderr
     assert r.stdout == config_reference() and "| `tau_max` |" in r.stdout
+
+
+def test_replace_fields_gives_a_validated_copy():
+    import adaptarm as aa
+
+    cfg = aa.load_config(ROOT / "configs" / "ge1997_case2.toml")
+    with pytest.raises(Exception):  # loaded configs are frozen
+        cfg.controller.K = 20.0
+    new = aa.replace_fields(cfg, {"controller.K": 20.0, "controller.networks.G.sigma2": 4.0}, name="stiffer")
+    assert (new.controller.K, new.controller.networks.G.sigma2, new.name) == (20.0, 4.0, "stiffer")
+    assert (cfg.controller.K, cfg.controller.networks.G.sigma2, cfg.name) == (10.0, 10.0, "ge1997_case2")
+    assert new.model_dump(exclude={"controller", "name"}) == cfg.model_dump(exclude={"controller", "name"})
+    pd = aa.replace_fields(cfg, {"controller": {"type": "pd", "K": 5.0}})
+    assert pd.controller.type == "pd" and pd.controller.K == 5.0
+    with pytest.raises(aa.ConfigError, match=r"^controller\.K: ") as exc:
+        aa.replace_fields(cfg, {"controller.K": "stiff"})
+    assert exc.value.field == "controller.K"
+    with pytest.raises(aa.ConfigError, match="does not name a field"):
+        aa.replace_fields(cfg, {"controler.K": 1.0})
+    with pytest.raises(aa.ConfigError, match=r"solver\.dt"):
+        aa.replace_fields(cfg, {"solver.dt": -1.0})

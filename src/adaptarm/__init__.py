@@ -6,7 +6,7 @@ of Robot Manipulators in Task Space", IEEE Trans. Industrial Electronics 44(6), 
 
 from .controllers import ControlOutput, RBFTaskSpaceController, RealtimeStepper, RowGains
 from .errors import AdaptarmError, ConfigError, MissingExtraError, ResultFileError, ShapeError, SingularityError
-from .experiments import build_scenario, ge1997_config, load_config, parse_config, reproduce, run_scenario
+from .experiments import build_scenario, ge1997_config, load_config, parse_config, replace_fields, reproduce, run_scenario
 from .gl import GLLayout, GLMatrix, gl_product, gl_row_product
 from .rbf import ElementwiseRBF, GaussianRBF, make_network
 from .references import Circle, Ge1997Circle, Setpoint
@@ -26,6 +26,6 @@ __all__ = [
     "Circle", "Setpoint", "Ge1997Circle",
     "simulate", "simulate_sampled", "Plant", "ModelPlant", "PayloadChange",
     "SimulationResult", "load_result", "tracking_metrics",
-    "load_config", "parse_config", "build_scenario", "run_scenario", "ge1997_config", "reproduce",
+    "load_config", "parse_config", "replace_fields", "build_scenario", "run_scenario", "ge1997_config", "reproduce",
     "AdaptarmError", "ConfigError", "ShapeError", "ResultFileError", "MissingExtraError", "SingularityError",
 ]

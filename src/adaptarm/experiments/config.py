@@ -23,7 +23,7 @@ from ..errors import ConfigError
 from ..limits import MAX_CONFIG_BYTES, MAX_NAME_CHARS, MAX_TOML_DEPTH
 from ..rbf import LAYOUTS
 
-__all__ = ["ScenarioConfig", "load_config", "parse_config", "format_validation_error", "SafeName"]
+__all__ = ["ScenarioConfig", "load_config", "parse_config", "replace_fields", "format_validation_error", "SafeName"]
 
 
 class _Strict(BaseModel):
@@ -577,3 +577,52 @@ def load_config(path) -> ScenarioConfig:
         cmd = {"comparison": "adaptarm compare", "sweep": "adaptarm sweep"}.get(kind, "adaptarm compare / adaptarm sweep")
         raise ConfigError("", f"{path} is a {kind} file, not a scenario: run it with {cmd}")
     return parse_config(_resolve_paths(data, path.parent.resolve()))
+
+
+def _split(field: str):
+    return [int(p) if p.isdigit() else p for p in field.split(".")]
+
+
+def check_field_path(base: dict, field: str, where: str) -> None:
+    """Refuse a dotted ``field`` that names nothing in the config mapping ``base`` (a new key of an
+    existing table is allowed: the schema decides when the config is validated)."""
+    node = base
+    parts = _split(field)
+    for i, p in enumerate(parts):
+        if isinstance(node, dict) and p in node:
+            node = node[p]
+        elif isinstance(node, list) and isinstance(p, int) and p < len(node):
+            node = node[p]
+        elif isinstance(node, dict) and i == len(parts) - 1:
+            return
+        else:
+            raise ConfigError(where, f"{field!r} does not name a field of the base scenario")
+
+
+def set_field(cfg: dict, field: str, value) -> None:
+    """Set the dotted ``field`` (``"controller.networks.G.sigma2"``, list items by index) in a mapping."""
+    parts = _split(field)
+    node = cfg
+    for p in parts[:-1]:
+        node = node[p]
+    node[parts[-1]] = value
+
+
+def replace_fields(cfg: ScenarioConfig, changes: dict | None = None, **top_level) -> ScenarioConfig:
+    """A validated copy of a (frozen) config with some fields changed.
+
+    ``changes`` maps dotted paths to values — ``replace_fields(cfg, {"controller.K": 20,
+    "solver.t_final": 5.0})`` — and keyword arguments change top-level keys
+    (``replace_fields(cfg, name="faster")``). The result is validated exactly like a file, so a
+    bad value is a :class:`ConfigError` naming the field; ``cfg`` itself is unchanged. To switch a
+    table to another kind, give the whole table: ``{"controller": {"type": "pd", "K": 5.0}}``
+    (changing only ``controller.type`` keeps the old kind's keys, which the new kind refuses).
+    """
+    data = cfg.model_dump(mode="json")
+    for field, value in {**(changes or {}), **top_level}.items():
+        if not isinstance(field, str) or not field:
+            raise ConfigError(str(field), "a field is a dotted path such as 'controller.K'")
+        check_field_path(data, field, field)
+        set_field(data, field, value)
+    return parse_config(data)
+

@@ -64,7 +64,7 @@ from .._io import OutputError, atomic_write
 from .._version import __version__
 from ..errors import ConfigError, MissingExtraError
 from ..limits import MAX_RUNS
-from .config import SafeName, _Strict, load_config, parse_config, read_toml, validate
+from .config import SafeName, _Strict, check_field_path, load_config, parse_config, read_toml, set_field, validate
 
 __all__ = ["SweepConfig", "load_sweep", "sweep_points", "run_sweep", "run_identity", "SweepInterrupted", "MAX_RUNS"]
 
@@ -155,38 +155,12 @@ def load_sweep(path) -> tuple[SweepConfig, dict]:
     elif cfg.sampling.samples > MAX_RUNS:
         raise ConfigError("sampling.samples", f"{cfg.sampling.samples} samples, more than the {MAX_RUNS} runs a sweep may have")
     for i, p in enumerate(cfg.parameters):
-        _check_path(base, p.field, f"parameters.{i}.field")
+        check_field_path(base, p.field, f"parameters.{i}.field")
     for i, pl in enumerate(cfg.plots):
         for f in pl.fields:
             if f not in {p.field for p in cfg.parameters}:
                 raise ConfigError(f"plots.{i}.fields", f"{f!r} is not a swept field")
     return cfg, base
-
-
-def _split(field: str):
-    return [int(p) if p.isdigit() else p for p in field.split(".")]
-
-
-def _check_path(base: dict, field: str, where: str):
-    node = base
-    parts = _split(field)
-    for i, p in enumerate(parts):
-        if isinstance(node, dict) and p in node:
-            node = node[p]
-        elif isinstance(node, list) and isinstance(p, int) and p < len(node):
-            node = node[p]
-        elif isinstance(node, dict) and i == len(parts) - 1:
-            return  # a new key of an existing table: the schema decides when the run is built
-        else:
-            raise ConfigError(where, f"{field!r} does not name a field of the base scenario")
-
-
-def _set(cfg: dict, field: str, value):
-    parts = _split(field)
-    node = cfg
-    for p in parts[:-1]:
-        node = node[p]
-    node[parts[-1]] = value
 
 
 def sweep_points(cfg: SweepConfig) -> list[dict]:
@@ -218,7 +192,7 @@ def sweep_points(cfg: SweepConfig) -> list[dict]:
 def _point_config(base: dict, point: dict) -> dict:
     cfg_dict = copy.deepcopy(base)
     for f, v in point.items():
-        _set(cfg_dict, f, v)
+        set_field(cfg_dict, f, v)
     return cfg_dict
 
 

@@ -78,3 +78,12 @@ def test_sections_cover_every_table_of_the_models():
         for p, _, array in model_sections(root):
             if p:
                 assert (f"`[[{p}]]`" if array else f"`[{p}]`") in heads, p
+
+
+@pytest.mark.parametrize("page", [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))], ids=lambda p: p.name)
+def test_relative_links_of_the_docs_resolve(page):
+    text = page.read_text(encoding="utf-8")
+    for target in re.findall(r"\]\(([^)#\s]+)\)", text):
+        if "://" in target:
+            continue
+        assert (page.parent / target).exists(), f"{page.name}: link to {target} goes nowhere"

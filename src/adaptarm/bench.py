@@ -268,7 +268,13 @@ def _table(res: dict) -> str:
                 ("ur5_own_plant_no_analysis_s", "≤ 2 s", lambda v: v <= 2.0)]
     sweep_key = next((k for k in res if k.startswith("sweep_") and k.endswith("_s")), None)
     if sweep_key:
-        targets.append((sweep_key, "≤ 120 s (1,000 runs)", lambda v: v <= 120))
+        runs = int(sweep_key[len("sweep_"):-len("_s")])
+        if runs == 1000:
+            targets.append((sweep_key, "≤ 120 s (1,000 runs)", lambda v: v <= 120))
+        else:  # a smaller (or larger) sweep is held to the 1,000-run target in proportion
+            limit = 120.0 * runs / 1000
+            targets.append((sweep_key, f"≤ {limit:.3g} s ({runs:,} runs: the 1,000-run target of 120 s × {runs / 1000:g})",
+                            lambda v, limit=limit: v <= limit))
     lines = ["| figure | measured | target | met |", "|---|---|---|---|"]
     for key, target, ok in targets:
         v = res.get(key)
@@ -301,8 +307,13 @@ def _table(res: dict) -> str:
     return "\n".join(lines)
 
 
-def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, workers: int | None = None) -> dict:
-    """Run every benchmark, write ``bench.json``, ``bench.md`` and ``scaling.png``; return the results."""
+def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, workers: int | None = None,
+              progress=None) -> dict:
+    """Run every benchmark, write ``bench.json``, ``bench.md`` and ``scaling.png``; return the results.
+
+    ``progress(message)`` is called before each of the six parts (what it measures) and after it
+    (its wall time).
+    """
     from . import compiled
     from .errors import MissingExtraError
 
@@ -311,12 +322,26 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     res = {"machine": _machine(), "quick": quick}
-    res.update(_paper_case2(repeats=3 if quick else 7, numpy_repeats=1 if quick else 3))
-    res.update(_latency(20_000 if quick else 200_000))
-    res.update(_latency_ur5(5_000 if quick else 50_000))
-    res.update(_real_arms(1 if quick else 3))
-    res.update(_sweep(sweep_runs or (100 if quick else 1000), workers or os.cpu_count() or 1))
-    res.update(_scaling(2_000 if quick else 20_000))
+    runs, n_workers = sweep_runs or (100 if quick else 1000), workers or os.cpu_count() or 1
+    c2, n2 = (3, 1) if quick else (7, 3)
+    ra = 1 if quick else 3
+    parts = [
+        (f"paper Case 2, 10 s RK4: compiled ×{c2}, numpy reference ×{n2}", lambda: _paper_case2(c2, n2)),
+        (f"real-time step, 2-link: {20_000 if quick else 200_000:,} steps per path",
+         lambda: _latency(20_000 if quick else 200_000)),
+        (f"real-time step, UR5 (Pinocchio kinematics): {5_000 if quick else 50_000:,} steps per path",
+         lambda: _latency_ur5(5_000 if quick else 50_000)),
+        (f"ur5_circle in MuJoCo and on the own plant, compiled and numpy, ×{ra}", lambda: _real_arms(ra)),
+        (f"sweep of {runs:,} runs of the paper's study on {n_workers} worker(s)", lambda: _sweep(runs, n_workers)),
+        (f"step cost against network size and joints, {2_000 if quick else 20_000:,} steps each",
+         lambda: _scaling(2_000 if quick else 20_000)),
+    ]
+    say = progress or (lambda msg: None)
+    for i, (what, run) in enumerate(parts, 1):
+        say(f"[{i}/{len(parts)}] {what} …")
+        t0 = time.perf_counter()
+        res.update(run())
+        say(f"[{i}/{len(parts)}] done in {time.perf_counter() - t0:.1f} s")
     res["scaling_plot"] = str(_plot(out, res))
     table = _table(res)
     (out / "bench.md").write_text(table + "\n")

@@ -213,7 +213,12 @@ def cmd_bench(args) -> int:
     from .bench import run_bench
 
     out = _out_dir(args.out)
-    res = run_bench(out, quick=args.quick, sweep_runs=args.sweep_runs, workers=args.workers)
+    if args.sweep_runs is not None and args.sweep_runs < 1:
+        raise AdaptarmError(f"--sweep-runs: must be >= 1, got {args.sweep_runs}")
+    if args.workers is not None and args.workers < 1:
+        raise AdaptarmError(f"--workers: must be >= 1, got {args.workers}")
+    say = None if args.quiet else (lambda msg: print(f"adaptarm bench: {msg}", file=sys.stderr, flush=True))
+    res = run_bench(out, quick=args.quick, sweep_runs=args.sweep_runs, workers=args.workers, progress=say)
     m = res["machine"]
     print(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, numba {m['numba']}")
     print(res["table"])
@@ -306,6 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="fewer repeats and a 100-run sweep (a smoke run)")
     b.add_argument("--sweep-runs", type=int, default=None, help="runs in the sweep benchmark (default 1000)")
     b.add_argument("--workers", type=int, default=None, help="worker processes for the sweep (default: one per core)")
+    b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=cmd_bench)
     return p
 

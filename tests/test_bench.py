@@ -1,0 +1,29 @@
+"""The bench table holds every row to its own target (no wall-time assertions here)."""
+
+import subprocess
+import sys
+
+from adaptarm.bench import _table
+
+
+def _res(**extra):
+    res = {"paper_case2_s": 0.09, "paper_case2_speedup": 70.0, "paper_case2_max_abs_diff": 2e-13,
+           "step_us_median_2link": 5.0, "step_us_p99_2link": 9.0, "paper_case2_numpy_s": 6.5,
+           "step_us_median_2link_numpy": 66.0, "step_speedup_2link": 13.0, "scaling_nodes": [], "scaling_joints": []}
+    res.update(extra)
+    return res
+
+
+def test_a_smaller_sweep_is_held_to_the_target_in_proportion():
+    row = next(line for line in _table(_res(sweep_100_s=11.0)).splitlines() if "sweep_100_s" in line)
+    assert "100 runs" in row and "≤ 12 s" in row and row.endswith("| yes |")
+    row = next(line for line in _table(_res(sweep_100_s=13.0)).splitlines() if "sweep_100_s" in line)
+    assert row.endswith("| no |")  # 13 s for 100 runs would be 130 s for 1,000: not met
+    row = next(line for line in _table(_res(sweep_1000_s=100.0)).splitlines() if "sweep_1000_s" in line)
+    assert "≤ 120 s (1,000 runs)" in row and row.endswith("| yes |")
+
+
+def test_bad_bench_arguments_are_one_line(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "adaptarm", "bench", "--out", str(tmp_path), "--sweep-runs", "0"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--sweep-runs" in r.stderr and r.stderr.count("\n") == 1

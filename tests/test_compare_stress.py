@@ -67,5 +67,11 @@ def test_stress_suite(tmp_path):
     cases = {c["name"]: c for c in summary["cases"]}
     assert cases["noise_600s_plain"]["metrics"]["final_weight_norm"] > 2 * cases["noise_600s_sigma"]["metrics"]["final_weight_norm"]
     assert cases["divergence"]["status"] in ("diverged", "nonfinite", "failed") and cases["divergence"]["message"]
+    # wind-up: plain adaptation's weights reach the hundreds, the saturation-aware laws' stay near their start
+    plain = cases["windup_plain"]["metrics"]
+    for aware in ("windup_conditional", "windup_augmented"):
+        m = cases[aware]["metrics"]
+        assert m["max_weight_norm"] < plain["max_weight_norm"] / 20
+        assert m["rms_error_5_20"] <= cases["windup_off"]["metrics"]["rms_error_5_20"] < plain["rms_error_5_20"]
     for c in summary["cases"]:
         assert (tmp_path / f"{c['name']}.npz").is_file()

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from ..controllers.ge1997 import SWITCHING, RBFTaskSpaceController
+from ..controllers.ge1997 import SATURATION, SWITCHING, RBFTaskSpaceController
 from ..references import Circle, Setpoint
 from ..results import SimulationResult
 from ..sim.events import PayloadChange
@@ -69,10 +69,12 @@ def pack_controller(ctl: RBFTaskSpaceController) -> tuple:
         u0 += c.shape[0]
         w0 += net.size
     gain = np.concatenate([ctl.Gamma.diagonal, ctl.Q.diagonal, ctl.N.diagonal])
-    mats = np.ascontiguousarray(np.stack([ctl.K, ctl.Lambda]))
-    ipar = np.array([int(ctl.adapt), int(bool(kin["pose"])), SWITCHING.index(ctl.switching), n, m, *ranges], dtype=np.int64)
+    mats = np.ascontiguousarray(np.stack([ctl.K, ctl.Lambda, ctl._K_inv]))
+    ipar = np.array([int(ctl.adapt), int(bool(kin["pose"])), SWITCHING.index(ctl.switching), n, m, *ranges,
+                     SATURATION.index(ctl.saturation), ctl.n_weights], dtype=np.int64)
+    limits = ctl.tau_limits if ctl.tau_limits is not None else np.full(n, np.inf)
     fpar = np.concatenate([[ctl.ks, ctl.boundary_layer or 1.0, ctl.sigma_mod, ctl.e_mod, ctl.projection_radius or 0.0,
-                            ctl.dead_zone], kin["lengths"]]).astype(float)
+                            ctl.dead_zone], kin["lengths"], [ctl.augmentation_bandwidth], limits]).astype(float)
     return (np.ascontiguousarray(np.concatenate(cents)), np.ascontiguousarray(np.concatenate(sigs)),
             np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 8)), np.ascontiguousarray(gain), mats, ipar, fpar)
 
@@ -81,9 +83,9 @@ def controller_work(ctl: RBFTaskSpaceController) -> tuple:
     """``(sig, J, H, a, dw)`` work arrays for :func:`kernels.controller_eval`."""
     n, m = ctl.n, ctl.m
     U = sum(net.node_table()[0].shape[0] for net in (ctl.D_net, ctl.C_net, ctl.G_net))
-    sig = np.zeros((10, max(m, 2 * n)))
+    sig = np.zeros((13, max(m, 2 * n)))
     sig[9, :] = 1.0  # SIG_ONE: the "v = 1" of the G networks' adaptation (5.8)
-    return sig, np.zeros((m, n)), np.zeros((3, m, m)), np.zeros(U), np.zeros(ctl.n_weights)
+    return sig, np.zeros((m, n)), np.zeros((4, m, m)), np.zeros(U), np.zeros(ctl.init_state().size)
 
 
 def _ref_arrays(reference):

@@ -191,20 +191,24 @@ def spd_solve(A, b, L, out):
 #   blk (E, 8) int              per element block: lo, base, stride, gaussians, bias, kind, k, j
 #                               (kind 0: D, v = ẍ_r; 1: C, v = ẋ_r; 2: G, v = 1)
 #   gain (nw,)                  diagonal adaptation gains Γ, Q, N
-#   mats (2, m, m)              K, Λ
-#   ipar int                    [adapt, kpose, switching, n, m, uD0, uD1, uC0, uC1, uG0, uG1]
-#   fpar float                  [ks, φ, σ, ν, R, δ, l_1 … l_n]: robust term, boundary layer, σ- and
-#                               e-modification, projection radius (0: off), dead zone; kinematics
-# Work: sig (10, M) rows x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z, τ, ones; J (m, n); H (3, m, m) D̂, Ĉ, Ĝ;
-#       a (U,) Gaussian values; dw (nw,).
+#   mats (3, m, m)              K, Λ, K⁻¹
+#   ipar int                    [adapt, kpose, switching, n, m, uD0, uD1, uC0, uC1, uG0, uG1, saturation, nw]
+#                               (saturation 0: none, 1: conditional, 2: augmented; nw: number of weights)
+#   fpar float                  [ks, φ, σ, ν, R, δ, l_1 … l_n, λ_a, τ̄_1 … τ̄_n]: robust term, boundary
+#                               layer, σ- and e-modification, projection radius (0: off), dead zone;
+#                               kinematics; augmentation bandwidth and torque limits
+# Work: sig (13, M) rows x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z, τ, ones, the laws' error, the deficit δ, ΔF;
+#       J (m, n); H (4, m, m) D̂, Ĉ, Ĝ and a scratch matrix; a (U,) Gaussian values;
+#       dw (nw + m_ε,) the state derivative (weights, then ε with "augmented").
 
-SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE = range(10)
+SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE, SIG_RL, SIG_DEL, SIG_DF = range(13)
 
 
 @njit(cache=True, fastmath=True)
 def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
     """One pass over all weights: ``H[kind] = [{W}ᵀ•{B}]`` (eq. 2.5, 4.14–4.16) and, if ``adapt``,
-    ``dw[i] = γ_i b_i v_j r_k`` for each entry i of block (k, j) (eq. 5.6–5.8, diagonal gains).
+    ``dw[i] = γ_i b_i v_j r_k`` for each entry i of block (k, j) (eq. 5.6–5.8, diagonal gains), with
+    the laws' error (``sig[SIG_RL]``: r, or r − ε with the error augmentation).
 
     The filtered signals v (ẍ_r, ẋ_r or 1) and r do not depend on the weights, so both products
     share one read of weights and bases. Indices are unsigned (no negative-index handling) so
@@ -221,7 +225,7 @@ def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
         k = blk[e, 6]
         j = blk[e, 7]
         vrow = SIG_XRDD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)
-        f = sig[vrow, j] * sig[SIG_R, k] if adapt else 0.0
+        f = sig[vrow, j] * sig[SIG_RL, k] if adapt else 0.0
         s = 0.0
         if stride == 1:
             for t in range(uint64(0), ng):
@@ -280,6 +284,13 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
         sig[SIG_XRD, i] = s1  # (5.2)
         sig[SIG_XRDD, i] = s2
         sig[SIG_R, i] = s1 - sig[SIG_XDOT, i]  # (5.3)
+    sat_mode = ipar[11]
+    nw = uint64(blk[blk.shape[0] - 1, 0] + blk[blk.shape[0] - 1, 3] + blk[blk.shape[0] - 1, 4])
+    ud = uint64(dbase)
+    uw = uint64(wbase)
+    augmented = sat_mode == 2 and adapt
+    for i in range(m):  # the laws' error: r, or the augmented r − ε (ε after the weights)
+        sig[SIG_RL, i] = sig[SIG_R, i] - (w[uw + nw + uint64(i)] if augmented else 0.0)
     for i in range(n):
         sig[SIG_Z, i] = q[i]
         sig[SIG_Z, n + i] = qd[i]
@@ -311,13 +322,12 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
         for i in range(m):
             s += J[i, jj] * sig[SIG_F, i]
         sig[SIG_TAU, jj] = s  # τ = Jᵀ F_x
-    nw = uint64(blk[blk.shape[0] - 1, 0] + blk[blk.shape[0] - 1, 3] + blk[blk.shape[0] - 1, 4])
-    ud = uint64(dbase)
-    uw = uint64(wbase)
     if not adapt:
         for i in range(uint64(0), nw):
             dw[ud + i] = 0.0
         return
+    if sat_mode != 0:
+        saturation_aware(J, sig, H, mats, fpar, ipar, blk, w, uw, nw, dw, ud, sat_mode)
     # robust modifications of the adaptation law (see controllers.ge1997)
     rn = 0.0
     for i in range(m):
@@ -345,6 +355,72 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
             c = wd / wgw
             for i in range(uint64(0), nw):
                 dw[ud + i] -= c * gain[i] * w[uw + i]
+
+
+@njit(cache=True)
+def saturation_aware(J, sig, H, mats, fpar, ipar, blk, w, uw, nw, dw, ud, sat_mode):
+    """Saturation-aware adaptation (see :mod:`adaptarm.controllers.ge1997`): the deficit
+    δ = τ − sat(τ, τ̄); "conditional" stops the laws of each row k with J_ki r_k δ_i > 0 for some
+    saturated joint i; "augmented" writes ε̇ = λ_a (K⁻¹ΔF − ε), Jᵀ ΔF = δ, after the weights."""
+    n = ipar[3]
+    m = ipar[4]
+    lam = fpar[6 + n]
+    any_sat = False
+    for i in range(n):
+        tm = fpar[7 + n + i]
+        t = sig[SIG_TAU, i]
+        d = t - tm if t > tm else (t + tm if t < -tm else 0.0)
+        sig[SIG_DEL, i] = d
+        any_sat |= d != 0.0
+    if sat_mode == 1:
+        if not any_sat:
+            return
+        for e in range(blk.shape[0]):
+            k = blk[e, 6]
+            rk = sig[SIG_R, k]
+            push = False
+            for i in range(n):
+                push |= J[k, i] * rk * sig[SIG_DEL, i] > 0.0
+            if push:
+                lo = uint64(blk[e, 0])
+                for t in range(uint64(0), uint64(blk[e, 3] + blk[e, 4])):
+                    dw[ud + lo + t] = 0.0
+        return
+    # augmented: ΔF from Jᵀ ΔF = δ by Gaussian elimination with partial pivoting (m = n)
+    A = H[3]
+    for i in range(m):
+        sig[SIG_DF, i] = 0.0
+    if any_sat:
+        for i in range(m):
+            for jj in range(m):
+                A[i, jj] = J[jj, i]
+            sig[SIG_DF, i] = sig[SIG_DEL, i]
+        for c in range(m):
+            p = c
+            for i in range(c + 1, m):
+                if abs(A[i, c]) > abs(A[p, c]):
+                    p = i
+            if p != c:
+                for jj in range(m):
+                    A[c, jj], A[p, jj] = A[p, jj], A[c, jj]
+                sig[SIG_DF, c], sig[SIG_DF, p] = sig[SIG_DF, p], sig[SIG_DF, c]
+            piv = A[c, c]
+            for i in range(c + 1, m):
+                f = A[i, c] / piv
+                for jj in range(c, m):
+                    A[i, jj] -= f * A[c, jj]
+                sig[SIG_DF, i] -= f * sig[SIG_DF, c]
+        for i in range(m - 1, -1, -1):
+            s = sig[SIG_DF, i]
+            for jj in range(i + 1, m):
+                s -= A[i, jj] * sig[SIG_DF, jj]
+            sig[SIG_DF, i] = s / A[i, i]
+    for i in range(m):
+        s = 0.0
+        for jj in range(m):
+            s += mats[2, i, jj] * sig[SIG_DF, jj]
+        ui = uint64(i)
+        dw[ud + nw + ui] = lam * (s - w[uw + nw + ui])
 
 
 @njit(cache=True)
@@ -662,7 +738,8 @@ def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, re
         for i in range(m):
             rec[s, gx0 + i] = np.nan
     ww = 0.0
-    for i in range(2 * n, y.size):
+    nwr = ipar[12]  # the weights, not ε
+    for i in range(2 * n, 2 * n + nwr):
         ww += y[i] * y[i]
     rec[s, c + 0] = nD
     rec[s, c + 1] = math.sqrt(nDh)

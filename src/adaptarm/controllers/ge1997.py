@@ -38,6 +38,36 @@ Robust adaptation (options; each replaces :math:`\dot{\hat w} = \Gamma\tau` abov
 * dead zone (Peterson & Narendra, *IEEE TAC* 27(6), 1982): :math:`\dot{\hat w} = 0` while
   :math:`\|r\| < \delta`.
 
+Saturation-aware adaptation (``saturation``; needs the actuators' torque limits
+:math:`\bar\tau`, ``tau_limits``). The controller models its actuators: the applied torque is
+:math:`\tau_a = \mathrm{sat}(\tau, \bar\tau)` (element-wise clipping) and the deficit
+:math:`\delta = \tau - \tau_a` is the part of the command the arm never receives. Each task
+row's adaptation moves :math:`F_{x,k}` in the direction of :math:`r_k`: with (5.6)–(5.8),
+:math:`\dot F_{x,k}|_{\hat w} = r_k p_k` with
+:math:`p_k = \sum_j \xi_{kj}^T\Gamma_k\xi_{kj}\ddot x_{rj}^2 + \sum_j \zeta_{kj}^TQ_k\zeta_{kj}\dot x_{rj}^2
++ \eta_k^TN_k\eta_k \ge 0`, which reaches joint i as :math:`J_{ki} r_k p_k`.
+
+* ``"conditional"`` (conditional integration, the anti-windup rule of integral control carried
+  to the weights): row k's laws (5.6)–(5.8) are stopped — the law's :math:`r_k` is replaced by 0 —
+  while some saturated joint i (:math:`\delta_i \ne 0`) would be driven further past its limit by
+  that row, :math:`J_{ki}\, r_k\, \delta_i > 0`. Rows that would pull a saturated joint back, and
+  every row while nothing saturates, adapt as in the paper. σ-/e-modification keep acting.
+* ``"augmented"`` (the error augmentation of Karason & Annaswamy, "Adaptive control in the
+  presence of input constraints", *IEEE TAC* 39(11), 1994): the deficit seen in task space,
+  :math:`\Delta F = J^{-T}\delta` (solved from :math:`J^T\Delta F = \delta`, only while something
+  saturates), drives a filter that models its effect on the filtered error,
+
+  .. math::
+
+     \dot\epsilon = \lambda_a\,(K^{-1}\Delta F - \epsilon),
+
+  and the laws (5.6)–(5.8) use the augmented error :math:`r_u = r - \epsilon` in place of r. The
+  r-loop :math:`D_x\dot r + (C_x + K) r = -\tilde W^T\Phi + \Delta F` answers a constant deficit
+  with :math:`r = K^{-1}\Delta F`; the filter is that static response with the loop's unknown
+  inertia replaced by a first-order lag of bandwidth :math:`\lambda_a` (``augmentation_bandwidth``),
+  so the part of the error that the missing torque causes is not learned as model error.
+  :math:`\epsilon` is controller state, after the weights: ``[θ̂ | α̂ | β̂ | ε]``.
+
 The controller knows only the arm's kinematics (``kinematics.forward_kinematics`` and
 ``kinematics.jacobian``); it never sees :math:`D, C, G`. Its state is the flat weight
 vector ``[θ̂ | α̂ | β̂]``; :meth:`output` and :meth:`state_derivative` are pure functions
@@ -56,9 +86,10 @@ from ..gl import _flat_gl_product
 from ..rbf import ElementwiseRBF
 from .gains import as_row_gains
 
-__all__ = ["RBFTaskSpaceController", "ControlOutput", "SWITCHING"]
+__all__ = ["RBFTaskSpaceController", "ControlOutput", "SWITCHING", "SATURATION"]
 
 SWITCHING = ("sign", "sat", "tanh")
+SATURATION = ("none", "conditional", "augmented")
 
 
 class ControlOutput(NamedTuple):
@@ -123,6 +154,9 @@ class RBFTaskSpaceController:
         e_mod: float = 0.0,
         projection_radius: float | None = None,
         dead_zone: float = 0.0,
+        saturation: str = "none",
+        tau_limits=None,
+        augmentation_bandwidth: float = 10.0,
     ):
         self.kinematics = kinematics
         n = int(kinematics.n_joints)
@@ -172,10 +206,33 @@ class RBFTaskSpaceController:
         nD, nC, nG = D_net.size, C_net.size, G_net.size
         self.slices = {"theta": slice(0, nD), "alpha": slice(nD, nD + nC), "beta": slice(nD + nC, nD + nC + nG)}
         self.n_weights = nD + nC + nG
+        if saturation not in SATURATION:
+            raise ConfigError("controller.saturation", f"expected one of {', '.join(SATURATION)}, got {saturation!r}")
+        self.saturation = saturation
+        if saturation != "none":
+            if tau_limits is None:
+                raise ConfigError("controller.tau_limits", f"saturation = {saturation!r} needs the actuators' torque limits"
+                                  " (controller.tau_limits, faults.tau_max or the plant's actuators)")
+            lim = np.asarray(tau_limits, dtype=float)
+            lim = np.full(n, float(lim)) if lim.ndim == 0 else lim
+            if lim.shape != (n,):
+                raise ConfigError("controller.tau_limits", f"expected one limit or {n}, got {lim.size}")
+            if not np.all(np.isfinite(lim) & (lim > 0)):
+                raise ConfigError("controller.tau_limits", f"limits must be finite and > 0, got {lim.tolist()}")
+            if not (np.isfinite(augmentation_bandwidth) and augmentation_bandwidth > 0):
+                raise ConfigError("controller.augmentation_bandwidth", f"must be finite and > 0, got {augmentation_bandwidth}")
+            self.tau_limits = lim
+        else:
+            self.tau_limits = None
+        self.augmentation_bandwidth = float(augmentation_bandwidth)
+        self._K_inv = np.linalg.inv(self.K)
+        #: length of the augmentation filter state ε after the weights (0 unless "augmented" and adapting)
+        self.n_aug = m if (saturation == "augmented" and self.adapt) else 0
         if initial_weights is None:
             w0 = np.zeros(self.n_weights)
         else:
             w0 = finite_array("initial_weights", initial_weights, (self.n_weights,))
+        w0 = np.concatenate([w0, np.zeros(self.n_aug)])
         w0.setflags(write=False)
         self._w0 = w0
         # element (k, j) of each GL layout -> row k and column j, for the adaptation products
@@ -185,8 +242,18 @@ class RBFTaskSpaceController:
 
     # ------------------------------------------------------------------ state
     def init_state(self) -> np.ndarray:
-        """Initial weight vector ``[θ̂ | α̂ | β̂]`` (a fresh copy)."""
+        """Initial state ``[θ̂ | α̂ | β̂]`` (plus ``ε``, zero, with ``saturation = "augmented"``), a fresh copy."""
         return self._w0.copy()
+
+    def weights_of(self, state) -> np.ndarray:
+        """The weight part ``[θ̂ | α̂ | β̂]`` of a controller state."""
+        return np.asarray(state)[: self.n_weights]
+
+    def saturation_deficit(self, tau) -> np.ndarray:
+        """``δ = τ − sat(τ, τ̄)``: the commanded torque the actuators cannot apply (zero without limits)."""
+        if self.tau_limits is None:
+            return np.zeros_like(tau)
+        return tau - np.clip(tau, -self.tau_limits, self.tau_limits)
 
     def split_weights(self, w):
         """``(θ̂, α̂, β̂)`` views of a flat weight vector."""
@@ -229,12 +296,27 @@ class RBFTaskSpaceController:
         tau = J.T @ Fx
 
         if self.adapt:
-            dtheta = self.Gamma.apply(xi * (xr_ddot[self._D_col] * r[self._D_row]))  # (5.6)
-            dalpha = self.Q.apply(zeta * (xr_dot[self._C_col] * r[self._C_row]))  # (5.7)
-            dbeta = self.N.apply(eta * r[self._G_row])  # (5.8)
-            dw = self._robust(np.concatenate([dtheta, dalpha, dbeta]), w, r)
+            rl = r  # the error the laws use
+            if self.saturation != "none":
+                delta = self.saturation_deficit(tau)
+                saturated = bool(np.any(delta != 0.0))
+                if self.saturation == "conditional" and saturated:
+                    # row k stops while it drives a saturated joint further past its limit
+                    push = (J * r[:, None]) * delta[None, :]
+                    rl = np.where(np.any(push > 0.0, axis=1), 0.0, r)
+                elif self.saturation == "augmented":
+                    eps = w[self.n_weights:]
+                    rl = r - eps
+                    dF = np.linalg.solve(J.T, delta) if saturated else np.zeros(self.m)
+                    deps = self.augmentation_bandwidth * (self._K_inv @ dF - eps)
+            dtheta = self.Gamma.apply(xi * (xr_ddot[self._D_col] * rl[self._D_row]))  # (5.6)
+            dalpha = self.Q.apply(zeta * (xr_dot[self._C_col] * rl[self._C_row]))  # (5.7)
+            dbeta = self.N.apply(eta * rl[self._G_row])  # (5.8)
+            dw = self._robust(np.concatenate([dtheta, dalpha, dbeta]), w[: self.n_weights], r)
+            if self.n_aug:
+                dw = np.concatenate([dw, deps])
         else:
-            dw = np.zeros(self.n_weights)
+            dw = np.zeros(self._w0.size)
         return ControlOutput(tau, Fx, dw, x, xdot, e, r, xr_dot, xr_ddot, Dx_hat, Cx_hat, Gx_hat)
 
     def _gain_times(self, v):
@@ -286,6 +368,9 @@ class RBFTaskSpaceController:
             "boundary_layer": self.boundary_layer,
             "sigma_mod": self.sigma_mod, "e_mod": self.e_mod, "projection_radius": self.projection_radius,
             "dead_zone": self.dead_zone,
+            "saturation": self.saturation,
+            "tau_limits": None if self.tau_limits is None else self.tau_limits.tolist(),
+            "augmentation_bandwidth": self.augmentation_bandwidth,
             "networks": {"D": self.D_net.describe(), "C": self.C_net.describe(), "G": self.G_net.describe()},
             "n_weights": self.n_weights,
         }

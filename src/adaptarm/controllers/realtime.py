@@ -75,6 +75,7 @@ class RealtimeStepper:
         self.controller = controller
         self.dt = float(dt)
         self.n, self.m, self.n_weights = controller.n, controller.m, controller.n_weights
+        self.n_state = controller.init_state().size  # the weights, then ε with saturation = "augmented"
         self.backend = "numpy"
         self.fallback_reason = ""
         self._last = None
@@ -120,7 +121,7 @@ class RealtimeStepper:
 
     def reset(self, weights=None) -> None:
         """Start :meth:`step` again from the initial weights (or from ``weights``)."""
-        self._w = self.init_state() if weights is None else _vec("weights", weights, self.n_weights).copy()
+        self._w = self.init_state() if weights is None else _vec("weights", weights, self.n_state).copy()
         self._w_next = self._w.copy()
 
     # ------------------------------------------------------------ stepping
@@ -138,10 +139,11 @@ class RealtimeStepper:
             raise ShapeError("ref: expected (x_d, ẋ_d, ẍ_d)")
         ref = (_vec("x_d", ref[0], m), _vec("xd_d", ref[1], m), _vec("xdd_d", ref[2], m))
         state = np.asarray(state)
-        if state.shape != (self.n_weights,) or state.dtype != np.float64:
-            raise ShapeError(f"state: expected a float64 array of {self.n_weights} weights, got {state.dtype} {state.shape}")
-        if not isinstance(out, np.ndarray) or out.shape != (self.n_weights,) or out.dtype != np.float64:
-            raise ShapeError(f"out: expected a float64 array of {self.n_weights} weights")
+        if state.shape != (self.n_state,) or state.dtype != np.float64:
+            raise ShapeError(f"state: expected a float64 array of {self.n_state} numbers (the controller state),"
+                             f" got {state.dtype} {state.shape}")
+        if not isinstance(out, np.ndarray) or out.shape != (self.n_state,) or out.dtype != np.float64:
+            raise ShapeError(f"out: expected a float64 array of {self.n_state} numbers (the controller state)")
         return self._advance(q, qd, ref, state, out)
 
     def _advance(self, q, qd, ref, state, out) -> np.ndarray:

@@ -276,6 +276,12 @@ class ControllerConfig(_ControllerBase):
     """Projection: on the sphere ‖ŵ‖ = R the update's outward part is removed (unset: off)."""
     dead_zone: NonNegativeFloat = 0.0
     """[m/s] No adaptation while ‖r‖ is below this (0: off)."""
+    saturation: Literal["none", "conditional", "augmented"] = "none"
+    """Saturation-aware adaptation: "conditional" stops a row's laws while it drives a saturated joint further past its limit; "augmented" is the error augmentation of Karason & Annaswamy (1994); "none": the paper's laws."""
+    tau_limits: Union[PositiveFloat, list[PositiveFloat], None] = None
+    """[N·m] The actuators' torque limits the saturation-aware laws assume (one or one per joint); unset: faults.tau_max, else the MuJoCo model's actuator limits."""
+    augmentation_bandwidth: PositiveFloat = 10.0
+    """[1/s] Bandwidth λ_a of the augmentation filter ε̇ = λ_a(K⁻¹ΔF − ε)."""
 
 
 class PDConfig(_ControllerBase):

@@ -157,6 +157,30 @@ def _kinematics(cfg, plant):
     return kin.with_lengths(tuple(lengths))
 
 
+def _torque_limits(cfg: ScenarioConfig, plant: RobotModel):
+    """The torque limits a saturation-aware controller assumes: ``controller.tau_limits``, else
+    ``faults.tau_max``, else the MuJoCo model's actuators (a one-line error if none is known)."""
+    c = cfg.controller
+    if c.tau_limits is not None:
+        lim, field = c.tau_limits, "controller.tau_limits"
+    elif cfg.faults.tau_max is not None:
+        lim, field = cfg.faults.tau_max, "faults.tau_max"
+    elif cfg.solver.plant == "mujoco":
+        from types import SimpleNamespace
+
+        lim, field = mujoco_plant(SimpleNamespace(config=cfg, plant=plant)).torque_limits, "controller.tau_limits"
+        if lim is None or not np.all(np.isfinite(lim)):
+            raise ConfigError("controller.tau_limits", f"saturation = {c.saturation!r}: the MuJoCo model's arm has no"
+                              " limited motor actuators; give controller.tau_limits or faults.tau_max")
+        lim = [float(v) for v in lim]
+    else:
+        raise ConfigError("controller.tau_limits", f"saturation = {c.saturation!r} needs the actuators' torque limits:"
+                          " give controller.tau_limits or faults.tau_max")
+    if isinstance(lim, list) and len(lim) != plant.n_joints:
+        raise ConfigError(field, f"expected {plant.n_joints} values, got {len(lim)}")
+    return lim
+
+
 def build_controller(cfg: ScenarioConfig, plant: RobotModel):
     """The scenario's controller, of any ``controller.type``."""
     c = cfg.controller
@@ -172,6 +196,8 @@ def build_controller(cfg: ScenarioConfig, plant: RobotModel):
                 kin, D, C, G, K=c.K, Lambda=c.Lambda, ks=c.ks, switching=c.switching,
                 boundary_layer=c.boundary_layer, Gamma=c.Gamma, Q=c.Q, N=c.N, adapt=c.adapt,
                 sigma_mod=c.sigma_mod, e_mod=c.e_mod, projection_radius=c.projection_radius, dead_zone=c.dead_zone,
+                saturation=c.saturation, tau_limits=_torque_limits(cfg, plant) if c.saturation != "none" else None,
+                augmentation_bandwidth=c.augmentation_bandwidth,
             )
         if c.type == "pd":
             return TaskSpacePD(kin, K=c.K, Lambda=c.Lambda)

@@ -12,7 +12,13 @@ and judged by a stated criterion:
 * ``workspace_exit`` — a circle that leaves the reachable workspace (through the stretched-arm
   singularity), for the paper's controller and for computed torque (which needs J⁻¹);
 * ``divergence`` — destabilising adaptation gains: the run must stop with a status, keep and save
-  what it computed.
+  what it computed;
+* ``windup_{off,plain,conditional,augmented}`` — wind-up under saturation: the arm in a horizontal
+  plane (g = 0) with actuators limited to (6, 3) N·m, a start 0.2 m off the circle and 5× the
+  paper's adaptation gains, 20 s. Plain adaptation keeps integrating an error the clipped torques
+  cannot remove, its weights wind up and it ends worse than adaptation off; the saturation-aware
+  laws (conditional adaptation, Karason–Annaswamy error augmentation) keep the weights bounded and
+  the error at or below adaptation off.
 """
 
 from __future__ import annotations
@@ -133,6 +139,48 @@ def _crit_divergence(res, ctx):
     return ok, {"t_reached": float(res.t[-1]), "reloaded_samples": int(back.t.size)}
 
 
+WINDUP_LIMITS = [6.0, 3.0]
+
+
+def _windup(saturation="none", adapt=True):
+    d = ge1997_config_dict(2, t_final=20.0)
+    d["robot"]["g"] = 0.0
+    d["initial"] = {"x": [1.2, 0.8]}
+    c = d["controller"]
+    c.update({"adapt": adapt, "saturation": saturation, "Gamma": 5 * c["Gamma"], "Q": 5 * c["Q"], "N": 5 * c["N"]})
+    d["faults"] = {"tau_max": list(WINDUP_LIMITS)}
+    d["metrics"] = {"windows": [[0.0, 5.0], [5.0, 20.0]]}
+    return d
+
+
+def _windup_metrics(res):
+    late = res.error_norm[res.t >= 5.0]
+    return {"rms_error_5_20": float(np.sqrt(np.mean(late**2))) if late.size else float("nan"),
+            "max_weight_norm": float(np.nanmax(res.weight_norm)),
+            "saturated_fraction": float(np.mean(np.any(np.abs(res.tau) >= np.array(WINDUP_LIMITS) - 1e-12, axis=1)))}
+
+
+def _crit_windup_off(res, ctx):
+    m = _windup_metrics(res)
+    return res.ok and m["saturated_fraction"] > 0, m
+
+
+def _crit_windup_plain(res, ctx):
+    m = _windup_metrics(res)
+    off = ctx["windup_off"]
+    return res.ok and m["max_weight_norm"] > 100.0 and m["rms_error_5_20"] > off["rms_error_5_20"], m
+
+
+def _crit_windup_aware(res, ctx):
+    m = _windup_metrics(res)
+    off, plain = ctx["windup_off"], ctx["windup_plain"]
+    ok = (res.ok and m["max_weight_norm"] <= 0.05 * plain["max_weight_norm"]
+          and m["rms_error_5_20"] <= off["rms_error_5_20"])
+    return ok, m
+
+
+_AWARE = ("max ‖ŵ‖ ≤ 5 % of plain adaptation's and rms error 5–20 s ≤ adaptation off's")
+
 CASES = [
     ("noise_600s_plain", "sensor noise, 600 s, plain adaptation", lambda: _noise({}), _grows,
      "weight norm grows: ‖ŵ(600 s)‖ > 1.5 ‖ŵ(60 s)‖"),
@@ -153,6 +201,14 @@ CASES = [
      "ends with a status and message or succeeds; saved and reloadable"),
     ("divergence", "destabilising adaptation gains (Γ = Q = 2e3, N = 5e3), state bound 50", _case_divergence,
      _crit_divergence, "stops early with status diverged/nonfinite/failed and a message; partial result saved"),
+    ("windup_off", "wind-up setting (g = 0, |τ| ≤ (6, 3) N·m, start 0.2 m off, 5× gains), adaptation off",
+     lambda: _windup(adapt=False), _crit_windup_off, "completes with saturated samples (the reference for the others)"),
+    ("windup_plain", "wind-up setting, the paper's laws", lambda: _windup(), _crit_windup_plain,
+     "winds up: max ‖ŵ‖ > 100 and rms error 5–20 s worse than adaptation off"),
+    ("windup_conditional", "wind-up setting, conditional adaptation", lambda: _windup("conditional"),
+     _crit_windup_aware, _AWARE),
+    ("windup_augmented", "wind-up setting, Karason–Annaswamy error augmentation", lambda: _windup("augmented"),
+     _crit_windup_aware, _AWARE),
 ]
 
 

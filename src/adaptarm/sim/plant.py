@@ -175,7 +175,7 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
     model = analysis_model
     tsd = task_space_dynamics if record_analysis else None
     plant.reset(q0, qd0)
-    rec = _Recorder(steps // record_every + 2, n, m, kin, tsd)
+    rec = _Recorder(steps // record_every + 2, n, m, kin, tsd, getattr(controller, "n_weights", None))
     status, message = "success", ""
     applied = []
     saturated = 0
@@ -260,7 +260,7 @@ def _payload(plant, model) -> float:
 class _Recorder:
     """Preallocated signal arrays, one row per recorded sample (no per-sample allocation)."""
 
-    def __init__(self, rows: int, n: int, m: int, kin, tsd):
+    def __init__(self, rows: int, n: int, m: int, kin, tsd, n_weights=None):
         shapes = {"q": n, "qd": n, "tau": n, "x": m, "xdot": m, "x_d": m, "xdot_d": m, "Fx": m, "r": m, "e": m,
                   "Gx": m, "Gx_hat": m}
         self.sig = {k: np.full((rows, w), np.nan) for k, w in shapes.items()}
@@ -270,6 +270,7 @@ class _Recorder:
         self.t = np.zeros(rows)
         self.i = 0
         self.kin, self.tsd = kin, tsd
+        self.n_weights = n_weights  # the weight part of the controller state (None: all of it)
 
     def __call__(self, t, q, qd, ref, tau, out, w, model, payload):
         i, S = self.i, self.sig
@@ -296,7 +297,8 @@ class _Recorder:
             S["cond_J"][i] = ts.cond
         elif J.shape[0] == J.shape[1]:
             S["cond_J"][i] = float(np.linalg.cond(J))
-        S["weight_norm"][i] = math.sqrt(float(w @ w))
+        wn = w[: self.n_weights]
+        S["weight_norm"][i] = math.sqrt(float(wn @ wn))
         S["payload"][i] = payload
         self.i = i + 1
 

@@ -82,7 +82,7 @@ class _Recorder:
             "Cx_norm": np.linalg.norm(ts.Cx), "Cx_hat_norm": np.linalg.norm(Cx_hat),
             "Gx_norm": np.linalg.norm(ts.Gx), "Gx_hat_norm": np.linalg.norm(Gx_hat),
             "Gx": ts.Gx, "Gx_hat": Gx_hat, "V_r": V_r, "V": V,
-            "weight_norm": np.linalg.norm(s), "payload": getattr(plant, "payload", np.nan), "cond_J": ts.cond,
+            "weight_norm": np.linalg.norm(s[: getattr(self.controller, "n_weights", s.size)]), "payload": getattr(plant, "payload", np.nan), "cond_J": ts.cond,
         }
         self.t.append(float(t))
         for k, v in row.items():

@@ -209,6 +209,40 @@ def cmd_stress(args) -> int:
     return 0 if summary["failed"] == 0 else 1
 
 
+def cmd_tune(args) -> int:
+    from .experiments.tune import default_workers, run_tune
+
+    if args.trials < 1:
+        raise AdaptarmError(f"--trials: must be >= 1, got {args.trials}")
+    if args.workers is not None and args.workers < 1:
+        raise AdaptarmError(f"--workers: must be >= 1, got {args.workers}")
+    out = _out_dir(args.out)
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.trials, desc="trials", unit="trial", leave=True)
+
+    def progress(done, total):
+        bar.update(done - bar.n)
+
+    try:
+        s = run_tune(args.config, out, args.trials, workers=args.workers or 1, storage=args.storage,
+                     progress=progress if bar is not None else None)
+    finally:
+        if bar is not None:
+            bar.close()
+    line = (f"{s['trials']} trials in the study ({s['added']} added now in {s['wall_s']:.0f} s): {s['complete']} complete,"
+            f" {s['pruned']} pruned, {s['failed']} failed")
+    if "best_trial" in s:
+        line += (f"; best: trial {s['best_trial']}, objective {s['best_value']:.4g}"
+                 f" (rms error {s['best_rms_error'] * 1000:.2f} mm); wrote {out / 'best.toml'}, trials.csv, history.png")
+    else:
+        line += "; no trial completed yet"
+    print(line)
+    return 0 if "best_trial" in s else 1
+
+
 def cmd_bench(args) -> int:
     from .bench import run_bench
 
@@ -305,6 +339,17 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--quiet", action="store_true", help="no progress bars")
     st.set_defaults(func=cmd_stress)
 
+    tu = sub.add_parser("tune", help="find the paper's controller's gains for a scenario (Optuna; extra 'tune')",
+                        description="Search K, Λ, Γ, Q, N (per row group) for a scenario; the study persists in OUT.")
+    tu.add_argument("config", help="scenario TOML file (an optional [tune] table sets the search)")
+    tu.add_argument("--trials", type=int, required=True, help="trials to add to the study")
+    tu.add_argument("--out", required=True, help="output directory (tune.db, best.toml, trials.csv, history.png)")
+    tu.add_argument("--workers", type=int, default=None, help="worker processes sharing the study (default 1)")
+    tu.add_argument("--storage", default=None, metavar="URL",
+                    help="an Optuna storage URL shared by several tune processes (default: sqlite in OUT)")
+    tu.add_argument("--quiet", action="store_true", help="no progress bar")
+    tu.set_defaults(func=cmd_tune)
+
     b = sub.add_parser("bench", help="speed benchmarks against the numpy reference path (table + bench.json)",
                        description="Measure the compiled paths against the plain-numpy reference in the same run.")
     b.add_argument("--out", required=True, help="output directory (bench.json, bench.md, scaling.png)")
@@ -316,9 +361,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"adaptarm: warning: {message}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    warnings.showwarning = _one_line_warning  # library warnings (e.g. a stability margin) as one line
     try:
         return args.func(args)
     except AdaptarmError as exc:

@@ -84,3 +84,18 @@ def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_
                                   f" (cond(J) = {c:.3g} > {max_cond:g}); set reference.check_reach = false to run anyway")
             worst_res, worst_cond = max(worst_res, res), max(worst_cond, c)
     return {"max_residual": worst_res, "max_cond": worst_cond, "samples": int(samples)}
+
+
+def follow_reference(kin, reference, q0, t_final: float, samples: int = 50):
+    """Joint positions along the reference by the same damped least squares: ``(t, q)`` arrays of
+    ``samples`` rows, each solve started from the previous one (for checks that need the arm's
+    configuration along the path, e.g. :mod:`adaptarm.stability`)."""
+    q = np.asarray(q0, dtype=float).copy()
+    ts = np.linspace(0.0, float(t_final), int(samples))
+    out = np.empty((ts.size, q.size))
+    with np.errstate(all="ignore"):
+        for i, t in enumerate(ts):
+            q, _ = _solve(kin, np.asarray(reference.evaluate(float(t))[0], dtype=float), q)
+            out[i] = q
+    return ts, out
+

@@ -432,6 +432,8 @@ class SolverConfig(_Strict):
     """Relative tolerance of the SciPy methods."""
     atol: PositiveFloat = 1e-10
     """Absolute tolerance of the SciPy methods."""
+    stability_check: Literal["refuse", "warn", "off"] = "refuse"
+    """Sampled mode: the discrete-time margins of K, Λ, the adaptation and leak gains at control_dt, from the plant's inertia along the reference (adaptarm.stability): "refuse" a run whose margin is gone, "warn" and run, or "off"."""
     state_bound: PositiveFloat = 1e4
     """[rad, rad/s] A run whose |q| or |q̇| passes this stops as "diverged" (what it computed is kept)."""
 
@@ -441,6 +443,23 @@ class MetricsConfig(_Strict):
 
     windows: list[tuple[NonNegativeFloat, NonNegativeFloat]] = [(0.0, 4.0), (4.0, 10.0)]
     """[s] Time windows [start, end] of the rms-error metrics (rms_error_A_B); the paper's: before and after the payload."""
+
+
+class TuneConfig(_Strict):
+    """Settings of ``adaptarm tune`` (ignored by every other command)."""
+
+    parameters: list[str] | None = None
+    """The parameters to tune (K_position, K_orientation, Lambda_…, Gamma_…, Q_…, N_…, sigma_mod, e_mod); unset: K, Λ, Γ, Q, N of every row group of the task."""
+    ranges: dict[str, tuple[float, float]] = {}
+    """Log-scale ranges [low, high] (both > 0) that replace the defaults, by parameter name."""
+    window: tuple[NonNegativeFloat, NonNegativeFloat] | None = None
+    """[s] The objective's window [start, end]; unset: from the last event (or the middle of the run) to the end."""
+    saturation_weight: NonNegativeFloat = 0.01
+    """[m] Objective penalty per unit fraction of control samples with a saturated actuator."""
+    torque_weight: NonNegativeFloat = 0.0
+    """[m/(N·m)] Objective penalty per N·m of peak joint torque."""
+    seed: int = 0
+    """Seed of the TPE sampler."""
 
 
 class ScenarioConfig(_Strict):
@@ -466,6 +485,8 @@ class ScenarioConfig(_Strict):
     """How the closed loop is simulated."""
     metrics: MetricsConfig = MetricsConfig()
     """Metric windows."""
+    tune: TuneConfig | None = None
+    """Search settings of adaptarm tune (unset: its defaults)."""
 
 
 _UNION_TAGS = {"float", "int", "str", "bool", "ge1997_two_link", "planar", "urdf", "circle", "setpoint", "polyline", "ge1997",

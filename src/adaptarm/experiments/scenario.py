@@ -365,14 +365,25 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
         for key in ("mjcf", "joints", "armature", "damping"):
             if getattr(s, key) is not None:
                 raise ConfigError(f"solver.{key}", "applies to the MuJoCo plant only (solver.plant = \"mujoco\")")
+    margins = []
+    if mode == "sampled" and s.stability_check != "off":
+        from ..stability import check_margins, sampled_margins
+
+        found = sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, s.control_dt,
+                                armature=s.armature if s.plant == "mujoco" else None)
+        check_margins(found, s.control_dt, s.stability_check)
+        margins = [m.describe() for m in found]
     if mode == "sampled":
         plant = mujoco_plant(scn) if s.plant == "mujoco" else ModelPlant(
             scn.plant, physics_dt=s.physics_dt if s.physics_dt is not None else min(s.dt, s.control_dt))
-        return simulate_sampled(
+        res = simulate_sampled(
             plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, control_dt=s.control_dt,
             analysis_model=scn.plant, events=scn.events, faults=scn.faults, state_bound=s.state_bound, config=config,
             progress=progress, backend=s.backend, record_every=s.record_every, record_analysis=s.record_analysis,
         )
+        if margins:
+            res.info["stability"] = margins
+        return res
     return simulate(
         scn.plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, dt=s.dt,
         method=s.method, events=scn.events, record_every=s.record_every, rtol=s.rtol, atol=s.atol,

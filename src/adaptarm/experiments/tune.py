@@ -1,0 +1,375 @@
+"""``adaptarm tune``: gains of the paper's controller found by Optuna (extra ``tune``).
+
+The search runs the scenario again and again with sampled gains and minimises
+
+.. math:: J = \\mathrm{rms}_{[t_a, t_b]}\\|x_d - x\\| + w_s\\,f_{sat} + w_\\tau\\,\\max|\\tau|,
+
+the rms task-position error (m) over the objective window (default: from the last event, or from
+the middle of the run when there is none, to the end), the fraction of control samples with a
+saturated actuator (``f_sat``) and the peak torque (N·m), with the weights of the ``[tune]``
+table. A trial whose sampled-data margin is gone (:mod:`adaptarm.stability`) is pruned before it
+runs; one that diverges stops as soon as |q| or |q̇| passes 100 (rad, rad/s) and is pruned. In
+sampled mode the default K ranges stay inside the K margin computed from the plant's inertia
+(:func:`default_K_ranges`). Trials are proposed by Optuna's
+TPE sampler (seeded) and kept in an SQLite study inside the output folder, so a killed or
+repeated ``tune`` with the same folder continues the study (Optuna's heartbeat marks the trials
+of a killed process as failed), and several workers — ``--workers`` processes, or several
+``adaptarm tune`` processes on one ``--storage`` — share it.
+
+Parameters, by task-row group (``position`` rows, and ``orientation`` rows of a pose task):
+``K_position``, ``K_orientation``, ``Lambda_position``, ``Lambda_orientation``,
+``Gamma_position`` … ``N_orientation``, and on request ``sigma_mod`` and ``e_mod``; all on log
+scales, with ranges the ``[tune.ranges]`` table overrides.
+
+Writes ``DIR/best.toml`` (the scenario with the best trial's gains: it runs as is with
+``adaptarm simulate``), ``DIR/trials.csv`` (one row per trial: number, state, objective, its
+parts, parameters, wall time) and ``DIR/history.png`` (Optuna's optimisation history).
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import hashlib
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .._io import atomic_path, atomic_write
+from ..errors import ConfigError, MissingExtraError
+from .config import parse_config
+
+__all__ = ["PARAMETERS", "DEFAULT_RANGES", "tune_space", "run_tune", "objective_value"]
+
+#: default log-scale ranges [low, high] of every tunable parameter family
+DEFAULT_RANGES = {
+    "K": (0.1, 3000.0),
+    "Lambda": (0.5, 100.0),
+    "Gamma": (1e-4, 10.0),
+    "Q": (1e-4, 10.0),
+    "N": (1e-3, 1000.0),
+    "sigma_mod": (1e-5, 1.0),
+    "e_mod": (1e-5, 1.0),
+}
+GROUPED = ("K", "Lambda", "Gamma", "Q", "N")
+PARAMETERS = tuple(f"{p}_{g}" for p in GROUPED for g in ("position", "orientation")) + ("sigma_mod", "e_mod")
+STUDY_FILE = "tune.db"
+#: trials stop as diverged once |q| or |q̇| passes this (rad, rad/s): far beyond any arm's motion
+TRIAL_STATE_BOUND = 100.0
+#: the value a pruned trial reports (m): worse than any run that tracks at all
+PRUNED_VALUE = 10.0
+#: default K ranges use at most this fraction of the sampled-data K margin (split between row groups)
+K_MARGIN_FRACTION = 0.9
+
+
+def _optuna():
+    try:
+        import optuna
+    except ImportError:
+        raise MissingExtraError("adaptarm tune", "tune") from None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    import warnings
+
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)  # the storage heartbeat
+    return optuna
+
+
+def tune_space(cfg_dict: dict, m: int, k: int, defaults: dict | None = None) -> tuple[dict, dict]:
+    """The parameters to tune and their ranges, ``({name: (low, high)}, options)``, from the
+    ``[tune]`` table of a scenario mapping whose task has ``m`` rows, the first ``k`` positions
+    (``defaults``: ranges that replace :data:`DEFAULT_RANGES` for some names, e.g. K from the margin)."""
+    table = cfg_dict.get("tune") or {}
+    groups = ("position",) if k == m else ("position", "orientation")
+    default = [f"{p}_{g}" for p in GROUPED for g in groups]
+    names = list(table.get("parameters") or default)
+    for i, name in enumerate(names):
+        if name not in PARAMETERS:
+            raise ConfigError(f"tune.parameters.{i}", f"unknown parameter {name!r}; choose from {', '.join(PARAMETERS)}")
+        if name.endswith("_orientation") and k == m:
+            raise ConfigError(f"tune.parameters.{i}", f"{name}: the task has no orientation rows")
+    ranges = table.get("ranges") or {}
+    space = {}
+    for name in names:
+        family = name.rsplit("_", 1)[0] if name not in ("sigma_mod", "e_mod") else name
+        lo, hi = (defaults or {}).get(name, DEFAULT_RANGES[family])
+        if name in ranges:
+            lo, hi = ranges[name]
+        space[name] = (float(lo), float(hi))
+    for name, (lo, hi) in ranges.items():
+        if name not in PARAMETERS:
+            raise ConfigError(f"tune.ranges.{name}", f"unknown parameter; choose from {', '.join(PARAMETERS)}")
+        if name not in space:
+            raise ConfigError(f"tune.ranges.{name}", "has a range but is not in tune.parameters")
+        if not (lo > 0 and hi > 0):
+            raise ConfigError(f"tune.ranges.{name}", f"a log-scale range needs low > 0 and high > 0, got [{lo}, {hi}]")
+        if lo >= hi:
+            raise ConfigError(f"tune.ranges.{name}", f"low {lo} must be below high {hi}")
+    options = {k2: table[k2] for k2 in ("window", "saturation_weight", "torque_weight", "seed") if k2 in table}
+    return space, options
+
+
+def default_K_ranges(scn, k: int) -> dict:
+    r"""K ranges that keep the sampled-data K margin (:mod:`adaptarm.stability`) whatever the other
+    group's gain: with :math:`A = D_x^{-1}` and K = diag(K_p I, K_o I),
+    :math:`\lambda_{\max}(AK) \le K_p\lambda_{\max}(A_{pp}) + K_o\lambda_{\max}(A_{oo})`, so each group
+    gets half of :data:`K_MARGIN_FRACTION` × 2/h: :math:`K_g \le 0.9/(h\max_t\lambda_{\max}(A_{gg}))`,
+    down to a thousandth of that. Continuous mode: the default ranges."""
+    from ..reach import follow_reference
+
+    s = scn.config.solver
+    mode = s.mode or ("sampled" if s.plant == "mujoco" else "continuous")
+    if mode != "sampled":
+        return {}
+    plant, n, m = scn.plant, scn.plant.n_joints, scn.plant.task_dim
+    arm = np.zeros(n) if s.armature is None or s.plant != "mujoco" else np.broadcast_to(np.asarray(s.armature, float), (n,))
+    _, qs = follow_reference(plant, scn.reference, scn.q0, s.t_final, 50)
+    worst = {"position": 0.0, "orientation": 0.0}
+    for q in qs:
+        J = plant.jacobian(q)
+        A = J @ np.linalg.solve(plant.mass_matrix(q) + np.diag(arm), J.T)
+        for g, sl in (("position", slice(0, k)), ("orientation", slice(k, m))):
+            if sl.stop > sl.start:
+                worst[g] = max(worst[g], float(np.max(np.linalg.eigvalsh(A[sl, sl]))))
+    out = {}
+    for g, lam in worst.items():
+        if lam > 0:
+            hi = K_MARGIN_FRACTION / (s.control_dt * lam)
+            out[f"K_{g}"] = (hi / 1000.0, hi)
+    return out
+
+
+def _apply(base: dict, params: dict, m: int, k: int) -> dict:
+    """The scenario mapping with a trial's parameters written into ``controller``."""
+    d = copy.deepcopy(base)
+    c = d["controller"]
+
+    def rows(family, default):
+        cur = c.get(family, default)
+        if isinstance(cur, list) and cur and isinstance(cur[0], list):  # a full matrix: use its diagonal
+            cur = [cur[i][i] for i in range(m)]
+        vals = list(cur) if isinstance(cur, list) else [float(cur)] * m
+        for g, sl in (("position", slice(0, k)), ("orientation", slice(k, m))):
+            name = f"{family}_{g}"
+            if name in params:
+                vals[sl] = [params[name]] * (sl.stop - sl.start)
+        return vals
+
+    for family, default in (("K", 10.0), ("Lambda", 5.0), ("Gamma", 0.02), ("Q", 0.1), ("N", 5.0)):
+        if any(p.startswith(family + "_") for p in params):
+            c[family] = rows(family, default)
+    for name in ("sigma_mod", "e_mod"):
+        if name in params:
+            c[name] = params[name]
+    return d
+
+
+def objective_value(res, window, limits, saturation_weight: float, torque_weight: float) -> dict:
+    """The objective of the module docstring and its parts for one finished run."""
+    t, err = res.t, res.error_norm
+    sel = (t >= window[0]) & (t <= window[1])
+    rms = float(np.sqrt(np.mean(err[sel] ** 2))) if np.any(sel) else float("nan")
+    tau = np.abs(res.tau)
+    if limits is not None:
+        sat = float(np.mean(np.any(tau >= np.asarray(limits) * (1 - 1e-9), axis=1)))
+    else:
+        sat = 0.0
+    peak = float(np.nanmax(tau)) if tau.size else float("nan")
+    value = rms + saturation_weight * sat + torque_weight * peak
+    return {"objective": value, "rms_error": rms, "saturated_fraction": sat, "peak_torque": peak}
+
+
+def _fingerprint(base: dict, space: dict) -> str:
+    blob = json.dumps({"base": {k: v for k, v in base.items() if k != "tune"}, "space": space}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+class _Runner:
+    """Runs one trial: build, check margins (prune), simulate, score."""
+
+    def __init__(self, base: dict, space: dict, options: dict, m: int, k: int, window, limits):
+        self.base, self.space, self.m, self.k = base, space, m, k
+        self.window, self.limits = window, limits
+        self.w_sat = float(options.get("saturation_weight", 0.01))
+        self.w_tau = float(options.get("torque_weight", 0.0))
+
+    def __call__(self, trial):
+        optuna = _optuna()
+        from .scenario import build_scenario, run_scenario
+
+        params = {name: trial.suggest_float(name, lo, hi, log=True) for name, (lo, hi) in self.space.items()}
+        d = _apply(self.base, params, self.m, self.k)
+        # a trial whose |q| or |q̇| passes TRIAL_STATE_BOUND has diverged: stop it there, early
+        d["solver"]["state_bound"] = min(float(d["solver"].get("state_bound", 1e4)), TRIAL_STATE_BOUND)
+        t0 = time.perf_counter()
+        try:
+            scn = build_scenario(parse_config(d))
+            res = run_scenario(scn)
+        except ConfigError as exc:  # a margin gone (or gains the model refuses): never run
+            trial.set_user_attr("pruned_because", str(exc)[:300])
+            trial.set_user_attr("wall_s", time.perf_counter() - t0)
+            trial.report(PRUNED_VALUE, 0)  # ranks the trial behind every completed one for the sampler
+            raise optuna.TrialPruned(str(exc)[:300]) from None
+        trial.set_user_attr("wall_s", time.perf_counter() - t0)
+        if not res.ok:
+            trial.set_user_attr("pruned_because", f"{res.status}: {res.message}"[:300])
+            trial.report(PRUNED_VALUE, 0)
+            raise optuna.TrialPruned(res.status)
+        parts = objective_value(res, self.window, self.limits, self.w_sat, self.w_tau)
+        for key, v in parts.items():
+            trial.set_user_attr(key, v)
+        if not math.isfinite(parts["objective"]):
+            raise optuna.TrialPruned("objective not finite")
+        return parts["objective"]
+
+
+def _storage(optuna, url: str):
+    return optuna.storages.RDBStorage(url, heartbeat_interval=5, grace_period=20)
+
+
+def _worker(args):
+    """One worker process: its share of the trials on the shared storage."""
+    base, space, options, m, k, window, limits, url, name, n_trials, seed = args
+    optuna = _optuna()
+    study = optuna.load_study(study_name=name, storage=_storage(optuna, url),
+                              sampler=optuna.samplers.TPESampler(seed=seed))
+    study.optimize(_Runner(base, space, options, m, k, window, limits), n_trials=n_trials, catch=())
+    return n_trials
+
+
+def run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: str | None = None,
+             progress=None) -> dict:
+    """Add ``trials`` trials to the study in ``out_dir`` (created or continued); write the outputs."""
+    from ..stability import StabilityWarning
+    from .config import read_toml, _resolve_paths
+    from .scenario import build_scenario, _torque_limits
+
+    optuna = _optuna()
+    import warnings
+
+    warnings.simplefilter("ignore", StabilityWarning)  # each trial's margins are checked, not printed
+    path = Path(config_path)
+    raw = _resolve_paths(read_toml(path, "config"), path.parent.resolve())
+    cfg = parse_config(raw)
+    if cfg.controller.type != "ge1997":
+        raise ConfigError("controller.type", "adaptarm tune tunes the paper's controller (type = \"ge1997\")")
+    base = cfg.model_dump(mode="json")
+    scn = build_scenario(cfg)
+    m = scn.plant.task_dim
+    k = int(getattr(scn.plant, "position_dims", m))
+    space, options = tune_space(raw, m, k, default_K_ranges(scn, k))
+    events = [e.t for e in cfg.events]
+    tf = cfg.solver.t_final
+    window = tuple(options.get("window") or ((max(events), tf) if events else (tf / 2, tf)))
+    if not (len(window) == 2 and 0 <= window[0] < window[1] <= tf):
+        raise ConfigError("tune.window", f"expected [start, end] inside [0, {tf:g}] s, got {list(window)}")
+    try:
+        limits = _torque_limits(cfg, scn.plant) if (cfg.faults.tau_max is not None or cfg.solver.plant == "mujoco") else None
+        limits = None if limits is None else np.broadcast_to(np.asarray(limits, float), (scn.plant.n_joints,))
+    except ConfigError:
+        limits = None
+    out = Path(out_dir)
+    url = storage or f"sqlite:///{(out / STUDY_FILE).resolve()}"
+    fp = _fingerprint(base, space)
+    name = f"{cfg.name}"
+    if storage is None and (out / STUDY_FILE).exists():
+        head = (out / STUDY_FILE).read_bytes()[:16]
+        if not head.startswith(b"SQLite format 3"):
+            raise ConfigError("--out", f"{out / STUDY_FILE} is not an Optuna study (not an SQLite file)")
+    try:
+        study = optuna.create_study(study_name=name, storage=_storage(optuna, url), direction="minimize",
+                                    load_if_exists=True)
+    except Exception as exc:  # a file that is SQLite but not Optuna's schema, a bad URL
+        raise ConfigError("--storage" if storage else "--out", f"cannot open the study at {url}: "
+                          f"{str(exc).splitlines()[0][:200]}") from None
+    held = study.user_attrs.get("fingerprint")
+    if held is None:
+        study.set_user_attr("fingerprint", fp)
+        study.set_user_attr("config", str(path))
+    elif held != fp:
+        raise ConfigError("--out", f"the study in {url} is of another scenario or search space (made from "
+                          f"{study.user_attrs.get('config', '?')}); use another --out")
+    seed = int(options.get("seed", 0))
+    t0 = time.perf_counter()
+    before = len(study.trials)
+    workers = max(1, min(int(workers), trials))
+    shares = [trials // workers + (1 if i < trials % workers else 0) for i in range(workers)]
+    job = (base, space, options, m, k, window, None if limits is None else limits.tolist(), url, name)
+    if workers == 1:
+        study.sampler = optuna.samplers.TPESampler(seed=seed + before)
+        callbacks = [lambda st, tr: progress(len(st.trials) - before, trials)] if progress else []
+        study.optimize(_Runner(base, space, options, m, k, window, job[6]), n_trials=trials, callbacks=callbacks)
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+        import multiprocessing as mp
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            list(pool.map(_worker, [job + (s, seed + before + 1000 * i) for i, s in enumerate(shares) if s]))
+    wall = time.perf_counter() - t0
+    study = optuna.load_study(study_name=name, storage=_storage(optuna, url))
+    return _write_outputs(study, base, m, k, out, wall, before, raw)
+
+
+def _write_outputs(study, base, m, k, out: Path, wall: float, before: int, raw: dict) -> dict:
+    optuna = _optuna()
+    import tomli_w
+
+    trials = study.trials
+    complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
+    names = sorted({p for t in trials for p in t.params})
+    with atomic_path(out / "trials.csv") as tmp, open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["number", "state", "objective", "rms_error", "saturated_fraction", "peak_torque", "wall_s", *names,
+                    "note"])
+        for t in trials:
+            ua = t.user_attrs
+            w.writerow([t.number, t.state.name.lower(), "" if t.value is None else f"{t.value:.6g}",
+                        *(f"{ua[c]:.6g}" if isinstance(ua.get(c), float) else "" for c in
+                          ("rms_error", "saturated_fraction", "peak_torque", "wall_s")),
+                        *(f"{t.params[p]:.6g}" if p in t.params else "" for p in names), ua.get("pruned_because", "")])
+    summary = {"trials": len(trials), "added": len(trials) - before, "complete": len(complete),
+               "pruned": sum(t.state == optuna.trial.TrialState.PRUNED for t in trials),
+               "failed": sum(t.state == optuna.trial.TrialState.FAIL for t in trials), "wall_s": wall}
+    if complete:
+        best = study.best_trial
+        d = _apply(base, best.params, m, k)
+        d["description"] = (f"{base.get('description', '')} — gains from adaptarm tune, trial {best.number} of"
+                            f" {len(trials)}: objective {best.value:.4g}").strip(" —")[:4000]
+        if raw.get("tune"):
+            d["tune"] = raw["tune"]
+        d = _strip_none(d)
+        atomic_write(out / "best.toml", tomli_w.dumps(d))
+        summary.update(best_trial=best.number, best_value=best.value, best_params=best.params,
+                       best_rms_error=best.user_attrs.get("rms_error"))
+        try:
+            from optuna.visualization.matplotlib import plot_optimization_history
+
+            ax = plot_optimization_history(study)
+            fig = ax.figure
+            ax.set_ylabel("objective (m)")
+            fig.tight_layout()
+            with atomic_path(out / "history.png", suffix=".png") as tmp:
+                fig.savefig(tmp, dpi=110)
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+        except Exception as exc:  # the figure is a convenience; the study and the table are written
+            summary["history_note"] = f"history.png not drawn: {str(exc).splitlines()[0][:200]}"
+    atomic_write(out / "tune.json", json.dumps(summary, indent=2, default=float) + "\n")
+    return summary
+
+
+def _strip_none(v):
+    """TOML has no null: drop unset keys (they take their defaults when the file is read)."""
+    if isinstance(v, dict):
+        return {k: _strip_none(x) for k, x in v.items() if x is not None}
+    if isinstance(v, list):
+        return [_strip_none(x) for x in v]
+    return v
+
+
+def default_workers() -> int:
+    return max(1, os.cpu_count() or 1)

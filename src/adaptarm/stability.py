@@ -1,0 +1,172 @@
+r"""Sampled-data stability margins of the paper's controller, checked before a run.
+
+A controller that runs every :math:`h` = ``control_dt`` under a zero-order hold, with its
+adaptation advanced by forward Euler, is a discrete-time system, and gains that are stable in
+continuous time stop being so when :math:`h` times a loop's rate passes a limit. Each factor
+below is that product, computed along the reference (joint positions by damped least squares on
+the plant's kinematics, :func:`adaptarm.reach.follow_reference`) from the *plant's* inertia —
+the robot model's :math:`D(q)` plus the MuJoCo armature when the run sets one:
+
+* **K** — the filtered-error loop :math:`D_x\dot r = -K r + \dots` held over one period gives
+  :math:`r_{k+1} \approx (I - hD_x^{-1}K)\,r_k`, stable while
+
+  .. math:: \rho_K = h\,\max_t \lambda_{\max}\big(D_x^{-1}(q(t))\,K\big) < 2,
+
+  with :math:`D_x^{-1} = J D^{-1} J^T` (eq. 4.3; no :math:`J^{-1}` is formed).
+* **Λ** — with the r-loop fast, :math:`\dot x` follows :math:`\dot x_r = \dot x_d + \Lambda e` held
+  over a period: :math:`e_{k+1} \approx (I - h\Lambda)e_k`, so :math:`\rho_\Lambda = h\,\lambda_{\max}(\Lambda) < 2`.
+* **Γ, Q, N** — by (5.6)–(5.8) the adaptation moves row k's force as
+  :math:`\dot F_{x,k} = p_k r_k`, :math:`p_k = \sum_j \xi_{kj}^T\Gamma_k\xi_{kj}\ddot x_{rj}^2 +
+  \sum_j\zeta_{kj}^TQ_k\zeta_{kj}\dot x_{rj}^2 + \eta_k^TN_k\eta_k` — an integral action on r. Per
+  row, :math:`d\,\dot r = -K r - \int p\,r` under forward Euler has the characteristic polynomial
+  :math:`z^2 - (2 - a)z + (1 - a + b)` with :math:`a = hK_{kk}/d`, :math:`b = h^2 p_k/d`; Jury's test
+  gives stability iff :math:`b < a` (and :math:`2a - b < 4`, implied by the K margin): the
+  inertia d cancels and
+
+  .. math:: \rho_{\mathrm{adapt}} = h\,\max_{t,k} p_k(t) / K_{kk} < 1,
+
+  with :math:`\dot x_r, \ddot x_r` taken as :math:`\dot x_d, \ddot x_d` along the reference (the
+  transient from an initial error adds to them) and :math:`K_{kk}` the smallest eigenvalue of K
+  for a full matrix.
+* **σ-modification** — the leak alone is :math:`\hat w_{k+1} = (1 - h\sigma\gamma)\hat w_k`:
+  :math:`\rho_\sigma = h\,\sigma\,\gamma_{\max} < 2` (past it the weights oscillate and run to
+  infinity; well below it, a large σ just switches adaptation off).
+* **e-modification** — the same with :math:`\nu\|r\|` for σ, evaluated at the initial
+  :math:`\|r(0)\| = \|\dot x_d(0) + \Lambda e(0) - J\dot q_0\|` (the largest ‖r‖ of a run that
+  converges is near its start): :math:`\rho_\nu = h\,\nu\|r(0)\|\gamma_{\max} < 2`.
+* **augmentation filter** — :math:`\rho_a = h\lambda_a < 2`.
+
+The limits are those of the linearised loops, so a factor near its limit is a warning (from 80 %
+of it) and a factor past it is refused before the run; ``solver.stability_check = "warn"`` runs
+anyway and ``"off"`` skips the check. Tests run loops just inside and just past the predicted
+limits.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ConfigError
+
+__all__ = ["Margin", "sampled_margins", "check_margins", "StabilityWarning", "WARN_FRACTION"]
+
+#: A factor at or above this fraction of its limit is reported as a warning.
+WARN_FRACTION = 0.8
+
+
+class StabilityWarning(UserWarning):
+    """A sampled-data margin is nearly used up."""
+
+
+@dataclass(frozen=True)
+class Margin:
+    """One loop's factor, its limit, the config field that sets it, and where it is worst."""
+
+    field: str
+    what: str
+    factor: float
+    limit: float
+    where: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def used(self) -> float:
+        """The fraction of the limit used (≥ 1: unstable as linearised)."""
+        return self.factor / self.limit
+
+    def describe(self) -> dict:
+        return {"field": self.field, "what": self.what, "factor": self.factor, "limit": self.limit,
+                "used": self.used, "where": self.where}
+
+
+def _p_rows(ctl, q, qd, xr_dot, xr_ddot) -> np.ndarray:
+    """p_k of the adaptation loop (module docstring) at one sample: ξᵀΓξ ẍ_r² + ζᵀQζ ẋ_r² + ηᵀNη per row."""
+    m = ctl.m
+    xi = ctl.D_net.evaluate(q)
+    zeta = ctl.C_net.evaluate(np.concatenate([q, qd]))
+    eta = ctl.G_net.evaluate(q)
+    p = np.zeros(m)
+    lay = ctl.D_net.layout
+    np.add.at(p, lay.row_of, xi * ctl.Gamma.apply(xi) * xr_ddot[lay.col_of] ** 2)
+    lay = ctl.C_net.layout
+    np.add.at(p, lay.row_of, zeta * ctl.Q.apply(zeta) * xr_dot[lay.col_of] ** 2)
+    np.add.at(p, ctl.G_net.layout.row_of, eta * ctl.N.apply(eta))
+    return p
+
+
+def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: float, *,
+                    armature=None, samples: int = 50) -> list[Margin]:
+    """The margins of the module docstring for the paper's controller at control period ``h``."""
+    from .controllers.ge1997 import RBFTaskSpaceController
+    from .reach import follow_reference
+
+    if not isinstance(controller, RBFTaskSpaceController):
+        return []
+    ctl = controller
+    n = plant.n_joints
+    arm = np.zeros(n) if armature is None else np.broadcast_to(np.asarray(armature, float), (n,))
+    ts, qs = follow_reference(plant, reference, q0, t_final, samples)
+    K, Lam = ctl.K, ctl.Lambda
+    k_min = float(np.min(np.linalg.eigvalsh(0.5 * (K + K.T))))
+    worst_k, at_k = 0.0, 0.0
+    worst_p, at_p, row_p = 0.0, 0.0, 0
+    with np.errstate(all="ignore"):
+        for t, q in zip(ts, qs):
+            J = plant.jacobian(q)
+            D = plant.mass_matrix(q) + np.diag(arm)
+            Dx_inv = J @ np.linalg.solve(D, J.T)
+            lam = np.linalg.eigvals(Dx_inv @ K)
+            lk = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
+            if lk > worst_k:
+                worst_k, at_k = lk, float(t)
+            if ctl.adapt:
+                x_d, v_d, a_d = reference.evaluate(float(t))
+                qd = np.linalg.lstsq(J, v_d, rcond=None)[0]
+                p = _p_rows(ctl, q, qd, np.asarray(v_d, float), np.asarray(a_d, float))
+                k = int(np.argmax(p / np.diag(K)))
+                v = float(p[k] / (K[k, k] if np.allclose(K, np.diag(np.diag(K))) else k_min))
+                if v > worst_p:
+                    worst_p, at_p, row_p = v, float(t), k
+    out = [
+        Margin("controller.K", "h·λmax(D_x⁻¹K)", h * worst_k, 2.0, f"t = {at_k:.3g} s of the reference"),
+        Margin("controller.Lambda", "h·λmax(Λ)", h * float(np.max(np.linalg.eigvals(Lam).real)), 2.0),
+    ]
+    if ctl.adapt:
+        gmax = float(max(np.max(g.diagonal) if g.kind == "diagonal" else
+                         max(np.max(np.linalg.eigvalsh(g.row_matrix(k))) for k in range(ctl.m))
+                         for g in (ctl.Gamma, ctl.Q, ctl.N)))
+        out.append(Margin("controller.Gamma", "h·max p_k/K_kk (adaptation, eq. 5.6–5.8)", h * worst_p, 1.0,
+                          f"row {row_p + 1} at t = {at_p:.3g} s of the reference"))
+        if ctl.sigma_mod:
+            out.append(Margin("controller.sigma_mod", "h·σ·γmax", h * ctl.sigma_mod * gmax, 2.0))
+        if ctl.e_mod:
+            x0 = plant.forward_kinematics(np.asarray(q0, float))
+            x_d, v_d, _ = reference.evaluate(0.0)
+            r0 = np.asarray(v_d) + Lam @ (np.asarray(x_d) - x0) - plant.jacobian(np.asarray(q0, float)) @ np.asarray(qd0)
+            out.append(Margin("controller.e_mod", "h·ν·‖r(0)‖·γmax", h * ctl.e_mod * float(np.linalg.norm(r0)) * gmax, 2.0,
+                              f"‖r(0)‖ = {np.linalg.norm(r0):.3g}"))
+        if ctl.n_aug:
+            out.append(Margin("controller.augmentation_bandwidth", "h·λ_a", h * ctl.augmentation_bandwidth, 2.0))
+    return out
+
+
+def check_margins(margins: list[Margin], h: float, policy: str = "refuse") -> list[str]:
+    """Refuse (``ConfigError`` naming the gain) a margin that is gone unless ``policy`` is "warn";
+    return one-line warnings for the factors past :data:`WARN_FRACTION` of their limit."""
+    notes = []
+    for mg in margins:
+        where = f" ({mg.where})" if mg.where else ""
+        text = (f"{mg.what} = {mg.factor:.3g} at control_dt = {h:g} s, limit {mg.limit:g}{where}")
+        if mg.used >= 1.0:
+            if policy == "refuse":
+                raise ConfigError(mg.field, f"sampled-data margin gone: {text}; lower the gain or the control period,"
+                                  " or set solver.stability_check = \"warn\" to run anyway")
+            notes.append(f"{mg.field}: sampled-data margin gone: {text}")
+        elif mg.used >= WARN_FRACTION:
+            notes.append(f"{mg.field}: {mg.used:.0%} of the sampled-data margin used: {text}")
+    for note in notes:
+        warnings.warn(note, StabilityWarning, stacklevel=2)
+    return notes

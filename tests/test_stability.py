@@ -1,0 +1,120 @@
+"""Sampled-data margins: predicted limits against runs just inside and just past them."""
+
+import numpy as np
+import pytest
+
+import adaptarm as aa
+from adaptarm.errors import ConfigError
+from adaptarm.experiments import build_scenario, ge1997_config_dict, parse_config, run_scenario
+from adaptarm.robots import CartesianPointMass
+from adaptarm.stability import StabilityWarning, check_margins, sampled_margins
+
+H = 1e-2  # a 100 Hz controller
+ARM = CartesianPointMass(mass=2.0, dim=2)  # D_x = 2 kg·I everywhere: the limits are exact numbers
+REF = aa.Setpoint((0.3, -0.2))
+
+
+def _ctl(K, adapt=False, N=1.0, sigma=0.0):
+    nets = (aa.make_network(2, 2, 2, nodes=1, sigma2=10.0), aa.make_network(2, 2, 4, nodes=1, sigma2=10.0),
+            aa.make_network(2, 1, 2, nodes=1, sigma2=10.0))
+    return aa.RBFTaskSpaceController(ARM, *nets, K=K, Lambda=1.0, adapt=adapt, Gamma=1e-9, Q=1e-9, N=N, sigma_mod=sigma)
+
+
+def _margin(ctl, field):
+    return next(m for m in sampled_margins(ARM, ctl, REF, [0.0, 0.0], [0.0, 0.0], 10.0, H) if m.field == field)
+
+
+def _run(ctl, t_final=10.0):
+    return aa.simulate(ARM, ctl, REF, q0=[0.0, 0.0], t_final=t_final, mode="sampled", control_dt=H, backend="numpy",
+                       state_bound=1e3)
+
+
+def test_K_margin_is_h_K_over_mass_and_marks_the_edge():
+    limit_K = 2.0 * 2.0 / H  # h·K/m = 2
+    assert _margin(_ctl(100.0), "controller.K").factor == pytest.approx(H * 100.0 / 2.0, rel=1e-12)
+    inside, past = _run(_ctl(0.97 * limit_K)), _run(_ctl(1.03 * limit_K))
+    assert inside.ok and inside.error_norm[-1] < 1e-3
+    assert past.status == "diverged"
+
+
+def test_adaptation_margin_marks_the_edge():
+    """Integral action of the adaptation (here the G network alone): h·p/K < 1."""
+    unit = _margin(_ctl(100.0, adapt=True, N=1.0), "controller.Gamma").factor
+    N_limit = 1.0 / unit
+    inside = _run(_ctl(100.0, adapt=True, N=0.97 * N_limit), 20.0)
+    past = _run(_ctl(100.0, adapt=True, N=1.03 * N_limit), 20.0)
+    assert _margin(_ctl(100.0, adapt=True, N=0.97 * N_limit), "controller.Gamma").factor == pytest.approx(0.97)
+    assert inside.ok and inside.error_norm[-1] < 1e-3
+    half = past.t.size // 2
+    assert past.error_norm[-1] > 0.3 and past.error_norm[half:].max() > past.error_norm[:half].max()  # growing
+
+
+def test_sigma_margin_marks_the_edge():
+    N = 50.0
+    inside = _run(_ctl(100.0, adapt=True, N=N, sigma=0.97 * 2.0 / (H * N)), 20.0)
+    past = _run(_ctl(100.0, adapt=True, N=N, sigma=1.03 * 2.0 / (H * N)), 20.0)
+    assert inside.ok and np.nanmax(inside.weight_norm) < 1.0
+    assert past.status == "diverged" or np.nanmax(past.weight_norm) > 1e3
+
+
+def _sampled_two_link(**controller):
+    d = ge1997_config_dict(2, t_final=1.0)
+    d["solver"].update(mode="sampled", control_dt=0.02)
+    d["controller"].update(controller)
+    return d
+
+
+def test_a_run_past_its_margin_is_refused_naming_the_gain():
+    base = build_scenario(parse_config(_sampled_two_link()))
+    k10 = next(m for m in sampled_margins(base.plant, base.controller, base.reference, base.q0, base.qd0, 1.0, 0.02)
+               if m.field == "controller.K").factor
+    d = _sampled_two_link(K=10.0 * 2.5 / k10)  # 125 % of the K margin
+    with pytest.raises(ConfigError, match=r"^controller\.K: sampled-data margin gone: h·λmax\(D_x⁻¹K\) = 2\.5 at"
+                                          r" control_dt = 0\.02 s, limit 2"):
+        run_scenario(build_scenario(parse_config(d)))
+    d["solver"]["stability_check"] = "warn"
+    with pytest.warns(StabilityWarning, match="controller.K: sampled-data margin gone"):
+        res = run_scenario(build_scenario(parse_config(d)))
+    assert any(m["field"] == "controller.K" and m["used"] > 1 for m in res.info["stability"])
+    d["solver"]["stability_check"] = "off"
+    res = run_scenario(build_scenario(parse_config(d)))
+    assert "stability" not in res.info
+
+
+def test_leak_and_filter_margins_are_reported():
+    d = _sampled_two_link(sigma_mod=0.5, e_mod=0.1, saturation="augmented", tau_limits=100.0,
+                          augmentation_bandwidth=50.0)
+    scn = build_scenario(parse_config(d))
+    got = {m.field: m for m in sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, 1.0, 0.02)}
+    assert got["controller.sigma_mod"].factor == pytest.approx(0.02 * 0.5 * 5.0)  # γmax = N = 5
+    assert got["controller.augmentation_bandwidth"].factor == pytest.approx(1.0)
+    assert got["controller.e_mod"].factor > 0
+    notes = check_margins([got["controller.augmentation_bandwidth"]], 0.02, "refuse")  # 50 %: no note
+    assert notes == []
+
+
+def test_cli_refuses_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "fast.toml"
+    cfg.write_text('name = "fast"\n[robot]\nmodel = "ge1997_two_link"\n[initial]\nq = [0.0, 1.5707963267948966]\n'
+                   '[reference]\ntype = "circle"\ncenter = [1.0, 1.0]\nradius = 0.2\nomega = 3.141592653589793\n'
+                   '[controller]\nK = 2000.0\n[solver]\nmode = "sampled"\ncontrol_dt = 0.02\nt_final = 1.0\n')
+    r = subprocess.run([sys.executable, "-m", "adaptarm", "simulate", str(cfg), "--out", str(tmp_path / "o"), "--quiet"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.startswith("adaptarm: error: controller.K: sampled-data margin gone")
+    assert r.stderr.count("\n") == 1
+
+
+def test_ur5_example_sits_near_its_K_margin():
+    pytest.importorskip("pinocchio")
+    from pathlib import Path
+
+    from adaptarm.experiments import load_config
+
+    cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "ur5_circle.toml")
+    scn = build_scenario(cfg)
+    k = next(m for m in sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, cfg.solver.t_final,
+                                        cfg.solver.control_dt) if m.field == "controller.K")
+    assert 1.6 < k.factor < 1.9  # 1.75: a warning, not a refusal

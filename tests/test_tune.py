@@ -1,0 +1,157 @@
+"""adaptarm tune: a persistent Optuna study that resumes, shares workers and writes a runnable best.toml."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("optuna")
+
+from adaptarm.errors import ConfigError  # noqa: E402
+from adaptarm.experiments import build_scenario, load_config, run_scenario  # noqa: E402
+from adaptarm.experiments.tune import objective_value, run_tune, tune_space  # noqa: E402
+
+SCENARIO = """name = "tune_me"
+[robot]
+model = "ge1997_two_link"
+[initial]
+q = [0.0, 1.5707963267948966]
+[reference]
+type = "circle"
+center = [1.0, 1.0]
+radius = 0.2
+omega = 3.141592653589793
+[[events]]
+t = 1.0
+payload = 0.5
+[controller]
+networks.D.nodes = 5
+networks.C.nodes = 5
+networks.G.nodes = 5
+[solver]
+t_final = 2.0
+dt = 0.002
+[tune]
+seed = 3
+"""
+
+
+def _config(tmp_path, text=SCENARIO, name="s.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _rows(out):
+    with open(out / "trials.csv") as fh:
+        return list(csv.DictReader(fh))
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "adaptarm", *args], capture_output=True, text=True)
+
+
+def test_repeated_tune_continues_the_study_and_best_toml_runs(tmp_path):
+    cfg, out = _config(tmp_path), tmp_path / "out"
+    out.mkdir()
+    s1 = run_tune(cfg, out, 4)
+    s2 = run_tune(cfg, out, 4)
+    assert (s1["trials"], s2["trials"], s2["added"]) == (4, 8, 4)
+    rows = _rows(out)
+    assert [int(r["number"]) for r in rows] == list(range(8))
+    assert {r["state"] for r in rows} <= {"complete", "pruned"}
+    assert (out / "history.png").stat().st_size > 5_000
+    best = load_config(out / "best.toml")  # runs as is
+    res = run_scenario(build_scenario(best))
+    m = objective_value(res, (1.0, 2.0), None, 0.01, 0.0)
+    assert m["objective"] == pytest.approx(s2["best_value"], rel=1e-9)  # the run reproduces the trial
+    done = [r for r in rows if r["state"] == "complete"]
+    assert min(float(r["objective"]) for r in done) == pytest.approx(s2["best_value"], rel=1e-5)
+    assert best.controller.K == pytest.approx([s2["best_params"]["K_position"]] * 2)
+
+
+def test_two_workers_share_one_study(tmp_path):
+    cfg, out = _config(tmp_path), tmp_path / "out"
+    out.mkdir()
+    s = run_tune(cfg, out, 4, workers=2)
+    assert s["trials"] == 4 and len(_rows(out)) == 4
+
+
+def test_a_killed_tune_is_continued(tmp_path):
+    cfg, out = _config(tmp_path), tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "adaptarm", "tune", str(cfg), "--trials", "200", "--out", str(out),
+                          "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline and not (out / "tune.db").exists():
+        time.sleep(0.2)
+    time.sleep(4.0)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait()
+    r = run_cli("tune", str(cfg), "--trials", "2", "--out", str(out), "--quiet")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((out / "tune.json").read_text())
+    assert summary["added"] == 2 and summary["trials"] >= 3  # what the killed process did is kept
+    assert summary["complete"] >= 2
+
+
+def test_a_study_of_another_scenario_is_refused(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    run_tune(_config(tmp_path), out, 1)
+    other = _config(tmp_path, SCENARIO.replace("radius = 0.2", "radius = 0.1"), "other.toml")
+    with pytest.raises(ConfigError, match="another scenario or search space"):
+        run_tune(other, out, 1)
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "tune.db").write_text("not a database")
+    with pytest.raises(ConfigError, match="not an Optuna study"):
+        run_tune(_config(tmp_path), tmp_path / "junk", 1)
+
+
+@pytest.mark.parametrize("table,field", [
+    ('[tune.ranges]\nK_position = [10.0, 1.0]\n', "tune.ranges.K_position"),
+    ('[tune.ranges]\nK_position = [0.0, 1.0]\n', "tune.ranges.K_position"),
+    ('[tune.ranges]\nGamma_position = [-1.0, 1.0]\n', "tune.ranges.Gamma_position"),
+    ('[tune.ranges]\nfoo = [1.0, 2.0]\n', "tune.ranges.foo"),
+    ('parameters = ["K_position", "stiffness"]\n', "tune.parameters.1"),
+    ('parameters = ["K_orientation"]\n', "tune.parameters.0"),
+])
+def test_bad_tune_tables_name_the_field(tmp_path, table, field):
+    text = SCENARIO.replace("[tune]\nseed = 3\n", "[tune]\nseed = 3\n" + table)
+    r = run_cli("tune", str(_config(tmp_path, text)), "--trials", "1", "--out", str(tmp_path / "o"), "--quiet")
+    assert r.returncode == 2 and f"adaptarm: error: {field}" in r.stderr and r.stderr.count("\n") == 1, r.stderr
+
+
+def test_space_groups_follow_the_task():
+    space, _ = tune_space({}, 6, 3)
+    assert {"K_position", "K_orientation", "N_orientation"} <= set(space) and "sigma_mod" not in space
+    space, _ = tune_space({"tune": {"parameters": ["K_position", "sigma_mod"], "ranges": {"sigma_mod": [1e-3, 1e-1]}}}, 2, 2)
+    assert space == {"K_position": (0.1, 3000.0), "sigma_mod": (1e-3, 1e-1)}
+
+
+def test_objective_parts():
+    from types import SimpleNamespace
+
+    t = np.linspace(0.0, 2.0, 201)
+    err = np.where(t >= 1.0, 0.01, 1.0)
+    res = SimpleNamespace(t=t, error_norm=err, tau=np.column_stack([np.where(t < 0.5, 5.0, 1.0), np.ones_like(t)]))
+    m = objective_value(res, (1.0, 2.0), [5.0, 10.0], saturation_weight=0.1, torque_weight=0.001)
+    assert m["rms_error"] == pytest.approx(0.01)
+    assert m["saturated_fraction"] == pytest.approx(np.mean(t < 0.5))
+    assert m["objective"] == pytest.approx(0.01 + 0.1 * np.mean(t < 0.5) + 0.001 * 5.0)
+
+
+def test_best_toml_is_toml_with_the_tune_table(tmp_path):
+    cfg, out = _config(tmp_path), tmp_path / "out"
+    out.mkdir()
+    run_tune(cfg, out, 2)
+    data = tomllib.loads((out / "best.toml").read_text())
+    assert data["tune"]["seed"] == 3 and "adaptarm tune" in data["description"]
+    assert Path(out / "tune.db").read_bytes()[:15] == b"SQLite format 3"

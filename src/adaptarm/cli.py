@@ -236,7 +236,9 @@ def cmd_tune(args) -> int:
             f" {s['pruned']} pruned, {s['failed']} failed")
     if "best_trial" in s:
         line += (f"; best: trial {s['best_trial']}, objective {s['best_value']:.4g}"
-                 f" (rms error {s['best_rms_error'] * 1000:.2f} mm); wrote {out / 'best.toml'}, trials.csv, history.png")
+                 f" (rms error {s['best_rms_error'] * 1000:.2f} mm"
+                 + (f", {s['best_rms_orientation_error'] * 1000:.2f} mrad" if s.get("best_rms_orientation_error") else "")
+                 + f"); wrote {out / 'best.toml'}, trials.csv, history.png")
     else:
         line += "; no trial completed yet"
     print(line)

@@ -458,6 +458,8 @@ class TuneConfig(_Strict):
     """[m] Objective penalty per unit fraction of control samples with a saturated actuator."""
     torque_weight: NonNegativeFloat = 0.0
     """[m/(N·m)] Objective penalty per N·m of peak joint torque."""
+    orientation_weight: NonNegativeFloat = 0.1
+    """[m/rad] Weight of a pose task's rms orientation error in the objective."""
     seed: int = 0
     """Seed of the TPE sampler."""
 

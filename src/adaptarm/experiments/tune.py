@@ -2,12 +2,14 @@
 
 The search runs the scenario again and again with sampled gains and minimises
 
-.. math:: J = \\mathrm{rms}_{[t_a, t_b]}\\|x_d - x\\| + w_s\\,f_{sat} + w_\\tau\\,\\max|\\tau|,
+.. math:: J = \\mathrm{rms}_{[t_a, t_b]}\\|e_p\\| + w_o\\,\\mathrm{rms}_{[t_a, t_b]}\\|e_o\\|
+          + w_s\\,f_{sat} + w_\\tau\\,\\max|\\tau|,
 
-the rms task-position error (m) over the objective window (default: from the last event, or from
-the middle of the run when there is none, to the end), the fraction of control samples with a
-saturated actuator (``f_sat``) and the peak torque (N·m), with the weights of the ``[tune]``
-table. A trial whose sampled-data margin is gone (:mod:`adaptarm.stability`) is pruned before it
+the rms task-position error (m) and, for a pose task, the rms orientation error (rad) over the
+objective window (default: from the last event, or from the middle of the run when there is
+none, to the end), the fraction of control samples with a saturated actuator (``f_sat``) and the
+peak torque (N·m), with the weights of the ``[tune]`` table (``orientation_weight`` 0.1 m/rad by
+default: without it a pose task's search gives up the orientation to win millimetres). A trial whose sampled-data margin is gone (:mod:`adaptarm.stability`) is pruned before it
 runs; one that diverges stops as soon as |q| or |q̇| passes 100 (rad, rad/s) and is pruned. In
 sampled mode the default K ranges stay inside the K margin computed from the plant's inertia
 (:func:`default_K_ranges`). Trials are proposed by Optuna's
@@ -108,7 +110,8 @@ def tune_space(cfg_dict: dict, m: int, k: int, defaults: dict | None = None) -> 
             raise ConfigError(f"tune.ranges.{name}", f"a log-scale range needs low > 0 and high > 0, got [{lo}, {hi}]")
         if lo >= hi:
             raise ConfigError(f"tune.ranges.{name}", f"low {lo} must be below high {hi}")
-    options = {k2: table[k2] for k2 in ("window", "saturation_weight", "torque_weight", "seed") if k2 in table}
+    options = {k2: table[k2] for k2 in ("window", "saturation_weight", "torque_weight", "orientation_weight", "seed")
+               if k2 in table}
     return space, options
 
 
@@ -167,19 +170,27 @@ def _apply(base: dict, params: dict, m: int, k: int) -> dict:
     return d
 
 
-def objective_value(res, window, limits, saturation_weight: float, torque_weight: float) -> dict:
+def objective_value(res, window, limits, saturation_weight: float, torque_weight: float,
+                    orientation_weight: float = 0.1) -> dict:
     """The objective of the module docstring and its parts for one finished run."""
     t, err = res.t, res.error_norm
     sel = (t >= window[0]) & (t <= window[1])
     rms = float(np.sqrt(np.mean(err[sel] ** 2))) if np.any(sel) else float("nan")
+    e = getattr(res, "e", None)
+    k = int(getattr(res, "info", {}).get("position_dims", 0) or 0) if e is not None else 0
+    if e is not None and k and e.shape[1] > k and np.any(sel):
+        rms_o = float(np.sqrt(np.mean(np.sum(e[sel, k:] ** 2, axis=1))))
+    else:
+        rms_o = 0.0
     tau = np.abs(res.tau)
     if limits is not None:
         sat = float(np.mean(np.any(tau >= np.asarray(limits) * (1 - 1e-9), axis=1)))
     else:
         sat = 0.0
     peak = float(np.nanmax(tau)) if tau.size else float("nan")
-    value = rms + saturation_weight * sat + torque_weight * peak
-    return {"objective": value, "rms_error": rms, "saturated_fraction": sat, "peak_torque": peak}
+    value = rms + orientation_weight * rms_o + saturation_weight * sat + torque_weight * peak
+    return {"objective": value, "rms_error": rms, "rms_orientation_error": rms_o, "saturated_fraction": sat,
+            "peak_torque": peak}
 
 
 def _fingerprint(base: dict, space: dict) -> str:
@@ -195,6 +206,7 @@ class _Runner:
         self.window, self.limits = window, limits
         self.w_sat = float(options.get("saturation_weight", 0.01))
         self.w_tau = float(options.get("torque_weight", 0.0))
+        self.w_rot = float(options.get("orientation_weight", 0.1))
 
     def __call__(self, trial):
         optuna = _optuna()
@@ -204,6 +216,7 @@ class _Runner:
         d = _apply(self.base, params, self.m, self.k)
         # a trial whose |q| or |q̇| passes TRIAL_STATE_BOUND has diverged: stop it there, early
         d["solver"]["state_bound"] = min(float(d["solver"].get("state_bound", 1e4)), TRIAL_STATE_BOUND)
+        d["solver"]["record_analysis"] = False  # the objective needs no task-space analysis signals
         t0 = time.perf_counter()
         try:
             scn = build_scenario(parse_config(d))
@@ -218,7 +231,7 @@ class _Runner:
             trial.set_user_attr("pruned_because", f"{res.status}: {res.message}"[:300])
             trial.report(PRUNED_VALUE, 0)
             raise optuna.TrialPruned(res.status)
-        parts = objective_value(res, self.window, self.limits, self.w_sat, self.w_tau)
+        parts = objective_value(res, self.window, self.limits, self.w_sat, self.w_tau, self.w_rot)
         for key, v in parts.items():
             trial.set_user_attr(key, v)
         if not math.isfinite(parts["objective"]):
@@ -322,13 +335,13 @@ def _write_outputs(study, base, m, k, out: Path, wall: float, before: int, raw: 
     names = sorted({p for t in trials for p in t.params})
     with atomic_path(out / "trials.csv") as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["number", "state", "objective", "rms_error", "saturated_fraction", "peak_torque", "wall_s", *names,
-                    "note"])
+        w.writerow(["number", "state", "objective", "rms_error", "rms_orientation_error", "saturated_fraction",
+                    "peak_torque", "wall_s", *names, "note"])
         for t in trials:
             ua = t.user_attrs
             w.writerow([t.number, t.state.name.lower(), "" if t.value is None else f"{t.value:.6g}",
                         *(f"{ua[c]:.6g}" if isinstance(ua.get(c), float) else "" for c in
-                          ("rms_error", "saturated_fraction", "peak_torque", "wall_s")),
+                          ("rms_error", "rms_orientation_error", "saturated_fraction", "peak_torque", "wall_s")),
                         *(f"{t.params[p]:.6g}" if p in t.params else "" for p in names), ua.get("pruned_because", "")])
     summary = {"trials": len(trials), "added": len(trials) - before, "complete": len(complete),
                "pruned": sum(t.state == optuna.trial.TrialState.PRUNED for t in trials),
@@ -343,13 +356,15 @@ def _write_outputs(study, base, m, k, out: Path, wall: float, before: int, raw: 
         d = _strip_none(d)
         atomic_write(out / "best.toml", tomli_w.dumps(d))
         summary.update(best_trial=best.number, best_value=best.value, best_params=best.params,
-                       best_rms_error=best.user_attrs.get("rms_error"))
+                       best_rms_error=best.user_attrs.get("rms_error"),
+                       best_rms_orientation_error=best.user_attrs.get("rms_orientation_error"))
         try:
             from optuna.visualization.matplotlib import plot_optimization_history
 
             ax = plot_optimization_history(study)
             fig = ax.figure
             ax.set_ylabel("objective (m)")
+            ax.set_yscale("log")
             fig.tight_layout()
             with atomic_path(out / "history.png", suffix=".png") as tmp:
                 fig.savefig(tmp, dpi=110)

@@ -155,3 +155,14 @@ def test_best_toml_is_toml_with_the_tune_table(tmp_path):
     data = tomllib.loads((out / "best.toml").read_text())
     assert data["tune"]["seed"] == 3 and "adaptarm tune" in data["description"]
     assert Path(out / "tune.db").read_bytes()[:15] == b"SQLite format 3"
+
+
+def test_trials_on_a_local_dask_cluster_join_the_study(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    cfg, out = _config(tmp_path), tmp_path / "out"
+    out.mkdir()
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        s = run_tune(cfg, out, 4, scheduler=cluster.scheduler_address)
+    assert s["trials"] == 4 and len(_rows(out)) == 4
+    s = run_tune(cfg, out, 1)  # and the local path continues that study
+    assert s["trials"] == 5

@@ -228,7 +228,7 @@ def cmd_tune(args) -> int:
 
     try:
         s = run_tune(args.config, out, args.trials, workers=args.workers or 1, storage=args.storage,
-                     progress=progress if bar is not None else None)
+                     scheduler=args.scheduler, progress=progress if bar is not None else None)
     finally:
         if bar is not None:
             bar.close()
@@ -349,6 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--workers", type=int, default=None, help="worker processes sharing the study (default 1)")
     tu.add_argument("--storage", default=None, metavar="URL",
                     help="an Optuna storage URL shared by several tune processes (default: sqlite in OUT)")
+    tu.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run the trials on a Dask cluster at ADDRESS (extra 'distributed'; the storage must be"
+                         " reachable from its workers)")
     tu.add_argument("--quiet", action="store_true", help="no progress bar")
     tu.set_defaults(func=cmd_tune)
 

@@ -254,8 +254,14 @@ def _worker(args):
 
 
 def run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: str | None = None,
-             progress=None) -> dict:
-    """Add ``trials`` trials to the study in ``out_dir`` (created or continued); write the outputs."""
+             scheduler: str | None = None, progress=None) -> dict:
+    """Add ``trials`` trials to the study in ``out_dir`` (created or continued); write the outputs.
+
+    ``workers`` local processes, or with ``scheduler`` (a Dask scheduler address; extra
+    ``distributed``) one task per Dask worker thread, share the study through its storage (the
+    default SQLite file must then be on a file system every Dask worker sees; else give
+    ``storage``, e.g. a PostgreSQL URL).
+    """
     from ..stability import StabilityWarning
     from .config import read_toml, _resolve_paths
     from .scenario import build_scenario, _torque_limits
@@ -311,7 +317,9 @@ def run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: st
     workers = max(1, min(int(workers), trials))
     shares = [trials // workers + (1 if i < trials % workers else 0) for i in range(workers)]
     job = (base, space, options, m, k, window, None if limits is None else limits.tolist(), url, name)
-    if workers == 1:
+    if scheduler:
+        _run_on_dask(scheduler, job, trials, seed + before)
+    elif workers == 1:
         study.sampler = optuna.samplers.TPESampler(seed=seed + before)
         callbacks = [lambda st, tr: progress(len(st.trials) - before, trials)] if progress else []
         study.optimize(_Runner(base, space, options, m, k, window, job[6]), n_trials=trials, callbacks=callbacks)
@@ -324,6 +332,26 @@ def run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: st
     wall = time.perf_counter() - t0
     study = optuna.load_study(study_name=name, storage=_storage(optuna, url))
     return _write_outputs(study, base, m, k, out, wall, before, raw)
+
+
+def _run_on_dask(scheduler: str, job: tuple, trials: int, seed: int) -> None:
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise MissingExtraError("adaptarm tune --scheduler", "distributed") from None
+    try:
+        client = Client(scheduler, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ConfigError("--scheduler", f"cannot reach the Dask scheduler at {scheduler}: {str(exc)[:200]}") from None
+    with client:
+        n = max(1, min(trials, sum(client.nthreads().values())))
+        shares = [trials // n + (1 if i < trials % n else 0) for i in range(n)]
+        futures = client.map(_worker, [job + (sh, seed + 1000 * i) for i, sh in enumerate(shares)], pure=False)
+        try:
+            client.gather(futures)
+        except BaseException:
+            client.cancel(futures, force=True)
+            raise
 
 
 def _write_outputs(study, base, m, k, out: Path, wall: float, before: int, raw: dict) -> dict:

@@ -64,11 +64,12 @@ def pack_controller(ctl: RBFTaskSpaceController) -> tuple:
         off = net.layout.offsets
         for e in range(rows * cols):
             base, stride, ng, bias = blocks[e]
-            blks.append((w0 + off[e], u0 + base, stride, ng, bias, kind, e // cols, e % cols))
+            blks.append((w0 + off[e], u0 + base, stride, ng, bias, kind, e // cols, e % cols, 1))
         ranges += [u0, u0 + c.shape[0]]
         u0 += c.shape[0]
         w0 += net.size
-    gain = np.concatenate([ctl.Gamma.diagonal, ctl.Q.diagonal, ctl.N.diagonal])
+    g = np.concatenate([ctl.Gamma.diagonal, ctl.Q.diagonal, ctl.N.diagonal])
+    gain = np.ascontiguousarray(np.stack([g, np.ones_like(g)]))  # gains; multiplicity 1: every weight stored
     mats = np.ascontiguousarray(np.stack([ctl.K, ctl.Lambda, ctl._K_inv]))
     ipar = np.array([int(ctl.adapt), int(bool(kin["pose"])), SWITCHING.index(ctl.switching), n, m, *ranges,
                      SATURATION.index(ctl.saturation), ctl.n_weights], dtype=np.int64)
@@ -76,7 +77,48 @@ def pack_controller(ctl: RBFTaskSpaceController) -> tuple:
     fpar = np.concatenate([[ctl.ks, ctl.boundary_layer or 1.0, ctl.sigma_mod, ctl.e_mod, ctl.projection_radius or 0.0,
                             ctl.dead_zone], kin["lengths"], [ctl.augmentation_bandwidth], limits]).astype(float)
     return (np.ascontiguousarray(np.concatenate(cents)), np.ascontiguousarray(np.concatenate(sigs)),
-            np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 8)), np.ascontiguousarray(gain), mats, ipar, fpar)
+            np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 9)), gain, mats, ipar, fpar)
+
+
+def collapse_weights(blk, gain, ipar, w0):
+    """The exact reduction of identical weights: ``(blk, gain, ipar, w0, expand)`` storing once the
+    weights of every block whose nodes are one Gaussian (``stride = 0``), whose gains are equal and
+    whose initial weights are equal — their derivatives (5.6)–(5.8) and every robust modification
+    are then equal too, so they stay equal for all time. The block keeps one stored weight with
+    multiplicity ``gaussians`` (the GL product multiplies by it; norms and the projection count it).
+    ``expand`` maps every full weight to its stored index (``w_full = w_stored[expand]``).
+    """
+    g, w0 = gain[0], np.asarray(w0, dtype=float)
+    new_blk, new_g, new_m, new_w, expand = [], [], [], [], np.empty(g.size, dtype=np.int64)
+    pos = 0
+    for row in blk:
+        lo, base, stride, ng, bias = (int(v) for v in row[:5])
+        seg = slice(lo, lo + ng)
+        same = ng > 1 and stride == 0 and np.all(g[seg] == g[lo]) and np.all(w0[seg] == w0[lo])
+        if same:
+            new_blk.append((pos, base, 0, 1, bias, *row[5:8], ng))
+            new_g.append(g[lo])
+            new_m.append(float(ng))
+            new_w.append(w0[lo])
+            expand[seg] = pos
+            pos += 1
+        else:
+            new_blk.append((pos, base, stride, ng, bias, *row[5:8], 1))
+            new_g.extend(g[seg])
+            new_m.extend([1.0] * ng)
+            new_w.extend(w0[seg])
+            expand[seg] = np.arange(pos, pos + ng)
+            pos += ng
+        if bias:
+            new_g.append(g[lo + ng])
+            new_m.append(1.0)
+            new_w.append(w0[lo + ng])
+            expand[lo + ng] = pos
+            pos += 1
+    ipar = ipar.copy()
+    ipar[12] = pos
+    return (np.ascontiguousarray(np.array(new_blk, dtype=np.int64).reshape(-1, 9)),
+            np.ascontiguousarray(np.stack([np.array(new_g), np.array(new_m)])), ipar, np.array(new_w), expand)
 
 
 def controller_work(ctl: RBFTaskSpaceController) -> tuple:
@@ -150,6 +192,11 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     refc, refp = _ref_arrays(reference)
     cent, isig, blk, gain, mats, ipar, fpar = pack_controller(controller)
     sig, J, H, a, dw = controller_work(controller)
+    # identical weights (the paper's μ = 0 nodes) are integrated once, with their multiplicity
+    y0 = np.asarray(y0, dtype=float)
+    nw = controller.n_weights
+    blk, gain, ipar, w_stored, expand = collapse_weights(blk, gain, ipar, y0[2 * n: 2 * n + nw])
+    y0 = np.concatenate([y0[: 2 * n], w_stored, y0[2 * n + nw:]])
     M = max(m, n)
     pw, pm, dD = np.zeros((12, M)), np.zeros((12, M, M)), np.zeros((n, n, n))
     R3 = np.zeros((3, m))
@@ -170,6 +217,8 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
         if progress is not None:
             progress(float(t_stop), float(t_final))
     wall = time.perf_counter() - wall0
+    ns = w_stored.size
+    y = np.concatenate([y[: 2 * n], y[2 * n: 2 * n + ns][expand], y[2 * n + ns:]])  # every weight again
     rec = rec[:s]
     vectors = {"q", "qd", "tau", "x", "xdot", "x_d", "xdot_d", "Fx", "r", "e", "Gx_hat", "Gx"}
     signals = {}

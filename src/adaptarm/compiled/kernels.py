@@ -188,9 +188,10 @@ def spd_solve(A, b, L, out):
 # tuples cost reference-count updates on every call — both show up at the microsecond scale.
 #
 #   cent (U, 2n), isig (U,)     distinct Gaussian nodes of the D, C and G networks (eq. 3.2)
-#   blk (E, 8) int              per element block: lo, base, stride, gaussians, bias, kind, k, j
-#                               (kind 0: D, v = ẍ_r; 1: C, v = ẋ_r; 2: G, v = 1)
-#   gain (nw,)                  diagonal adaptation gains Γ, Q, N
+#   blk (E, 9) int              per element block: lo, base, stride, gaussians, bias, kind, k, j, mult
+#                               (kind 0: D, v = ẍ_r; 1: C, v = ẋ_r; 2: G, v = 1; mult: how many
+#                               identical weights the block's one stored Gaussian weight stands for)
+#   gain (2, nw)                diagonal adaptation gains Γ, Q, N; the multiplicity of each stored weight
 #   mats (3, m, m)              K, Λ, K⁻¹
 #   ipar int                    [adapt, kpose, switching, n, m, uD0, uD1, uC0, uC1, uG0, uG1, saturation, nw]
 #                               (saturation 0: none, 1: conditional, 2: augmented; nw: number of weights)
@@ -204,7 +205,7 @@ def spd_solve(A, b, L, out):
 SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE, SIG_RL, SIG_DEL, SIG_DF = range(13)
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, inline="always")
 def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
     """One pass over all weights: ``H[kind] = [{W}ᵀ•{B}]`` (eq. 2.5, 4.14–4.16) and, if ``adapt``,
     ``dw[i] = γ_i b_i v_j r_k`` for each entry i of block (k, j) (eq. 5.6–5.8, diagonal gains), with
@@ -224,6 +225,7 @@ def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
         kind = blk[e, 5]
         k = blk[e, 6]
         j = blk[e, 7]
+        mult = float(blk[e, 8])
         vrow = SIG_XRDD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)
         f = sig[vrow, j] * sig[SIG_RL, k] if adapt else 0.0
         s = 0.0
@@ -231,23 +233,23 @@ def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
             for t in range(uint64(0), ng):
                 s += w[uw + lo + t] * a[base + t]
             for t in range(uint64(0), ng):
-                dw[ud + lo + t] = gain[lo + t] * (a[base + t] * f)
+                dw[ud + lo + t] = gain[0, lo + t] * (a[base + t] * f)
         else:
             b = a[base] if ng > 0 else 0.0
             acc = 0.0
             for t in range(uint64(0), ng):
                 acc += w[uw + lo + t]
-            s = acc * b
+            s = acc * b * mult  # mult identical weights stored once (exact: they stay identical)
             bf = b * f
             for t in range(uint64(0), ng):
-                dw[ud + lo + t] = gain[lo + t] * bf
+                dw[ud + lo + t] = gain[0, lo + t] * bf
         if blk[e, 4]:
             s += w[uw + lo + ng]
-            dw[ud + lo + ng] = gain[lo + ng] * f
+            dw[ud + lo + ng] = gain[0, lo + ng] * f
         H[kind, k, j] = s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase):
     """Control law (5.4) and adaptation law (5.6)–(5.8), diagonal gains; outputs in ``sig``, ``H``, ``dw``.
 
@@ -259,7 +261,7 @@ def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
     controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase):
     """The law given the task position ``sig[SIG_X]`` and Jacobian ``J`` already filled in."""
     adapt = ipar[0] != 0
@@ -288,9 +290,13 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
     nw = uint64(blk[blk.shape[0] - 1, 0] + blk[blk.shape[0] - 1, 3] + blk[blk.shape[0] - 1, 4])
     ud = uint64(dbase)
     uw = uint64(wbase)
-    augmented = sat_mode == 2 and adapt
-    for i in range(m):  # the laws' error: r, or the augmented r − ε (ε after the weights)
-        sig[SIG_RL, i] = sig[SIG_R, i] - (w[uw + nw + uint64(i)] if augmented else 0.0)
+    if sat_mode == 2 and adapt:  # the laws' error: the augmented r − ε (ε after the weights)
+        ue = uw + nw
+        for i in range(m):
+            sig[SIG_RL, i] = sig[SIG_R, i] - w[ue + uint64(i)]
+    else:  # the laws' error: r
+        for i in range(m):
+            sig[SIG_RL, i] = sig[SIG_R, i]
     for i in range(n):
         sig[SIG_Z, i] = q[i]
         sig[SIG_Z, n + i] = qd[i]
@@ -340,7 +346,7 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
     leak = fpar[2] + fpar[3] * rn  # σ + ν‖r‖
     if leak != 0.0:
         for i in range(uint64(0), nw):
-            dw[ud + i] -= leak * gain[i] * w[uw + i]
+            dw[ud + i] -= leak * gain[0, i] * w[uw + i]
     R = fpar[4]
     if R > 0.0:  # projection onto the ball ‖ŵ‖ ≤ R
         ww = 0.0
@@ -348,13 +354,14 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
         wgw = 0.0
         for i in range(uint64(0), nw):
             wi = w[uw + i]
-            ww += wi * wi
-            wd += wi * dw[ud + i]
-            wgw += wi * gain[i] * wi
+            mi = gain[1, i]  # a stored weight counts as many times as it stands for
+            ww += mi * wi * wi
+            wd += mi * wi * dw[ud + i]
+            wgw += mi * wi * gain[0, i] * wi
         if ww >= R * R and wd > 0.0 and wgw > 0.0:
             c = wd / wgw
             for i in range(uint64(0), nw):
-                dw[ud + i] -= c * gain[i] * w[uw + i]
+                dw[ud + i] -= c * gain[0, i] * w[uw + i]
 
 
 @njit(cache=True)
@@ -635,11 +642,11 @@ def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, refc, refp, R3, cent, 
     q = pw[6, :n]
     qd = pw[7, :n]
     chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n], pw[2, :n], pw[3, :n])
-    record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec)
+    record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec, gain)
 
 
 @njit(cache=True)
-def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec):
+def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec, gain):
     """The recording part of :func:`record_sample`, once the reference (``R3``), the controller
     (``sig``, ``H``) and the plant's ``D``, ``G`` (``pm[0]``, ``pw[3]``) are evaluated at ``(t, y)``
     — as they are right after the right-hand side's first RK4 stage, which the loop reuses."""
@@ -739,8 +746,8 @@ def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, re
             rec[s, gx0 + i] = np.nan
     ww = 0.0
     nwr = ipar[12]  # the weights, not ε
-    for i in range(2 * n, 2 * n + nwr):
-        ww += y[i] * y[i]
+    for i in range(nwr):
+        ww += gain[1, i] * y[2 * n + i] * y[2 * n + i]
     rec[s, c + 0] = nD
     rec[s, c + 1] = math.sqrt(nDh)
     rec[s, c + 2] = nC
@@ -798,7 +805,7 @@ def closed_loop_rk4(y, seg, record_every, Mc, Ic, wv, ppar, payload, refc, refp,
             ok = closed_loop_rhs(t, y, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
                                  sig, J, H, a, dw, pw, pm, nz, k1)
             if pending:
-                record_core(s, t, y, sg, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec)
+                record_core(s, t, y, sg, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec, gain)
                 s += 1
                 pending = False
             for jj in range(N):

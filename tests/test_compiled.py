@@ -227,3 +227,30 @@ def test_empty_elements_on_both_paths():
     a, b = both(scn.plant, ctl, scn.reference, q0=scn.q0, t_final=0.5, dt=1e-3)
     assert a.ok and b.ok and np.abs(a.Gx_hat).max() > 1e-3
     assert max(max_diff(a, b).values()) < TOL
+
+
+def test_vectorisable_exp_is_pinned_to_math_exp():
+    """kernels.vexp (range reduction, degree-13 Taylor, 2^k from its bits) against math.exp:
+    within 4e-16 relative (2 ulp) over the whole range it serves, the points of the reduction's
+    edges included; what the Gaussians see (arguments ≤ 0) and the positive side alike."""
+    import math
+
+    from adaptarm.compiled import kernels
+
+    rng = np.random.default_rng(7)
+    ln2 = math.log(2.0)
+    x = np.concatenate([rng.uniform(-708.0, 709.0, 100_000), rng.uniform(-30.0, 0.0, 100_000),
+                        -rng.exponential(1e-3, 10_000),
+                        np.arange(-1020, 1020) * ln2 / 2,  # every half-way point of the reduction
+                        [0.0, -0.0, -1e-300, 1e-300, -708.0, 709.0, -5e-324]])
+    out, scratch = np.empty_like(x), np.empty_like(x)
+    x = x[(x >= -708.0) & (x <= 709.0)]
+    out, scratch = out[: x.size], scratch[: x.size]
+    kernels.vexp_array(x, out, scratch)
+    ref = np.array([math.exp(v) for v in x])
+    assert np.max(np.abs(out / ref - 1.0)) <= 4e-16
+    assert out[x == 0.0][0] == 1.0
+    # below the range the value is exp(-708): smaller than any Gaussian that matters (3e-308)
+    y, o, s = np.array([-800.0, -1e6]), np.empty(2), np.empty(2)
+    kernels.vexp_array(y, o, s)
+    np.testing.assert_allclose(o, math.exp(-708.0), rtol=4e-16, atol=0)

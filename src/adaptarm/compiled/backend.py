@@ -76,7 +76,8 @@ def pack_controller(ctl: RBFTaskSpaceController) -> tuple:
     limits = ctl.tau_limits if ctl.tau_limits is not None else np.full(n, np.inf)
     fpar = np.concatenate([[ctl.ks, ctl.boundary_layer or 1.0, ctl.sigma_mod, ctl.e_mod, ctl.projection_radius or 0.0,
                             ctl.dead_zone], kin["lengths"], [ctl.augmentation_bandwidth], limits]).astype(float)
-    return (np.ascontiguousarray(np.concatenate(cents)), np.ascontiguousarray(np.concatenate(sigs)),
+    # centres transposed, one row per input coordinate: the distance loops then run over nodes (vectorised)
+    return (np.ascontiguousarray(np.concatenate(cents).T), np.ascontiguousarray(np.concatenate(sigs)),
             np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 9)), gain, mats, ipar, fpar)
 
 
@@ -127,7 +128,7 @@ def controller_work(ctl: RBFTaskSpaceController) -> tuple:
     U = sum(net.node_table()[0].shape[0] for net in (ctl.D_net, ctl.C_net, ctl.G_net))
     sig = np.zeros((13, max(m, 2 * n)))
     sig[9, :] = 1.0  # SIG_ONE: the "v = 1" of the G networks' adaptation (5.8)
-    return sig, np.zeros((m, n)), np.zeros((4, m, m)), np.zeros(U), np.zeros(ctl.init_state().size)
+    return sig, np.zeros((m, n)), np.zeros((4, m, m)), np.zeros(2 * U), np.zeros(ctl.init_state().size)
 
 
 def _ref_arrays(reference):

@@ -181,13 +181,104 @@ def spd_solve(A, b, L, out):
     return True
 
 
+# ------------------------------------------------------------------ a vectorisable exp
+#
+# llvmlite from PyPI has no vector math library, so ``math.exp`` in a loop stays one scalar call
+# per node. ``vexp`` is exp by the textbook reduction, written so that LLVM vectorises each loop:
+# x = k ln2 + r with k = ⌊x log₂e + ½⌉ and |r| ≤ ln2/2 (Cody–Waite: ln2 in two parts, so k·ln2_hi is
+# exact), e^r by its Taylor polynomial to degree 13 (truncation < 5e-18 relative on |r| ≤ ln2/2),
+# and 2^k built from its bits: k + 1.5·2⁵² holds k in the low mantissa bits, (k + 1023) << 52 is
+# 2^k. Pinned to ``math.exp`` within 4e-16 relative on [−708, 709] (tested); arguments are clamped
+# to that range (exp(−708) ≈ 3e-308 stands for anything smaller).
+
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_MAGIC = 6755399441055744.0  # 1.5 · 2⁵²
+_MAGIC_BITS = 0x4338000000000000
+_INV_FACT = (1.0, 1.0, 1.0 / 2, 1.0 / 6, 1.0 / 24, 1.0 / 120, 1.0 / 720, 1.0 / 5040, 1.0 / 40320, 1.0 / 362880,
+             1.0 / 3628800, 1.0 / 39916800, 1.0 / 479001600, 1.0 / 6227020800)
+
+
+@njit(cache=True, fastmath={"contract"}, inline="always")
+def vexp(a, count, scratch):
+    """``a[:count] = exp(a[:count])`` in place; ``scratch`` (at least ``count`` float64) is work space."""
+    bits = scratch.view(np.int64)
+    for u in range(count):
+        x = min(max(a[u], -708.0), 709.0)
+        kf = math.floor(x * _LOG2E + 0.5)
+        r = (x - kf * _LN2_HI) - kf * _LN2_LO
+        p = _INV_FACT[13]
+        p = p * r + _INV_FACT[12]
+        p = p * r + _INV_FACT[11]
+        p = p * r + _INV_FACT[10]
+        p = p * r + _INV_FACT[9]
+        p = p * r + _INV_FACT[8]
+        p = p * r + _INV_FACT[7]
+        p = p * r + _INV_FACT[6]
+        p = p * r + _INV_FACT[5]
+        p = p * r + _INV_FACT[4]
+        p = p * r + _INV_FACT[3]
+        p = p * r + _INV_FACT[2]
+        p = p * r + 1.0
+        p = p * r + 1.0
+        a[u] = p
+        scratch[u] = kf + _MAGIC
+    for u in range(count):
+        bits[u] = (bits[u] - _MAGIC_BITS + 1023) << 52
+    for u in range(count):
+        a[u] *= scratch[u]
+
+
+#: from this many distinct nodes on, the Gaussians go through :func:`vexp` (below, one call costs more
+#: than the scalar exps it would replace)
+VEXP_MIN_NODES = 16
+
+
+@njit(cache=True, fastmath={"contract"})
+def gaussians(cent, isig, z, n, uC0, uC1, a):
+    """Every distinct Gaussian node's value ``a[u] = exp(−‖z − μ_u‖² / σ_u²)`` (eq. 3.2): the D and G
+    nodes read q = z[:n], the C nodes (``uC0 ≤ u < uC1``) z = [q; q̇]. Loops run over the nodes
+    (centres stored one row per input coordinate), so they vectorise; ``a`` holds 2U numbers, the
+    second half work space for :func:`vexp`."""
+    U = cent.shape[1]
+    for u in range(U):
+        a[u] = 0.0
+    for i in range(n):
+        zi = z[i]
+        for u in range(U):
+            diff = cent[i, u] - zi
+            a[u] += diff * diff
+    for i in range(n, 2 * n):
+        zi = z[i]
+        for u in range(uC0, uC1):
+            diff = cent[i, u] - zi
+            a[u] += diff * diff
+    for u in range(U):
+        a[u] *= -isig[u]
+    if U >= VEXP_MIN_NODES:
+        vexp(a, U, a[U:])
+    else:
+        for u in range(U):
+            a[u] = math.exp(a[u])
+
+
+@njit(cache=True, fastmath={"contract"})
+def vexp_array(x, out, scratch):
+    """:func:`vexp` of ``x`` into ``out`` (for tests and benchmarks)."""
+    for u in range(x.size):
+        out[u] = x[u]
+    vexp(out, x.size, scratch)
+
+
 # ------------------------------------------------------------------ RBF + controller
 #
 # Packed controller (built by ``backend.pack_controller``); few arguments per call on purpose:
 # CPython turns calls with more than 30 arguments into ``*args`` calls, and arrays taken out of
 # tuples cost reference-count updates on every call — both show up at the microsecond scale.
 #
-#   cent (U, 2n), isig (U,)     distinct Gaussian nodes of the D, C and G networks (eq. 3.2)
+#   cent (2n, U), isig (U,)     distinct Gaussian nodes of the D, C and G networks (eq. 3.2), one row
+#                               per input coordinate (D and G nodes use the first n)
 #   blk (E, 9) int              per element block: lo, base, stride, gaussians, bias, kind, k, j, mult
 #                               (kind 0: D, v = ẍ_r; 1: C, v = ẋ_r; 2: G, v = 1; mult: how many
 #                               identical weights the block's one stored Gaussian weight stands for)
@@ -199,13 +290,13 @@ def spd_solve(A, b, L, out):
 #                               layer, σ- and e-modification, projection radius (0: off), dead zone;
 #                               kinematics; augmentation bandwidth and torque limits
 # Work: sig (13, M) rows x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z, τ, ones, the laws' error, the deficit δ, ΔF;
-#       J (m, n); H (4, m, m) D̂, Ĉ, Ĝ and a scratch matrix; a (U,) Gaussian values;
+#       J (m, n); H (4, m, m) D̂, Ĉ, Ĝ and a scratch matrix; a (2U,) Gaussian values, then work space;
 #       dw (nw + m_ε,) the state derivative (weights, then ε with "augmented").
 
 SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE, SIG_RL, SIG_DEL, SIG_DF = range(13)
 
 
-@njit(cache=True, fastmath=True, inline="always")
+@njit(cache=True, fastmath=True)
 def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
     """One pass over all weights: ``H[kind] = [{W}ᵀ•{B}]`` (eq. 2.5, 4.14–4.16) and, if ``adapt``,
     ``dw[i] = γ_i b_i v_j r_k`` for each entry i of block (k, j) (eq. 5.6–5.8, diagonal gains), with
@@ -301,13 +392,7 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
         sig[SIG_Z, i] = q[i]
         sig[SIG_Z, n + i] = qd[i]
     # distinct Gaussians: D and G nodes take q, C nodes take z = [q; q̇] (eq. 3.2)
-    for u in range(cent.shape[0]):
-        d = 2 * n if (u >= ipar[7] and u < ipar[8]) else n
-        s = 0.0
-        for i in range(d):
-            diff = cent[u, i] - sig[SIG_Z, i]
-            s += diff * diff
-        a[u] = math.exp(-s * isig[u])
+    gaussians(cent, isig, sig[SIG_Z], n, ipar[7], ipar[8], a)
     gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase)
     for i in range(m):
         s = H[2, i, 0]

@@ -15,12 +15,12 @@ def _res(**extra):
 
 
 def test_a_smaller_sweep_is_held_to_the_target_in_proportion():
-    row = next(line for line in _table(_res(sweep_100_s=11.0)).splitlines() if "sweep_100_s" in line)
-    assert "100 runs" in row and "≤ 12 s" in row and row.endswith("| yes |")
-    row = next(line for line in _table(_res(sweep_100_s=13.0)).splitlines() if "sweep_100_s" in line)
-    assert row.endswith("| no |")  # 13 s for 100 runs would be 130 s for 1,000: not met
-    row = next(line for line in _table(_res(sweep_1000_s=100.0)).splitlines() if "sweep_1000_s" in line)
-    assert "≤ 120 s (1,000 runs)" in row and row.endswith("| yes |")
+    row = next(line for line in _table(_res(sweep_100_s=1.4)).splitlines() if "sweep_100_s" in line)
+    assert "100 runs" in row and "≤ 1.5 s" in row and row.endswith("| yes |")
+    row = next(line for line in _table(_res(sweep_100_s=1.6)).splitlines() if "sweep_100_s" in line)
+    assert row.endswith("| no |")  # 1.6 s for 100 runs would be 16 s for 1,000: not met
+    row = next(line for line in _table(_res(sweep_1000_s=14.0)).splitlines() if "sweep_1000_s" in line)
+    assert "≤ 15 s (1,000 runs)" in row and row.endswith("| yes |")
 
 
 def test_bad_bench_arguments_are_one_line(tmp_path):

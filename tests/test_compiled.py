@@ -98,13 +98,34 @@ def test_auto_falls_back_to_numpy_where_there_is_no_compiled_form():
     plant = CartesianPointMass(mass=1.0, dim=2)
     nets = (make_network(2, 2, 2, nodes=3), make_network(2, 2, 4, nodes=3), make_network(2, 1, 2, nodes=3))
     ctl = RBFTaskSpaceController(plant, *nets)
-    res = simulate(plant, ctl, Setpoint((0.1, 0.1)), q0=[0.0, 0.0], t_final=0.01)
+    with pytest.warns(compiled.FallbackWarning, match="numpy path: plant CartesianPointMass has no compiled form"):
+        res = simulate(plant, ctl, Setpoint((0.1, 0.1)), q0=[0.0, 0.0], t_final=0.01)
     assert res.info["backend"] == "numpy"
     with pytest.raises(ConfigError, match="no compiled form"):
         simulate(plant, ctl, Setpoint((0.1, 0.1)), q0=[0.0, 0.0], t_final=0.01, backend="numba")
     scn = build_scenario(ge1997_config(2, t_final=0.05))
-    res = simulate(scn.plant, scn.controller, scn.reference, q0=scn.q0, t_final=0.05, method="RK45")
+    with pytest.warns(compiled.FallbackWarning, match="'RK45' runs on the numpy path"):
+        res = simulate(scn.plant, scn.controller, scn.reference, q0=scn.q0, t_final=0.05, method="RK45")
     assert res.info["backend"] == "numpy"
+
+
+def test_first_compilation_is_announced_once(tmp_path):
+    """A fresh cache folder: the first compiled run says it compiles (one line on the CLI), the
+    second one is silent."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    cmd = [sys.executable, "-c", "import adaptarm as aa; from adaptarm.experiments import build_scenario, ge1997_config;"
+           " from adaptarm.compiled.backend import pack_controller;"
+           " import warnings; warnings.simplefilter('always');"
+           " s = build_scenario(ge1997_config(2, t_final=0.01));"
+           " aa.simulate(s.plant, s.controller, s.reference, q0=s.q0, t_final=0.01, backend='numba')"]
+    first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    second = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0 and "compiling the numba kernels (first run only" in first.stderr
+    assert second.returncode == 0 and "compiling" not in second.stderr
 
 
 @pytest.mark.parametrize("robust", [dict(sigma_mod=0.05), dict(e_mod=0.2), dict(projection_radius=1.0),

@@ -68,6 +68,39 @@ def _paper_case2(repeats: int, numpy_repeats: int) -> dict:
             "paper_case2_max_abs_diff": diff, "paper_case2_rhs_evaluations": fast.info["rhs_evaluations"]}
 
 
+LHS_NETWORKS = {
+    "D": {"layout": "lhs", "nodes": 100, "sigma2": 1.0, "ranges": [[-1.0, 2.5], [-1.0, 2.5]], "seed": 1},
+    "C": {"layout": "lhs", "nodes": 200, "sigma2": 4.0, "ranges": [[-1.0, 2.5], [-1.0, 2.5], [-3.0, 3.0], [-3.0, 3.0]],
+          "seed": 2},
+    "G": {"layout": "lhs", "nodes": 100, "sigma2": 1.0, "ranges": [[-1.0, 2.5], [-1.0, 2.5]], "seed": 3},
+}
+
+
+def _lhs_case2(repeats: int, numpy_repeats: int) -> dict:
+    """Case 2 with Latin-hypercube centres: every Gaussian distinct (100/200/100 nodes, 1,400 weights)."""
+    from .experiments import build_scenario, ge1997_config_dict, parse_config
+    from .sim import simulate
+
+    d = ge1997_config_dict(2)
+    d["controller"]["networks"] = LHS_NETWORKS
+    scn = build_scenario(parse_config(d))
+    kw = dict(q0=scn.q0, qd0=scn.qd0, t_final=10.0, dt=1e-3, events=scn.events)
+    simulate(scn.plant, scn.controller, scn.reference, backend="numba", **kw)
+    fast_t, slow_t = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fast = simulate(scn.plant, scn.controller, scn.reference, backend="numba", **kw)
+        fast_t.append(time.perf_counter() - t0)
+    for _ in range(numpy_repeats):
+        t0 = time.perf_counter()
+        slow = simulate(scn.plant, scn.controller, scn.reference, backend="numpy", **kw)
+        slow_t.append(time.perf_counter() - t0)
+    diff = max(float(np.nanmax(np.abs(slow.signals[k] - fast.signals[k]))) for k in slow.signals
+               if np.any(np.isfinite(slow.signals[k])))
+    return {"lhs_case2_s": statistics.median(fast_t), "lhs_case2_numpy_s": statistics.median(slow_t),
+            "lhs_case2_speedup": statistics.median(slow_t) / statistics.median(fast_t), "lhs_case2_max_abs_diff": diff}
+
+
 def _step_latency(controller, steps: int, backend: str) -> np.ndarray:
     from .controllers import RealtimeStepper
 
@@ -257,10 +290,13 @@ def _plot(out: Path, sc: dict) -> Path:
 
 
 def _table(res: dict) -> str:
-    targets = [("paper_case2_s", "≤ 0.10 s", lambda v: v <= 0.10), ("paper_case2_speedup", "≥ 50", lambda v: v >= 50),
+    targets = [("paper_case2_s", "≤ 0.10 s", lambda v: v <= 0.10), ("paper_case2_speedup", "≥ 250", lambda v: v >= 250),
                ("paper_case2_max_abs_diff", "≤ 1e-9", lambda v: v <= 1e-9),
+               ("lhs_case2_s", "≤ 0.089 s (2.5 × faster than 0.222 s, version 0.1.0 here)", lambda v: v <= 0.089),
+               ("lhs_case2_speedup", "(over numpy, same run)", lambda v: True),
+               ("lhs_case2_max_abs_diff", "≤ 1e-9", lambda v: v <= 1e-9),
                ("step_us_median_2link", "≤ 10 µs", lambda v: v <= 10), ("step_us_p99_2link", "≤ 30 µs", lambda v: v <= 30),
-               ("step_us_median_ur5", "≤ 50 µs", lambda v: v <= 50)]
+               ("step_us_median_ur5", "≤ 15 µs", lambda v: v <= 15)]
     targets += [("ur5_circle_mujoco_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
                 ("ur5_circle_mujoco_no_analysis_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
                 ("ur5_circle_mujoco_max_abs_diff", "≤ 1e-9", lambda v: v <= 1e-9),
@@ -270,10 +306,10 @@ def _table(res: dict) -> str:
     if sweep_key:
         runs = int(sweep_key[len("sweep_"):-len("_s")])
         if runs == 1000:
-            targets.append((sweep_key, "≤ 120 s (1,000 runs)", lambda v: v <= 120))
+            targets.append((sweep_key, "≤ 15 s (1,000 runs)", lambda v: v <= 15))
         else:  # a smaller (or larger) sweep is held to the 1,000-run target in proportion
-            limit = 120.0 * runs / 1000
-            targets.append((sweep_key, f"≤ {limit:.3g} s ({runs:,} runs: the 1,000-run target of 120 s × {runs / 1000:g})",
+            limit = 15.0 * runs / 1000
+            targets.append((sweep_key, f"≤ {limit:.3g} s ({runs:,} runs: the 1,000-run target of 15 s × {runs / 1000:g})",
                             lambda v, limit=limit: v <= limit))
     lines = ["| figure | measured | target | met |", "|---|---|---|---|"]
     for key, target, ok in targets:
@@ -285,7 +321,8 @@ def _table(res: dict) -> str:
     lines.append("")
     ur5 = (f"; UR5 step {res['step_us_median_ur5_numpy']:.0f} µs (×{res['step_us_median_ur5_numpy'] / res['step_us_median_ur5']:.0f})"
            if res.get("step_us_median_ur5") else "")
-    lines.append(f"numpy reference: paper Case 2 {res['paper_case2_numpy_s']:.2f} s; "
+    lhs = f"; LHS Case 2 {res['lhs_case2_numpy_s']:.2f} s" if res.get("lhs_case2_numpy_s") else ""
+    lines.append(f"numpy reference: paper Case 2 {res['paper_case2_numpy_s']:.2f} s{lhs}; "
                  f"2-link step {res['step_us_median_2link_numpy']:.1f} µs (×{res['step_speedup_2link']:.0f}){ur5}")
     if res.get("ur5_circle_mujoco_s"):
         lines.append(f"ur5_circle in MuJoCo (10 s, 1 kHz): compiled {res['ur5_circle_mujoco_s']:.2f} s, numpy"
@@ -327,6 +364,8 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
     ra = 1 if quick else 3
     parts = [
         (f"paper Case 2, 10 s RK4: compiled ×{c2}, numpy reference ×{n2}", lambda: _paper_case2(c2, n2)),
+        (f"Case 2 with Latin-hypercube centres (1,400 distinct weights): compiled ×{c2}, numpy ×{n2}",
+         lambda: _lhs_case2(c2, n2)),
         (f"real-time step, 2-link: {20_000 if quick else 200_000:,} steps per path",
          lambda: _latency(20_000 if quick else 200_000)),
         (f"real-time step, UR5 (Pinocchio kinematics): {5_000 if quick else 50_000:,} steps per path",

@@ -96,8 +96,6 @@ def cmd_simulate(args) -> int:
     out = _out_dir(args.out)
     factory = _progress_factory(not args.quiet)
     res = run_scenario(scn, progress=factory(cfg.name) if factory else None)
-    if res.info.get("backend_note") and cfg.solver.backend == "auto":
-        print(f"adaptarm: note: the controller ran on the numpy path: {res.info['backend_note']}", file=sys.stderr)
     m = tracking_metrics(res, cfg.metrics.windows)
     print(f"{cfg.name}: rms error {_num(m['rms_error'], '.4f')} m, max after 1 s {_num(m['max_error_after_1s'], '.4f')} m"
           f" [{res.status}]")
@@ -367,7 +365,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"adaptarm: warning: {message}", file=sys.stderr)
+    kind = "note" if category.__name__ in ("CompileNotice", "FallbackWarning") else "warning"
+    print(f"adaptarm: {kind}: {message}", file=sys.stderr)
 
 
 def main(argv=None) -> int:

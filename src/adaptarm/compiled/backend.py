@@ -206,6 +206,9 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     cols = rec_columns(n, m)
     S = 1 + int(seg[:, 2].sum()) // record_every + len(seg)
     rec = np.zeros((S, cols["_width"]))
+    from . import note_compile
+
+    note_compile(kernels.closed_loop_rk4)
     wall0 = time.perf_counter()
     cur = np.array([0, 0, 0, 0, 1], dtype=np.int64)
     while True:

@@ -99,6 +99,9 @@ class RealtimeStepper:
                 self._chain = hasattr(controller.kinematics, "chain_parameters") and \
                     controller.kinematics.chain_parameters() is not None
                 self._kernel = kernels.realtime_step if self._chain else kernels.realtime_step_xj
+                from ..compiled import note_compile
+
+                note_compile(self._kernel)
                 self._packed = pack_controller(controller)
                 self._work = controller_work(controller)
                 self.backend = "numba"

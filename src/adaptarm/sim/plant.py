@@ -164,6 +164,10 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
 
         stepper = RealtimeStepper(controller, dt=control_dt, backend=backend)
         used = stepper.backend
+        if stepper.fallback_reason and backend == "auto":
+            from .. import compiled
+
+            compiled.fallback(stepper.fallback_reason)
     elif backend == "numba":
         raise ConfigError("solver.backend", f"no compiled form: {type(controller).__name__} runs on the numpy path")
     else:

@@ -230,6 +230,8 @@ def simulate(
                 res.info["position_dims"] = int(plant.position_dims)
                 return res
         fallback_reason = reason
+        if backend == "auto":
+            compiled.fallback(reason)
         if backend == "numba":
             if reason == "numba is not installed":
                 from ..errors import MissingExtraError

@@ -420,6 +420,8 @@ def test_unreachable_references_are_refused_before_the_run(ref, needle):
     with pytest.raises(ConfigError, match=needle) as info:
         build_scenario(_two_link(ref))
     assert info.value.field == "reference"
+    with pytest.raises(ConfigError, match=needle):  # the remembered verdict (sweeps) refuses again
+        build_scenario(_two_link(ref))
     ref = dict(ref, check_reach=False)  # the explicit opt-out for studies that leave the workspace
     assert build_scenario(_two_link(ref)).reference is not None
 

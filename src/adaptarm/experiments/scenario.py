@@ -229,6 +229,32 @@ def _faults(cfg) -> Faults:
     return faults
 
 
+_REACHED: dict = {}  # reachability verdicts already found in this process (a sweep's points share them)
+
+
+def _check_reach_once(cfg: ScenarioConfig, plant, reference, q0) -> None:
+    """:func:`adaptarm.reach.check_reachable`, remembered per (robot, initial state, reference,
+    horizon): the verdict depends on nothing else, so sweep points that vary gains check once."""
+    import json
+
+    from ..reach import check_reachable
+
+    key = json.dumps([cfg.robot.model_dump(mode="json"), cfg.initial.model_dump(mode="json"),
+                      cfg.reference.model_dump(mode="json"), cfg.solver.t_final], sort_keys=True)
+    if key in _REACHED:
+        if _REACHED[key] is not None:
+            raise _REACHED[key]
+        return
+    try:
+        check_reachable(plant, reference, q0, cfg.solver.t_final)
+    except ConfigError as exc:
+        if len(_REACHED) < 256:
+            _REACHED[key] = exc
+        raise
+    if len(_REACHED) < 256:
+        _REACHED[key] = None
+
+
 def build_scenario(cfg: ScenarioConfig) -> Scenario:
     """Build plant, controller, reference, events and faults; checks everything that depends on the robot."""
     plant = build_robot(cfg.robot)
@@ -240,9 +266,7 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
     controller = build_controller(cfg, plant)
     reference = _reference(cfg, m, plant.forward_kinematics(q0))
     if cfg.reference.check_reach and getattr(reference, "smoothness", 2) >= 2:
-        from ..reach import check_reachable
-
-        check_reachable(plant, reference, q0, cfg.solver.t_final)
+        _check_reach_once(cfg, plant, reference, q0)
     events = tuple(PayloadChange(e.t, e.payload) for e in cfg.events)
     faults = _faults(cfg)
     f = cfg.faults

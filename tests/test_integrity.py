@@ -160,9 +160,11 @@ def _wait_records(runs, k, proc, deadline=240):
     assert len(list(runs.glob("*.json"))) >= k
 
 
-def _start_sweep(tmp_path, runs: int, workers: int, wait_for: int):
-    """A CLI sweep of ``runs`` 1 s runs in the background, once ``wait_for`` records are written."""
-    p = write_sweep(tmp_path, RANDOM.format(n=runs), horizon=1.0)
+def _start_sweep(tmp_path, runs: int, workers: int, wait_for: int, horizon: float = 3.0):
+    """A CLI sweep of ``runs`` runs of ``horizon`` seconds in the background, once ``wait_for``
+    records are written (long enough that the sweep is still running when the test acts: a 3 s
+    run takes ~25 ms on the compiled path)."""
+    p = write_sweep(tmp_path, RANDOM.format(n=runs), horizon=horizon)
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "adaptarm", "sweep", str(p), "--out", str(out), "--workers",
                              str(workers), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
@@ -262,7 +264,7 @@ def test_ctrl_c_in_process_and_on_dask(tmp_path):
 
 
 def test_a_second_sweep_into_the_same_folder_refuses_naming_the_holder(tmp_path):
-    p, out, proc = _start_sweep(tmp_path, runs=100, workers=1, wait_for=1)
+    p, out, proc = _start_sweep(tmp_path, runs=5000, workers=1, wait_for=1)  # killed below, never finishes
     try:
         r = run_cli("sweep", str(p), "--out", str(out), "--workers", "1", "--quiet")
         line = one_line_error(r, "another sweep is running")

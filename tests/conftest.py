@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from adaptarm.experiments import build_scenario, ge1997_config, run_scenario
+from adaptarm.experiments import build_scenario, ge1997_config, parse_config, run_scenario
 
 
 @pytest.fixture(scope="session")
@@ -11,6 +11,17 @@ def paper_runs():
     for name, case in (("nonadaptive", 1), ("adaptive", 2)):
         out[name] = run_scenario(build_scenario(ge1997_config(case)))
     return out
+
+
+@pytest.fixture(scope="session")
+def planar3_pose_run():
+    """A 50 ms run of a planar 3-link arm with a pose task (x, y, φ), holding its start."""
+    d = {"name": "p3", "robot": {"model": "planar", "lengths": [0.5, 0.4, 0.3], "masses": [2.0, 1.5, 1.0],
+                                 "task": "pose"},
+         "initial": {"q": [0.3, 0.9, -0.6]}, "reference": {"type": "setpoint", "target": "start"},
+         "controller": {"networks": {"D": {"nodes": 2}, "C": {"nodes": 2}, "G": {"nodes": 2}}},
+         "solver": {"t_final": 0.05}}
+    return run_scenario(build_scenario(parse_config(d)))
 
 
 @pytest.fixture

@@ -10,7 +10,7 @@ from PIL import Image
 
 from adaptarm.animate import animate, joint_positions, link_lengths
 from adaptarm.errors import AdaptarmError
-from adaptarm.experiments import build_scenario, ge1997_config, parse_config, run_scenario
+from adaptarm.experiments import build_scenario, ge1997_config, run_scenario
 
 
 @pytest.fixture(scope="module")
@@ -25,13 +25,8 @@ def test_drawn_tip_is_the_recorded_task_position(two_link):
     np.testing.assert_allclose(np.linalg.norm(pts[:, 1, :], axis=1), 1.0, atol=1e-12)  # l1 = 1 m
 
 
-def test_planar_three_link_tip_and_link_lengths():
-    d = {"name": "p3", "robot": {"model": "planar", "lengths": [0.5, 0.4, 0.3], "masses": [2.0, 1.5, 1.0],
-                                 "task": "pose"},
-         "initial": {"q": [0.3, 0.9, -0.6]}, "reference": {"type": "setpoint", "target": "start"},
-         "controller": {"networks": {"D": {"nodes": 2}, "C": {"nodes": 2}, "G": {"nodes": 2}}},
-         "solver": {"t_final": 0.05}}
-    res = run_scenario(build_scenario(parse_config(d)))
+def test_planar_three_link_tip_and_link_lengths(planar3_pose_run):
+    res = planar3_pose_run
     pts = joint_positions(res.q, link_lengths(res))
     np.testing.assert_allclose(pts[:, -1, :], res.x[:, :2], atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(np.diff(pts, axis=1), axis=2), [[0.5, 0.4, 0.3]] * len(res.t), atol=1e-12)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from adaptarm.experiments import build_scenario, ge1997_config, parse_config, run_scenario
+from adaptarm.experiments import build_scenario, ge1997_config, run_scenario
 from adaptarm.plots import norm_comparison, position_tracking, tracking_error, velocity_tracking
 
 
@@ -29,13 +29,8 @@ def test_norm_figures_have_units(case2, which, unit):
     assert ylabel.endswith(unit) and which + "_x" in ylabel
 
 
-def test_pose_task_orientation_in_radians():
-    d = {"name": "p3", "robot": {"model": "planar", "lengths": [0.5, 0.4, 0.3], "masses": [2.0, 1.5, 1.0],
-                                 "task": "pose"},
-         "initial": {"q": [0.3, 0.9, -0.6]}, "reference": {"type": "setpoint", "target": "start"},
-         "controller": {"networks": {"D": {"nodes": 2}, "C": {"nodes": 2}, "G": {"nodes": 2}}},
-         "solver": {"t_final": 0.05}}
-    res = run_scenario(build_scenario(parse_config(d)))
+def test_pose_task_orientation_in_radians(planar3_pose_run):
+    res = planar3_pose_run
     assert labels(position_tracking(res)) == ["$x_1$ (m)", "$x_2$ (m)", "$\\phi$ (rad)"]
     assert labels(velocity_tracking(res))[-1] == "$\\dot{\\phi}$ (rad/s)"
     assert "mix" in labels(norm_comparison(res, "D"))[0]

@@ -208,7 +208,7 @@ def cmd_stress(args) -> int:
 
 
 def cmd_tune(args) -> int:
-    from .experiments.tune import default_workers, run_tune
+    from .experiments.tune import run_tune
 
     if args.trials < 1:
         raise AdaptarmError(f"--trials: must be >= 1, got {args.trials}")

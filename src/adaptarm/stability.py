@@ -51,7 +51,7 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["Margin", "sampled_margins", "check_margins", "StabilityWarning", "WARN_FRACTION"]
+__all__ = ["Margin", "sampled_margins", "check_margins", "inverse_task_inertias", "StabilityWarning", "WARN_FRACTION"]
 
 #: A factor at or above this fraction of its limit is reported as a warning.
 WARN_FRACTION = 0.8
@@ -82,6 +82,17 @@ class Margin:
                 "used": self.used, "where": self.where}
 
 
+def inverse_task_inertias(plant, qs, armature=None):
+    """``(J(q), D_x⁻¹(q) = J D⁻¹ Jᵀ)`` at each configuration of ``qs``, D the model's mass matrix
+    plus the joint ``armature`` (one value or one per joint); no J⁻¹ is formed."""
+    n = plant.n_joints
+    arm = np.diag(np.zeros(n) if armature is None else np.broadcast_to(np.asarray(armature, float), (n,)))
+    with np.errstate(all="ignore"):
+        for q in qs:
+            J = plant.jacobian(q)
+            yield J, J @ np.linalg.solve(plant.mass_matrix(q) + arm, J.T)
+
+
 def _p_rows(ctl, q, qd, xr_dot, xr_ddot) -> np.ndarray:
     """p_k of the adaptation loop (module docstring) at one sample: ξᵀΓξ ẍ_r² + ζᵀQζ ẋ_r² + ηᵀNη per row."""
     m = ctl.m
@@ -106,18 +117,13 @@ def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: fl
     if not isinstance(controller, RBFTaskSpaceController):
         return []
     ctl = controller
-    n = plant.n_joints
-    arm = np.zeros(n) if armature is None else np.broadcast_to(np.asarray(armature, float), (n,))
     ts, qs = follow_reference(plant, reference, q0, t_final, samples)
     K, Lam = ctl.K, ctl.Lambda
     k_min = float(np.min(np.linalg.eigvalsh(0.5 * (K + K.T))))
     worst_k, at_k = 0.0, 0.0
     worst_p, at_p, row_p = 0.0, 0.0, 0
     with np.errstate(all="ignore"):
-        for t, q in zip(ts, qs):
-            J = plant.jacobian(q)
-            D = plant.mass_matrix(q) + np.diag(arm)
-            Dx_inv = J @ np.linalg.solve(D, J.T)
+        for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs, armature)):
             lam = np.linalg.eigvals(Dx_inv @ K)
             lk = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
             if lk > worst_k:

@@ -117,7 +117,7 @@ def _anchor(value, offset, x0, m: int, field: str):
         point = np.array(x0, dtype=float)
         if offset is not None:
             if len(offset) != m:
-                raise ConfigError(f"reference.offset", f"the task is {m}-D, the offset has {len(offset)} entries")
+                raise ConfigError("reference.offset", f"the task is {m}-D, the offset has {len(offset)} entries")
             point = point + np.asarray(offset, dtype=float)
         return tuple(float(v) for v in point)
     if offset is not None:

@@ -35,7 +35,6 @@ import csv
 import hashlib
 import json
 import math
-import os
 import time
 from pathlib import Path
 
@@ -122,18 +121,16 @@ def default_K_ranges(scn, k: int) -> dict:
     gets half of :data:`K_MARGIN_FRACTION` × 2/h: :math:`K_g \le 0.9/(h\max_t\lambda_{\max}(A_{gg}))`,
     down to a thousandth of that. Continuous mode: the default ranges."""
     from ..reach import follow_reference
+    from ..stability import inverse_task_inertias
 
     s = scn.config.solver
     mode = s.mode or ("sampled" if s.plant == "mujoco" else "continuous")
     if mode != "sampled":
         return {}
-    plant, n, m = scn.plant, scn.plant.n_joints, scn.plant.task_dim
-    arm = np.zeros(n) if s.armature is None or s.plant != "mujoco" else np.broadcast_to(np.asarray(s.armature, float), (n,))
+    plant, m = scn.plant, scn.plant.task_dim
     _, qs = follow_reference(plant, scn.reference, scn.q0, s.t_final, 50)
     worst = {"position": 0.0, "orientation": 0.0}
-    for q in qs:
-        J = plant.jacobian(q)
-        A = J @ np.linalg.solve(plant.mass_matrix(q) + np.diag(arm), J.T)
+    for _, A in inverse_task_inertias(plant, qs, s.armature if s.plant == "mujoco" else None):
         for g, sl in (("position", slice(0, k)), ("orientation", slice(k, m))):
             if sl.stop > sl.start:
                 worst[g] = max(worst[g], float(np.max(np.linalg.eigvalsh(A[sl, sl]))))
@@ -315,7 +312,6 @@ def run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: st
     t0 = time.perf_counter()
     before = len(study.trials)
     workers = max(1, min(int(workers), trials))
-    shares = [trials // workers + (1 if i < trials % workers else 0) for i in range(workers)]
     job = (base, space, options, m, k, window, None if limits is None else limits.tolist(), url, name)
     if scheduler:
         _run_on_dask(scheduler, job, trials, seed + before)
@@ -328,10 +324,16 @@ def run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: st
         import multiprocessing as mp
 
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            list(pool.map(_worker, [job + (s, seed + before + 1000 * i) for i, s in enumerate(shares) if s]))
+            list(pool.map(_worker, _jobs(job, trials, workers, seed + before)))
     wall = time.perf_counter() - t0
     study = optuna.load_study(study_name=name, storage=_storage(optuna, url))
     return _write_outputs(study, base, m, k, out, wall, before, raw)
+
+
+def _jobs(job: tuple, trials: int, n: int, seed: int) -> list[tuple]:
+    """``trials`` split into ``n`` worker jobs as even as can be, each with its own sampler seed."""
+    shares = [trials // n + (1 if i < trials % n else 0) for i in range(n)]
+    return [job + (share, seed + 1000 * i) for i, share in enumerate(shares) if share]
 
 
 def _run_on_dask(scheduler: str, job: tuple, trials: int, seed: int) -> None:
@@ -345,8 +347,7 @@ def _run_on_dask(scheduler: str, job: tuple, trials: int, seed: int) -> None:
         raise ConfigError("--scheduler", f"cannot reach the Dask scheduler at {scheduler}: {str(exc)[:200]}") from None
     with client:
         n = max(1, min(trials, sum(client.nthreads().values())))
-        shares = [trials // n + (1 if i < trials % n else 0) for i in range(n)]
-        futures = client.map(_worker, [job + (sh, seed + 1000 * i) for i, sh in enumerate(shares)], pure=False)
+        futures = client.map(_worker, _jobs(job, trials, n, seed), pure=False)
         try:
             client.gather(futures)
         except BaseException:
@@ -412,7 +413,3 @@ def _strip_none(v):
     if isinstance(v, list):
         return [_strip_none(x) for x in v]
     return v
-
-
-def default_workers() -> int:
-    return max(1, os.cpu_count() or 1)

@@ -12,20 +12,30 @@ Planar chain (covers the paper's lumped arm and :class:`~adaptarm.robots.PlanarA
 
 (:math:`\dot\phi = S^T\dot q`), so the right-hand side never forms :math:`C`; the full
 :math:`C` matrix is built only when task-space quantities are recorded.
-All kernels write into caller-provided arrays: no allocation per step.
+All kernels write into caller-provided arrays: no allocation at all (hence no reference counting,
+see :data:`kernel`).
 """
 
 from __future__ import annotations
 
 import math
 
+import functools
+
 import numpy as np
 from numba import njit, uint64
+
+#: The decorator of every kernel that never allocates: numba's reference-counting runtime (NRT)
+#: off. With it on, each array view (``pw[6, :n]``, ``Mc[ep]``, …) costs an atomic increment and
+#: decrement of its parent's count, and inside the RK4 loop those calls were about half of all
+#: the time (profiled with ``perf``; the paper's Case 2 loop 47 ms with NRT, 20 ms without).
+#: These kernels only write into caller-provided arrays, so nothing needs counting.
+kernel = functools.partial(njit, cache=True, _nrt=False)
 
 # ------------------------------------------------------------------ planar chain
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def chain_angles(q, phi, phid, qd):
     s = 0.0
     sd = 0.0
@@ -36,7 +46,7 @@ def chain_angles(q, phi, phid, qd):
         phid[k] = sd
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def chain_fk_jac(lengths, pose, q, x, J):
     """Task position ``x`` and Jacobian ``J`` (m × n) of a planar chain.
 
@@ -65,7 +75,7 @@ def chain_fk_jac(lengths, pose, q, x, J):
         J[1, j] += J[1, j + 1]
 
 
-@njit(cache=True)
+@kernel()
 def chain_jdot(lengths, pose, q, qd, Jd):
     """``J̇[:, j] = Σ_{k ≥ j} −l_k φ̇_k (cos φ_k, sin φ_k)``."""
     n = q.size
@@ -83,7 +93,7 @@ def chain_jdot(lengths, pose, q, qd, Jd):
         Jd[1, j] += Jd[1, j + 1]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def chain_dynamics(Mc, Ic, w, g, q, qd, phi, phid, D, h, G):
     """``D(q)``, ``h = C(q, q̇) q̇`` and ``G(q)`` of a planar chain (in place).
 
@@ -125,7 +135,7 @@ def chain_dynamics(Mc, Ic, w, g, q, qd, phi, phid, D, h, G):
         G[j] += G[j + 1]
 
 
-@njit(cache=True)
+@kernel()
 def chain_coriolis_matrix(Mc, q, qd, phi, phid, dD, C):
     """Full Christoffel ``C(q, q̇)`` (for recording task-space quantities only)."""
     n = q.size
@@ -153,7 +163,7 @@ def chain_coriolis_matrix(Mc, q, qd, phi, phid, dD, C):
             C[k, j] = s
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def spd_solve(A, b, L, out):
     """Solve ``A out = b`` for SPD ``A`` by Cholesky into work matrix ``L``; returns False if not SPD."""
     n = b.size
@@ -200,7 +210,7 @@ _INV_FACT = (1.0, 1.0, 1.0 / 2, 1.0 / 6, 1.0 / 24, 1.0 / 120, 1.0 / 720, 1.0 / 5
              1.0 / 3628800, 1.0 / 39916800, 1.0 / 479001600, 1.0 / 6227020800)
 
 
-@njit(cache=True, fastmath={"contract"}, inline="always")
+@kernel(fastmath={"contract"}, inline="always")
 def vexp(a, count, scratch):
     """``a[:count] = exp(a[:count])`` in place; ``scratch`` (at least ``count`` float64) is work space."""
     bits = scratch.view(np.int64)
@@ -235,7 +245,7 @@ def vexp(a, count, scratch):
 VEXP_MIN_NODES = 16
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def gaussians(cent, isig, z, n, uC0, uC1, a):
     """Every distinct Gaussian node's value ``a[u] = exp(−‖z − μ_u‖² / σ_u²)`` (eq. 3.2): the D and G
     nodes read q = z[:n], the C nodes (``uC0 ≤ u < uC1``) z = [q; q̇]. Loops run over the nodes
@@ -263,7 +273,7 @@ def gaussians(cent, isig, z, n, uC0, uC1, a):
             a[u] = math.exp(a[u])
 
 
-@njit(cache=True, fastmath={"contract"})
+@kernel(fastmath={"contract"})
 def vexp_array(x, out, scratch):
     """:func:`vexp` of ``x`` into ``out`` (for tests and benchmarks)."""
     for u in range(x.size):
@@ -296,7 +306,7 @@ def vexp_array(x, out, scratch):
 SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE, SIG_RL, SIG_DEL, SIG_DF = range(13)
 
 
-@njit(cache=True, fastmath=True)
+@kernel(fastmath=True)
 def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
     """One pass over all weights: ``H[kind] = [{W}ᵀ•{B}]`` (eq. 2.5, 4.14–4.16) and, if ``adapt``,
     ``dw[i] = γ_i b_i v_j r_k`` for each entry i of block (k, j) (eq. 5.6–5.8, diagonal gains), with
@@ -340,7 +350,7 @@ def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
         H[kind, k, j] = s
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase):
     """Control law (5.4) and adaptation law (5.6)–(5.8), diagonal gains; outputs in ``sig``, ``H``, ``dw``.
 
@@ -352,7 +362,7 @@ def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
     controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase):
     """The law given the task position ``sig[SIG_X]`` and Jacobian ``J`` already filled in."""
     adapt = ipar[0] != 0
@@ -449,7 +459,7 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
                 dw[ud + i] -= c * gain[0, i] * w[uw + i]
 
 
-@njit(cache=True)
+@kernel()
 def saturation_aware(J, sig, H, mats, fpar, ipar, blk, w, uw, nw, dw, ud, sat_mode):
     """Saturation-aware adaptation (see :mod:`adaptarm.controllers.ge1997`): the deficit
     δ = τ − sat(τ, τ̄); "conditional" stops the laws of each row k with J_ki r_k δ_i > 0 for some
@@ -515,7 +525,7 @@ def saturation_aware(J, sig, H, mats, fpar, ipar, blk, w, uw, nw, dw, ud, sat_mo
         dw[ud + nw + ui] = lam * (s - w[uw + nw + ui])
 
 
-@njit(cache=True)
+@kernel()
 def realtime_step_xj(q, qd, xd, vd, ad, w_in, w_out, dt, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw):
     """As :func:`realtime_step`, with ``sig[SIG_X]`` and ``J`` filled in by the caller (e.g. Pinocchio)."""
     controller_core(q, qd, xd, vd, ad, w_in, 0, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, 0)
@@ -523,7 +533,7 @@ def realtime_step_xj(q, qd, xd, vd, ad, w_in, w_out, dt, cent, isig, blk, gain, 
         w_out[i] = w_in[i] + dt * dw[i]
 
 
-@njit(cache=True)
+@kernel()
 def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw):
     """One sample of the controller: τ (in ``sig[SIG_TAU]``) and ``w_out = w_in + dt·ẇ`` (forward Euler)."""
     controller_eval(q, qd, xd, vd, ad, w_in, 0, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, 0)
@@ -540,7 +550,7 @@ def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, cent, isig, blk, gain, mat
 # Reference: refc (m,) centre, refp [radius, ω, phase, axis0, axis1].
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def ref_eval(t, refc, refp, xd, vd, ad):
     """Circle (radius > 0) or set-point (radius = 0), as :class:`adaptarm.references.Circle`."""
     for i in range(refc.size):
@@ -563,7 +573,7 @@ def ref_eval(t, refc, refp, xd, vd, ad):
         ad[a1] = -radius * omega * omega * s
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def measure(t, q, qd, nz, qm, qdm):
     """Sensor readings: the true state plus sample-and-hold seeded noise (if any)."""
     n = q.size
@@ -578,12 +588,12 @@ def measure(t, q, qd, nz, qm, qdm):
             qdm[i] = qd[i]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def saturate(v, vmax):
     return vmax if v > vmax else (-vmax if v < -vmax else v)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def sense_and_control(t, y, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, pw, nz, dw, dbase):
     """State ``y`` into ``pw`` (true q, q̇ in rows 6–7, measured in 10–11), the reference into ``R3``,
     then the controller on the measurements; the weight derivative goes to ``dw[dbase:]``."""
@@ -597,7 +607,7 @@ def sense_and_control(t, y, refc, refp, R3, cent, isig, blk, gain, mats, ipar, f
                     sig, J, H, a, dw, dbase)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def closed_loop_rhs(t, y, ep, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
                     sig, J, H, a, dw, pw, pm, nz, out):
     """Closed-loop right-hand side ``[q̇, q̈, ẇ]`` at plant epoch ``ep``; returns False if D is not SPD."""
@@ -616,7 +626,7 @@ def closed_loop_rhs(t, y, ep, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk,
     return ok
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _matmul(A, B, C, ta):
     """``C = A @ B`` (or ``Aᵀ @ B`` with ``ta``) for small dense matrices."""
     r = A.shape[1] if ta else A.shape[0]
@@ -630,7 +640,7 @@ def _matmul(A, B, C, ta):
             C[i, j] = s
 
 
-@njit(cache=True)
+@kernel()
 def _inverse(A, Ainv, W):
     """Gauss–Jordan inverse with partial pivoting (small square ``A``); False if singular."""
     n = A.shape[0]
@@ -663,7 +673,7 @@ def _inverse(A, Ainv, W):
     return True
 
 
-@njit(cache=True)
+@kernel()
 def _cond2(J, A):
     """2-norm condition number of square ``J`` as σ_max/σ_min, the singular values by one-sided
     (Hestenes) Jacobi rotations of J's columns in the work matrix ``A``.
@@ -715,7 +725,7 @@ def _cond2(J, A):
     return hi / lo
 
 
-@njit(cache=True)
+@kernel()
 def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, refc, refp, R3, cent, isig, blk, gain, mats,
                   ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, rec):
     """Every recorded signal at one sample into row ``s`` of ``rec`` (columns: ``backend.rec_columns``).
@@ -730,7 +740,7 @@ def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, refc, refp, R3, cent, 
     record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec, gain)
 
 
-@njit(cache=True)
+@kernel()
 def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec, gain):
     """The recording part of :func:`record_sample`, once the reference (``R3``), the controller
     (``sig``, ``H``) and the plant's ``D``, ``G`` (``pm[0]``, ``pw[3]``) are evaluated at ``(t, y)``
@@ -845,7 +855,7 @@ def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, re
     rec[s, c + 9] = cond
 
 
-@njit(cache=True)
+@kernel()
 def closed_loop_rk4(y, seg, record_every, Mc, Ic, wv, ppar, payload, refc, refp, R3,
                     cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, K6, rec, cur, budget):
     """RK4 closed loop over event-separated segments ``seg`` (rows t0, t1, steps), recording in place.

@@ -52,6 +52,33 @@ def test_paper_study_identical_on_both_paths(case):
     assert a.events == b.events
 
 
+ANALYSIS = ("Dx_norm", "Cx_norm", "Gx_norm", "Gx", "V_r")
+
+
+def test_recording_without_the_analysis_leaves_everything_else_and_every_metric_unchanged():
+    """record_analysis=False: the plant's D_x, C_x, G_x (and V_r) are computed at the final sample
+    only; every other signal is bit-identical to the full recording on either path, the two paths
+    still agree to TOL, and every tracking metric (the final Ĝ_x error included) is unchanged
+    (the sweep relies on this). Case 2: the payload event splits the run in two segments."""
+    from adaptarm.results import tracking_metrics
+
+    scn = build_scenario(ge1997_config(2))
+    kw = dict(q0=scn.q0, t_final=6.0, dt=1e-3, events=scn.events)
+    full_np, full_nb = both(scn.plant, scn.controller, scn.reference, **kw)
+    lean_np, lean_nb = both(scn.plant, scn.controller, scn.reference, record_analysis=False, **kw)
+    d = max_diff(lean_np, lean_nb)
+    assert max(d.values()) < TOL, sorted(d.items(), key=lambda kv: -kv[1])[:3]
+    for full, lean in ((full_np, lean_np), (full_nb, lean_nb)):
+        for k in full.signals:
+            if k in ANALYSIS:
+                assert np.all(np.isnan(lean.signals[k][:-1])), k
+                np.testing.assert_array_equal(lean.signals[k][-1], full.signals[k][-1])
+            else:
+                np.testing.assert_array_equal(lean.signals[k], full.signals[k], err_msg=k)
+        assert tracking_metrics(lean) == tracking_metrics(full)
+        assert np.isfinite(tracking_metrics(lean)["gx_final_relative_error"])
+
+
 def test_planar3_pose_ragged_lhs_networks_with_bias_and_boundary_layer():
     """A 3-link arm, pose task, ragged per-element LHS networks with bias nodes, sat boundary layer,
     payload on and off: everything the compiled path supports, against numpy."""

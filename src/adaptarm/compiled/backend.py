@@ -46,8 +46,10 @@ def supports(plant, controller, reference, events) -> tuple[bool, str]:
     return True, ""
 
 
-def pack_controller(ctl: RBFTaskSpaceController) -> tuple:
-    """``(cent, isig, blk, gain, mats, ipar, fpar)`` — the layout documented in :mod:`.kernels`."""
+def pack_controller(ctl: RBFTaskSpaceController):
+    """The controller as a :class:`kernels.Controller` (its layout is documented in :mod:`.kernels`)."""
+    from .kernels import Controller
+
     n, m = ctl.n, ctl.m
     kin = _chain(ctl.kinematics) or {"lengths": np.zeros(n), "pose": False}  # x, J supplied by the caller
     cents, sigs, blks = [], [], []
@@ -77,18 +79,20 @@ def pack_controller(ctl: RBFTaskSpaceController) -> tuple:
     fpar = np.concatenate([[ctl.ks, ctl.boundary_layer or 1.0, ctl.sigma_mod, ctl.e_mod, ctl.projection_radius or 0.0,
                             ctl.dead_zone], kin["lengths"], [ctl.augmentation_bandwidth], limits]).astype(float)
     # centres transposed, one row per input coordinate: the distance loops then run over nodes (vectorised)
-    return (np.ascontiguousarray(np.concatenate(cents).T), np.ascontiguousarray(np.concatenate(sigs)),
-            np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 9)), gain, mats, ipar, fpar)
+    return Controller(np.ascontiguousarray(np.concatenate(cents).T), np.ascontiguousarray(np.concatenate(sigs)),
+                      np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 9)), gain, mats, ipar, fpar)
 
 
-def collapse_weights(blk, gain, ipar, w0):
-    """The exact reduction of identical weights: ``(blk, gain, ipar, w0, expand)`` storing once the
+def collapse_weights(ctl, w0):
+    """The exact reduction of identical weights: ``(ctl, w0, expand)``, a :class:`kernels.Controller`
+    and its initial weights storing once the
     weights of every block whose nodes are one Gaussian (``stride = 0``), whose gains are equal and
     whose initial weights are equal — their derivatives (5.6)–(5.8) and every robust modification
     are then equal too, so they stay equal for all time. The block keeps one stored weight with
     multiplicity ``gaussians`` (the GL product multiplies by it; norms and the projection count it).
     ``expand`` maps every full weight to its stored index (``w_full = w_stored[expand]``).
     """
+    blk, gain, ipar = ctl.blk, ctl.gain, ctl.ipar
     g, w0 = gain[0], np.asarray(w0, dtype=float)
     new_blk, new_g, new_m, new_w, expand = [], [], [], [], np.empty(g.size, dtype=np.int64)
     pos = 0
@@ -118,17 +122,20 @@ def collapse_weights(blk, gain, ipar, w0):
             pos += 1
     ipar = ipar.copy()
     ipar[12] = pos
-    return (np.ascontiguousarray(np.array(new_blk, dtype=np.int64).reshape(-1, 9)),
-            np.ascontiguousarray(np.stack([np.array(new_g), np.array(new_m)])), ipar, np.array(new_w), expand)
+    ctl = ctl._replace(blk=np.ascontiguousarray(np.array(new_blk, dtype=np.int64).reshape(-1, 9)),
+                       gain=np.ascontiguousarray(np.stack([np.array(new_g), np.array(new_m)])), ipar=ipar)
+    return ctl, np.array(new_w), expand
 
 
-def controller_work(ctl: RBFTaskSpaceController) -> tuple:
-    """``(sig, J, H, a, dw)`` work arrays for :func:`kernels.controller_eval`."""
+def controller_work(ctl: RBFTaskSpaceController):
+    """The work arrays of :func:`kernels.controller_eval`, a :class:`kernels.ControllerWork`."""
+    from .kernels import ControllerWork
+
     n, m = ctl.n, ctl.m
     U = sum(net.node_table()[0].shape[0] for net in (ctl.D_net, ctl.C_net, ctl.G_net))
     sig = np.zeros((13, max(m, 2 * n)))
     sig[9, :] = 1.0  # SIG_ONE: the "v = 1" of the G networks' adaptation (5.8)
-    return sig, np.zeros((m, n)), np.zeros((4, m, m)), np.zeros(2 * U), np.zeros(ctl.init_state().size)
+    return ControllerWork(sig, np.zeros((m, n)), np.zeros((4, m, m)), np.zeros(2 * U), np.zeros(ctl.init_state().size))
 
 
 def _ref_arrays(reference):
@@ -157,7 +164,7 @@ CHUNK_STEPS = 20_000
 
 
 def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_later, record_every, state_bound, config,
-                    faults=None, progress=None, chunk_steps: int = CHUNK_STEPS):
+                    faults=None, progress=None, chunk_steps: int = CHUNK_STEPS, record_analysis: bool = True):
     """RK4 closed loop in compiled code; returns a :class:`SimulationResult` like the numpy path's.
 
     The loop advances ``chunk_steps`` steps per call into :func:`kernels.closed_loop_rk4` and
@@ -190,19 +197,18 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
         nz[1:] = tab
     else:
         nz = np.zeros((2, max(2, 2 * n)))
-    refc, refp = _ref_arrays(reference)
-    cent, isig, blk, gain, mats, ipar, fpar = pack_controller(controller)
-    sig, J, H, a, dw = controller_work(controller)
+    ref = kernels.Reference(*_ref_arrays(reference))
+    chain = kernels.ChainPlant(Mc, Ic, wv, ppar, payload)
+    cw = controller_work(controller)
     # identical weights (the paper's μ = 0 nodes) are integrated once, with their multiplicity
     y0 = np.asarray(y0, dtype=float)
     nw = controller.n_weights
-    blk, gain, ipar, w_stored, expand = collapse_weights(blk, gain, ipar, y0[2 * n: 2 * n + nw])
+    ctl, w_stored, expand = collapse_weights(pack_controller(controller), y0[2 * n: 2 * n + nw])
     y0 = np.concatenate([y0[: 2 * n], w_stored, y0[2 * n + nw:]])
     M = max(m, n)
-    pw, pm, dD = np.zeros((12, M)), np.zeros((12, M, M)), np.zeros((n, n, n))
-    R3 = np.zeros((3, m))
     y = np.array(y0, dtype=float)
-    K6 = np.zeros((6, y.size))
+    lw = kernels.LoopWork(pw=np.zeros((12, M)), pm=np.zeros((12, M, M)), dD=np.zeros((n, n, n)), K6=np.zeros((6, y.size)),
+                          R3=np.zeros((3, m)))
     cols = rec_columns(n, m)
     S = 1 + int(seg[:, 2].sum()) // record_every + len(seg)
     rec = np.zeros((S, cols["_width"]))
@@ -213,9 +219,7 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     cur = np.array([0, 0, 0, 0, 1], dtype=np.int64)
     while True:
         status, t_stop, s, steps = kernels.closed_loop_rk4(
-            y, seg, int(record_every), Mc, Ic, wv, ppar, payload, refc, refp,
-            R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, K6, rec, cur, int(chunk_steps),
-        )
+            y, seg, int(record_every), bool(record_analysis), chain, nz, ref, ctl, cw, lw, rec, cur, int(chunk_steps))
         if status != 4:
             break
         if progress is not None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 
 import functools
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, uint64
@@ -283,9 +284,9 @@ def vexp_array(x, out, scratch):
 
 # ------------------------------------------------------------------ RBF + controller
 #
-# Packed controller (built by ``backend.pack_controller``); few arguments per call on purpose:
-# CPython turns calls with more than 30 arguments into ``*args`` calls, and arrays taken out of
-# tuples cost reference-count updates on every call — both show up at the microsecond scale.
+# The kernels take their arrays in a few named structures (namedtuples, which numba compiles to
+# plain structs: reading a field costs nothing). ``Controller`` is the packed controller (built by
+# ``backend.pack_controller``):
 #
 #   cent (2n, U), isig (U,)     distinct Gaussian nodes of the D, C and G networks (eq. 3.2), one row
 #                               per input coordinate (D and G nodes use the first n)
@@ -299,15 +300,19 @@ def vexp_array(x, out, scratch):
 #   fpar float                  [ks, φ, σ, ν, R, δ, l_1 … l_n, λ_a, τ̄_1 … τ̄_n]: robust term, boundary
 #                               layer, σ- and e-modification, projection radius (0: off), dead zone;
 #                               kinematics; augmentation bandwidth and torque limits
-# Work: sig (13, M) rows x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z, τ, ones, the laws' error, the deficit δ, ΔF;
-#       J (m, n); H (4, m, m) D̂, Ĉ, Ĝ and a scratch matrix; a (2U,) Gaussian values, then work space;
-#       dw (nw + m_ε,) the state derivative (weights, then ε with "augmented").
+# ``ControllerWork`` (``backend.controller_work``) is where the law writes, and its outputs:
+#   sig (13, M) rows x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z, τ, ones, the laws' error, the deficit δ, ΔF;
+#   J (m, n); H (4, m, m) D̂, Ĉ, Ĝ and a scratch matrix; a (2U,) Gaussian values, then work space;
+#   dw (nw + m_ε,) the state derivative (weights, then ε with "augmented") where no caller's array takes it.
+
+Controller = namedtuple("Controller", ["cent", "isig", "blk", "gain", "mats", "ipar", "fpar"])
+ControllerWork = namedtuple("ControllerWork", ["sig", "J", "H", "a", "dw"])
 
 SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE, SIG_RL, SIG_DEL, SIG_DF = range(13)
 
 
 @kernel(fastmath=True)
-def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
+def gl_fused(ctl, cw, w, wbase, adapt, dw, dbase):
     """One pass over all weights: ``H[kind] = [{W}ᵀ•{B}]`` (eq. 2.5, 4.14–4.16) and, if ``adapt``,
     ``dw[i] = γ_i b_i v_j r_k`` for each entry i of block (k, j) (eq. 5.6–5.8, diagonal gains), with
     the laws' error (``sig[SIG_RL]``: r, or r − ε with the error augmentation).
@@ -316,6 +321,7 @@ def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
     share one read of weights and bases. Indices are unsigned (no negative-index handling) so
     the block loops vectorise; ``fastmath`` lets the block sums be reordered (round-off only).
     """
+    blk, gain, a, sig, H = ctl.blk, ctl.gain, cw.a, cw.sig, cw.H
     uw = uint64(wbase)
     ud = uint64(dbase)
     for e in range(blk.shape[0]):
@@ -351,20 +357,24 @@ def gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase):
 
 
 @kernel(inline="always")
-def controller_eval(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase):
+def controller_eval(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
     """Control law (5.4) and adaptation law (5.6)–(5.8), diagonal gains; outputs in ``sig``, ``H``, ``dw``.
 
     The controller's kinematics is a planar chain (lengths in ``fpar``); see :func:`controller_core`
     for the same law with x and J given (any robot).
     """
-    n = ipar[3]
-    chain_fk_jac(fpar[6 : 6 + n], ipar[1] != 0, q, sig[SIG_X, : ipar[4]], J)
-    controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase)
+    n = ctl.ipar[3]
+    chain_fk_jac(ctl.fpar[6 : 6 + n], ctl.ipar[1] != 0, q, cw.sig[SIG_X, : ctl.ipar[4]], cw.J)
+    controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase)
 
 
 @kernel(inline="always")
-def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, dbase):
-    """The law given the task position ``sig[SIG_X]`` and Jacobian ``J`` already filled in."""
+def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
+    """The law given the task position ``cw.sig[SIG_X]`` and Jacobian ``cw.J`` already filled in:
+    joint state ``q``, ``qd``, reference ``xd``, ``vd``, ``ad``; the weights are ``w[wbase:]`` and
+    their derivative goes to ``dw[dbase:]``."""
+    cent, isig, blk, gain, mats, ipar, fpar = ctl
+    sig, J, H, a = cw.sig, cw.J, cw.H, cw.a
     adapt = ipar[0] != 0
     switching = ipar[2]
     n = ipar[3]
@@ -403,7 +413,7 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
         sig[SIG_Z, n + i] = qd[i]
     # distinct Gaussians: D and G nodes take q, C nodes take z = [q; q̇] (eq. 3.2)
     gaussians(cent, isig, sig[SIG_Z], n, ipar[7], ipar[8], a)
-    gl_fused(blk, a, w, wbase, gain, sig, adapt, H, dw, dbase)
+    gl_fused(ctl, cw, w, wbase, adapt, dw, dbase)
     for i in range(m):
         s = H[2, i, 0]
         for jj in range(m):
@@ -428,7 +438,7 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
             dw[ud + i] = 0.0
         return
     if sat_mode != 0:
-        saturation_aware(J, sig, H, mats, fpar, ipar, blk, w, uw, nw, dw, ud, sat_mode)
+        saturation_aware(ctl, cw, w, uw, nw, dw, ud)
     # robust modifications of the adaptation law (see controllers.ge1997)
     rn = 0.0
     for i in range(m):
@@ -460,10 +470,13 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, cent, isig, blk, gain, mats, ip
 
 
 @kernel()
-def saturation_aware(J, sig, H, mats, fpar, ipar, blk, w, uw, nw, dw, ud, sat_mode):
+def saturation_aware(ctl, cw, w, uw, nw, dw, ud):
     """Saturation-aware adaptation (see :mod:`adaptarm.controllers.ge1997`): the deficit
     δ = τ − sat(τ, τ̄); "conditional" stops the laws of each row k with J_ki r_k δ_i > 0 for some
     saturated joint i; "augmented" writes ε̇ = λ_a (K⁻¹ΔF − ε), Jᵀ ΔF = δ, after the weights."""
+    blk, mats, ipar, fpar = ctl.blk, ctl.mats, ctl.ipar, ctl.fpar
+    sig, J, H = cw.sig, cw.J, cw.H
+    sat_mode = ipar[11]
     n = ipar[3]
     m = ipar[4]
     lam = fpar[6 + n]
@@ -526,19 +539,28 @@ def saturation_aware(J, sig, H, mats, fpar, ipar, blk, w, uw, nw, dw, ud, sat_mo
 
 
 @kernel()
-def realtime_step_xj(q, qd, xd, vd, ad, w_in, w_out, dt, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw):
-    """As :func:`realtime_step`, with ``sig[SIG_X]`` and ``J`` filled in by the caller (e.g. Pinocchio)."""
-    controller_core(q, qd, xd, vd, ad, w_in, 0, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, 0)
+def realtime_step_xj(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
+    """As :func:`realtime_step`, with ``cw.sig[SIG_X]`` and ``cw.J`` filled in by the caller (e.g. Pinocchio)."""
+    ctl = Controller(*ctl)
+    cw = ControllerWork(*cw)
+    controller_core(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
     for i in range(w_in.size):
-        w_out[i] = w_in[i] + dt * dw[i]
+        w_out[i] = w_in[i] + dt * cw.dw[i]
 
 
 @kernel()
-def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw):
-    """One sample of the controller: τ (in ``sig[SIG_TAU]``) and ``w_out = w_in + dt·ẇ`` (forward Euler)."""
-    controller_eval(q, qd, xd, vd, ad, w_in, 0, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, 0)
+def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
+    """One sample of the controller: τ (in ``cw.sig[SIG_TAU]``) and ``w_out = w_in + dt·ẇ`` (forward Euler).
+
+    ``ctl`` and ``cw`` are the fields of a :class:`Controller` and a :class:`ControllerWork` as
+    plain tuples: numba reads a plain tuple's type in C, a namedtuple's in Python (about 1 µs per
+    call, a tenth of a UR5 step); the names are put back here.
+    """
+    ctl = Controller(*ctl)
+    cw = ControllerWork(*cw)
+    controller_eval(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
     for i in range(w_in.size):
-        w_out[i] = w_in[i] + dt * dw[i]
+        w_out[i] = w_in[i] + dt * cw.dw[i]
 
 
 # ------------------------------------------------------------------ closed loop
@@ -547,7 +569,11 @@ def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, cent, isig, blk, gain, mat
 # [g, pose, max_cond, state_bound, l_1 … l_n, τmax_1 … τmax_n]. Plant work: pw (12, M) rows
 # cos φ, sin φ, h, G, q̈, rhs, q, q̇, x, –, measured q, measured q̇; pm (12, M, M) D, L, …
 # Sensor noise: nz (R + 1, 2n); row 0 = [noise_dt, on]; row 1 + ⌊t/noise_dt⌋ = [δq, δq̇].
-# Reference: refc (m,) centre, refp [radius, ω, phase, axis0, axis1].
+# Reference: refc (m,) centre, refp [radius, ω, phase, axis0, axis1]; R3 (3, m) its value now.
+
+ChainPlant = namedtuple("ChainPlant", ["Mc", "Ic", "wv", "ppar", "payload"])
+Reference = namedtuple("Reference", ["refc", "refp"])
+LoopWork = namedtuple("LoopWork", ["pw", "pm", "dD", "K6", "R3"])
 
 
 @kernel(inline="always")
@@ -594,26 +620,27 @@ def saturate(v, vmax):
 
 
 @kernel(inline="always")
-def sense_and_control(t, y, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, pw, nz, dw, dbase):
+def sense_and_control(t, y, nz, ref, ctl, cw, lw, dw, dbase):
     """State ``y`` into ``pw`` (true q, q̇ in rows 6–7, measured in 10–11), the reference into ``R3``,
     then the controller on the measurements; the weight derivative goes to ``dw[dbase:]``."""
-    n = ipar[3]
+    pw, R3 = lw.pw, lw.R3
+    n = ctl.ipar[3]
     for i in range(n):
         pw[6, i] = y[i]
         pw[7, i] = y[n + i]
     measure(t, pw[6, :n], pw[7, :n], nz, pw[10, :n], pw[11, :n])
-    ref_eval(t, refc, refp, R3[0], R3[1], R3[2])
-    controller_eval(pw[10, :n], pw[11, :n], R3[0], R3[1], R3[2], y, 2 * n, cent, isig, blk, gain, mats, ipar, fpar,
-                    sig, J, H, a, dw, dbase)
+    ref_eval(t, ref.refc, ref.refp, R3[0], R3[1], R3[2])
+    controller_eval(pw[10, :n], pw[11, :n], R3[0], R3[1], R3[2], y, 2 * n, ctl, cw, dw, dbase)
 
 
 @kernel(inline="always")
-def closed_loop_rhs(t, y, ep, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
-                    sig, J, H, a, dw, pw, pm, nz, out):
+def closed_loop_rhs(t, y, ep, plant, nz, ref, ctl, cw, lw, out):
     """Closed-loop right-hand side ``[q̇, q̈, ẇ]`` at plant epoch ``ep``; returns False if D is not SPD."""
-    n = ipar[3]
+    Mc, Ic, wv, ppar = plant.Mc, plant.Ic, plant.wv, plant.ppar
+    pw, pm, sig = lw.pw, lw.pm, cw.sig
+    n = ctl.ipar[3]
     # the weight derivative goes straight into out[2n:]
-    sense_and_control(t, y, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, pw, nz, out, 2 * n)
+    sense_and_control(t, y, nz, ref, ctl, cw, lw, out, 2 * n)
     q = pw[6, :n]
     qd = pw[7, :n]
     chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n], pw[2, :n], pw[3, :n])
@@ -726,25 +753,32 @@ def _cond2(J, A):
 
 
 @kernel()
-def record_sample(s, t, y, ep, Mc, Ic, wv, ppar, payload, refc, refp, R3, cent, isig, blk, gain, mats,
-                  ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, rec):
+def record_sample(s, t, y, ep, plant, nz, ref, ctl, cw, lw, rec, analysis):
     """Every recorded signal at one sample into row ``s`` of ``rec`` (columns: ``backend.rec_columns``).
 
     Work: ``pw`` (12, M) vectors, ``pm`` (12, M, M) matrices, ``dD`` (n, n, n); no allocation.
     """
-    n = ipar[3]
-    sense_and_control(t, y, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, pw, nz, dw, 0)
+    pw, pm = lw.pw, lw.pm
+    n = ctl.ipar[3]
+    sense_and_control(t, y, nz, ref, ctl, cw, lw, cw.dw, 0)
     q = pw[6, :n]
     qd = pw[7, :n]
-    chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n], pw[2, :n], pw[3, :n])
-    record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec, gain)
+    chain_dynamics(plant.Mc[ep], plant.Ic[ep], plant.wv[ep], plant.ppar[0], q, qd, pw[0, :n], pw[1, :n], pm[0, :n, :n],
+                   pw[2, :n], pw[3, :n])
+    record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis)
 
 
 @kernel()
-def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec, gain):
+def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
     """The recording part of :func:`record_sample`, once the reference (``R3``), the controller
     (``sig``, ``H``) and the plant's ``D``, ``G`` (``pm[0]``, ``pw[3]``) are evaluated at ``(t, y)``
-    — as they are right after the right-hand side's first RK4 stage, which the loop reuses."""
+    — as they are right after the right-hand side's first RK4 stage, which the loop reuses.
+    Without ``analysis`` the plant's task-space quantities (D_x, C_x, G_x, their norms, V_r) are
+    left NaN and not computed."""
+    Mc, ppar, payload = plant.Mc, plant.ppar, plant.payload
+    ipar, gain = ctl.ipar, ctl.gain
+    sig, H = cw.sig, cw.H
+    pw, pm, dD, R3 = lw.pw, lw.pm, lw.dD, lw.R3
     n = ipar[3]
     m = ipar[4]
     q = pw[6, :n]
@@ -758,8 +792,9 @@ def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, re
     D = pm[0, :n, :n]
     C = pm[4, :n, :n]
     chain_fk_jac(plen, pose, q, x, Jp)
-    chain_jdot(plen, pose, q, qd, Jd)
-    chain_coriolis_matrix(Mc[ep], q, qd, pw[0, :n], pw[1, :n], dD, C)
+    if analysis:
+        chain_jdot(plen, pose, q, qd, Jd)
+        chain_coriolis_matrix(Mc[ep], q, qd, pw[0, :n], pw[1, :n], dD, C)
     c = 0
     rec[s, c] = t
     c += 1
@@ -795,7 +830,7 @@ def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, re
     ok = False
     if m == n:
         cond = _cond2(Jp, pm[5, :m, :m])
-        if math.isfinite(cond) and cond <= max_cond:
+        if analysis and math.isfinite(cond) and cond <= max_cond:
             ok = _inverse(Jp, pm[6, :m, :m], pm[7, :m, :m])
     if ok:
         Ji = pm[6, :m, :m]
@@ -856,9 +891,12 @@ def record_core(s, t, y, ep, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, re
 
 
 @kernel()
-def closed_loop_rk4(y, seg, record_every, Mc, Ic, wv, ppar, payload, refc, refp, R3,
-                    cent, isig, blk, gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, K6, rec, cur, budget):
-    """RK4 closed loop over event-separated segments ``seg`` (rows t0, t1, steps), recording in place.
+def closed_loop_rk4(y, seg, record_every, analysis, plant, nz, ref, ctl, cw, lw, rec, cur, budget):
+    """RK4 closed loop over event-separated segments ``seg`` (rows t0, t1, steps), recording every
+    ``record_every``-th step into ``rec`` in place (with the plant's task-space ``analysis`` or
+    without it; the final sample always has it): ``plant`` (a :class:`ChainPlant`, one epoch per
+    segment) under the controller ``ctl`` (:class:`Controller`, work ``cw``), sensors with noise
+    ``nz``, reference ``ref``; ``lw`` the loop's work arrays.
 
     Returns ``(status, t_stop, samples, steps)``: status 0 success, 1 non-finite, 2 state bound
     exceeded, 3 mass matrix not positive definite, 4 paused after ``budget`` steps. ``y`` holds the
@@ -867,9 +905,10 @@ def closed_loop_rk4(y, seg, record_every, Mc, Ic, wv, ppar, payload, refc, refp,
     arrays continues exactly where it left off (the caller checks for Ctrl-C and reports progress
     between calls; the result does not depend on ``budget``, tested).
     """
-    n = ipar[3]
+    n = ctl.ipar[3]
     N = y.size
-    state_bound = ppar[3]
+    state_bound = plant.ppar[3]
+    K6 = lw.K6
     k1 = K6[0]
     k2 = K6[1]
     k3 = K6[2]
@@ -897,24 +936,20 @@ def closed_loop_rk4(y, seg, record_every, Mc, Ic, wv, ppar, payload, refc, refp,
                 cur[4] = 1 if pending else 0
                 return 4, t, s, gstep
             done += 1
-            ok = closed_loop_rhs(t, y, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats, ipar, fpar,
-                                 sig, J, H, a, dw, pw, pm, nz, k1)
+            ok = closed_loop_rhs(t, y, sg, plant, nz, ref, ctl, cw, lw, k1)
             if pending:
-                record_core(s, t, y, sg, Mc, ppar, payload, R3, ipar, sig, H, pw, pm, dD, rec, gain)
+                record_core(s, t, y, sg, plant, ctl, cw, lw, rec, analysis)
                 s += 1
                 pending = False
             for jj in range(N):
                 yt[jj] = y[jj] + 0.5 * hh * k1[jj]
-            ok &= closed_loop_rhs(t + 0.5 * hh, yt, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats,
-                                  ipar, fpar, sig, J, H, a, dw, pw, pm, nz, k2)
+            ok &= closed_loop_rhs(t + 0.5 * hh, yt, sg, plant, nz, ref, ctl, cw, lw, k2)
             for jj in range(N):
                 yt[jj] = y[jj] + 0.5 * hh * k2[jj]
-            ok &= closed_loop_rhs(t + 0.5 * hh, yt, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats,
-                                  ipar, fpar, sig, J, H, a, dw, pw, pm, nz, k3)
+            ok &= closed_loop_rhs(t + 0.5 * hh, yt, sg, plant, nz, ref, ctl, cw, lw, k3)
             for jj in range(N):
                 yt[jj] = y[jj] + hh * k3[jj]
-            ok &= closed_loop_rhs(t + hh, yt, sg, Mc, Ic, wv, ppar, refc, refp, R3, cent, isig, blk, gain, mats,
-                                  ipar, fpar, sig, J, H, a, dw, pw, pm, nz, k4)
+            ok &= closed_loop_rhs(t + hh, yt, sg, plant, nz, ref, ctl, cw, lw, k4)
             bad = False
             for jj in range(N):
                 v = y[jj] + (hh / 6.0) * (k1[jj] + 2.0 * k2[jj] + 2.0 * k3[jj] + k4[jj])
@@ -941,7 +976,6 @@ def closed_loop_rk4(y, seg, record_every, Mc, Ic, wv, ppar, payload, refc, refp,
                 pending = True
         pending = True  # the segment's end, recorded with the next epoch's plant
     ep = nseg - 1
-    record_sample(s, seg[nseg - 1, 1], y, ep, Mc, Ic, wv, ppar, payload, refc, refp, R3, cent, isig, blk,
-                  gain, mats, ipar, fpar, sig, J, H, a, dw, pw, pm, dD, nz, rec)
+    record_sample(s, seg[nseg - 1, 1], y, ep, plant, nz, ref, ctl, cw, lw, rec, True)
     s += 1
     return 0, 0.0, s, gstep

@@ -104,6 +104,8 @@ class RealtimeStepper:
                 note_compile(self._kernel)
                 self._packed = pack_controller(controller)
                 self._work = controller_work(controller)
+                # plain tuples across the call: see kernels.realtime_step
+                self._args = (tuple(self._packed), tuple(self._work))
                 self.backend = "numba"
                 # compile (or load from cache) now, not in the first control period
                 w = controller.init_state()
@@ -151,14 +153,12 @@ class RealtimeStepper:
 
     def _advance(self, q, qd, ref, state, out) -> np.ndarray:
         if self.backend == "numba":
-            cent, isig, blk, gain, mats, ipar, fpar = self._packed
-            sig, J, H, a, dw = self._work
+            sig, J = self._work.sig, self._work.J
             if not self._chain:
                 kin = self.controller.kinematics
                 sig[0, : self.m] = kin.forward_kinematics(q)
                 J[:, :] = kin.jacobian(q)
-            self._kernel(q, qd, ref[0], ref[1], ref[2], state, out, self.dt, cent, isig, blk, gain, mats, ipar, fpar,
-                         sig, J, H, a, dw)
+            self._kernel(q, qd, ref[0], ref[1], ref[2], state, out, self.dt, *self._args)
             self._last = None
             return sig[self._k.SIG_TAU, : self.n].copy()
         res = self.controller.evaluate(0.0, q, qd, ref, state)
@@ -170,7 +170,7 @@ class RealtimeStepper:
         """F_x, r, D̂_x, Ĉ_x, Ĝ_x of the last sample (copies)."""
         if self.backend == "numba":
             k = self._k
-            sig, _, H, _, _ = self._work
+            sig, H = self._work.sig, self._work.H
             m = self.m
             return StepOutput(sig[k.SIG_F, :m].copy(), sig[k.SIG_R, :m].copy(), H[0].copy(), H[1].copy(),
                               H[2, :, 0].copy())

@@ -427,7 +427,7 @@ class SolverConfig(_Strict):
     record_every: Annotated[int, Field(ge=1)] = 1
     """Record every n-th step (the first and last samples are always kept)."""
     record_analysis: bool = True
-    """Sampled mode: record the plant's D_x, C_x, G_x at every recorded sample (Figs. 8–10, the Ĝ_x metric); false leaves them NaN where speed matters."""
+    """Record the plant's own D_x, C_x, G_x (their norms, V_r) at every recorded sample, as Figs. 8–10 need; false computes them at the final sample only (the Ĝ_x metric still has them) and leaves them NaN before it, where speed matters."""
     rtol: PositiveFloat = 1e-8
     """Relative tolerance of the SciPy methods."""
     atol: PositiveFloat = 1e-10

@@ -412,4 +412,5 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
         scn.plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, dt=s.dt,
         method=s.method, events=scn.events, record_every=s.record_every, rtol=s.rtol, atol=s.atol,
         state_bound=s.state_bound, progress=progress, config=config, faults=scn.faults, backend=s.backend,
+        record_analysis=s.record_analysis,
     )

@@ -226,7 +226,11 @@ def run_point(base: dict, point: dict, runs_dir: str, rid: str | None = None) ->
     rid = rid or run_identity(base, point)
     record = {"id": rid, "values": point, "status": "success", "message": "", "metrics": {}, "adaptarm": __version__}
     try:
-        cfg = parse_config(_point_config(base, point))
+        d = _point_config(base, point)
+        # a record keeps metrics only, and they need the plant's task-space analysis at the final
+        # sample alone (the Ĝ_x error): the rest of it is not computed (the run's identity is unchanged)
+        d.setdefault("solver", {})["record_analysis"] = False
+        cfg = parse_config(d)
         res = run_scenario(build_scenario(cfg))
         m = tracking_metrics(res, cfg.metrics.windows)
         record["status"], record["message"] = res.status, res.message

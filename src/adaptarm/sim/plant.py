@@ -112,9 +112,9 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
     task-space quantities x, ẋ, D_x, C_x, G_x; without it x and ẋ come from the controller's
     kinematics and the D_x, C_x, G_x signals are NaN. ``backend`` picks the controller's path
     (``"auto"``, ``"numpy"``, ``"numba"``; the paper's controller only — others run their own
-    ``evaluate``). ``record_analysis=False`` skips the plant's D_x, C_x, G_x at each recorded
-    sample (their signals, V_r and the Ĝ_x error metric are then NaN): on a URDF arm they cost
-    several times the control law. The result's ``info`` records ``mode = "sampled"``, the backend, and how many
+    ``evaluate``). ``record_analysis=False`` computes the plant's D_x, C_x, G_x at the final
+    sample only (before it their signals and V_r are NaN): on a URDF arm they cost several times
+    the control law. The result's ``info`` records ``mode = "sampled"``, the backend, and how many
     samples the actuators saturated (``saturated_samples``).
     """
     from ..controllers.ge1997 import RBFTaskSpaceController
@@ -177,9 +177,9 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
     tau_max = faults.saturation(n)
     kin = controller.kinematics
     model = analysis_model
-    tsd = task_space_dynamics if record_analysis else None
     plant.reset(q0, qd0)
-    rec = _Recorder(steps // record_every + 2, n, m, kin, tsd, getattr(controller, "n_weights", None))
+    rec = _Recorder(steps // record_every + 2, n, m, kin, task_space_dynamics, getattr(controller, "n_weights", None),
+                    analysis=record_analysis)
     status, message = "success", ""
     applied = []
     saturated = 0
@@ -214,7 +214,7 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
             tau_cmd, out, dw = np.asarray(ev.tau, float), ev, ev.dw
         tau = np.clip(tau_cmd, -tau_max, tau_max)
         if k == steps:
-            rec(t, q, qd, ref, tau, out, w, model, _payload(plant, model))
+            rec(t, q, qd, ref, tau, out, w, model, _payload(plant, model), final=True)
             break
         try:
             plant.advance(tau, control_dt)
@@ -264,7 +264,7 @@ def _payload(plant, model) -> float:
 class _Recorder:
     """Preallocated signal arrays, one row per recorded sample (no per-sample allocation)."""
 
-    def __init__(self, rows: int, n: int, m: int, kin, tsd, n_weights=None):
+    def __init__(self, rows: int, n: int, m: int, kin, tsd, n_weights=None, analysis=True):
         shapes = {"q": n, "qd": n, "tau": n, "x": m, "xdot": m, "x_d": m, "xdot_d": m, "Fx": m, "r": m, "e": m,
                   "Gx": m, "Gx_hat": m}
         self.sig = {k: np.full((rows, w), np.nan) for k, w in shapes.items()}
@@ -274,9 +274,10 @@ class _Recorder:
         self.t = np.zeros(rows)
         self.i = 0
         self.kin, self.tsd = kin, tsd
+        self.analysis = analysis  # the plant's D_x, C_x, G_x at every sample (else at the final one only)
         self.n_weights = n_weights  # the weight part of the controller state (None: all of it)
 
-    def __call__(self, t, q, qd, ref, tau, out, w, model, payload):
+    def __call__(self, t, q, qd, ref, tau, out, w, model, payload, final=False):
         i, S = self.i, self.sig
         src = model if model is not None else self.kin
         x = src.forward_kinematics(q)
@@ -292,7 +293,7 @@ class _Recorder:
             S["Gx_hat_norm"][i] = math.sqrt(float(Gh @ Gh))
             S["Dx_hat_norm"][i] = math.sqrt(float(np.vdot(out.Dx_hat, out.Dx_hat)))
             S["Cx_hat_norm"][i] = math.sqrt(float(np.vdot(out.Cx_hat, out.Cx_hat)))
-        if model is not None and self.tsd is not None:
+        if model is not None and (self.analysis or final):
             ts = self.tsd(model, q, qd, on_singular="nan")
             S["Gx"][i] = ts.Gx
             S["Dx_norm"][i], S["Cx_norm"][i], S["Gx_norm"][i] = (np.linalg.norm(ts.Dx), np.linalg.norm(ts.Cx),

@@ -28,7 +28,7 @@ from .._checks import finite_array
 from ..errors import AdaptarmError, ConfigError, ShapeError
 from ..limits import check_run_size
 from ..results import SimulationResult
-from ..taskspace import task_space_dynamics
+from ..taskspace import TaskSpaceDynamics, task_space_dynamics
 from .integrators import rk4_step, step_count
 
 __all__ = ["simulate", "SOLVERS"]
@@ -45,7 +45,8 @@ class _Stop(Exception):
 class _Recorder:
     """Computes and stores the recorded signals at sample times."""
 
-    def __init__(self, controller, reference, n, ideal_weights, measure, actuate):
+    def __init__(self, controller, reference, n, ideal_weights, measure, actuate, analysis=True):
+        self.analysis = analysis  # the plant's D_x, C_x, G_x at every sample (else at the final one only)
         self.measure = measure
         self.actuate = actuate
         self.controller = controller
@@ -55,16 +56,21 @@ class _Recorder:
         self.rows: dict[str, list] = {}
         self.t: list[float] = []
 
-    def __call__(self, t, y, plant):
+    def __call__(self, t, y, plant, final=False):
         n = self.n
         q, qd, s = y[:n], y[n : 2 * n], y[2 * n :]
         ref = self.reference.evaluate(t)
         qm, qdm = self.measure(t, q, qd)
         out = self.controller.evaluate(t, qm, qdm, ref, s)
         tau = self.actuate(out.tau)
-        ts = task_space_dynamics(plant, q, qd, on_singular="nan")
         x = plant.forward_kinematics(q)
-        xdot = plant.jacobian(q) @ qd
+        J = plant.jacobian(q)
+        xdot = J @ qd
+        if self.analysis or final:
+            ts = task_space_dynamics(plant, q, qd, on_singular="nan")
+        else:  # what record_analysis=False leaves out: NaN, the condition number kept
+            nan_a = np.full((len(x), len(x)), np.nan)
+            ts = TaskSpaceDynamics(nan_a, nan_a, np.full(len(x), np.nan), float(np.linalg.cond(J)), False)
         nan_m = np.full((len(x), len(x)), np.nan)
         Dx_hat = getattr(out, "Dx_hat", nan_m)
         Cx_hat = getattr(out, "Cx_hat", nan_m)
@@ -115,6 +121,7 @@ def simulate(
     mode: str | None = None,
     control_dt: float | None = None,
     analysis_model=None,
+    record_analysis: bool = True,
 ) -> SimulationResult:
     """Simulate the closed loop from rest (or ``qd0``) at ``q0`` for ``t_final`` seconds.
 
@@ -137,6 +144,10 @@ def simulate(
     be any :class:`~adaptarm.sim.plant.Plant` — MuJoCo, a Gymnasium environment, your own — and a
     robot model is wrapped in :class:`~adaptarm.sim.plant.ModelPlant` (RK4 sub-steps of ``dt``).
     A plant that is not a robot model implies ``mode="sampled"``.
+
+    ``record_analysis=False`` records the plant's own task-space quantities (D_x, C_x, G_x, their
+    norms, V_r) at the final sample only and leaves them NaN before it: they are most of the cost
+    of recording, and a sweep's metrics need only the final Ĝ_x error.
     """
     from .plant import ModelPlant, Plant, simulate_sampled
 
@@ -155,7 +166,7 @@ def simulate(
             sampled_plant, controller, reference, q0=q0, qd0=qd0, t_final=t_final, control_dt=control_dt,
             analysis_model=analysis_model if analysis_model is not None else (plant if is_model else None),
             events=events, faults=faults, state_bound=state_bound, config=config, progress=progress,
-            backend=backend, record_every=record_every)
+            backend=backend, record_every=record_every, record_analysis=record_analysis)
     n = int(plant.n_joints)
     q0 = finite_array("q0", q0, (n,))
     qd0 = np.zeros(n) if qd0 is None else finite_array("qd0", qd0, (n,))
@@ -223,7 +234,7 @@ def simulate(
                 res = run_closed_loop(
                     plant, controller, reference, y0=y, t_final=float(t_final), dt=float(dt), events_later=later,
                     record_every=int(record_every), state_bound=float(state_bound), config=config, faults=faults,
-                    progress=progress,
+                    progress=progress, record_analysis=record_analysis,
                 )
                 if progress is not None:
                     progress(float(res.t[-1]), t_final)
@@ -264,7 +275,7 @@ def simulate(
     def actuate(tau):
         return np.clip(tau, -tau_max, tau_max) if faults.tau_max is not None else tau
 
-    recorder = _Recorder(controller, reference, n, ideal_weights, measure, actuate)
+    recorder = _Recorder(controller, reference, n, ideal_weights, measure, actuate, analysis=record_analysis)
     current = {"plant": plant}
     counts = {"rhs": 0, "steps": 0}
 
@@ -330,7 +341,7 @@ def simulate(
                 if seg_i < len(later):
                     current["plant"] = later[seg_i].apply(current["plant"])
                     applied.append(later[seg_i].describe())
-                recorder(t1, y, current["plant"])
+                recorder(t1, y, current["plant"], final=seg_i == len(breaks) - 1)
                 if progress is not None:
                     progress(t1, t_final)
                 t0 = t1

@@ -196,11 +196,12 @@ def spd_solve(A, b, L, out):
 #
 # llvmlite from PyPI has no vector math library, so ``math.exp`` in a loop stays one scalar call
 # per node. ``vexp`` is exp by the textbook reduction, written so that LLVM vectorises each loop:
-# x = k ln2 + r with k = ⌊x log₂e + ½⌉ and |r| ≤ ln2/2 (Cody–Waite: ln2 in two parts, so k·ln2_hi is
+# x = k ln2 + r with k = round(x log₂e) and |r| ≤ ln2/2 (Cody–Waite: ln2 in two parts, so k·ln2_hi is
 # exact), e^r by its Taylor polynomial to degree 13 (truncation < 5e-18 relative on |r| ≤ ln2/2),
-# and 2^k built from its bits: k + 1.5·2⁵² holds k in the low mantissa bits, (k + 1023) << 52 is
-# 2^k. Pinned to ``math.exp`` within 4e-16 relative on [−708, 709] (tested); arguments are clamped
-# to that range (exp(−708) ≈ 3e-308 stands for anything smaller).
+# and 2^k built from its bits: x log₂e + 1.5·2⁵² rounds to k + 1.5·2⁵², which holds k in the low
+# mantissa bits, and (k + 1023) << 52 is 2^k. Pinned to ``math.exp`` within 4e-16 relative on
+# [−708, 709] (tested); arguments are clamped to that range (exp(−708) ≈ 3e-308 stands for anything
+# smaller).
 
 _LOG2E = 1.4426950408889634
 _LN2_HI = 6.93147180369123816490e-01
@@ -217,24 +218,20 @@ def vexp(a, count, scratch):
     bits = scratch.view(np.int64)
     for u in range(count):
         x = min(max(a[u], -708.0), 709.0)
-        kf = math.floor(x * _LOG2E + 0.5)
+        big = x * _LOG2E + _MAGIC  # k = round(x log₂e) in the low mantissa bits
+        kf = big - _MAGIC
         r = (x - kf * _LN2_HI) - kf * _LN2_LO
-        p = _INV_FACT[13]
-        p = p * r + _INV_FACT[12]
-        p = p * r + _INV_FACT[11]
-        p = p * r + _INV_FACT[10]
-        p = p * r + _INV_FACT[9]
-        p = p * r + _INV_FACT[8]
-        p = p * r + _INV_FACT[7]
-        p = p * r + _INV_FACT[6]
-        p = p * r + _INV_FACT[5]
-        p = p * r + _INV_FACT[4]
-        p = p * r + _INV_FACT[3]
-        p = p * r + _INV_FACT[2]
-        p = p * r + 1.0
-        p = p * r + 1.0
+        # the same polynomial with a shorter chain of dependent FMAs than Horner's 13: the high
+        # terms by Estrin's scheme, the leading 1 + r + r²(…) last, so its rounding stays that of Horner's
+        r2 = r * r
+        r4 = r2 * r2
+        q1 = (_INV_FACT[4] + _INV_FACT[5] * r) + r2 * (_INV_FACT[6] + _INV_FACT[7] * r)
+        q2 = (_INV_FACT[8] + _INV_FACT[9] * r) + r2 * (_INV_FACT[10] + _INV_FACT[11] * r)
+        q3 = _INV_FACT[12] + _INV_FACT[13] * r
+        tail = q1 + r4 * (q2 + r4 * q3)
+        p = 1.0 + (r + r2 * ((_INV_FACT[2] + _INV_FACT[3] * r) + r2 * tail))
         a[u] = p
-        scratch[u] = kf + _MAGIC
+        scratch[u] = big
     for u in range(count):
         bits[u] = (bits[u] - _MAGIC_BITS + 1023) << 52
     for u in range(count):

@@ -302,3 +302,4 @@ def test_vectorisable_exp_is_pinned_to_math_exp():
     y, o, s = np.array([-800.0, -1e6]), np.empty(2), np.empty(2)
     kernels.vexp_array(y, o, s)
     np.testing.assert_allclose(o, math.exp(-708.0), rtol=4e-16, atol=0)
+

@@ -259,7 +259,7 @@ def gaussians(cent, isig, z, n, uC0, uC1, a):
             a[u] += diff * diff
     for i in range(n, 2 * n):
         zi = z[i]
-        for u in range(uC0, uC1):
+        for u in range(uint64(uC0), uint64(uC1)):  # unsigned: no negative-index handling, so it vectorises
             diff = cent[i, u] - zi
             a[u] += diff * diff
     for u in range(U):
@@ -765,6 +765,17 @@ def record_sample(s, t, y, ep, plant, nz, ref, ctl, cw, lw, rec, analysis):
     record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis)
 
 
+@kernel(fastmath=True)
+def weighted_square_sum(m, y, lo, count):
+    """``Σ_i m_i y_{lo+i}²`` over ``count`` entries, vectorised (``fastmath``: the sum may be reordered)."""
+    s = 0.0
+    ulo = uint64(lo)
+    for i in range(uint64(0), uint64(count)):
+        v = y[ulo + i]
+        s += m[i] * v * v
+    return s
+
+
 @kernel()
 def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
     """The recording part of :func:`record_sample`, once the reference (``R3``), the controller
@@ -871,10 +882,7 @@ def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
         vr = np.nan
         for i in range(m):
             rec[s, gx0 + i] = np.nan
-    ww = 0.0
-    nwr = ipar[12]  # the weights, not ε
-    for i in range(nwr):
-        ww += gain[1, i] * y[2 * n + i] * y[2 * n + i]
+    ww = weighted_square_sum(gain[1], y, 2 * n, ipar[12])  # the weights, not ε; each as often as it stands for
     rec[s, c + 0] = nD
     rec[s, c + 1] = math.sqrt(nDh)
     rec[s, c + 2] = nC

@@ -335,9 +335,9 @@ def gl_fused(ctl, cw, w, wbase, adapt, dw, dbase):
         s = 0.0
         if stride == 1:
             for t in range(uint64(0), ng):
-                s += w[uw + lo + t] * a[base + t]
-            for t in range(uint64(0), ng):
-                dw[ud + lo + t] = gain[0, lo + t] * (a[base + t] * f)
+                at = a[base + t]
+                s += w[uw + lo + t] * at
+                dw[ud + lo + t] = gain[0, lo + t] * (at * f)
         else:
             b = a[base] if ng > 0 else 0.0
             acc = 0.0

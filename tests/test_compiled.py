@@ -303,3 +303,25 @@ def test_vectorisable_exp_is_pinned_to_math_exp():
     kernels.vexp_array(y, o, s)
     np.testing.assert_allclose(o, math.exp(-708.0), rtol=4e-16, atol=0)
 
+
+
+def test_kernels_are_compiled_without_reference_counting_and_refuse_to_allocate():
+    """Every kernel runs without numba's reference counting (half the loop's time otherwise, see
+    kernels.kernel), which this numba supports; such a kernel cannot allocate: asking it to fails
+    at compile time instead of leaking."""
+    import numba
+    from numba.core.options import DefaultOptions
+
+    from adaptarm.compiled import kernels
+
+    assert hasattr(DefaultOptions, "_nrt")
+    dispatchers = [v for v in vars(kernels).values() if isinstance(v, numba.core.registry.CPUDispatcher)]
+    assert len(dispatchers) >= 25
+    assert all(d.targetoptions.get("_nrt") is False for d in dispatchers), [
+        d.__name__ for d in dispatchers if d.targetoptions.get("_nrt") is not False]
+
+    def allocates(n):
+        return np.zeros(n)
+
+    with pytest.raises(numba.core.errors.TypingError):
+        kernels.kernel()(allocates)(3)

@@ -25,13 +25,16 @@ from collections import namedtuple
 
 import numpy as np
 from numba import njit, uint64
+from numba.core.options import DefaultOptions
 
 #: The decorator of every kernel that never allocates: numba's reference-counting runtime (NRT)
 #: off. With it on, each array view (``pw[6, :n]``, ``Mc[ep]``, …) costs an atomic increment and
 #: decrement of its parent's count, and inside the RK4 loop those calls were about half of all
 #: the time (profiled with ``perf``; the paper's Case 2 loop 47 ms with NRT, 20 ms without).
-#: These kernels only write into caller-provided arrays, so nothing needs counting.
-kernel = functools.partial(njit, cache=True, _nrt=False)
+#: These kernels only write into caller-provided arrays, so nothing needs counting. (``_nrt`` is an
+#: option numba keeps for this use; a numba without it runs the same kernels with counting.)
+_NO_NRT = {"_nrt": False} if hasattr(DefaultOptions, "_nrt") else {}
+kernel = functools.partial(njit, cache=True, **_NO_NRT)
 
 # ------------------------------------------------------------------ planar chain
 

@@ -224,8 +224,10 @@ def test_sampled_mode_tracks_like_the_continuous_one():
 
 
 @pytest.mark.skipif(not compiled.available(), reason="numba (extra 'fast') not installed")
-@pytest.mark.parametrize("robot", ["planar3", "ur5_mujoco"])
-def test_sampled_loop_is_the_same_on_both_code_paths(robot):
+@pytest.mark.parametrize("robot,analysis", [("planar3", True), ("ur5_mujoco", True), ("ur5_mujoco", False)])
+def test_sampled_loop_is_the_same_on_both_code_paths(robot, analysis):
+    """Without the analysis the compiled path also takes cond J from the compiled Jacobi SVD: still
+    pinned to numpy's, and the analysis signals are NaN before the final sample on both paths."""
     if robot == "planar3":
         d = tomllib.loads((ROOT / "configs" / "planar3_circle.toml").read_text())
         d["solver"].update(mode="sampled", t_final=2.0)
@@ -233,6 +235,7 @@ def test_sampled_loop_is_the_same_on_both_code_paths(robot):
         pytest.importorskip("mujoco")
         d = tomllib.loads((ROOT / "configs" / "ur5_circle.toml").read_text())
         d["solver"]["t_final"] = 2.0
+    d["solver"]["record_analysis"] = analysis
     runs = {}
     for backend in ("numpy", "numba"):
         d["solver"]["backend"] = backend
@@ -247,6 +250,9 @@ def test_sampled_loop_is_the_same_on_both_code_paths(robot):
             # ~1e-13 difference in q into ~1e-7 relative in ‖C_x‖; every other signal is pinned at 1e-9
             tol = 1e-7 * np.nanmax(np.abs(x)) if k == "Cx_norm" else 1e-9
             assert np.nanmax(np.abs(x - y)) < tol, (k, np.nanmax(np.abs(x - y)))
+    if not analysis:
+        assert np.all(np.isnan(b.signals["Dx_norm"][:-1])) and np.isfinite(b.signals["Dx_norm"][-1])
+        assert np.all(np.isfinite(b.signals["cond_J"]))
 
 
 def test_backend_key_pins_the_path_or_refuses():

@@ -179,7 +179,7 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
     model = analysis_model
     plant.reset(q0, qd0)
     rec = _Recorder(steps // record_every + 2, n, m, kin, task_space_dynamics, getattr(controller, "n_weights", None),
-                    analysis=record_analysis)
+                    analysis=record_analysis, compiled=used == "numba")
     status, message = "success", ""
     applied = []
     saturated = 0
@@ -264,7 +264,7 @@ def _payload(plant, model) -> float:
 class _Recorder:
     """Preallocated signal arrays, one row per recorded sample (no per-sample allocation)."""
 
-    def __init__(self, rows: int, n: int, m: int, kin, tsd, n_weights=None, analysis=True):
+    def __init__(self, rows: int, n: int, m: int, kin, tsd, n_weights=None, analysis=True, compiled=False):
         shapes = {"q": n, "qd": n, "tau": n, "x": m, "xdot": m, "x_d": m, "xdot_d": m, "Fx": m, "r": m, "e": m,
                   "Gx": m, "Gx_hat": m}
         self.sig = {k: np.full((rows, w), np.nan) for k, w in shapes.items()}
@@ -275,6 +275,11 @@ class _Recorder:
         self.i = 0
         self.kin, self.tsd = kin, tsd
         self.analysis = analysis  # the plant's D_x, C_x, G_x at every sample (else at the final one only)
+        self._cond_work = None
+        if compiled and m == n:  # the compiled 2-norm condition number (pinned to numpy's): a tenth of the cost
+            from ..compiled.kernels import _cond2
+
+            self._cond2, self._cond_work = _cond2, np.empty((m, m))
         self.n_weights = n_weights  # the weight part of the controller state (None: all of it)
 
     def __call__(self, t, q, qd, ref, tau, out, w, model, payload, final=False):
@@ -301,7 +306,8 @@ class _Recorder:
             S["V_r"][i] = 0.5 * float(r @ ts.Dx @ r)
             S["cond_J"][i] = ts.cond
         elif J.shape[0] == J.shape[1]:
-            S["cond_J"][i] = float(np.linalg.cond(J))
+            S["cond_J"][i] = (float(np.linalg.cond(J)) if self._cond_work is None
+                              else float(self._cond2(np.ascontiguousarray(J, dtype=float), self._cond_work)))
         wn = w[: self.n_weights]
         S["weight_norm"][i] = math.sqrt(float(wn @ wn))
         S["payload"][i] = payload

@@ -85,9 +85,8 @@ def pack_controller(ctl: RBFTaskSpaceController):
 
 def collapse_weights(ctl, w0):
     """The exact reduction of identical weights: ``(ctl, w0, expand)``, a :class:`kernels.Controller`
-    and its initial weights storing once the
-    weights of every block whose nodes are one Gaussian (``stride = 0``), whose gains are equal and
-    whose initial weights are equal — their derivatives (5.6)–(5.8) and every robust modification
+    and its initial weights that store once the weights of every block whose nodes are one
+    Gaussian (``stride = 0``), whose gains are equal and whose initial weights are equal — their derivatives (5.6)–(5.8) and every robust modification
     are then equal too, so they stay equal for all time. The block keeps one stored weight with
     multiplicity ``gaussians`` (the GL product multiplies by it; norms and the projection count it).
     ``expand`` maps every full weight to its stored index (``w_full = w_stored[expand]``).
@@ -170,6 +169,7 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     The loop advances ``chunk_steps`` steps per call into :func:`kernels.closed_loop_rk4` and
     resumes exactly where it paused, so a long run reports ``progress(t, t_final)`` and stops on
     Ctrl-C (``KeyboardInterrupt``) within one chunk; the result does not depend on the chunk size.
+    ``record_analysis=False`` computes the plant's task-space analysis at the final sample only.
     """
     from . import kernels
 

@@ -32,6 +32,7 @@ from .._checks import finite_array
 from ..errors import ConfigError, ShapeError
 from ..limits import check_run_size
 from ..results import SimulationResult
+from ..taskspace import task_space_dynamics
 
 __all__ = ["Plant", "ModelPlant", "simulate_sampled"]
 
@@ -118,7 +119,6 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
     samples the actuators saturated (``saturated_samples``).
     """
     from ..controllers.ge1997 import RBFTaskSpaceController
-    from ..taskspace import task_space_dynamics
     from .faults import Faults
 
     n = int(plant.n_joints)
@@ -178,7 +178,7 @@ def simulate_sampled(plant, controller, reference, *, q0, qd0=None, t_final: flo
     kin = controller.kinematics
     model = analysis_model
     plant.reset(q0, qd0)
-    rec = _Recorder(steps // record_every + 2, n, m, kin, task_space_dynamics, getattr(controller, "n_weights", None),
+    rec = _Recorder(steps // record_every + 2, n, m, kin, getattr(controller, "n_weights", None),
                     analysis=record_analysis, compiled=used == "numba")
     status, message = "success", ""
     applied = []
@@ -264,7 +264,7 @@ def _payload(plant, model) -> float:
 class _Recorder:
     """Preallocated signal arrays, one row per recorded sample (no per-sample allocation)."""
 
-    def __init__(self, rows: int, n: int, m: int, kin, tsd, n_weights=None, analysis=True, compiled=False):
+    def __init__(self, rows: int, n: int, m: int, kin, n_weights=None, analysis=True, compiled=False):
         shapes = {"q": n, "qd": n, "tau": n, "x": m, "xdot": m, "x_d": m, "xdot_d": m, "Fx": m, "r": m, "e": m,
                   "Gx": m, "Gx_hat": m}
         self.sig = {k: np.full((rows, w), np.nan) for k, w in shapes.items()}
@@ -273,7 +273,7 @@ class _Recorder:
             self.sig[k] = np.full(rows, np.nan)
         self.t = np.zeros(rows)
         self.i = 0
-        self.kin, self.tsd = kin, tsd
+        self.kin = kin
         self.analysis = analysis  # the plant's D_x, C_x, G_x at every sample (else at the final one only)
         self._cond_work = None
         if compiled and m == n:  # the compiled 2-norm condition number (pinned to numpy's): a tenth of the cost
@@ -299,7 +299,7 @@ class _Recorder:
             S["Dx_hat_norm"][i] = math.sqrt(float(np.vdot(out.Dx_hat, out.Dx_hat)))
             S["Cx_hat_norm"][i] = math.sqrt(float(np.vdot(out.Cx_hat, out.Cx_hat)))
         if model is not None and (self.analysis or final):
-            ts = self.tsd(model, q, qd, on_singular="nan")
+            ts = task_space_dynamics(model, q, qd, on_singular="nan")
             S["Gx"][i] = ts.Gx
             S["Dx_norm"][i], S["Cx_norm"][i], S["Gx_norm"][i] = (np.linalg.norm(ts.Dx), np.linalg.norm(ts.Cx),
                                                                   np.linalg.norm(ts.Gx))

@@ -145,7 +145,7 @@ def test_first_compilation_is_announced_once(tmp_path):
 
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
     cmd = [sys.executable, "-c", "import adaptarm as aa; from adaptarm.experiments import build_scenario, ge1997_config;"
-           " from adaptarm.compiled.backend import pack_controller;"
+           " from adaptarm.controllers.packed import pack_controller;"
            " import warnings; warnings.simplefilter('always');"
            " s = build_scenario(ge1997_config(2, t_final=0.01));"
            " aa.simulate(s.plant, s.controller, s.reference, q0=s.q0, t_final=0.01, backend='numba')"]
@@ -193,7 +193,7 @@ def test_robust_term_every_switching_on_both_paths(switching, layer):
 
 def test_chunked_compiled_loop_is_exact_and_reports_progress():
     """The compiled loop paused every few steps and resumed gives bit-identical results."""
-    from adaptarm.compiled.backend import run_closed_loop
+    from adaptarm.sim.compiled_loop import run_closed_loop
 
     scn = build_scenario(ge1997_config(2, t_final=1.0))
     y0 = np.concatenate([scn.q0, np.zeros(2), scn.controller.init_state()])
@@ -232,7 +232,7 @@ def test_condition_number_agrees_with_numpy_through_the_singularity_cut_off():
         F, det = a * a + b * b + c * c + d * d, abs(a * d - b * c)
         Fd, dd = (Decimal(x.numerator) / Decimal(x.denominator) for x in (F, det))
         exact = float((Fd + (Fd * Fd - 4 * dd * dd).sqrt()) / (2 * dd))
-        got = kernels._cond2(J, A)
+        got = kernels.cond2(J, A)
         ref = np.linalg.cond(J)
         assert abs(got - exact) <= max(1e-13, eps * exact) * exact, (q2, got, exact)
         assert abs(ref - exact) <= max(1e-13, eps * exact) * exact, (q2, ref, exact)
@@ -243,7 +243,7 @@ def test_condition_number_agrees_with_numpy_through_the_singularity_cut_off():
     V, _ = np.linalg.qr(rng.normal(size=(6, 6)))
     for smallest in (1e-3, 1e-7, 1.2e-8, 9e-9):
         J = U @ np.diag([1.0, 0.7, 0.3, 0.1, 0.05, smallest]) @ V.T
-        assert abs(kernels._cond2(J, np.zeros((6, 6))) - np.linalg.cond(J)) <= 1e-6 * np.linalg.cond(J)
+        assert abs(kernels.cond2(J, np.zeros((6, 6))) - np.linalg.cond(J)) <= 1e-6 * np.linalg.cond(J)
 
 
 def test_both_paths_flag_the_same_samples_singular_at_the_boundary():

@@ -93,10 +93,10 @@ def test_all_blocks_empty_and_no_rows():
 
 def test_flat_product_with_trailing_empty_blocks(rng):
     """Found by mutation testing: the controller's flat GL product keeps trailing empty blocks (zeros)."""
-    from adaptarm.gl import _flat_gl_product
+    from adaptarm.gl import flat_gl_product
 
     M = GLMatrix.from_blocks([[rng.normal(size=3), rng.normal(size=2)], [rng.normal(size=1), []]])
     B = GLMatrix.from_blocks([[rng.normal(size=3), rng.normal(size=2)], [rng.normal(size=1), []]])
-    flat = _flat_gl_product(M.layout, M.data, B.data)
+    flat = flat_gl_product(M.layout, M.data, B.data)
     np.testing.assert_allclose(flat, gl_product(M, B), rtol=1e-14)
     assert flat.shape == (2, 2) and flat[1, 1] == 0.0

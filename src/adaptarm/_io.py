@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import stat
 import tempfile
 from pathlib import Path
@@ -26,18 +27,6 @@ class OutputError(AdaptarmError, OSError):
     """An output path cannot be created or written."""
 
 
-_UMASK: int | None = None
-
-
-def _file_mode() -> int:
-    """The mode ``open(..., "w")`` would give a new file: 0o666 less the process umask."""
-    global _UMASK
-    if _UMASK is None:
-        _UMASK = os.umask(0o022)
-        os.umask(_UMASK)
-    return 0o666 & ~_UMASK
-
-
 def os_error_message(exc: OSError, path=None) -> str:
     """``PATH: reason`` for an OS error, on one line."""
     where = path if path is not None else (exc.filename or "")
@@ -49,11 +38,19 @@ def os_error_message(exc: OSError, path=None) -> str:
 def atomic_path(path, suffix: str = ".tmp"):
     """Yield a unique temporary path beside ``path``; on normal exit it replaces ``path``."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-    os.close(fd)
+    # created as ``open(..., "w")`` would create it (mode 0o666 less the umask, applied by the
+    # kernel: the process umask is never read or changed), exclusively, under a random name
+    for _ in range(100):
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}{suffix}"
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            break
+        except FileExistsError:
+            continue
+    else:  # pragma: no cover - 100 collisions of 48 random bits
+        raise FileExistsError(f"{path.parent}: no free temporary name")
     try:
         yield Path(tmp)
-        os.chmod(tmp, _file_mode())
         os.replace(tmp, path)
     finally:
         with contextlib.suppress(FileNotFoundError):

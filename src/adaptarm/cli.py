@@ -16,6 +16,7 @@ from pathlib import Path
 
 from ._io import os_error_message, prepare_output_dir
 from .errors import AdaptarmError
+from .status import exit_code
 
 STUDIES = ("ge1997",)
 
@@ -82,8 +83,7 @@ def cmd_reproduce(args) -> int:
         print(f"{name:>12}: rms error {m['rms_error']:.4f} m, rms 4–10 s {_num(m.get('rms_error_4_10'), '.4f')} m,"
               f" ‖Ĝx‖ final rel. error {_num(m['gx_final_relative_error'], '.3f')}  [{m['status']}]")
     print(f"wrote {out}/" + ("fig02.png … fig10.png, " if not args.no_figures else "") + "metrics.json")
-    bad = [n for n, m in metrics["cases"].items() if m["status"] != "success"]
-    return 1 if bad else 0
+    return max(exit_code(m["status"]) for m in metrics["cases"].values())
 
 
 def cmd_simulate(args) -> int:
@@ -108,8 +108,7 @@ def cmd_simulate(args) -> int:
         return 2
     if not res.ok:
         print(f"adaptarm: run stopped early: {res.status}: {res.message} (results up to then saved in {out})", file=sys.stderr)
-        return 1
-    return 0
+    return exit_code(res.status)
 
 
 def cmd_plot(args) -> int:
@@ -374,9 +373,10 @@ def main(argv=None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    warnings.showwarning = _one_line_warning  # library warnings (e.g. a stability margin) as one line
     try:
-        return args.func(args)
+        with warnings.catch_warnings():  # restored on return: a caller's own hook is left as it was
+            warnings.showwarning = _one_line_warning  # library warnings (e.g. a stability margin) as one line
+            return args.func(args)
     except AdaptarmError as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"adaptarm: error: {msg}", file=sys.stderr)

@@ -28,7 +28,7 @@ import numpy as np
 
 from .errors import ShapeError
 
-__all__ = ["GLLayout", "GLMatrix", "gl_product", "gl_row_product"]
+__all__ = ["GLLayout", "GLMatrix", "gl_product", "gl_row_product", "flat_gl_product"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,7 +126,8 @@ class GLMatrix:
         return self.data[self.layout.row_slice(k)]
 
 
-def _flat_gl_product(layout: GLLayout, theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
+def flat_gl_product(layout: GLLayout, theta: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """The GL product (2.6) on flat arrays: ``theta`` and ``xi`` laid out by ``layout``, one sum per element."""
     rows, cols = layout.shape
     out = np.bincount(layout.segment, weights=theta * xi, minlength=rows * cols)
     return out.reshape(rows, cols)
@@ -142,7 +143,7 @@ def gl_product(theta, xi) -> np.ndarray:
         raise ShapeError(
             f"GL product needs equal layouts, got {theta.layout.sizes.tolist()} and {xi.layout.sizes.tolist()}"
         )
-    return _flat_gl_product(theta.layout, theta.data, xi.data)
+    return flat_gl_product(theta.layout, theta.data, xi.data)
 
 
 def gl_row_product(gamma, xi: GLMatrix, k: int) -> np.ndarray:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 
+from . import signals
 from .errors import ConfigError
 
 __all__ = ["MAX_STEPS", "MAX_RECORD_BYTES", "MAX_NODES", "MAX_RUNS", "MAX_CONFIG_BYTES", "MAX_TOML_DEPTH", "MAX_NAME_CHARS",
@@ -36,9 +37,9 @@ MAX_CONFIG_BYTES = 2**20
 MAX_TOML_DEPTH = 32
 MAX_NAME_CHARS = 128
 
-# bytes per recorded sample: the numeric columns plus, on the numpy path, one small array object
-# per signal (about 112 bytes each for the 23 signals)
-_SAMPLE_OVERHEAD = 23 * 112
+# bytes per recorded sample: the numeric columns (from the signal table) plus a margin of about
+# 112 bytes per signal for the numpy path's per-sample work
+_SAMPLE_OVERHEAD = len(signals.TABLE) * 112
 
 
 def _human(nbytes: float) -> str:
@@ -56,7 +57,7 @@ def check_run_size(t_final: float, dt: float, record_every: int, n: int, m: int,
         raise ConfigError(dt_field, f"t_final / dt = {t_final:g} / {dt:g} is {steps:.3g} steps, more than the"
                           f" {MAX_STEPS:.0e} a run may take; lengthen dt or shorten t_final")
     samples = steps // max(1, int(record_every)) + 2
-    width = 1 + 3 * n + 9 * m + 10
+    width = signals.sample_width(n, m)
     nbytes = samples * (8 * width + _SAMPLE_OVERHEAD)
     if nbytes > MAX_RECORD_BYTES:
         raise ConfigError("solver.record_every", f"recording {samples:.3g} samples would take about {_human(nbytes)},"

@@ -79,6 +79,11 @@ class Circle(Reference):
         xdd[a0], xdd[a1] = -rho * w * w * c, -rho * w * w * s
         return x, xd, xdd
 
+    def compiled_form(self):
+        """``(centre, [ρ, ω, φ, a₀, a₁])``: the arrays the compiled reference reads."""
+        return (np.asarray(self.center, float),
+                np.array([self.radius, self.omega, self.phase, self.axes[0], self.axes[1]], float))
+
     def describe(self):
         return {"type": "circle", "center": list(self.center), "radius": self.radius, "omega": self.omega,
                 "phase": self.phase, "axes": list(self.axes)}
@@ -101,6 +106,10 @@ class Setpoint(Reference):
 
     def evaluate(self, t):
         return self._x.copy(), np.zeros(self.dim), np.zeros(self.dim)
+
+    def compiled_form(self):
+        """``(target, [0, 0, 0, 0, a₁])``: a circle of radius zero for the compiled reference."""
+        return np.asarray(self.target, float), np.array([0.0, 0.0, 0.0, 0.0, 1.0 if self.dim > 1 else 0.0])
 
     def describe(self):
         return {"type": "setpoint", "target": list(self.target)}

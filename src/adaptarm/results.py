@@ -1,7 +1,7 @@
 """Simulation results: the container, tracking metrics, and saving/loading.
 
 A :class:`SimulationResult` holds the recorded signals (one row per sample, see
-:data:`SIGNALS`), the final controller state, the run's status and the full
+:data:`adaptarm.signals.TABLE`), the final controller state, the run's status and the full
 configuration it came from. It saves to a compressed ``.npz`` whose ``__meta__``
 entry (JSON) marks it as an adaptarm result and embeds the config; :func:`load_result`
 refuses files that are truncated or not ours with a one-line
@@ -22,37 +22,14 @@ import numpy as np
 
 from ._io import atomic_path, atomic_write
 from .errors import ResultFileError
+from .signals import SIGNALS, VECTORS
+from .status import Status
 
 __all__ = ["SimulationResult", "SIGNALS", "tracking_metrics", "load_result", "write_json", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "adaptarm-result"
 FORMAT_VERSION = 1
 
-SIGNALS = {
-    "q": "joint positions (rad)",
-    "qd": "joint velocities (rad/s)",
-    "x": "task position from the plant's kinematics",
-    "xdot": "task velocity J q̇ from the plant's kinematics",
-    "x_d": "desired task position",
-    "xdot_d": "desired task velocity",
-    "tau": "joint torques applied",
-    "Fx": "task-space force commanded (eq. 5.4)",
-    "r": "filtered error r (eq. 5.3), controller's view",
-    "e": "task position error x_d - x (eq. 5.1), true",
-    "Dx_norm": "Frobenius norm of the plant's D_x (eq. 4.3)",
-    "Dx_hat_norm": "Frobenius norm of the network estimate D̂_x",
-    "Cx_norm": "Frobenius norm of the plant's C_x (eq. 4.4)",
-    "Cx_hat_norm": "Frobenius norm of Ĉ_x",
-    "Gx_norm": "Euclidean norm of the plant's G_x (eq. 4.5)",
-    "Gx_hat_norm": "Euclidean norm of Ĝ_x",
-    "Gx": "plant's G_x (eq. 4.5)",
-    "Gx_hat": "network estimate Ĝ_x",
-    "V_r": "r-part of the Lyapunov function, ½ rᵀ D_x r (eq. 5.9)",
-    "V": "full Lyapunov function (5.9) when ideal weights are given, else NaN",
-    "weight_norm": "Euclidean norm of the controller's weight vector",
-    "payload": "payload mass carried by the plant (kg)",
-    "cond_J": "condition number of the plant's Jacobian",
-}
 
 
 @dataclass
@@ -76,7 +53,7 @@ class SimulationResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == "success"
+        return self.status == Status.SUCCESS.label
 
     @property
     def error_norm(self) -> np.ndarray:
@@ -124,7 +101,6 @@ def _json_default(o):
 MAX_RESULT_BYTES = 4 * 2**30
 MAX_META_BYTES = 64 * 2**20
 
-_VECTOR_SIGNALS = ("q", "qd", "tau", "x", "xdot", "x_d", "xdot_d", "Fx", "r", "e", "Gx", "Gx_hat")
 
 
 def _npz_entries(path: Path) -> dict:
@@ -209,7 +185,7 @@ def load_result(path) -> SimulationResult:
     for k, v in signals.items():
         if v.ndim == 0 or v.shape[0] != t.shape[0]:
             raise ResultFileError(f"{path}: signal {k!r} has shape {v.shape}, expected {t.shape[0]} samples")
-        if k in _VECTOR_SIGNALS and v.ndim != 2:
+        if k in VECTORS and v.ndim != 2:
             raise ResultFileError(f"{path}: signal {k!r} has shape {v.shape}, expected (samples, components)")
     for k in ("q", "qd"):
         if k in signals and signals[k].shape[1:] != signals.get("q", signals[k]).shape[1:]:
@@ -267,11 +243,11 @@ def tracking_metrics(result: SimulationResult, windows=((0.0, 4.0), (4.0, 10.0))
     return out
 
 
-def _clean(o):
+def json_safe(o):
     if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
+        return {k: json_safe(v) for k, v in o.items()}
     if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
+        return [json_safe(v) for v in o]
     if isinstance(o, (float, np.floating)):
         return float(o) if np.isfinite(o) else None
     if isinstance(o, np.integer):
@@ -283,4 +259,4 @@ def write_json(path, obj) -> Path:
     """Write strict JSON (non-finite numbers become ``null``) atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    return atomic_write(path, json.dumps(_clean(obj), indent=2, allow_nan=False) + "\n")
+    return atomic_write(path, json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")

@@ -701,7 +701,7 @@ def _inverse(A, Ainv, W):
 
 
 @kernel()
-def _cond2(J, A):
+def cond2(J, A):
     """2-norm condition number of square ``J`` as σ_max/σ_min, the singular values by one-sided
     (Hestenes) Jacobi rotations of J's columns in the work matrix ``A``.
 
@@ -840,7 +840,7 @@ def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
     cond = np.inf
     ok = False
     if m == n:
-        cond = _cond2(Jp, pm[5, :m, :m])
+        cond = cond2(Jp, pm[5, :m, :m])
         if analysis and math.isfinite(cond) and cond <= max_cond:
             ok = _inverse(Jp, pm[6, :m, :m], pm[7, :m, :m])
     if ok:

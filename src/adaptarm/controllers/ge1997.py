@@ -82,7 +82,7 @@ import numpy as np
 
 from .._checks import finite_array, gain_matrix
 from ..errors import ConfigError, ShapeError
-from ..gl import _flat_gl_product
+from ..gl import flat_gl_product
 from ..rbf import ElementwiseRBF
 from .gains import as_row_gains
 
@@ -240,6 +240,21 @@ class RBFTaskSpaceController:
         self._C_row, self._C_col = C_net.layout.row_of, C_net.layout.col_of
         self._G_row = G_net.layout.row_of
 
+    # ------------------------------------------------------------------ compiled form
+    def compiled_obstacle(self) -> str:
+        """Why this controller has no compiled form ("" when it has one: :meth:`compiled_form`)."""
+        if type(self) is not RBFTaskSpaceController:
+            return f"controller {type(self).__name__} has no compiled form"
+        if any(g.kind != "diagonal" for g in (self.Gamma, self.Q, self.N)):
+            return "full-block adaptation gains run on the numpy path"
+        return ""
+
+    def compiled_form(self):
+        """The controller packed for the compiled kernels (:func:`adaptarm.controllers.packed.pack_controller`)."""
+        from .packed import pack_controller
+
+        return pack_controller(self)
+
     # ------------------------------------------------------------------ state
     def init_state(self) -> np.ndarray:
         """Initial state ``[θ̂ | α̂ | β̂]`` (plus ``ε``, zero, with ``saturation = "augmented"``), a fresh copy."""
@@ -287,9 +302,9 @@ class RBFTaskSpaceController:
         xi = self.D_net.evaluate(q)
         zeta = self.C_net.evaluate(np.concatenate([q, qd]))
         eta = self.G_net.evaluate(q)
-        Dx_hat = _flat_gl_product(self.D_net.layout, theta, xi)  # (4.14) without E_D
-        Cx_hat = _flat_gl_product(self.C_net.layout, alpha, zeta)  # (4.15)
-        Gx_hat = _flat_gl_product(self.G_net.layout, beta, eta)[:, 0]  # (4.16)
+        Dx_hat = flat_gl_product(self.D_net.layout, theta, xi)  # (4.14) without E_D
+        Cx_hat = flat_gl_product(self.C_net.layout, alpha, zeta)  # (4.15)
+        Gx_hat = flat_gl_product(self.G_net.layout, beta, eta)[:, 0]  # (4.16)
         Fx = Dx_hat @ xr_ddot + Cx_hat @ xr_dot + Gx_hat + self.K @ r  # (5.4)
         if self.ks:
             Fx = Fx + self.ks * self._switch(r)

@@ -39,8 +39,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..compiled.select import BACKENDS, choose_backend, enforce
 from ..errors import ConfigError, ShapeError
 from .ge1997 import RBFTaskSpaceController
+from .packed import controller_work
 
 __all__ = ["RealtimeStepper", "StepOutput"]
 
@@ -67,7 +69,7 @@ class RealtimeStepper:
     def __init__(self, controller: RBFTaskSpaceController, dt: float, backend: str = "auto"):
         if not (np.isfinite(dt) and dt > 0):
             raise ConfigError("dt", f"sample period must be finite and > 0, got {dt}")
-        if backend not in ("auto", "numpy", "numba"):
+        if backend not in BACKENDS:
             raise ConfigError("backend", f"expected 'auto', 'numpy' or 'numba', got {backend!r}")
         if not isinstance(controller, RBFTaskSpaceController):
             raise ConfigError("controller", f"the real-time stepper runs the paper's controller, not"
@@ -79,38 +81,25 @@ class RealtimeStepper:
         self.backend = "numpy"
         self.fallback_reason = ""
         self._last = None
-        if backend != "numpy":
-            from .. import compiled
+        choice = enforce(backend, choose_backend(backend, controller), field="solver.backend")
+        self.fallback_reason = choice.reason
+        if choice.backend == "numba":
+            from ..compiled import kernels, note_compile
 
-            if not compiled.available():
-                self.fallback_reason = "numba is not installed (extra 'fast')"
-            elif type(controller) is not RBFTaskSpaceController:
-                self.fallback_reason = f"{type(controller).__name__} has no compiled form"
-            elif not all(g.kind == "diagonal" for g in (controller.Gamma, controller.Q, controller.N)):
-                self.fallback_reason = "full-block adaptation gains run on the numpy path"
-            if self.fallback_reason:
-                if backend == "numba":
-                    raise ConfigError("solver.backend", f"no compiled form: {self.fallback_reason}")
-            else:
-                from ..compiled import kernels
-                from ..compiled.backend import controller_work, pack_controller
-
-                self._k = kernels
-                self._chain = hasattr(controller.kinematics, "chain_parameters") and \
-                    controller.kinematics.chain_parameters() is not None
-                self._kernel = kernels.realtime_step if self._chain else kernels.realtime_step_xj
-                from ..compiled import note_compile
-
-                note_compile(self._kernel)
-                self._packed = pack_controller(controller)
-                self._work = controller_work(controller)
-                # plain tuples across the call: see kernels.realtime_step
-                self._args = (tuple(self._packed), tuple(self._work))
-                self.backend = "numba"
-                # compile (or load from cache) now, not in the first control period
-                w = controller.init_state()
-                zn, zm = np.zeros(self.n), np.zeros(self.m)
-                self._advance(zn, zn, (zm, zm, zm), w, w.copy())
+            self._k = kernels
+            self._chain = hasattr(controller.kinematics, "chain_parameters") and \
+                controller.kinematics.chain_parameters() is not None
+            self._kernel = kernels.realtime_step if self._chain else kernels.realtime_step_xj
+            note_compile(self._kernel)
+            self._packed = controller.compiled_form()
+            self._work = controller_work(controller)
+            # plain tuples across the call: see kernels.realtime_step
+            self._args = (tuple(self._packed), tuple(self._work))
+            self.backend = "numba"
+            # compile (or load from cache) now, not in the first control period
+            w = controller.init_state()
+            zn, zm = np.zeros(self.n), np.zeros(self.m)
+            self._advance(zn, zn, (zm, zm, zm), w, w.copy())
         self._w = controller.init_state()
         self._w_next = self._w.copy()
 

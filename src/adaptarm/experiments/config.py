@@ -575,7 +575,7 @@ def read_toml(path, what: str = "config") -> dict:
     return data
 
 
-def _resolve_paths(data: dict, folder: Path) -> dict:
+def resolve_paths(data: dict, folder: Path) -> dict:
     """File paths in a config (``robot.path``, ``solver.mjcf``, networks' ``samples_from``) taken
     relative to the config file's folder, as a user reading the file expects."""
 
@@ -605,7 +605,7 @@ def load_config(path) -> ScenarioConfig:
         kind = "comparison" if "controllers" in data else "sweep" if "parameters" in data else "comparison or sweep"
         cmd = {"comparison": "adaptarm compare", "sweep": "adaptarm sweep"}.get(kind, "adaptarm compare / adaptarm sweep")
         raise ConfigError("", f"{path} is a {kind} file, not a scenario: run it with {cmd}")
-    return parse_config(_resolve_paths(data, path.parent.resolve()))
+    return parse_config(resolve_paths(data, path.parent.resolve()))
 
 
 def _split(field: str):

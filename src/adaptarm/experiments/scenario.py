@@ -8,6 +8,7 @@ The scenario keeps the *plant* (true model, payload schedule) apart from the
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -157,7 +158,7 @@ def _kinematics(cfg, plant):
     return kin.with_lengths(tuple(lengths))
 
 
-def _torque_limits(cfg: ScenarioConfig, plant: RobotModel):
+def torque_limits(cfg: ScenarioConfig, plant: RobotModel):
     """The torque limits a saturation-aware controller assumes: ``controller.tau_limits``, else
     ``faults.tau_max``, else the MuJoCo model's actuators (a one-line error if none is known)."""
     c = cfg.controller
@@ -196,7 +197,7 @@ def build_controller(cfg: ScenarioConfig, plant: RobotModel):
                 kin, D, C, G, K=c.K, Lambda=c.Lambda, ks=c.ks, switching=c.switching,
                 boundary_layer=c.boundary_layer, Gamma=c.Gamma, Q=c.Q, N=c.N, adapt=c.adapt,
                 sigma_mod=c.sigma_mod, e_mod=c.e_mod, projection_radius=c.projection_radius, dead_zone=c.dead_zone,
-                saturation=c.saturation, tau_limits=_torque_limits(cfg, plant) if c.saturation != "none" else None,
+                saturation=c.saturation, tau_limits=torque_limits(cfg, plant) if c.saturation != "none" else None,
                 augmentation_bandwidth=c.augmentation_bandwidth,
             )
         if c.type == "pd":
@@ -338,7 +339,7 @@ def _user_mjcf(scn: Scenario, shape: dict):
 
     s = scn.config.solver
     try:
-        xml = read_user_file(s.mjcf, "MJCF", 64 * 2**20).decode("utf-8")
+        read_user_file(s.mjcf, "MJCF", 64 * 2**20).decode("utf-8")  # the size cap and a text check first
     except ConfigError as exc:
         raise ConfigError("solver.mjcf", exc.message) from None
     except UnicodeDecodeError:
@@ -354,14 +355,9 @@ def _user_mjcf(scn: Scenario, shape: dict):
     else:
         joints = None
     try:
-        import os
-
-        cwd = os.getcwd()
-        os.chdir(os.path.dirname(os.path.abspath(s.mjcf)))  # MJCF includes and assets are relative to the file
-        try:
-            mj = MujocoPlant(xml, physics_dt=s.physics_dt, payload=getattr(plant, "payload", 0.0), joints=joints, **shape)
-        finally:
-            os.chdir(cwd)
+        # loaded from its path: MJCF includes and assets resolve relative to the file
+        mj = MujocoPlant(Path(s.mjcf), physics_dt=s.physics_dt, payload=getattr(plant, "payload", 0.0), joints=joints,
+                         **shape)
     except ConfigError as exc:
         if exc.field == "solver.joints" and s.joints is None:
             raise ConfigError("solver.mjcf", f"the MJCF's joints do not match the robot's: {exc.message}") from None
@@ -376,9 +372,9 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
     """Simulate a built scenario with its solver settings; the config is embedded in the result.
 
     ``solver.mode`` picks the paper's continuous co-simulation or the sampled-data loop
-    (:func:`adaptarm.sim.plant.simulate_sampled`); MuJoCo always runs sampled.
+    (:func:`adaptarm.sim.simulate_sampled`); MuJoCo always runs sampled.
     """
-    from ..sim.plant import ModelPlant, simulate_sampled
+    from ..sim import ModelPlant, simulate_sampled
 
     s = scn.config.solver
     mode = s.mode or ("sampled" if s.plant == "mujoco" else "continuous")

@@ -213,9 +213,9 @@ def run_identity(base: dict, point: dict) -> str:
 
 
 def _atomic_json(path: Path, obj):
-    from ..results import _clean
+    from ..results import json_safe
 
-    atomic_write(path, json.dumps(_clean(obj), allow_nan=False))
+    atomic_write(path, json.dumps(json_safe(obj), allow_nan=False))
 
 
 def run_point(base: dict, point: dict, runs_dir: str, rid: str | None = None) -> dict:

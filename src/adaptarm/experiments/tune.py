@@ -30,12 +30,15 @@ parts, parameters, wall time) and ``DIR/history.png`` (Optuna's optimisation his
 
 from __future__ import annotations
 
+import contextlib
+
 import copy
 import csv
 import hashlib
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -73,10 +76,19 @@ def _optuna():
     except ImportError:
         raise MissingExtraError("adaptarm tune", "tune") from None
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    import warnings
-
-    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)  # the storage heartbeat
     return optuna
+
+
+@contextlib.contextmanager
+def _quiet_trials(optuna):
+    """Warnings scoped to a tuning run (restored after it): Optuna's storage heartbeat is
+    experimental, and each trial's stability margins are checked, not printed."""
+    from ..stability import StabilityWarning
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+        warnings.simplefilter("ignore", StabilityWarning)
+        yield
 
 
 def tune_space(cfg_dict: dict, m: int, k: int, defaults: dict | None = None) -> tuple[dict, dict]:
@@ -246,12 +258,22 @@ def _worker(args):
     optuna = _optuna()
     study = optuna.load_study(study_name=name, storage=_storage(optuna, url),
                               sampler=optuna.samplers.TPESampler(seed=seed))
-    study.optimize(_Runner(base, space, options, m, k, window, limits), n_trials=n_trials, catch=())
+    with _quiet_trials(optuna):
+        study.optimize(_Runner(base, space, options, m, k, window, limits), n_trials=n_trials, catch=())
     return n_trials
 
 
 def run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: str | None = None,
              scheduler: str | None = None, progress=None) -> dict:
+    """Add ``trials`` trials to the study in ``out_dir`` (created or continued); write the outputs
+    (:func:`_run_tune`, with the tuning run's warnings scoped to it)."""
+    with _quiet_trials(_optuna()):
+        return _run_tune(config_path, out_dir, trials, workers=workers, storage=storage, scheduler=scheduler,
+                         progress=progress)
+
+
+def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: str | None = None,
+              scheduler: str | None = None, progress=None) -> dict:
     """Add ``trials`` trials to the study in ``out_dir`` (created or continued); write the outputs.
 
     ``workers`` local processes, or with ``scheduler`` (a Dask scheduler address; extra
@@ -259,16 +281,12 @@ def run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: st
     default SQLite file must then be on a file system every Dask worker sees; else give
     ``storage``, e.g. a PostgreSQL URL).
     """
-    from ..stability import StabilityWarning
-    from .config import read_toml, _resolve_paths
-    from .scenario import build_scenario, _torque_limits
+    from .config import read_toml, resolve_paths
+    from .scenario import build_scenario, torque_limits
 
     optuna = _optuna()
-    import warnings
-
-    warnings.simplefilter("ignore", StabilityWarning)  # each trial's margins are checked, not printed
     path = Path(config_path)
-    raw = _resolve_paths(read_toml(path, "config"), path.parent.resolve())
+    raw = resolve_paths(read_toml(path, "config"), path.parent.resolve())
     cfg = parse_config(raw)
     if cfg.controller.type != "ge1997":
         raise ConfigError("controller.type", "adaptarm tune tunes the paper's controller (type = \"ge1997\")")
@@ -283,7 +301,7 @@ def run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: st
     if not (len(window) == 2 and 0 <= window[0] < window[1] <= tf):
         raise ConfigError("tune.window", f"expected [start, end] inside [0, {tf:g}] s, got {list(window)}")
     try:
-        limits = _torque_limits(cfg, scn.plant) if (cfg.faults.tau_max is not None or cfg.solver.plant == "mujoco") else None
+        limits = torque_limits(cfg, scn.plant) if (cfg.faults.tau_max is not None or cfg.solver.plant == "mujoco") else None
         limits = None if limits is None else np.broadcast_to(np.asarray(limits, float), (scn.plant.n_joints,))
     except ConfigError:
         limits = None

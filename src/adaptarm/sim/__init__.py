@@ -2,8 +2,8 @@
 
 from .events import Event, PayloadChange
 from .integrators import rk4_step
-from .plant import ModelPlant, Plant, simulate_sampled
-from .simulate import SOLVERS, simulate
+from .plant import ModelPlant, Plant
+from .simulate import SOLVERS, simulate, simulate_sampled
 
 
 def __getattr__(name):  # optional plants, imported when asked for (they need extras)

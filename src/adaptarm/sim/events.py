@@ -33,6 +33,8 @@ class PayloadChange(Event):
 
     t: float
     mass: float
+    #: the compiled loop runs it (one plant epoch per segment); a subclass that changes more sets False
+    compiled = True
 
     def __post_init__(self):
         if not np.isfinite(self.t) or self.t < 0:

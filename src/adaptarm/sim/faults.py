@@ -66,6 +66,15 @@ class Faults:
         return self.ext_force_step is not None or self.ext_force_amplitude is not None
 
     @property
+    def has_friction(self) -> bool:
+        return bool(np.any(np.asarray(self.viscous)) or np.any(np.asarray(self.coulomb)))
+
+    @property
+    def only_sensing_and_saturation(self) -> bool:
+        """Only sensor noise and torque saturation: what a plant that advances itself supports."""
+        return not (self.delay or self.has_ext_force or self.has_friction)
+
+    @property
     def has_noise(self) -> bool:
         return bool(self.noise_q or self.noise_qd)
 

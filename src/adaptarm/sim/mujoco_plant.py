@@ -31,6 +31,8 @@ matrix and bias forces against eq. 6.1.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from ..errors import ConfigError, MissingExtraError
@@ -151,9 +153,11 @@ class MujocoPlant:
                  extra_weight: dict | None = None, joints=None, armature=None, damping=None,
                  use_actuators: bool = True):
         mujoco = _mj()
-        if isinstance(xml, str):
+        if isinstance(xml, (str, os.PathLike)):
             try:
-                self.model = mujoco.MjModel.from_xml_string(xml)
+                # a path: includes and assets resolve relative to the file (no change of directory)
+                self.model = (mujoco.MjModel.from_xml_path(os.fspath(xml)) if isinstance(xml, os.PathLike)
+                              else mujoco.MjModel.from_xml_string(xml))
             except Exception as exc:  # MuJoCo reports XML problems as ValueError with a long message
                 raise ConfigError("solver.mjcf", f"MuJoCo cannot load this model ({str(exc).splitlines()[0]})") from None
         else:

@@ -1,0 +1,105 @@
+"""The one backend decision: which path runs a loop, and why.
+
+:func:`choose_backend` is a pure function of what is asked for and what the objects offer; the
+continuous loop, the sampled loop and :class:`~adaptarm.controllers.RealtimeStepper` all call it
+and none decides again. It reads capabilities, never types:
+
+* a controller with a compiled form has ``compiled_obstacle()`` returning ``""`` (else why not);
+* a plant or kinematics with a compiled form has ``chain_parameters()`` returning a dict (a
+  planar chain: the paper's arm, :class:`~adaptarm.robots.PlanarArm`);
+* a reference with one has ``compiled_form()`` returning its arrays;
+* an event with one has ``compiled = True`` (a payload change).
+
+The whole-loop path (``loop=`` given: the continuous RK4 co-simulation) needs all of them; the
+controller-only path (``loop=None``: the sampled loop and the real-time step) needs the
+controller alone, with any kinematics.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from ..errors import ConfigError, MissingExtraError
+from . import available, fallback
+
+__all__ = ["BACKENDS", "Choice", "LoopNeeds", "choose_backend", "enforce"]
+
+BACKENDS = ("auto", "numpy", "numba")
+
+
+class LoopNeeds(NamedTuple):
+    """What a whole compiled loop would have to run besides the controller."""
+
+    plant: object
+    reference: object
+    events: tuple = ()
+    method: str = "rk4"
+    faults: object = None
+    ideal_weights: object = None
+
+
+class Choice(NamedTuple):
+    backend: str  # "numpy" or "numba"
+    reason: str  # why the numpy path, when it was not asked for; "" otherwise
+
+
+def _chain(obj) -> bool:
+    fn = getattr(obj, "chain_parameters", None)
+    return fn is not None and fn() is not None
+
+
+def _obstacle(controller, loop: LoopNeeds | None) -> str:
+    if not available():
+        return "numba is not installed"
+    probe = getattr(controller, "compiled_obstacle", None)
+    if probe is None:
+        return f"controller {type(controller).__name__} has no compiled form"
+    why = probe()
+    if why:
+        return why
+    if loop is None:
+        return ""
+    f = loop.faults
+    if loop.method != "rk4":
+        return f"solver {loop.method!r} runs on the numpy path (the compiled path is RK4)"
+    if loop.ideal_weights is not None:
+        return "recording V with ideal weights runs on the numpy path"
+    if f is not None and (f.delay or f.has_ext_force or f.has_friction):
+        return "delay, friction and external forces run on the numpy path"
+    if not _chain(loop.plant):
+        return f"plant {type(loop.plant).__name__} has no compiled form"
+    if not _chain(controller.kinematics):
+        return "controller kinematics has no compiled form"
+    ref = getattr(loop.reference, "compiled_form", None)
+    if ref is None or ref() is None:
+        return f"reference {type(loop.reference).__name__} has no compiled form"
+    if not all(getattr(e, "compiled", False) for e in loop.events):
+        return "only payload events have a compiled form"
+    return ""
+
+
+def choose_backend(requested: str, controller, loop: LoopNeeds | None = None) -> Choice:
+    """``Choice(backend, reason)`` for ``requested`` in ``"auto"``, ``"numpy"``, ``"numba"``.
+
+    ``"numpy"`` is always taken as asked; otherwise the compiled path is taken when everything
+    the loop needs has a compiled form, and the numpy path with the first obstacle as the reason
+    when not (:func:`enforce` turns that into an error for ``"numba"``).
+    """
+    if requested not in BACKENDS:
+        raise ConfigError("solver.backend", f"expected 'auto', 'numpy' or 'numba', got {requested!r}")
+    if requested == "numpy":
+        return Choice("numpy", "")
+    why = _obstacle(controller, loop)
+    return Choice("numba", "") if not why else Choice("numpy", why)
+
+
+def enforce(requested: str, choice: Choice, *, field: str = "solver.backend") -> Choice:
+    """Act on a :class:`Choice`: an explicit ``"numba"`` that cannot be had is an error (a missing
+    extra, or the obstacle named), an ``"auto"`` that falls back says why once (FallbackWarning)."""
+    if choice.backend == "numpy" and choice.reason:
+        if requested == "numba":
+            if choice.reason == "numba is not installed":
+                raise MissingExtraError("the compiled backend", "fast")
+            raise ConfigError(field, f"no compiled form: {choice.reason}")
+        fallback(choice.reason)
+    return choice

@@ -1,0 +1,107 @@
+"""The paper's controller in the compiled kernels' form: packing, weight collapse, work arrays.
+
+:func:`pack_controller` is the controller's compiled form (:meth:`RBFTaskSpaceController.compiled_form`):
+the structure :class:`adaptarm.compiled.kernels.Controller` whose layout :mod:`adaptarm.compiled.kernels`
+documents. It lives with the controller because it reads the controller's own fields; the kernels
+below it know nothing of the class.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .ge1997 import SATURATION, SWITCHING, RBFTaskSpaceController
+
+__all__ = ["pack_controller", "collapse_weights", "controller_work"]
+
+
+def pack_controller(ctl: RBFTaskSpaceController):
+    """The controller as a :class:`kernels.Controller` (its layout is documented in :mod:`.kernels`)."""
+    from ..compiled.kernels import Controller
+
+    n, m = ctl.n, ctl.m
+    chain = getattr(ctl.kinematics, "chain_parameters", None)
+    kin = (chain() if chain is not None else None) or {"lengths": np.zeros(n), "pose": False}  # x, J supplied by the caller
+    cents, sigs, blks = [], [], []
+    ranges = []
+    u0 = 0
+    w0 = 0
+    for kind, net in enumerate((ctl.D_net, ctl.C_net, ctl.G_net)):
+        c, s, blocks = net.node_table()
+        padded = np.zeros((c.shape[0], 2 * n))
+        padded[:, : c.shape[1]] = c
+        cents.append(padded)
+        sigs.append(s)
+        rows, cols = net.shape
+        off = net.layout.offsets
+        for e in range(rows * cols):
+            base, stride, ng, bias = blocks[e]
+            blks.append((w0 + off[e], u0 + base, stride, ng, bias, kind, e // cols, e % cols, 1))
+        ranges += [u0, u0 + c.shape[0]]
+        u0 += c.shape[0]
+        w0 += net.size
+    g = np.concatenate([ctl.Gamma.diagonal, ctl.Q.diagonal, ctl.N.diagonal])
+    gain = np.ascontiguousarray(np.stack([g, np.ones_like(g)]))  # gains; multiplicity 1: every weight stored
+    mats = np.ascontiguousarray(np.stack([ctl.K, ctl.Lambda, ctl._K_inv]))
+    ipar = np.array([int(ctl.adapt), int(bool(kin["pose"])), SWITCHING.index(ctl.switching), n, m, *ranges,
+                     SATURATION.index(ctl.saturation), ctl.n_weights], dtype=np.int64)
+    limits = ctl.tau_limits if ctl.tau_limits is not None else np.full(n, np.inf)
+    fpar = np.concatenate([[ctl.ks, ctl.boundary_layer or 1.0, ctl.sigma_mod, ctl.e_mod, ctl.projection_radius or 0.0,
+                            ctl.dead_zone], kin["lengths"], [ctl.augmentation_bandwidth], limits]).astype(float)
+    # centres transposed, one row per input coordinate: the distance loops then run over nodes (vectorised)
+    return Controller(np.ascontiguousarray(np.concatenate(cents).T), np.ascontiguousarray(np.concatenate(sigs)),
+                      np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 9)), gain, mats, ipar, fpar)
+
+
+def collapse_weights(ctl, w0):
+    """The exact reduction of identical weights: ``(ctl, w0, expand)``, a :class:`kernels.Controller`
+    and its initial weights that store once the weights of every block whose nodes are one
+    Gaussian (``stride = 0``), whose gains are equal and whose initial weights are equal — their derivatives (5.6)–(5.8) and every robust modification
+    are then equal too, so they stay equal for all time. The block keeps one stored weight with
+    multiplicity ``gaussians`` (the GL product multiplies by it; norms and the projection count it).
+    ``expand`` maps every full weight to its stored index (``w_full = w_stored[expand]``).
+    """
+    blk, gain, ipar = ctl.blk, ctl.gain, ctl.ipar
+    g, w0 = gain[0], np.asarray(w0, dtype=float)
+    new_blk, new_g, new_m, new_w, expand = [], [], [], [], np.empty(g.size, dtype=np.int64)
+    pos = 0
+    for row in blk:
+        lo, base, stride, ng, bias = (int(v) for v in row[:5])
+        seg = slice(lo, lo + ng)
+        same = ng > 1 and stride == 0 and np.all(g[seg] == g[lo]) and np.all(w0[seg] == w0[lo])
+        if same:
+            new_blk.append((pos, base, 0, 1, bias, *row[5:8], ng))
+            new_g.append(g[lo])
+            new_m.append(float(ng))
+            new_w.append(w0[lo])
+            expand[seg] = pos
+            pos += 1
+        else:
+            new_blk.append((pos, base, stride, ng, bias, *row[5:8], 1))
+            new_g.extend(g[seg])
+            new_m.extend([1.0] * ng)
+            new_w.extend(w0[seg])
+            expand[seg] = np.arange(pos, pos + ng)
+            pos += ng
+        if bias:
+            new_g.append(g[lo + ng])
+            new_m.append(1.0)
+            new_w.append(w0[lo + ng])
+            expand[lo + ng] = pos
+            pos += 1
+    ipar = ipar.copy()
+    ipar[12] = pos
+    ctl = ctl._replace(blk=np.ascontiguousarray(np.array(new_blk, dtype=np.int64).reshape(-1, 9)),
+                       gain=np.ascontiguousarray(np.stack([np.array(new_g), np.array(new_m)])), ipar=ipar)
+    return ctl, np.array(new_w), expand
+
+
+def controller_work(ctl: RBFTaskSpaceController):
+    """The work arrays of :func:`kernels.controller_eval`, a :class:`kernels.ControllerWork`."""
+    from ..compiled.kernels import ControllerWork
+
+    n, m = ctl.n, ctl.m
+    U = sum(net.node_table()[0].shape[0] for net in (ctl.D_net, ctl.C_net, ctl.G_net))
+    sig = np.zeros((13, max(m, 2 * n)))
+    sig[9, :] = 1.0  # SIG_ONE: the "v = 1" of the G networks' adaptation (5.8)
+    return ControllerWork(sig, np.zeros((m, n)), np.zeros((4, m, m)), np.zeros(2 * U), np.zeros(ctl.init_state().size))

@@ -1,0 +1,113 @@
+"""The continuous loop's compiled twin: packing the loop for :func:`adaptarm.compiled.kernels.closed_loop_rk4`
+and turning its recording matrix back into a :class:`~adaptarm.results.SimulationResult`.
+
+It mirrors :class:`adaptarm.sim.steppers.CoSimRK4` on the numpy path (the same segments between
+events, the same recording rule, the same statuses from :mod:`adaptarm.status`); the recording
+matrix's columns come from :func:`adaptarm.signals.columns` and the kernels read their offsets by
+the named indices of :mod:`adaptarm.compiled.spec`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import signals
+from ..compiled import note_compile
+from ..controllers.packed import collapse_weights, controller_work, pack_controller
+from ..results import SimulationResult
+from ..status import Status, status_message
+from ..taskspace import DEFAULT_MAX_COND
+from .faults import Faults
+from .integrators import step_count
+
+__all__ = ["run_closed_loop", "CHUNK_STEPS"]
+
+
+#: Steps per call into the compiled loop: between calls Python sees Ctrl-C and reports progress.
+CHUNK_STEPS = 20_000
+
+
+def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_later, record_every, state_bound, config,
+                    faults=None, progress=None, chunk_steps: int = CHUNK_STEPS, record_analysis: bool = True):
+    """RK4 closed loop in compiled code; returns a :class:`SimulationResult` like the numpy path's.
+
+    The loop advances ``chunk_steps`` steps per call into :func:`kernels.closed_loop_rk4` and
+    resumes exactly where it paused, so a long run reports ``progress(t, t_final)`` and stops on
+    Ctrl-C (``KeyboardInterrupt``) within one chunk; the result does not depend on the chunk size.
+    ``record_analysis=False`` computes the plant's task-space analysis at the final sample only.
+    """
+    from ..compiled import kernels
+
+    n, m = plant.n_joints, plant.task_dim
+    breaks = [ev.t for ev in events_later] + [float(t_final)]
+    t0s = [0.0] + breaks[:-1]
+    seg = np.array([[a, b, step_count(a, b, dt)] for a, b in zip(t0s, breaks)], dtype=float)
+    plants = [plant]
+    for ev in events_later:
+        plants.append(ev.apply(plants[-1]))
+    chains = [p.chain_parameters() for p in plants]
+    Mc = np.ascontiguousarray(np.stack([c["Mc"] for c in chains]))
+    Ic = np.ascontiguousarray(np.stack([c["Ic"] for c in chains]))
+    wv = np.ascontiguousarray(np.stack([c["w"] for c in chains]))
+    payload = np.array([float(getattr(p, "payload", np.nan)) for p in plants])
+    faults = faults if faults is not None else Faults()
+    ppar = np.concatenate([[chains[0]["g"], float(chains[0]["pose"]), DEFAULT_MAX_COND, state_bound],
+                           chains[0]["lengths"], faults.saturation(n)]).astype(float)
+    if faults.has_noise:
+        tab = faults.noise_table(n, t_final)
+        nz = np.zeros((tab.shape[0] + 1, 2 * n))
+        nz[0, :2] = (faults.noise_dt, 1.0)
+        nz[1:] = tab
+    else:
+        nz = np.zeros((2, max(2, 2 * n)))
+    ref = kernels.Reference(*reference.compiled_form())
+    chain = kernels.ChainPlant(Mc, Ic, wv, ppar, payload)
+    cw = controller_work(controller)
+    # identical weights (the paper's μ = 0 nodes) are integrated once, with their multiplicity
+    y0 = np.asarray(y0, dtype=float)
+    nw = controller.n_weights
+    ctl, w_stored, expand = collapse_weights(pack_controller(controller), y0[2 * n: 2 * n + nw])
+    y0 = np.concatenate([y0[: 2 * n], w_stored, y0[2 * n + nw:]])
+    M = max(m, n)
+    y = np.array(y0, dtype=float)
+    lw = kernels.LoopWork(pw=np.zeros((12, M)), pm=np.zeros((12, M, M)), dD=np.zeros((n, n, n)), K6=np.zeros((6, y.size)),
+                          R3=np.zeros((3, m)))
+    cols = signals.columns(n, m, compiled=True)
+    S = 1 + int(seg[:, 2].sum()) // record_every + len(seg)
+    rec = np.zeros((S, cols["_width"][0]))
+    note_compile(kernels.closed_loop_rk4)
+    wall0 = time.perf_counter()
+    cur = np.array([0, 0, 0, 0, 1], dtype=np.int64)
+    while True:
+        status, t_stop, s, steps = kernels.closed_loop_rk4(
+            y, seg, int(record_every), bool(record_analysis), chain, nz, ref, ctl, cw, lw, rec, cur, int(chunk_steps))
+        if status != Status.PAUSED:
+            break
+        if progress is not None:
+            progress(float(t_stop), float(t_final))
+    wall = time.perf_counter() - wall0
+    ns = w_stored.size
+    y = np.concatenate([y[: 2 * n], y[2 * n: 2 * n + ns][expand], y[2 * n + ns:]])  # every weight again
+    rec = rec[:s]
+    recorded = {}
+    for name in signals.NAMES:
+        if name not in cols:  # what the compiled recorder never writes (V with ideal weights)
+            recorded[name] = np.full(signals.shape(name, s, n, m), np.nan)
+            continue
+        c, w = cols[name]
+        # one copy each (contiguous), out of the recording matrix
+        recorded[name] = np.ascontiguousarray(rec[:, c: c + w]) if name in signals.VECTORS else rec[:, c].copy()
+    status = Status(int(status))
+    message = status_message(status, t_stop, state_bound=state_bound,
+                             detail=f"LinAlgError: mass matrix not positive definite at t={t_stop:.6g} s")
+    t = rec[:, 0].copy()
+    applied = [ev.describe() for ev in events_later
+               if t.size and ev.t <= t[-1] and (status is Status.SUCCESS or ev.t < t_stop)]
+    return SimulationResult(
+        t=t, signals=recorded, final_state=y, status=status.label, message=message,
+        config=config or {}, events=applied,
+        info={"method": "rk4", "mode": "continuous", "dt": dt, "rhs_evaluations": 4 * int(steps), "steps": int(steps), "wall_s": wall,
+              "backend": "numba", "faults": faults.describe()},
+    )

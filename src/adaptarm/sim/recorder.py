@@ -1,0 +1,84 @@
+"""The numpy loop's recorder: one preallocated row per recorded sample, columns from the signal table.
+
+Both discretisations record through :class:`Recorder` (the compiled loop has its twin in
+:mod:`adaptarm.compiled.loop`, with the same columns from :func:`adaptarm.signals.columns`). A
+sample is recorded from what the loop has at that instant: the true joint state, the reference,
+the torque the actuators applied, the controller's output (F_x, r, D̂_x, Ĉ_x, Ĝ_x) and its state.
+The plant's own task-space quantities D_x, C_x, G_x (eq. 4.3–4.5) and V_r come from an *analysis
+model* of the plant, when there is one, at every sample or (``analysis=False``) at the final one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import signals
+from ..taskspace import task_space_dynamics
+
+__all__ = ["Recorder"]
+
+_NAN_HATS = ("Dx_hat_norm", "Cx_hat_norm", "Gx_hat_norm")
+
+
+class Recorder:
+    """Preallocated signal arrays (:data:`adaptarm.signals.TABLE`), at most ``rows`` samples.
+
+    ``cond`` computes the Jacobian's 2-norm condition number where the analysis does not (a
+    compiled one on the compiled path; ``np.linalg.cond`` by default); ``lyapunov(w)`` the weight
+    part of the full Lyapunov function (5.9) when the ideal weights are known.
+    """
+
+    def __init__(self, rows: int, n: int, m: int, *, n_weights=None, analysis: bool = True, cond=None,
+                 lyapunov=None):
+        self.sig = {name: np.full(signals.shape(name, rows, n, m), np.nan) for name in signals.NAMES}
+        self.t = np.zeros(rows)
+        self.i = 0
+        self.analysis = analysis
+        self.n_weights = n_weights  # the weight part of the controller state (None: all of it)
+        self.cond = cond if cond is not None else (lambda J: float(np.linalg.cond(J)))
+        self.lyapunov = lyapunov
+
+    def __call__(self, t, q, qd, ref, tau, out, w, *, kinematics, model=None, payload=np.nan, final=False):
+        """Record one sample. ``kinematics`` gives x and J when there is no analysis ``model``."""
+        i, S = self.i, self.sig
+        src = model if model is not None else kinematics
+        x = src.forward_kinematics(q)
+        J = src.jacobian(q)
+        x_d, v_d, _ = ref
+        r = out.r
+        self.t[i] = t
+        S["q"][i], S["qd"][i], S["tau"][i], S["x"][i], S["xdot"][i] = q, qd, tau, x, J @ qd
+        S["x_d"][i], S["xdot_d"][i], S["Fx"][i], S["r"][i], S["e"][i] = x_d, v_d, out.Fx, r, x_d - x
+        Gh = getattr(out, "Gx_hat", None)
+        if Gh is not None:
+            S["Gx_hat"][i] = Gh
+            S["Gx_hat_norm"][i] = np.linalg.norm(Gh)
+            S["Dx_hat_norm"][i] = np.linalg.norm(out.Dx_hat)
+            S["Cx_hat_norm"][i] = np.linalg.norm(out.Cx_hat)
+        V_r = np.nan
+        if model is not None and (self.analysis or final):
+            ts = task_space_dynamics(model, q, qd, on_singular="nan")
+            S["Gx"][i] = ts.Gx
+            S["Dx_norm"][i], S["Cx_norm"][i], S["Gx_norm"][i] = (np.linalg.norm(ts.Dx), np.linalg.norm(ts.Cx),
+                                                                  np.linalg.norm(ts.Gx))
+            V_r = 0.5 * float(r @ ts.Dx @ r)
+            S["cond_J"][i] = ts.cond
+        else:
+            S["cond_J"][i] = self.cond(J)
+        S["V_r"][i] = V_r
+        if self.lyapunov is not None:
+            S["V"][i] = V_r + self.lyapunov(w)
+        wn = w[: self.n_weights]
+        S["weight_norm"][i] = np.linalg.norm(wn)
+        S["payload"][i] = payload
+        self.i = i + 1
+
+    @property
+    def last_t(self) -> float:
+        return float(self.t[self.i - 1]) if self.i else 0.0
+
+    def times(self) -> np.ndarray:
+        return self.t[: self.i].copy()
+
+    def signals(self) -> dict:
+        return {k: v[: self.i].copy() for k, v in self.sig.items()}

@@ -1,4 +1,4 @@
-"""Mutation testing of the compiled kernels (``src/adaptarm/compiled/kernels.py``).
+"""Mutation testing of the compiled kernels (``src/adaptarm/compiled/``: chain_planar, law, linalg, loop).
 
 mutmut 3 does not mutate decorated functions, and every kernel is ``@njit``, so this script does
 for the kernels what mutmut does elsewhere: it applies one source mutation at a time — each a
@@ -23,10 +23,12 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-KERNELS = ROOT / "src" / "adaptarm" / "compiled" / "kernels.py"
+COMPILED = ROOT / "src" / "adaptarm" / "compiled"
+#: the modules that hold kernels (kernels.py only re-exports them)
+KERNEL_FILES = [COMPILED / f"{m}.py" for m in ("chain_planar", "law", "linalg", "loop")]
 TESTS = ["tests/test_compiled.py", "tests/test_reference_run.py", "tests/test_study.py", "tests/test_realtime.py"]
 
-# (name, text in kernels.py, replacement): each text must occur exactly once
+# (name, text in the kernel modules, replacement): each text must occur exactly once among them all
 MUTANTS = [
     ("ks sign branch flipped", "s += ks * (1.0 if ri > 0 else (-1.0 if ri < 0 else 0.0))",
      "s -= ks * (1.0 if ri > 0 else (-1.0 if ri < 0 else 0.0))"),
@@ -51,20 +53,34 @@ MUTANTS = [
     ("RK4 weights 1-2-2-1 → 1-1-1-1",
      "v = y[jj] + (hh / 6.0) * (k1[jj] + 2.0 * k2[jj] + 2.0 * k3[jj] + k4[jj])",
      "v = y[jj] + (hh / 4.0) * (k1[jj] + k2[jj] + k3[jj] + k4[jj])"),
+    ("gravity of the chain's links reversed", "G[k] = g * w[k] * phi[k]", "G[k] = -g * w[k] * phi[k]"),
     ("condition number: no rotation", "                rotated = True\n", "                rotated = False\n                continue\n"),
 ]
 
 
+def occurrences(text: str) -> dict:
+    """``{file: count}`` of ``text`` in every kernel module."""
+    return {f: f.read_text().count(text) for f in KERNEL_FILES}
+
+
+def home(text: str):
+    """The one kernel module holding ``text`` once, or None when it is not exactly once among them all."""
+    found = {f: c for f, c in occurrences(text).items() if c}
+    return next(iter(found)) if len(found) == 1 and sum(found.values()) == 1 else None
+
+
 def run(selected: list[tuple[str, str, str]]) -> int:
-    original = KERNELS.read_text()
+    originals = {f: f.read_text() for f in KERNEL_FILES}
     for name, old, _ in selected:
-        if original.count(old) != 1:
-            print(f"mutant {name!r}: its text occurs {original.count(old)} times in kernels.py; fix the list")
+        if home(old) is None:
+            print(f"mutant {name!r}: its text occurs {sum(occurrences(old).values())} times in the kernels; fix the list")
             return 2
     rows = []
     try:
         for i, (name, old, new) in enumerate(selected, 1):
-            KERNELS.write_text(original.replace(old, new))
+            f = home(old)
+            for g, text in originals.items():
+                g.write_text(text.replace(old, new) if g == f else text)
             with tempfile.TemporaryDirectory() as cache:
                 env = {**os.environ, "NUMBA_CACHE_DIR": cache}
                 r = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *TESTS],
@@ -73,7 +89,8 @@ def run(selected: list[tuple[str, str, str]]) -> int:
             rows.append((name, killed))
             print(f"[{i}/{len(selected)}] {'killed  ' if killed else 'SURVIVED'}  {name}", flush=True)
     finally:
-        KERNELS.write_text(original)
+        for g, text in originals.items():
+            g.write_text(text)
     survived = [n for n, k in rows if not k]
     print(f"\n{len(rows) - len(survived)} killed, {len(survived)} survived of {len(rows)} kernel mutants")
     return 1 if survived else 0

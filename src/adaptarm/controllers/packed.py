@@ -1,7 +1,7 @@
 """The paper's controller in the compiled kernels' form: packing, weight collapse, work arrays.
 
 :func:`pack_controller` is the controller's compiled form (:meth:`RBFTaskSpaceController.compiled_form`):
-the structure :class:`adaptarm.compiled.kernels.Controller` whose layout :mod:`adaptarm.compiled.kernels`
+the structure :class:`adaptarm.compiled.spec.Controller` whose layout :mod:`adaptarm.compiled.spec`
 documents. It lives with the controller because it reads the controller's own fields; the kernels
 below it know nothing of the class.
 """
@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..compiled import spec
 from .ge1997 import SATURATION, SWITCHING, RBFTaskSpaceController
 
 __all__ = ["pack_controller", "collapse_weights", "controller_work"]
 
 
 def pack_controller(ctl: RBFTaskSpaceController):
-    """The controller as a :class:`kernels.Controller` (its layout is documented in :mod:`.kernels`)."""
-    from ..compiled.kernels import Controller
+    """The controller as a :class:`~adaptarm.compiled.spec.Controller` (its layout is documented in :mod:`.kernels`)."""
+    from ..compiled.spec import Controller
 
     n, m = ctl.n, ctl.m
     chain = getattr(ctl.kinematics, "chain_parameters", None)
@@ -43,18 +44,21 @@ def pack_controller(ctl: RBFTaskSpaceController):
     g = np.concatenate([ctl.Gamma.diagonal, ctl.Q.diagonal, ctl.N.diagonal])
     gain = np.ascontiguousarray(np.stack([g, np.ones_like(g)]))  # gains; multiplicity 1: every weight stored
     mats = np.ascontiguousarray(np.stack([ctl.K, ctl.Lambda, ctl._K_inv]))
-    ipar = np.array([int(ctl.adapt), int(bool(kin["pose"])), SWITCHING.index(ctl.switching), n, m, *ranges,
-                     SATURATION.index(ctl.saturation), ctl.n_weights], dtype=np.int64)
+    uD0, uD1, uC0, uC1, uG0, uG1 = ranges
+    ipar = spec.pack_ipar(adapt=int(ctl.adapt), kpose=int(bool(kin["pose"])), switching=SWITCHING.index(ctl.switching),
+                          n=n, m=m, uD0=uD0, uD1=uD1, uC0=uC0, uC1=uC1, uG0=uG0, uG1=uG1,
+                          saturation=SATURATION.index(ctl.saturation), nw=ctl.n_weights)
     limits = ctl.tau_limits if ctl.tau_limits is not None else np.full(n, np.inf)
-    fpar = np.concatenate([[ctl.ks, ctl.boundary_layer or 1.0, ctl.sigma_mod, ctl.e_mod, ctl.projection_radius or 0.0,
-                            ctl.dead_zone], kin["lengths"], [ctl.augmentation_bandwidth], limits]).astype(float)
+    fpar = spec.pack_fpar(kin["lengths"], limits, ks=ctl.ks, phi=ctl.boundary_layer or 1.0, sigma=ctl.sigma_mod,
+                          nu=ctl.e_mod, radius=ctl.projection_radius or 0.0, dead_zone=ctl.dead_zone,
+                          aug_bandwidth=ctl.augmentation_bandwidth)
     # centres transposed, one row per input coordinate: the distance loops then run over nodes (vectorised)
     return Controller(np.ascontiguousarray(np.concatenate(cents).T), np.ascontiguousarray(np.concatenate(sigs)),
                       np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 9)), gain, mats, ipar, fpar)
 
 
 def collapse_weights(ctl, w0):
-    """The exact reduction of identical weights: ``(ctl, w0, expand)``, a :class:`kernels.Controller`
+    """The exact reduction of identical weights: ``(ctl, w0, expand)``, a :class:`~adaptarm.compiled.spec.Controller`
     and its initial weights that store once the weights of every block whose nodes are one
     Gaussian (``stride = 0``), whose gains are equal and whose initial weights are equal — their derivatives (5.6)–(5.8) and every robust modification
     are then equal too, so they stay equal for all time. The block keeps one stored weight with
@@ -90,15 +94,15 @@ def collapse_weights(ctl, w0):
             expand[lo + ng] = pos
             pos += 1
     ipar = ipar.copy()
-    ipar[12] = pos
+    ipar[spec.IP_NW] = pos
     ctl = ctl._replace(blk=np.ascontiguousarray(np.array(new_blk, dtype=np.int64).reshape(-1, 9)),
                        gain=np.ascontiguousarray(np.stack([np.array(new_g), np.array(new_m)])), ipar=ipar)
     return ctl, np.array(new_w), expand
 
 
 def controller_work(ctl: RBFTaskSpaceController):
-    """The work arrays of :func:`kernels.controller_eval`, a :class:`kernels.ControllerWork`."""
-    from ..compiled.kernels import ControllerWork
+    """The work arrays of :func:`adaptarm.compiled.law.controller_eval`, a :class:`~adaptarm.compiled.spec.ControllerWork`."""
+    from ..compiled.spec import ControllerWork
 
     n, m = ctl.n, ctl.m
     U = sum(net.node_table()[0].shape[0] for net in (ctl.D_net, ctl.C_net, ctl.G_net))

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from .. import signals
-from ..compiled import note_compile
+from ..compiled import note_compile, spec
 from ..controllers.packed import collapse_weights, controller_work, pack_controller
 from ..results import SimulationResult
 from ..status import Status, status_message
@@ -53,8 +53,8 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     wv = np.ascontiguousarray(np.stack([c["w"] for c in chains]))
     payload = np.array([float(getattr(p, "payload", np.nan)) for p in plants])
     faults = faults if faults is not None else Faults()
-    ppar = np.concatenate([[chains[0]["g"], float(chains[0]["pose"]), DEFAULT_MAX_COND, state_bound],
-                           chains[0]["lengths"], faults.saturation(n)]).astype(float)
+    ppar = spec.pack_ppar(chains[0]["lengths"], faults.saturation(n), g=chains[0]["g"], pose=float(chains[0]["pose"]),
+                          max_cond=DEFAULT_MAX_COND, state_bound=state_bound)
     if faults.has_noise:
         tab = faults.noise_table(n, t_final)
         nz = np.zeros((tab.shape[0] + 1, 2 * n))
@@ -72,9 +72,10 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     y0 = np.concatenate([y0[: 2 * n], w_stored, y0[2 * n + nw:]])
     M = max(m, n)
     y = np.array(y0, dtype=float)
-    lw = kernels.LoopWork(pw=np.zeros((12, M)), pm=np.zeros((12, M, M)), dD=np.zeros((n, n, n)), K6=np.zeros((6, y.size)),
-                          R3=np.zeros((3, m)))
     cols = signals.columns(n, m, compiled=True)
+    lw = kernels.LoopWork(pw=np.zeros((len(spec.PW), M)), pm=np.zeros((len(spec.PM), M, M)), dD=np.zeros((n, n, n)),
+                          K6=np.zeros((6, y.size)), col=spec.record_columns(cols),
+                          R3=np.zeros((3, m)))
     S = 1 + int(seg[:, 2].sum()) // record_every + len(seg)
     rec = np.zeros((S, cols["_width"][0]))
     note_compile(kernels.closed_loop_rk4)

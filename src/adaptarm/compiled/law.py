@@ -1,0 +1,307 @@
+"""The paper's controller in compiled form: Gaussians (3.2), GL products (2.5, 4.14–4.16), the
+control law (5.4) and the adaptation laws (5.6)–(5.8) with their robust and saturation-aware
+modifications — the twin of :meth:`adaptarm.controllers.RBFTaskSpaceController.evaluate`, pinned to
+it by the tests. Parameters are read by the named indices of :mod:`adaptarm.compiled.spec`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import uint64
+
+from .chain_planar import chain_fk_jac
+from .jit import kernel
+from .linalg import vexp
+from .spec import (BLK_BASE, BLK_BIAS, BLK_J, BLK_K, BLK_KIND, BLK_LO, BLK_MULT, BLK_NG, BLK_STRIDE, Controller,
+                   ControllerWork, FP_AUG, FP_DEAD_ZONE, FP_KS, FP_LENGTHS, FP_NU, FP_PHI, FP_RADIUS, FP_SIGMA,
+                   IP_ADAPT, IP_KPOSE, IP_M, IP_N, IP_SATURATION, IP_SWITCHING, IP_UC0, IP_UC1, MAT_K, MAT_KINV,
+                   MAT_LAMBDA, SIG_DEL, SIG_DF, SIG_E, SIG_F, SIG_ONE, SIG_R, SIG_RL, SIG_TAU, SIG_X, SIG_XDOT,
+                   SIG_XRD, SIG_XRDD, SIG_Z)
+
+__all__ = ["gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "realtime_step_xj", "realtime_step", "VEXP_MIN_NODES"]
+
+
+#: from this many distinct nodes on, the Gaussians go through :func:`~adaptarm.compiled.linalg.vexp` (below,
+#: one call costs more than the scalar exps it would replace)
+VEXP_MIN_NODES = 16
+
+
+@kernel(fastmath={"contract"})
+def gaussians(cent, isig, z, n, uC0, uC1, a):
+    """Every distinct Gaussian node's value ``a[u] = exp(−‖z − μ_u‖² / σ_u²)`` (eq. 3.2): the D and G
+    nodes read q = z[:n], the C nodes (``uC0 ≤ u < uC1``) z = [q; q̇]. Loops run over the nodes
+    (centres stored one row per input coordinate), so they vectorise; ``a`` holds 2U numbers, the
+    second half work space for :func:`vexp`."""
+    U = cent.shape[1]
+    for u in range(U):
+        a[u] = 0.0
+    for i in range(n):
+        zi = z[i]
+        for u in range(U):
+            diff = cent[i, u] - zi
+            a[u] += diff * diff
+    for i in range(n, 2 * n):
+        zi = z[i]
+        for u in range(uint64(uC0), uint64(uC1)):  # unsigned: no negative-index handling, so it vectorises
+            diff = cent[i, u] - zi
+            a[u] += diff * diff
+    for u in range(U):
+        a[u] *= -isig[u]
+    if U >= VEXP_MIN_NODES:
+        vexp(a, U, a[U:])
+    else:
+        for u in range(U):
+            a[u] = math.exp(a[u])
+
+
+@kernel(fastmath=True)
+def gl_fused(ctl, cw, w, wbase, adapt, dw, dbase):
+    """One pass over all weights: ``H[kind] = [{W}ᵀ•{B}]`` (eq. 2.5, 4.14–4.16) and, if ``adapt``,
+    ``dw[i] = γ_i b_i v_j r_k`` for each entry i of block (k, j) (eq. 5.6–5.8, diagonal gains), with
+    the laws' error (``sig[SIG_RL]``: r, or r − ε with the error augmentation).
+
+    The filtered signals v (ẍ_r, ẋ_r or 1) and r do not depend on the weights, so both products
+    share one read of weights and bases. Indices are unsigned (no negative-index handling) so
+    the block loops vectorise; ``fastmath`` lets the block sums be reordered (round-off only).
+    """
+    blk, gain, a, sig, H = ctl.blk, ctl.gain, cw.a, cw.sig, cw.H
+    uw = uint64(wbase)
+    ud = uint64(dbase)
+    for e in range(blk.shape[0]):
+        lo = uint64(blk[e, BLK_LO])
+        base = uint64(blk[e, BLK_BASE])
+        stride = blk[e, BLK_STRIDE]
+        ng = uint64(blk[e, BLK_NG])
+        kind = blk[e, BLK_KIND]
+        k = blk[e, BLK_K]
+        j = blk[e, BLK_J]
+        mult = float(blk[e, BLK_MULT])
+        vrow = SIG_XRDD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)
+        f = sig[vrow, j] * sig[SIG_RL, k] if adapt else 0.0
+        s = 0.0
+        if stride == 1:
+            for t in range(uint64(0), ng):
+                at = a[base + t]
+                s += w[uw + lo + t] * at
+                dw[ud + lo + t] = gain[0, lo + t] * (at * f)
+        else:
+            b = a[base] if ng > 0 else 0.0
+            acc = 0.0
+            for t in range(uint64(0), ng):
+                acc += w[uw + lo + t]
+            s = acc * b * mult  # mult identical weights stored once (exact: they stay identical)
+            bf = b * f
+            for t in range(uint64(0), ng):
+                dw[ud + lo + t] = gain[0, lo + t] * bf
+        if blk[e, BLK_BIAS]:
+            s += w[uw + lo + ng]
+            dw[ud + lo + ng] = gain[0, lo + ng] * f
+        H[kind, k, j] = s
+
+
+@kernel(inline="always")
+def controller_eval(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
+    """Control law (5.4) and adaptation law (5.6)–(5.8), diagonal gains; outputs in ``sig``, ``H``, ``dw``.
+
+    The controller's kinematics is a planar chain (lengths in ``fpar``); see :func:`controller_core`
+    for the same law with x and J given (any robot).
+    """
+    n = ctl.ipar[IP_N]
+    chain_fk_jac(ctl.fpar[FP_LENGTHS : FP_LENGTHS + n], ctl.ipar[IP_KPOSE] != 0, q, cw.sig[SIG_X, : ctl.ipar[IP_M]], cw.J)
+    controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase)
+
+
+@kernel(inline="always")
+def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
+    """The law given the task position ``cw.sig[SIG_X]`` and Jacobian ``cw.J`` already filled in:
+    joint state ``q``, ``qd``, reference ``xd``, ``vd``, ``ad``; the weights are ``w[wbase:]`` and
+    their derivative goes to ``dw[dbase:]``."""
+    cent, isig, blk, gain, mats, ipar, fpar = ctl
+    sig, J, H, a = cw.sig, cw.J, cw.H, cw.a
+    adapt = ipar[IP_ADAPT] != 0
+    switching = ipar[IP_SWITCHING]
+    n = ipar[IP_N]
+    m = ipar[IP_M]
+    ks = fpar[FP_KS]
+    phi_bl = fpar[FP_PHI]
+    for i in range(m):
+        s = 0.0
+        for jj in range(n):
+            s += J[i, jj] * qd[jj]
+        sig[SIG_XDOT, i] = s
+    for i in range(m):
+        sig[SIG_E, i] = xd[i] - sig[SIG_X, i]  # (5.1)
+    for i in range(m):
+        s1 = vd[i]
+        s2 = ad[i]
+        for jj in range(m):
+            s1 += mats[MAT_LAMBDA, i, jj] * sig[SIG_E, jj]
+            s2 += mats[MAT_LAMBDA, i, jj] * (vd[jj] - sig[SIG_XDOT, jj])
+        sig[SIG_XRD, i] = s1  # (5.2)
+        sig[SIG_XRDD, i] = s2
+        sig[SIG_R, i] = s1 - sig[SIG_XDOT, i]  # (5.3)
+    sat_mode = ipar[IP_SATURATION]
+    nw = uint64(blk[blk.shape[0] - 1, BLK_LO] + blk[blk.shape[0] - 1, BLK_NG] + blk[blk.shape[0] - 1, BLK_BIAS])
+    ud = uint64(dbase)
+    uw = uint64(wbase)
+    if sat_mode == 2 and adapt:  # the laws' error: the augmented r − ε (ε after the weights)
+        ue = uw + nw
+        for i in range(m):
+            sig[SIG_RL, i] = sig[SIG_R, i] - w[ue + uint64(i)]
+    else:  # the laws' error: r
+        for i in range(m):
+            sig[SIG_RL, i] = sig[SIG_R, i]
+    for i in range(n):
+        sig[SIG_Z, i] = q[i]
+        sig[SIG_Z, n + i] = qd[i]
+    # distinct Gaussians: D and G nodes take q, C nodes take z = [q; q̇] (eq. 3.2)
+    gaussians(cent, isig, sig[SIG_Z], n, ipar[IP_UC0], ipar[IP_UC1], a)
+    gl_fused(ctl, cw, w, wbase, adapt, dw, dbase)
+    for i in range(m):
+        s = H[2, i, 0]
+        for jj in range(m):
+            s += H[0, i, jj] * sig[SIG_XRDD, jj] + H[1, i, jj] * sig[SIG_XRD, jj] + mats[MAT_K, i, jj] * sig[SIG_R, jj]
+        if ks != 0.0:
+            ri = sig[SIG_R, i]
+            if switching == 0:
+                s += ks * (1.0 if ri > 0 else (-1.0 if ri < 0 else 0.0))
+            elif switching == 1:
+                v = ri / phi_bl
+                s += ks * (1.0 if v > 1.0 else (-1.0 if v < -1.0 else v))
+            else:
+                s += ks * math.tanh(ri / phi_bl)
+        sig[SIG_F, i] = s  # (5.4)
+    for jj in range(n):
+        s = 0.0
+        for i in range(m):
+            s += J[i, jj] * sig[SIG_F, i]
+        sig[SIG_TAU, jj] = s  # τ = Jᵀ F_x
+    if not adapt:
+        for i in range(uint64(0), nw):
+            dw[ud + i] = 0.0
+        return
+    if sat_mode != 0:
+        saturation_aware(ctl, cw, w, uw, nw, dw, ud)
+    # robust modifications of the adaptation law (see controllers.ge1997)
+    rn = 0.0
+    for i in range(m):
+        rn += sig[SIG_R, i] * sig[SIG_R, i]
+    rn = math.sqrt(rn)
+    if fpar[FP_DEAD_ZONE] > 0.0 and rn < fpar[FP_DEAD_ZONE]:  # dead zone on ‖r‖
+        for i in range(uint64(0), nw):
+            dw[ud + i] = 0.0
+        return
+    leak = fpar[FP_SIGMA] + fpar[FP_NU] * rn  # σ + ν‖r‖
+    if leak != 0.0:
+        for i in range(uint64(0), nw):
+            dw[ud + i] -= leak * gain[0, i] * w[uw + i]
+    R = fpar[FP_RADIUS]
+    if R > 0.0:  # projection onto the ball ‖ŵ‖ ≤ R
+        ww = 0.0
+        wd = 0.0
+        wgw = 0.0
+        for i in range(uint64(0), nw):
+            wi = w[uw + i]
+            mi = gain[1, i]  # a stored weight counts as many times as it stands for
+            ww += mi * wi * wi
+            wd += mi * wi * dw[ud + i]
+            wgw += mi * wi * gain[0, i] * wi
+        if ww >= R * R and wd > 0.0 and wgw > 0.0:
+            c = wd / wgw
+            for i in range(uint64(0), nw):
+                dw[ud + i] -= c * gain[0, i] * w[uw + i]
+
+
+@kernel()
+def saturation_aware(ctl, cw, w, uw, nw, dw, ud):
+    """Saturation-aware adaptation (see :mod:`adaptarm.controllers.ge1997`): the deficit
+    δ = τ − sat(τ, τ̄); "conditional" stops the laws of each row k with J_ki r_k δ_i > 0 for some
+    saturated joint i; "augmented" writes ε̇ = λ_a (K⁻¹ΔF − ε), Jᵀ ΔF = δ, after the weights."""
+    blk, mats, ipar, fpar = ctl.blk, ctl.mats, ctl.ipar, ctl.fpar
+    sig, J, H = cw.sig, cw.J, cw.H
+    sat_mode = ipar[IP_SATURATION]
+    n = ipar[IP_N]
+    m = ipar[IP_M]
+    lam = fpar[FP_AUG]
+    any_sat = False
+    for i in range(n):
+        tm = fpar[FP_LENGTHS + n + i]
+        t = sig[SIG_TAU, i]
+        d = t - tm if t > tm else (t + tm if t < -tm else 0.0)
+        sig[SIG_DEL, i] = d
+        any_sat |= d != 0.0
+    if sat_mode == 1:
+        if not any_sat:
+            return
+        for e in range(blk.shape[0]):
+            k = blk[e, BLK_K]
+            rk = sig[SIG_R, k]
+            push = False
+            for i in range(n):
+                push |= J[k, i] * rk * sig[SIG_DEL, i] > 0.0
+            if push:
+                lo = uint64(blk[e, BLK_LO])
+                for t in range(uint64(0), uint64(blk[e, BLK_NG] + blk[e, BLK_BIAS])):
+                    dw[ud + lo + t] = 0.0
+        return
+    # augmented: ΔF from Jᵀ ΔF = δ by Gaussian elimination with partial pivoting (m = n)
+    A = H[3]
+    for i in range(m):
+        sig[SIG_DF, i] = 0.0
+    if any_sat:
+        for i in range(m):
+            for jj in range(m):
+                A[i, jj] = J[jj, i]
+            sig[SIG_DF, i] = sig[SIG_DEL, i]
+        for c in range(m):
+            p = c
+            for i in range(c + 1, m):
+                if abs(A[i, c]) > abs(A[p, c]):
+                    p = i
+            if p != c:
+                for jj in range(m):
+                    A[c, jj], A[p, jj] = A[p, jj], A[c, jj]
+                sig[SIG_DF, c], sig[SIG_DF, p] = sig[SIG_DF, p], sig[SIG_DF, c]
+            piv = A[c, c]
+            for i in range(c + 1, m):
+                f = A[i, c] / piv
+                for jj in range(c, m):
+                    A[i, jj] -= f * A[c, jj]
+                sig[SIG_DF, i] -= f * sig[SIG_DF, c]
+        for i in range(m - 1, -1, -1):
+            s = sig[SIG_DF, i]
+            for jj in range(i + 1, m):
+                s -= A[i, jj] * sig[SIG_DF, jj]
+            sig[SIG_DF, i] = s / A[i, i]
+    for i in range(m):
+        s = 0.0
+        for jj in range(m):
+            s += mats[MAT_KINV, i, jj] * sig[SIG_DF, jj]
+        ui = uint64(i)
+        dw[ud + nw + ui] = lam * (s - w[uw + nw + ui])
+
+
+@kernel()
+def realtime_step_xj(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
+    """As :func:`realtime_step`, with ``cw.sig[SIG_X]`` and ``cw.J`` filled in by the caller (e.g. Pinocchio)."""
+    ctl = Controller(*ctl)
+    cw = ControllerWork(*cw)
+    controller_core(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
+    for i in range(w_in.size):
+        w_out[i] = w_in[i] + dt * cw.dw[i]
+
+
+@kernel()
+def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
+    """One sample of the controller: τ (in ``cw.sig[SIG_TAU]``) and ``w_out = w_in + dt·ẇ`` (forward Euler).
+
+    ``ctl`` and ``cw`` are the fields of a :class:`Controller` and a :class:`ControllerWork` as
+    plain tuples: numba reads a plain tuple's type in C, a namedtuple's in Python (about 1 µs per
+    call, a tenth of a UR5 step); the names are put back here.
+    """
+    ctl = Controller(*ctl)
+    cw = ControllerWork(*cw)
+    controller_eval(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
+    for i in range(w_in.size):
+        w_out[i] = w_in[i] + dt * cw.dw[i]

@@ -1,0 +1,325 @@
+"""The continuous closed loop in compiled form: reference, sensors, RK4 and the recorder.
+
+The twin of :class:`adaptarm.sim.steppers.CoSimRK4` on a planar-chain plant (driven by
+:func:`adaptarm.sim.compiled_loop.run_closed_loop`): the same segments between events, the same
+recording rule, the statuses of :class:`adaptarm.status.Status`. The recorder writes each signal
+at the column ``LoopWork.col`` gives it (from :func:`adaptarm.signals.columns`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .chain_planar import chain_coriolis_matrix, chain_dynamics, chain_fk_jac, chain_jdot
+from .jit import kernel
+from .law import controller_eval
+from .linalg import cond2, inverse, matmul, spd_solve, weighted_square_sum
+from .spec import (CUR_PENDING, CUR_SAMPLES, CUR_SEGMENT, CUR_STEP, CUR_STEPS, IP_M, IP_N, IP_NW, M_C, M_COND, M_CX,
+                   M_D, M_DX, M_J, M_JD, M_JI, M_L, M_T1, M_T2, M_T3, PP_G, PP_LENGTHS, PP_MAX_COND, PP_POSE,
+                   PP_STATE_BOUND, REC_COND, REC_CXHN, REC_CXN, REC_DXHN, REC_DXN, REC_E, REC_FX, REC_GX, REC_GXH,
+                   REC_GXHN, REC_GXN, REC_PAYLOAD, REC_Q, REC_QD, REC_R, REC_T, REC_TAU, REC_VR, REC_WN, REC_X,
+                   REC_XD, REC_XDOT, REC_XDOTD, SIG_F, SIG_R, SIG_TAU, W_COS, W_G, W_H, W_Q, W_QD, W_QDD, W_QDM, W_QM,
+                   W_RHS, W_SIN, W_X)
+
+__all__ = ["ref_eval", "measure", "saturate", "sense_and_control", "closed_loop_rhs", "record_sample", "record_core", "closed_loop_rk4"]
+
+
+@kernel(inline="always")
+def ref_eval(t, refc, refp, xd, vd, ad):
+    """Circle (radius > 0) or set-point (radius = 0), as :class:`adaptarm.references.Circle`."""
+    for i in range(refc.size):
+        xd[i] = refc[i]
+        vd[i] = 0.0
+        ad[i] = 0.0
+    radius = refp[0]
+    if radius != 0.0:
+        omega = refp[1]
+        a0 = int(refp[3])
+        a1 = int(refp[4])
+        th = omega * t + refp[2]
+        c = math.cos(th)
+        s = math.sin(th)
+        xd[a0] += radius * c
+        xd[a1] += radius * s
+        vd[a0] = -radius * omega * s
+        vd[a1] = radius * omega * c
+        ad[a0] = -radius * omega * omega * c
+        ad[a1] = -radius * omega * omega * s
+
+
+@kernel(inline="always")
+def measure(t, q, qd, nz, qm, qdm):
+    """Sensor readings: the true state plus sample-and-hold seeded noise (if any)."""
+    n = q.size
+    if nz[0, 1] != 0.0:
+        row = 1 + min(int(t / nz[0, 0]), nz.shape[0] - 2)
+        for i in range(n):
+            qm[i] = q[i] + nz[row, i]
+            qdm[i] = qd[i] + nz[row, n + i]
+    else:
+        for i in range(n):
+            qm[i] = q[i]
+            qdm[i] = qd[i]
+
+
+@kernel(inline="always")
+def saturate(v, vmax):
+    return vmax if v > vmax else (-vmax if v < -vmax else v)
+
+
+@kernel(inline="always")
+def sense_and_control(t, y, nz, ref, ctl, cw, lw, dw, dbase):
+    """State ``y`` into ``pw`` (true q, q̇ in rows 6–7, measured in 10–11), the reference into ``R3``,
+    then the controller on the measurements; the weight derivative goes to ``dw[dbase:]``."""
+    pw, R3 = lw.pw, lw.R3
+    n = ctl.ipar[IP_N]
+    for i in range(n):
+        pw[W_Q, i] = y[i]
+        pw[W_QD, i] = y[n + i]
+    measure(t, pw[W_Q, :n], pw[W_QD, :n], nz, pw[W_QM, :n], pw[W_QDM, :n])
+    ref_eval(t, ref.refc, ref.refp, R3[0], R3[1], R3[2])
+    controller_eval(pw[W_QM, :n], pw[W_QDM, :n], R3[0], R3[1], R3[2], y, 2 * n, ctl, cw, dw, dbase)
+
+
+@kernel(inline="always")
+def closed_loop_rhs(t, y, ep, plant, nz, ref, ctl, cw, lw, out):
+    """Closed-loop right-hand side ``[q̇, q̈, ẇ]`` at plant epoch ``ep``; returns False if D is not SPD."""
+    Mc, Ic, wv, ppar = plant.Mc, plant.Ic, plant.wv, plant.ppar
+    pw, pm, sig = lw.pw, lw.pm, cw.sig
+    n = ctl.ipar[IP_N]
+    # the weight derivative goes straight into out[2n:]
+    sense_and_control(t, y, nz, ref, ctl, cw, lw, out, 2 * n)
+    q = pw[W_Q, :n]
+    qd = pw[W_QD, :n]
+    chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[PP_G], q, qd, pw[W_COS, :n], pw[W_SIN, :n], pm[M_D, :n, :n], pw[W_H, :n], pw[W_G, :n])
+    for i in range(n):
+        pw[W_RHS, i] = saturate(sig[SIG_TAU, i], ppar[PP_LENGTHS + n + i]) - pw[W_H, i] - pw[W_G, i]
+    ok = spd_solve(pm[M_D, :n, :n], pw[W_RHS, :n], pm[M_L, :n, :n], pw[W_QDD, :n])
+    for i in range(n):
+        out[i] = qd[i]
+        out[n + i] = pw[W_QDD, i]
+    return ok
+
+
+@kernel()
+def record_sample(s, t, y, ep, plant, nz, ref, ctl, cw, lw, rec, analysis):
+    """Every recorded signal at one sample into row ``s`` of ``rec`` (columns: ``backend.rec_columns``).
+
+    Work: ``pw`` (12, M) vectors, ``pm`` (12, M, M) matrices, ``dD`` (n, n, n); no allocation.
+    """
+    pw, pm = lw.pw, lw.pm
+    n = ctl.ipar[IP_N]
+    sense_and_control(t, y, nz, ref, ctl, cw, lw, cw.dw, 0)
+    q = pw[W_Q, :n]
+    qd = pw[W_QD, :n]
+    chain_dynamics(plant.Mc[ep], plant.Ic[ep], plant.wv[ep], plant.ppar[PP_G], q, qd, pw[W_COS, :n], pw[W_SIN, :n], pm[M_D, :n, :n],
+                   pw[W_H, :n], pw[W_G, :n])
+    record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis)
+
+
+@kernel()
+def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
+    """The recording part of :func:`record_sample`, once the reference (``R3``), the controller
+    (``sig``, ``H``) and the plant's ``D``, ``G`` (``pm[M_D]``, ``pw[W_G]``) are evaluated at ``(t, y)``
+    — as they are right after the right-hand side's first RK4 stage, which the loop reuses.
+    Without ``analysis`` the plant's task-space quantities (D_x, C_x, G_x, their norms, V_r) are
+    left NaN and not computed."""
+    Mc, ppar, payload = plant.Mc, plant.ppar, plant.payload
+    ipar, gain = ctl.ipar, ctl.gain
+    sig, H = cw.sig, cw.H
+    pw, pm, dD, R3 = lw.pw, lw.pm, lw.dD, lw.R3
+    n = ipar[IP_N]
+    m = ipar[IP_M]
+    q = pw[W_Q, :n]
+    qd = pw[W_QD, :n]
+    max_cond = ppar[PP_MAX_COND]
+    plen = ppar[PP_LENGTHS : PP_LENGTHS + n]
+    pose = ppar[PP_POSE] != 0.0
+    x = pw[W_X, :m]
+    Jp = pm[M_J, :m, :n]
+    Jd = pm[M_JD, :m, :n]
+    D = pm[M_D, :n, :n]
+    C = pm[M_C, :n, :n]
+    chain_fk_jac(plen, pose, q, x, Jp)
+    if analysis:
+        chain_jdot(plen, pose, q, qd, Jd)
+        chain_coriolis_matrix(Mc[ep], q, qd, pw[W_COS, :n], pw[W_SIN, :n], dD, C)
+    col = lw.col  # each signal's first column in rec (from the signal table)
+    rec[s, col[REC_T]] = t
+    for i in range(n):
+        rec[s, col[REC_Q] + i] = q[i]
+        rec[s, col[REC_QD] + i] = qd[i]
+        rec[s, col[REC_TAU] + i] = saturate(sig[SIG_TAU, i], ppar[PP_LENGTHS + n + i])
+    for i in range(m):
+        xdot = 0.0
+        for jj in range(n):
+            xdot += Jp[i, jj] * qd[jj]
+        rec[s, col[REC_X] + i] = x[i]
+        rec[s, col[REC_XDOT] + i] = xdot
+        rec[s, col[REC_XD] + i] = R3[0, i]
+        rec[s, col[REC_XDOTD] + i] = R3[1, i]
+        rec[s, col[REC_FX] + i] = sig[SIG_F, i]
+        rec[s, col[REC_R] + i] = sig[SIG_R, i]
+        rec[s, col[REC_E] + i] = R3[0, i] - x[i]
+        rec[s, col[REC_GXH] + i] = H[2, i, 0]
+    gx0 = col[REC_GX]
+    nDh = 0.0
+    nCh = 0.0
+    nGh = 0.0
+    for i in range(m):
+        nGh += H[2, i, 0] ** 2
+        for jj in range(m):
+            nDh += H[0, i, jj] ** 2
+            nCh += H[1, i, jj] ** 2
+    cond = np.inf
+    ok = False
+    if m == n:
+        cond = cond2(Jp, pm[M_COND, :m, :m])
+        if analysis and math.isfinite(cond) and cond <= max_cond:
+            ok = inverse(Jp, pm[M_JI, :m, :m], pm[M_T1, :m, :m])
+    if ok:
+        Ji = pm[M_JI, :m, :m]
+        T1 = pm[M_T1, :n, :m]
+        Dx = pm[M_DX, :m, :m]
+        matmul(D, Ji, T1, False)  # D J⁻¹
+        matmul(Ji, T1, Dx, True)  # J⁻ᵀ D J⁻¹  (4.3)
+        T2 = pm[M_T2, :n, :n]
+        matmul(Ji, Jd, T2, False)  # J⁻¹ J̇
+        T3 = pm[M_T3, :n, :n]
+        matmul(D, T2, T3, False)
+        for i in range(n):
+            for jj in range(n):
+                T3[i, jj] = C[i, jj] - T3[i, jj]  # C − D J⁻¹ J̇
+        matmul(T3, Ji, T1, False)
+        Cx = pm[M_CX, :m, :m]
+        matmul(Ji, T1, Cx, True)  # (4.4)
+        nD = 0.0
+        nC = 0.0
+        nG = 0.0
+        vr = 0.0
+        for i in range(m):
+            g = 0.0
+            for l in range(n):
+                g += Ji[l, i] * pw[W_G, l]  # J⁻ᵀ G  (4.5)
+            rec[s, gx0 + i] = g
+            nG += g * g
+            for jj in range(m):
+                dij = 0.5 * (Dx[i, jj] + Dx[jj, i])
+                nD += dij * dij
+                nC += Cx[i, jj] * Cx[i, jj]
+                vr += sig[SIG_R, i] * dij * sig[SIG_R, jj]
+        nD = math.sqrt(nD)
+        nC = math.sqrt(nC)
+        nG = math.sqrt(nG)
+        vr *= 0.5
+    else:
+        nD = np.nan
+        nC = np.nan
+        nG = np.nan
+        vr = np.nan
+        for i in range(m):
+            rec[s, gx0 + i] = np.nan
+    ww = weighted_square_sum(gain[1], y, 2 * n, ipar[IP_NW])  # the weights, not ε; each as often as it stands for
+    rec[s, col[REC_DXN]] = nD
+    rec[s, col[REC_DXHN]] = math.sqrt(nDh)
+    rec[s, col[REC_CXN]] = nC
+    rec[s, col[REC_CXHN]] = math.sqrt(nCh)
+    rec[s, col[REC_GXN]] = nG
+    rec[s, col[REC_GXHN]] = math.sqrt(nGh)
+    rec[s, col[REC_VR]] = vr
+    rec[s, col[REC_WN]] = math.sqrt(ww)
+    rec[s, col[REC_PAYLOAD]] = payload[ep]
+    rec[s, col[REC_COND]] = cond
+
+
+@kernel()
+def closed_loop_rk4(y, seg, record_every, analysis, plant, nz, ref, ctl, cw, lw, rec, cur, budget):
+    """RK4 closed loop over event-separated segments ``seg`` (rows t0, t1, steps), recording every
+    ``record_every``-th step into ``rec`` in place (with the plant's task-space ``analysis`` or
+    without it; the final sample always has it): ``plant`` (a :class:`ChainPlant`, one epoch per
+    segment) under the controller ``ctl`` (:class:`Controller`, work ``cw``), sensors with noise
+    ``nz``, reference ``ref``; ``lw`` the loop's work arrays.
+
+    Returns ``(status, t_stop, samples, steps)``: status 0 success, 1 non-finite, 2 state bound
+    exceeded, 3 mass matrix not positive definite, 4 paused after ``budget`` steps. ``y`` holds the
+    last good state. ``cur`` (int64: segment, step in it, samples, steps so far, sample pending)
+    is where the loop starts and, when paused, where it stopped: calling again with the same
+    arrays continues exactly where it left off (the caller checks for Ctrl-C and reports progress
+    between calls; the result does not depend on ``budget``, tested).
+    """
+    n = ctl.ipar[IP_N]
+    N = y.size
+    state_bound = plant.ppar[PP_STATE_BOUND]
+    K6 = lw.K6
+    k1 = K6[0]
+    k2 = K6[1]
+    k3 = K6[2]
+    k4 = K6[3]
+    yt = K6[4]
+    yn = K6[5]
+    nseg = seg.shape[0]
+    sg0 = cur[CUR_SEGMENT]
+    s = cur[CUR_SAMPLES]
+    gstep = cur[CUR_STEPS]
+    pending = cur[CUR_PENDING] != 0  # the current (t, y) is to be recorded, from the next first RK4 stage
+    done = 0
+    for sg in range(sg0, nseg):
+        t0 = seg[sg, 0]
+        t1 = seg[sg, 1]
+        steps = int(seg[sg, 2])
+        hh = (t1 - t0) / steps
+        for i in range(cur[CUR_STEP] if sg == sg0 else 0, steps):
+            t = t0 + i * hh
+            if done >= budget:
+                cur[CUR_SEGMENT] = sg
+                cur[CUR_STEP] = i
+                cur[CUR_SAMPLES] = s
+                cur[CUR_STEPS] = gstep
+                cur[CUR_PENDING] = 1 if pending else 0
+                return 4, t, s, gstep
+            done += 1
+            ok = closed_loop_rhs(t, y, sg, plant, nz, ref, ctl, cw, lw, k1)
+            if pending:
+                record_core(s, t, y, sg, plant, ctl, cw, lw, rec, analysis)
+                s += 1
+                pending = False
+            for jj in range(N):
+                yt[jj] = y[jj] + 0.5 * hh * k1[jj]
+            ok &= closed_loop_rhs(t + 0.5 * hh, yt, sg, plant, nz, ref, ctl, cw, lw, k2)
+            for jj in range(N):
+                yt[jj] = y[jj] + 0.5 * hh * k2[jj]
+            ok &= closed_loop_rhs(t + 0.5 * hh, yt, sg, plant, nz, ref, ctl, cw, lw, k3)
+            for jj in range(N):
+                yt[jj] = y[jj] + hh * k3[jj]
+            ok &= closed_loop_rhs(t + hh, yt, sg, plant, nz, ref, ctl, cw, lw, k4)
+            bad = False
+            for jj in range(N):
+                v = y[jj] + (hh / 6.0) * (k1[jj] + 2.0 * k2[jj] + 2.0 * k3[jj] + k4[jj])
+                yn[jj] = v
+                bad |= not (abs(v) < np.inf)  # NaN or inf; an OR reduction vectorises
+            gstep += 1
+            t_now = t1 if i == steps - 1 else t0 + (i + 1) * hh
+            if not ok:
+                return 3, t_now, s, gstep
+            if bad:
+                return 1, t_now, s, gstep
+            big = 0.0
+            for jj in range(2 * n):
+                v = abs(yn[jj])
+                if v > big:
+                    big = v
+            if big > state_bound:
+                return 2, t_now, s, gstep
+            for jj in range(N):
+                y[jj] = yn[jj]
+            if i == steps - 1:
+                break
+            if gstep % record_every == 0:
+                pending = True
+        pending = True  # the segment's end, recorded with the next epoch's plant
+    ep = nseg - 1
+    record_sample(s, seg[nseg - 1, 1], y, ep, plant, nz, ref, ctl, cw, lw, rec, True)
+    s += 1
+    return 0, 0.0, s, gstep

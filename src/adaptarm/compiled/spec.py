@@ -1,0 +1,125 @@
+r"""The layout of everything the kernels read and write: named structures and named indices.
+
+The kernels take their arrays in a few named structures (namedtuples, which numba compiles to plain
+structs: reading a field costs nothing), and read parameter vectors and work rows by the named index
+constants below, never by bare numbers. Each vector's names are listed once (``IPAR``, ``FPAR``, …)
+and the constants are checked against the lists by ``tests/test_kernels_spec.py``; the packers
+(:func:`pack_ipar`, :func:`pack_fpar`, :func:`pack_ppar`) build the vectors from the same names.
+
+``Controller`` — the packed controller (:func:`adaptarm.controllers.packed.pack_controller`):
+
+    cent (2n, U), isig (U,)     distinct Gaussian nodes of the D, C and G networks (eq. 3.2), one row
+                                per input coordinate (D and G nodes use the first n)
+    blk (E, 9) int              per element block, columns ``BLK``: lo, base, stride, gaussians, bias,
+                                kind, k, j, mult (kind 0: D, v = ẍ_r; 1: C, v = ẋ_r; 2: G, v = 1;
+                                mult: how many identical weights the block's one stored weight stands for)
+    gain (2, nw)                diagonal adaptation gains Γ, Q, N; the multiplicity of each stored weight
+    mats (3, m, m)              K, Λ, K⁻¹ (``MAT_K``, ``MAT_LAMBDA``, ``MAT_KINV``)
+    ipar int                    ``IPAR``
+    fpar float                  ``FPAR``, then the kinematics' n link lengths from ``FP_LENGTHS``,
+                                then the n torque limits τ̄
+
+``ControllerWork`` — where the law writes (:func:`adaptarm.controllers.packed.controller_work`):
+sig (13, M) rows ``SIG``; J (m, n); H (4, m, m) D̂, Ĉ, Ĝ and a scratch matrix; a (2U,) Gaussian
+values, then work space; dw (nw + m_ε,) the state derivative where no caller's array takes it.
+
+``ChainPlant`` — a planar chain per payload epoch: Mc (E, n, n), Ic (E, n, n), wv (E, n); ppar
+``PPAR`` then the n link lengths from ``PP_LENGTHS``, then the n torque limits; payload (E,).
+
+``LoopWork`` — the loop's work: pw (12, M) rows ``PW``; pm (12, M, M) matrices ``PM``; dD (n, n, n);
+K6 (6, N) the RK4 stages; R3 (3, m) the reference now; col the recording matrix's column of each
+``REC`` signal (from :func:`adaptarm.signals.columns`, so the kernels never hard-code the order).
+
+Sensor noise: nz (R + 1, 2n); row 0 = [noise_dt, on]; row 1 + ⌊t/noise_dt⌋ = [δq, δq̇]. Reference:
+refc (m,) centre, refp [radius, ω, phase, axis0, axis1]. The loop's cursor ``cur`` has ``CUR``.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+
+Controller = namedtuple("Controller", ["cent", "isig", "blk", "gain", "mats", "ipar", "fpar"])
+ControllerWork = namedtuple("ControllerWork", ["sig", "J", "H", "a", "dw"])
+ChainPlant = namedtuple("ChainPlant", ["Mc", "Ic", "wv", "ppar", "payload"])
+Reference = namedtuple("Reference", ["refc", "refp"])
+LoopWork = namedtuple("LoopWork", ["pw", "pm", "dD", "K6", "R3", "col"])
+
+#: rows of ``ControllerWork.sig``: x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z = [q; q̇], τ, ones, the laws' error
+#: (r, or r − ε), the saturation deficit δ, ΔF
+SIG = ("x", "xdot", "e", "r", "xr_dot", "xr_ddot", "F", "z", "tau", "one", "r_law", "delta", "dF")
+SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE, SIG_RL, SIG_DEL, SIG_DF = range(13)
+
+#: ``Controller.ipar``: adapting?, pose kinematics?, switching function, joints, task rows, node
+#: ranges of the D, C, G networks, saturation mode (0 none, 1 conditional, 2 augmented), weights stored
+IPAR = ("adapt", "kpose", "switching", "n", "m", "uD0", "uD1", "uC0", "uC1", "uG0", "uG1", "saturation", "nw")
+(IP_ADAPT, IP_KPOSE, IP_SWITCHING, IP_N, IP_M, IP_UD0, IP_UD1, IP_UC0, IP_UC1, IP_UG0, IP_UG1, IP_SATURATION,
+ IP_NW) = range(13)
+
+#: ``Controller.fpar`` scalars: k_s, boundary layer φ, σ- and ν (e-) modification, projection radius
+#: (0: off), dead zone δ, augmentation bandwidth λ_a; the link lengths follow, then the torque limits
+FPAR = ("ks", "phi", "sigma", "nu", "radius", "dead_zone", "aug_bandwidth")
+FP_KS, FP_PHI, FP_SIGMA, FP_NU, FP_RADIUS, FP_DEAD_ZONE, FP_AUG = range(7)
+FP_LENGTHS = 7
+
+#: ``ChainPlant.ppar`` scalars: gravity, pose task?, the Jacobian's singularity cut-off, the state
+#: bound; the link lengths follow, then the torque limits
+PPAR = ("g", "pose", "max_cond", "state_bound")
+PP_G, PP_POSE, PP_MAX_COND, PP_STATE_BOUND = range(4)
+PP_LENGTHS = 4
+
+#: ``Controller.blk`` columns
+BLK = ("lo", "base", "stride", "gaussians", "bias", "kind", "k", "j", "mult")
+BLK_LO, BLK_BASE, BLK_STRIDE, BLK_NG, BLK_BIAS, BLK_KIND, BLK_K, BLK_J, BLK_MULT = range(9)
+
+#: ``Controller.mats``
+MAT_K, MAT_LAMBDA, MAT_KINV = range(3)
+
+#: rows of ``LoopWork.pw``: cos φ, sin φ, h = C q̇, G, q̈, the dynamics' right-hand side, true q, q̇,
+#: the plant's x, (unused), measured q, q̇
+PW = ("cos", "sin", "h", "G", "qdd", "rhs", "q", "qd", "x", "spare", "q_meas", "qd_meas")
+W_COS, W_SIN, W_H, W_G, W_QDD, W_RHS, W_Q, W_QD, W_X, W_SPARE, W_QM, W_QDM = range(12)
+
+#: matrices of ``LoopWork.pm``: D, its Cholesky factor, the plant's J and J̇, C, the condition
+#: number's work, J⁻¹, a product/inverse work matrix, D_x, J⁻¹J̇, C − D J⁻¹J̇, C_x
+PM = ("D", "L", "J", "Jdot", "C", "cond", "Jinv", "T1", "Dx", "T2", "T3", "Cx")
+M_D, M_L, M_J, M_JD, M_C, M_COND, M_JI, M_T1, M_DX, M_T2, M_T3, M_CX = range(12)
+
+#: the loop's cursor: segment, step in it, samples, steps so far, a sample pending
+CUR = ("segment", "step", "samples", "steps", "pending")
+CUR_SEGMENT, CUR_STEP, CUR_SAMPLES, CUR_STEPS, CUR_PENDING = range(5)
+
+#: the recorded signals the compiled recorder writes (``LoopWork.col`` holds their columns)
+REC = ("t", "q", "qd", "tau", "x", "xdot", "x_d", "xdot_d", "Fx", "r", "e", "Gx_hat", "Gx", "Dx_norm", "Dx_hat_norm",
+       "Cx_norm", "Cx_hat_norm", "Gx_norm", "Gx_hat_norm", "V_r", "weight_norm", "payload", "cond_J")
+(REC_T, REC_Q, REC_QD, REC_TAU, REC_X, REC_XDOT, REC_XD, REC_XDOTD, REC_FX, REC_R, REC_E, REC_GXH, REC_GX, REC_DXN,
+ REC_DXHN, REC_CXN, REC_CXHN, REC_GXN, REC_GXHN, REC_VR, REC_WN, REC_PAYLOAD, REC_COND) = range(23)
+
+
+def _pack(names: tuple, values: dict, dtype) -> np.ndarray:
+    missing = set(names) - set(values)
+    extra = set(values) - set(names)
+    if missing or extra:
+        raise KeyError(f"fields {sorted(missing)} missing, {sorted(extra)} unknown")
+    return np.array([values[k] for k in names], dtype=dtype)
+
+
+def pack_ipar(**values) -> np.ndarray:
+    """``Controller.ipar`` from its named fields (every one of ``IPAR``)."""
+    return _pack(IPAR, values, np.int64)
+
+
+def pack_fpar(lengths, tau_limits, **values) -> np.ndarray:
+    """``Controller.fpar``: the ``FPAR`` scalars, then the link lengths, then the torque limits."""
+    return np.concatenate([_pack(FPAR, values, float), np.asarray(lengths, float), np.asarray(tau_limits, float)])
+
+
+def pack_ppar(lengths, tau_max, **values) -> np.ndarray:
+    """``ChainPlant.ppar``: the ``PPAR`` scalars, then the link lengths, then the torque limits."""
+    return np.concatenate([_pack(PPAR, values, float), np.asarray(lengths, float), np.asarray(tau_max, float)])
+
+
+def record_columns(cols: dict) -> np.ndarray:
+    """``LoopWork.col`` from :func:`adaptarm.signals.columns` (``compiled=True``): each ``REC`` signal's first column."""
+    return np.array([cols[name][0] for name in REC], dtype=np.int64)

@@ -28,7 +28,8 @@ from pydantic import AfterValidator, Field, TypeAdapter, ValidationError
 
 from ..errors import ConfigError
 from ..results import SimulationResult, tracking_metrics, write_json
-from .config import AnyController, SafeName, _Strict, format_validation_error, load_config, parse_config, read_toml, validate
+from .config import (AnyController, PathText, SafeName, StrictModel, format_validation_error, load_config,
+                     parse_config, read_toml, resolve_paths, validate)
 from .scenario import build_scenario, run_scenario
 
 __all__ = ["load_comparison", "run_comparison", "comparison_row"]
@@ -48,12 +49,12 @@ def _file_name(v: str) -> str:
 ControllerName = Annotated[str, AfterValidator(_file_name)]
 
 
-class CompareConfig(_Strict):
+class CompareConfig(StrictModel):
     """A comparison file: one base scenario, several controllers run on it."""
 
     name: SafeName
     """The comparison's name (1–128 printable characters)."""
-    base: str
+    base: PathText
     """The base scenario file, relative to the comparison file."""
     controllers: Annotated[dict[ControllerName, dict], Field(min_length=1)]
     """One [controllers.NAME] table per run, each a controller table of the scenario reference (an empty table: the base's controller). NAME names the run's file: 1–64 of A–Z a–z 0–9 _ . + -."""
@@ -62,9 +63,9 @@ class CompareConfig(_Strict):
 def load_comparison(path):
     """Read a comparison file; returns ``(name, base scenario mapping, {controller name: controller mapping})``."""
     path = Path(path)
-    data = read_toml(path, "comparison")
+    data = resolve_paths(read_toml(path, "comparison"), path.parent.resolve(), CompareConfig)
     cfg = validate(CompareConfig, data)
-    base_path = path.parent / cfg.base if not Path(cfg.base).is_absolute() else Path(cfg.base)
+    base_path = Path(cfg.base)  # relative to the comparison file (resolve_paths)
     base = load_config(base_path).model_dump(mode="json")
     adapter = TypeAdapter(AnyController)
     controllers = {}

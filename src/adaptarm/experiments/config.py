@@ -10,10 +10,11 @@ Every failure is a :class:`~adaptarm.errors.ConfigError` naming the field.
 
 from __future__ import annotations
 
-import math
+import functools
 import tomllib
+import types
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal, Union, get_args, get_origin
 
 from pydantic import (AfterValidator, BaseModel, ConfigDict, Discriminator, Field, PositiveFloat, NonNegativeFloat, Tag,
                       ValidationError, model_validator)
@@ -23,10 +24,13 @@ from ..errors import ConfigError
 from ..limits import MAX_CONFIG_BYTES, MAX_NAME_CHARS, MAX_TOML_DEPTH
 from ..rbf import LAYOUTS
 
-__all__ = ["ScenarioConfig", "load_config", "parse_config", "replace_fields", "format_validation_error", "SafeName"]
+__all__ = ["ScenarioConfig", "load_config", "parse_config", "replace_fields", "format_validation_error", "SafeName",
+           "PathText", "FilePath", "resolve_paths"]
 
 
-class _Strict(BaseModel):
+class StrictModel(BaseModel):
+    """Every config table: unknown keys refused, frozen, no inf or NaN, field docstrings kept."""
+
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True)
 
 
@@ -49,6 +53,30 @@ SafeText = Annotated[str, Field(max_length=4000), AfterValidator(_no_control_mul
 Identifier = Annotated[str, Field(min_length=1, max_length=256), AfterValidator(_no_control)]
 
 
+class FieldRule(Exception):
+    """A cross-field rule of the schema broken, raised from a model validator: pydantic passes it
+    through (it is not a ValueError) and :func:`validate` turns it into a :class:`ConfigError`
+    naming the field — a model validator alone could name only its model."""
+
+    def __init__(self, field: str, message: str):
+        self.field, self.message = field, message
+        super().__init__(f"{field}: {message}")
+
+
+class FilePath:
+    """Marks a config field that names a file: :func:`resolve_paths` takes it relative to the folder
+    of the file that holds it (every such field, found from the schema: no list to keep)."""
+
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return "FilePath()"
+
+
+#: A file path in a config: printable, at most 4,096 characters, relative to the config's folder.
+PathText = Annotated[str, Field(min_length=1, max_length=4096), AfterValidator(_no_control), FilePath()]
+
+
 PositiveGain = Annotated[float, Field(gt=0)]
 # scalar, diagonal, or full matrix; definiteness and size are checked against the robot later
 GainSpec = Union[float, list[float], list[list[float]]]
@@ -56,7 +84,7 @@ GainSpec = Union[float, list[float], list[list[float]]]
 RowGainSpec = Union[PositiveGain, list[PositiveGain]]
 
 
-class TwoLinkRobotConfig(_Strict):
+class TwoLinkRobotConfig(StrictModel):
     """The paper's lumped 2-link arm (Section VI)."""
 
     model: Literal["ge1997_two_link"]
@@ -82,7 +110,7 @@ class TwoLinkRobotConfig(_Strict):
         return self
 
 
-class PlanarRobotConfig(_Strict):
+class PlanarRobotConfig(StrictModel):
     """A planar n-link arm from physical link parameters."""
 
     model: Literal["planar"]
@@ -105,14 +133,14 @@ class PlanarRobotConfig(_Strict):
     """Task coordinates: "position" (x, y of the tip) or "pose" (x, y and the angle φ)."""
 
 
-class UrdfRobotConfig(_Strict):
+class UrdfRobotConfig(StrictModel):
     """A URDF arm through Pinocchio: an example-robot-data ``name`` or a URDF ``path``."""
 
     model: Literal["urdf"]
     """Selects this robot: a URDF arm through Pinocchio (extra "urdf")."""
     name: Identifier | None = None
     """An example-robot-data arm by name (ur5, panda, kinova, …; an unknown name lists them). Give this or path."""
-    path: Annotated[str, Field(min_length=1, max_length=4096), AfterValidator(_no_control)] | None = None
+    path: PathText | None = None
     """A URDF file, relative to the config file's folder. Give this or name."""
     frame: Identifier | None = None
     """The end-effector frame; unset: read off the URDF tree (the end of the moving chain)."""
@@ -131,7 +159,7 @@ class UrdfRobotConfig(_Strict):
 RobotConfig = Annotated[Union[TwoLinkRobotConfig, PlanarRobotConfig, UrdfRobotConfig], Field(discriminator="model")]
 
 
-class InitialConfig(_Strict):
+class InitialConfig(StrictModel):
     """Initial state: joint angles ``q``, or a task position ``x`` with the elbow branch (2-link)."""
 
     q: list[float] | None = None
@@ -144,7 +172,7 @@ class InitialConfig(_Strict):
     """[rad/s or m/s] Initial joint velocities; unset: at rest."""
 
 
-class _ReferenceBase(_Strict):
+class _ReferenceBase(StrictModel):
     check_reach: bool = True
     """Check before the run that the whole path is reachable and away from singularities (cond J ≤ 1e4)."""
 
@@ -193,7 +221,7 @@ class PolylineConfig(_ReferenceBase):
 ReferenceConfig = Annotated[Union[CircleConfig, SetpointConfig, PolylineConfig], Field(discriminator="type")]
 
 
-class EventConfig(_Strict):
+class EventConfig(StrictModel):
     """A payload change: at time ``t`` the payload becomes ``payload`` kg."""
 
     type: Literal["payload"] = "payload"
@@ -204,7 +232,7 @@ class EventConfig(_Strict):
     """[kg] The end-effector payload from t on (0 removes it)."""
 
 
-class NetworkConfig(_Strict):
+class NetworkConfig(StrictModel):
     """Centre layout and size of the element networks of one matrix (see :mod:`adaptarm.rbf`)."""
 
     layout: Literal[LAYOUTS] = "paper"
@@ -223,11 +251,11 @@ class NetworkConfig(_Strict):
     """Seed of the random, lhs and kmeans layouts."""
     per_element: bool = False
     """Each element draws its own random/lhs/kmeans centres (seed + element index) instead of sharing one set."""
-    samples_from: Annotated[str, Field(min_length=1, max_length=4096), AfterValidator(_no_control)] | None = None
+    samples_from: PathText | None = None
     """A recorded result (.npz) whose q (and q̇) samples the kmeans layout clusters; relative to the config file."""
 
 
-class NetworksConfig(_Strict):
+class NetworksConfig(StrictModel):
     """The three matrices' networks: D̂_x(q), Ĉ_x(q, q̇) and Ĝ_x(q) (eq. 5.5)."""
 
     D: NetworkConfig = NetworkConfig(nodes=100)
@@ -238,7 +266,7 @@ class NetworksConfig(_Strict):
     """Networks of Ĝ_x, input q."""
 
 
-class _ControllerBase(_Strict):
+class _ControllerBase(StrictModel):
     kinematics_lengths: Annotated[list[PositiveFloat], Field(min_length=1)] | None = None
     """[m] Link lengths of the controller's kinematics (planar arms): unset uses the arm's own (set: a wrong-model fault)."""
 
@@ -362,7 +390,7 @@ AnyController = Annotated[
 ]
 
 
-class FaultsConfig(_Strict):
+class FaultsConfig(StrictModel):
     """Faults and disturbances (see :mod:`adaptarm.sim.faults`)."""
 
     noise_q: NonNegativeFloat = 0.0
@@ -393,11 +421,10 @@ class FaultsConfig(_Strict):
     """[rad/s] The smoothing velocity ε of the Coulomb friction."""
 
 
-PathText = Annotated[str, Field(min_length=1, max_length=4096), AfterValidator(_no_control)]
 JointValues = Union[NonNegativeFloat, list[NonNegativeFloat], None]
 
 
-class SolverConfig(_Strict):
+class SolverConfig(StrictModel):
     """How the closed loop is simulated: plant, mode, code path, steps and horizon."""
 
     plant: Literal["internal", "mujoco"] = "internal"
@@ -438,14 +465,14 @@ class SolverConfig(_Strict):
     """[rad, rad/s] A run whose |q| or |q̇| passes this stops as "diverged" (what it computed is kept)."""
 
 
-class MetricsConfig(_Strict):
+class MetricsConfig(StrictModel):
     """What metrics.json reports beside the whole-run error."""
 
     windows: list[tuple[NonNegativeFloat, NonNegativeFloat]] = [(0.0, 4.0), (4.0, 10.0)]
     """[s] Time windows [start, end] of the rms-error metrics (rms_error_A_B); the paper's: before and after the payload."""
 
 
-class TuneConfig(_Strict):
+class TuneConfig(StrictModel):
     """Settings of ``adaptarm tune`` (ignored by every other command)."""
 
     parameters: list[str] | None = None
@@ -464,7 +491,7 @@ class TuneConfig(_Strict):
     """Seed of the TPE sampler."""
 
 
-class ScenarioConfig(_Strict):
+class ScenarioConfig(StrictModel):
     """A whole scenario: plant, initial state, reference, events, controller, solver, metrics."""
 
     name: SafeName
@@ -490,9 +517,69 @@ class ScenarioConfig(_Strict):
     tune: TuneConfig | None = None
     """Search settings of adaptarm tune (unset: its defaults)."""
 
+    @model_validator(mode="after")
+    def _cross_field_rules(self):
+        """Every rule between fields that needs no robot: checked when a config is made, so a sweep
+        or tune refuses a bad point before it runs any (rules that need the robot's joint count
+        are checked when the scenario is built)."""
+        sv, f, c = self.solver, self.faults, self.controller
+        if sv.dt > sv.t_final:
+            raise FieldRule("solver.dt", f"step {sv.dt} is longer than the horizon {sv.t_final}")
+        for i, (lo, hi) in enumerate(self.metrics.windows):
+            if hi <= lo:
+                raise FieldRule(f"metrics.windows.{i}", f"window end {hi} must be after its start {lo}")
+        if c.type == "ge1997" and c.switching != "sign" and c.boundary_layer <= 0:
+            raise FieldRule("controller.boundary_layer", f"must be > 0 with switching = {c.switching!r}")
+        if f.delay and f.delay < sv.dt:
+            raise FieldRule("faults.delay", f"must be 0 or at least solver.dt = {sv.dt}")
+        if sv.plant == "mujoco" and sv.mode == "continuous":
+            raise FieldRule("solver.mode", "MuJoCo runs in sampled-data mode only (the controller every control_dt)")
+        if sv.plant != "mujoco":
+            for key in ("mjcf", "joints", "armature", "damping"):
+                if getattr(sv, key) is not None:
+                    raise FieldRule(f"solver.{key}", "applies to the MuJoCo plant only (solver.plant = \"mujoco\")")
+        return self
 
-_UNION_TAGS = {"float", "int", "str", "bool", "ge1997_two_link", "planar", "urdf", "circle", "setpoint", "polyline", "ge1997",
-               "pd", "computed_torque", "slotine_li", "lewis_nn"}
+
+def _union_tags(root: type[BaseModel]) -> set[str]:
+    """The union-branch tags pydantic puts in an error's location, from the schema: the ``Tag`` of
+    each tagged branch, the discriminator value of each branch of a discriminated union, and the
+    names of the primitive branches (float, int, str, bool)."""
+    tags = {"float", "int", "str", "bool"}
+    seen, stack = set(), [root]
+    while stack:
+        ann = stack.pop()
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            if ann in seen:
+                continue
+            seen.add(ann)
+            for info in ann.model_fields.values():
+                disc = getattr(info, "discriminator", None)
+                if isinstance(disc, str):
+                    for branch in get_args(info.annotation):
+                        lit = branch.model_fields[disc].annotation if isinstance(branch, type) else None
+                        tags.update(str(v) for v in get_args(lit))
+                stack.append(_field_annotation(info))
+            continue
+        origin = get_origin(ann)
+        if origin is Annotated:
+            base, *meta = get_args(ann)
+            tags.update(m.tag for m in meta if isinstance(m, Tag))
+            for m in meta:
+                disc = getattr(m, "discriminator", None)
+                if isinstance(disc, str):
+                    for branch in get_args(base):
+                        if isinstance(branch, type) and issubclass(branch, BaseModel):
+                            tags.update(str(v) for v in get_args(branch.model_fields[disc].annotation))
+            stack.append(base)
+        elif origin is not None:
+            stack.extend(get_args(ann))
+    return tags
+
+
+@functools.cache
+def _scenario_tags() -> frozenset:
+    return frozenset(_union_tags(ScenarioConfig))
 
 
 def _field_path(loc) -> str:
@@ -500,7 +587,7 @@ def _field_path(loc) -> str:
     parts = []
     for p in loc:
         p = str(p)
-        if "[" in p or "constrained" in p or p in _UNION_TAGS:
+        if "[" in p or "constrained" in p or p in _scenario_tags():  # pydantic's union-branch tags
             continue
         parts.append(p)
     return ".".join(parts)
@@ -523,22 +610,13 @@ def validate(model, data):
         return model.model_validate(data)
     except ValidationError as exc:
         raise format_validation_error(exc) from None
+    except FieldRule as rule:
+        raise ConfigError(rule.field, rule.message) from None
 
 
 def parse_config(data: dict) -> ScenarioConfig:
     """Validate a config mapping (as read from TOML)."""
-    cfg = validate(ScenarioConfig, data)
-    if cfg.solver.dt > cfg.solver.t_final:
-        raise ConfigError("solver.dt", f"step {cfg.solver.dt} is longer than the horizon {cfg.solver.t_final}")
-    if not math.isfinite(cfg.solver.t_final):
-        raise ConfigError("solver.t_final", "must be finite")
-    for i, (a, b) in enumerate(cfg.metrics.windows):
-        if b <= a:
-            raise ConfigError(f"metrics.windows.{i}", f"window end {b} must be after its start {a}")
-    c = cfg.controller
-    if c.type == "ge1997" and c.switching != "sign" and c.boundary_layer <= 0:
-        raise ConfigError("controller.boundary_layer", f"must be > 0 with switching = {c.switching!r}")
-    return cfg
+    return validate(ScenarioConfig, data)
 
 
 def _depth(obj) -> int:
@@ -575,23 +653,52 @@ def read_toml(path, what: str = "config") -> dict:
     return data
 
 
-def resolve_paths(data: dict, folder: Path) -> dict:
-    """File paths in a config (``robot.path``, ``solver.mjcf``, networks' ``samples_from``) taken
-    relative to the config file's folder, as a user reading the file expects."""
+def _marks_file(annotation) -> bool:
+    """Whether an annotation (through Optional and unions) carries the :class:`FilePath` marker."""
+    if get_origin(annotation) is Annotated:
+        base, *meta = get_args(annotation)
+        return any(isinstance(m, FilePath) for m in meta) or _marks_file(base)
+    if get_origin(annotation) in (Union, types.UnionType):
+        return any(_marks_file(a) for a in get_args(annotation))
+    return False
 
-    def fix(table, key):
-        if isinstance(table, dict) and isinstance(table.get(key), str) and table[key]:
-            p = Path(table[key]).expanduser()
-            if not p.is_absolute():
-                table[key] = str(folder / p)
 
-    fix(data.get("robot"), "path")
-    fix(data.get("solver"), "mjcf")
-    nets = data.get("controller", {}).get("networks") if isinstance(data.get("controller"), dict) else None
-    if isinstance(nets, dict):
-        for table in nets.values():
-            fix(table, "samples_from")
-    return data
+def _field_annotation(info) -> object:
+    return Annotated[(info.annotation, *info.metadata)] if info.metadata else info.annotation
+
+
+def _resolve(annotation, value, folder: Path):
+    """``value`` (a config mapping's part typed ``annotation``) with its file paths made absolute."""
+    if isinstance(value, str):
+        if value and _marks_file(annotation):
+            p = Path(value).expanduser()
+            return value if p.is_absolute() else str(folder / p)
+        return value
+    origin, args = get_origin(annotation), get_args(annotation)
+    if origin is Annotated or origin in (Union, types.UnionType):
+        for a in (args[:1] if origin is Annotated else args):
+            value = _resolve(a, value, folder)
+        return value
+    if isinstance(value, list) and origin is list and args:
+        return [_resolve(args[0], v, folder) for v in value]
+    if isinstance(value, dict):
+        if origin is dict and len(args) == 2:
+            return {k: _resolve(args[1], v, folder) for k, v in value.items()}
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            for name, info in annotation.model_fields.items():
+                if name in value:
+                    value[name] = _resolve(_field_annotation(info), value[name], folder)
+    return value
+
+
+def resolve_paths(data: dict, folder: Path, model: type[BaseModel] | None = None) -> dict:
+    """Every file-path field of a config mapping (those typed :data:`PathText`: ``robot.path``,
+    ``solver.mjcf``, networks' ``samples_from``, a sweep's or comparison's ``base``) taken relative
+    to ``folder``, the config file's folder, as a user reading the file expects. ``model`` is the
+    file's schema (default :class:`ScenarioConfig`); ``data`` is changed in place and returned."""
+    if not isinstance(data, dict):
+        return data
+    return _resolve(model or ScenarioConfig, data, Path(folder))
 
 
 def load_config(path) -> ScenarioConfig:

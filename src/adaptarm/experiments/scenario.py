@@ -275,8 +275,6 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
                           ("ext_force_step", f.ext_force_step, m), ("ext_force_amplitude", f.ext_force_amplitude, m)):
         if isinstance(v, list) and len(v) != size:
             raise ConfigError(f"faults.{name}", f"expected {size} values, got {len(v)}")
-    if f.delay and f.delay < cfg.solver.dt:
-        raise ConfigError("faults.delay", f"must be 0 or at least solver.dt = {cfg.solver.dt}")
     return Scenario(cfg.name, cfg, plant, controller, reference, events, q0, qd0, faults)
 
 
@@ -379,12 +377,6 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
     s = scn.config.solver
     mode = s.mode or ("sampled" if s.plant == "mujoco" else "continuous")
     config = scn.config.model_dump(mode="json")
-    if s.plant == "mujoco" and mode != "sampled":
-        raise ConfigError("solver.mode", "MuJoCo runs in sampled-data mode only (the controller every control_dt)")
-    if s.plant != "mujoco":
-        for key in ("mjcf", "joints", "armature", "damping"):
-            if getattr(s, key) is not None:
-                raise ConfigError(f"solver.{key}", "applies to the MuJoCo plant only (solver.plant = \"mujoco\")")
     margins = []
     if mode == "sampled" and s.stability_check != "off":
         from ..stability import check_margins, sampled_margins

@@ -64,14 +64,15 @@ from .._io import OutputError, atomic_write
 from .._version import __version__
 from ..errors import ConfigError, MissingExtraError
 from ..limits import MAX_RUNS
-from .config import SafeName, _Strict, check_field_path, load_config, parse_config, read_toml, set_field, validate
+from .config import (PathText, SafeName, StrictModel, check_field_path, load_config, parse_config, read_toml,
+                     resolve_paths, set_field, validate)
 
 __all__ = ["SweepConfig", "load_sweep", "sweep_points", "run_sweep", "run_identity", "SweepInterrupted", "MAX_RUNS"]
 
 
 
 
-class ParameterConfig(_Strict):
+class ParameterConfig(StrictModel):
     """One swept field: a list of values, or a range [low, high] (random and lhs sampling)."""
 
     field: Annotated[str, Field(min_length=1)]
@@ -101,7 +102,7 @@ class ParameterConfig(_Strict):
         return self
 
 
-class SamplingConfig(_Strict):
+class SamplingConfig(StrictModel):
     """How points are drawn."""
 
     method: Literal["grid", "random", "lhs"] = "grid"
@@ -112,7 +113,7 @@ class SamplingConfig(_Strict):
     """Seed of random and lhs sampling."""
 
 
-class PlotConfig(_Strict):
+class PlotConfig(StrictModel):
     """A figure of one metric over one or two swept fields."""
 
     metric: str = "rms_error"
@@ -121,12 +122,12 @@ class PlotConfig(_Strict):
     """One or two swept fields for the axes."""
 
 
-class SweepConfig(_Strict):
+class SweepConfig(StrictModel):
     """A sweep file: a base scenario and the fields to vary."""
 
     name: SafeName
     """The sweep's name (1–128 printable characters)."""
-    base: str
+    base: PathText
     """The base scenario file, relative to the sweep file."""
     sampling: SamplingConfig = SamplingConfig()
     """How points are drawn."""
@@ -139,9 +140,9 @@ class SweepConfig(_Strict):
 def load_sweep(path) -> tuple[SweepConfig, dict]:
     """Read a sweep file; returns it with the base scenario as a plain (validated) mapping."""
     path = Path(path)
-    data = read_toml(path, "sweep")
+    data = resolve_paths(read_toml(path, "sweep"), path.parent.resolve(), SweepConfig)
     cfg = validate(SweepConfig, data)
-    base_path = (path.parent / cfg.base) if not Path(cfg.base).is_absolute() else Path(cfg.base)
+    base_path = Path(cfg.base)  # relative to the sweep file (resolve_paths)
     base = load_config(base_path).model_dump(mode="json")
     if cfg.sampling.method == "grid":
         for i, p in enumerate(cfg.parameters):

@@ -155,3 +155,36 @@ def test_adaptation_pays_on_the_robot_scenarios(adaptive, baseline):
         assert res.ok, res.message
         out[name] = tracking_metrics(res)["rms_error_4_10"]
     assert out[adaptive] <= out[baseline] / 3, out
+
+
+def test_threads_get_their_own_pinocchio_data_and_agree_with_one_thread(ur5):
+    """Model and data apart: each thread makes its own Data (and kinematics cache), so threads
+    working on one arm at different configurations never see each other's results."""
+    import threading
+
+    rng = np.random.default_rng(7)
+    qs = rng.uniform(-2.0, 2.0, (8, ur5.n_joints))
+    expected = [(ur5.forward_kinematics(q), ur5.jacobian(q), ur5.mass_matrix(q)) for q in qs]
+    got, datas, errors = {}, set(), []
+    barrier = threading.Barrier(4)
+
+    def work(k):
+        try:
+            barrier.wait()
+            datas.add(id(ur5.data))
+            for _ in range(50):
+                for i in range(k, len(qs), 4):
+                    got[i] = (ur5.forward_kinematics(qs[i]), ur5.jacobian(qs[i]), ur5.mass_matrix(qs[i]))
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors and len(datas) == 4 and id(ur5.data) not in datas
+    for i, (x, J, D) in enumerate(expected):
+        np.testing.assert_array_equal(got[i][0], x)
+        np.testing.assert_array_equal(got[i][1], J)
+        np.testing.assert_array_equal(got[i][2], D)

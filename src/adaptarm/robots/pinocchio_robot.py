@@ -31,6 +31,7 @@ added to the inertia of the frame's parent joint; ``with_payload`` returns a new
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -104,9 +105,13 @@ class PinocchioRobot(RobotModel):
             jid = f.parentJoint if hasattr(f, "parentJoint") else f.parent
             extra = pin.Inertia(payload, f.placement.translation.copy(), payload_inertia * np.eye(3))
             self.model.inertias[jid] = self.model.inertias[jid] + extra
-        self.data = self.model.createData()
         self._pin = pin
-        self._kin_cache = [None, None] if _kin_cache is None else _kin_cache
+        # model apart from data (Pinocchio's Model/Data): the model is shared and never written after
+        # this; each thread makes its own Data and its own one-entry kinematics cache, so threads
+        # (Dask's threaded workers) never share a workspace. The cache's thread-local home is shared
+        # by the payload variants of this arm (a payload changes the inertia, never the kinematics).
+        self._local = threading.local()
+        self._kin_local = threading.local() if _kin_cache is None else _kin_cache
         if orientation_reference is None:
             R0 = self._rotation(pin.neutral(self.model))
         else:
@@ -148,7 +153,22 @@ class PinocchioRobot(RobotModel):
         kw.update(changes)
         same_kinematics = set(changes) <= {"payload", "payload_inertia", "gravity"}
         return PinocchioRobot(self.urdf, self.frame, _model=(self._base_model, self.model_urdf),
-                              _kin_cache=self._kin_cache if same_kinematics else None, **kw)
+                              _kin_cache=self._kin_local if same_kinematics else None, **kw)
+
+    @property
+    def data(self):
+        """This thread's Pinocchio ``Data`` of the model (made on first use in each thread)."""
+        d = getattr(self._local, "data", None)
+        if d is None:
+            d = self._local.data = self.model.createData()
+        return d
+
+    @property
+    def _kin_cache(self) -> list:
+        c = getattr(self._kin_local, "cache", None)
+        if c is None:
+            c = self._kin_local.cache = [None, None]
+        return c
 
     def with_payload(self, mass: float) -> "PinocchioRobot":
         return self._clone(payload=float(mass))
@@ -177,8 +197,9 @@ class PinocchioRobot(RobotModel):
     # ------------------------------------------------------------ kinematics
     def _placement(self, q):
         pin = self._pin
-        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
-        return self.data.oMf[self.fid]
+        data = self.data
+        pin.framesForwardKinematics(self.model, data, np.asarray(q, dtype=float))
+        return data.oMf[self.fid]
 
     def _rotation(self, q):
         return self._placement(q).rotation.copy()
@@ -194,10 +215,10 @@ class PinocchioRobot(RobotModel):
         cache = self._kin_cache
         if key == cache[0]:
             return cache[1]
-        pin = self._pin
-        pin.computeJointJacobians(self.model, self.data, q)
-        M = pin.updateFramePlacement(self.model, self.data, self.fid)
-        Jl = pin.getFrameJacobian(self.model, self.data, self.fid, pin.ReferenceFrame.LOCAL)
+        pin, data = self._pin, self.data
+        pin.computeJointJacobians(self.model, data, q)
+        M = pin.updateFramePlacement(self.model, data, self.fid)
+        Jl = pin.getFrameJacobian(self.model, data, self.fid, pin.ReferenceFrame.LOCAL)
         R = M.rotation
         p = M.translation.copy()
         Jv = R @ Jl[:3]

@@ -338,15 +338,15 @@ def test_a_user_mjcf_for_a_scenario_reports_saturation(tmp_path, mj_model):
          "controller": {"K": 60.0, "networks": {"D": {"nodes": 3}, "C": {"nodes": 3}, "G": {"nodes": 3}}},
          "solver": {"plant": "mujoco", "mjcf": "arm.xml", "joints": ["shoulder", "elbow"], "t_final": 1.0}}
     (tmp_path / "c.toml").write_text("")  # a config file whose folder holds the MJCF
-    from adaptarm.experiments.config import _resolve_paths
+    from adaptarm.experiments.config import resolve_paths
 
-    res = run_scenario(build_scenario(parse_config(_resolve_paths(d, tmp_path))))
+    res = run_scenario(build_scenario(parse_config(resolve_paths(d, tmp_path))))
     assert res.ok and res.info["plant"] == "MujocoPlant"
     assert res.info["saturated_samples"] > 0  # a 2 N·m elbow motor cannot hold the arm up
     assert np.abs(res.tau[:, 1]).max() <= 2.0 + 1e-9
     d["solver"]["joints"] = ["shoulder"]
     with pytest.raises(ConfigError, match="names 1 joints") as info:
-        run_scenario(build_scenario(parse_config(_resolve_paths(d, tmp_path))))
+        run_scenario(build_scenario(parse_config(resolve_paths(d, tmp_path))))
     assert info.value.field == "solver.joints"
 
 

@@ -151,7 +151,7 @@ class PlanarArm(RobotModel):
         return 2
 
     def chain_parameters(self) -> dict:
-        """Constant sums :math:`M_c, I_c, w` with lengths, g and task (used by the compiled backend)."""
+        """Constant sums :math:`M_c, I_c, w` with lengths, g and task (used by the compiled path)."""
         return {"Mc": self._Mc.copy(), "Ic": self._Ic.copy(), "w": self._w.copy(), "lengths": self._l.copy(),
                 "g": float(self.g), "pose": self.task == "pose"}
 

@@ -139,7 +139,7 @@ class Ge1997TwoLink(RobotModel):
     def chain_parameters(self) -> dict:
         """This arm as a planar chain (see :mod:`adaptarm.robots.planar`):
         :math:`M_c = [[m_1, m_3], [m_3, m_2]]`, :math:`I_c = 0`, :math:`w = [m_4, m_5]` reproduce
-        eq. 6.1 exactly. Used by the compiled backend."""
+        eq. 6.1 exactly. Used by the compiled path."""
         m1, m2, m3, m4, m5 = self.M
         return {
             "Mc": np.array([[m1, m3], [m3, m2]]), "Ic": np.zeros((2, 2)), "w": np.array([m4, m5]),

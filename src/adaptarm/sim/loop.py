@@ -83,10 +83,12 @@ class Context:
 
     def check(self, t: float, q, qd) -> None:
         """Stop the run if the joint state is non-finite or past the state bound."""
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        a, b = float(np.max(np.abs(q))), float(np.max(np.abs(qd)))  # NaN propagates through max
+        if a <= self.state_bound and b <= self.state_bound:
+            return
+        if not (math.isfinite(a) and math.isfinite(b)):
             raise Stop(Status.NONFINITE, status_message(Status.NONFINITE, t))
-        if max(np.max(np.abs(q)), np.max(np.abs(qd))) > self.state_bound:
-            raise Stop(Status.DIVERGED, status_message(Status.DIVERGED, t, state_bound=self.state_bound))
+        raise Stop(Status.DIVERGED, status_message(Status.DIVERGED, t, state_bound=self.state_bound))
 
     def tick(self, t: float, *, force: bool = False) -> None:
         """Report progress at most every 1 % of the horizon (always with ``force``)."""

@@ -248,7 +248,10 @@ def test_sampled_loop_is_the_same_on_both_code_paths(robot, analysis):
         if np.any(np.isfinite(x)):
             # C_x of a URDF arm takes J̇ from a central difference (h = 1e-6), which turns the paths'
             # ~1e-13 difference in q into ~1e-7 relative in ‖C_x‖; every other signal is pinned at 1e-9
-            tol = 1e-7 * np.nanmax(np.abs(x)) if k == "Cx_norm" else 1e-9
+            # of its own scale (the compiled path takes a URDF arm's x and J from the compiled chain,
+            # equal to Pinocchio's to 1e-15; over 2,000 closed-loop samples that grows to ~4e-11 of τ)
+            scale = max(1.0, float(np.nanmax(np.abs(x))))
+            tol = 1e-7 * scale if k == "Cx_norm" else 1e-9 * scale
             assert np.nanmax(np.abs(x - y)) < tol, (k, np.nanmax(np.abs(x - y)))
     if not analysis:
         assert np.all(np.isnan(b.signals["Dx_norm"][:-1])) and np.isfinite(b.signals["Dx_norm"][-1])

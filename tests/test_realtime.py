@@ -150,3 +150,28 @@ def test_quickstart_example_reproduces_case_2():
     m = mod.main()
     assert m["status"] == "success"
     assert m["rms_error"] == pytest.approx(0.0268, abs=0.001) and m["rms_error_4_10"] < 0.012
+
+
+def test_urdf_arm_step_takes_x_and_j_from_the_compiled_chain_and_matches_numpy():
+    """A Pinocchio arm's compiled step computes x and J in the kernel (the compiled spatial chain,
+    no Python kinematics per step), along a moving trajectory; τ and the weights equal the numpy
+    path's to 1e-11 relative (the kinematics agree with Pinocchio's to 1e-15)."""
+    pytest.importorskip("pinocchio")
+    if not compiled.available():
+        pytest.skip("numba not installed")
+    from adaptarm.bench import _ur5_controller
+    from adaptarm.controllers import RealtimeStepper
+
+    ctl = _ur5_controller()
+    fast, slow = RealtimeStepper(ctl, dt=1e-3, backend="numba"), RealtimeStepper(ctl, dt=1e-3, backend="numpy")
+    assert fast._kernel.py_func.__name__ == "realtime_step_spatial"
+    q0 = np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])
+    x0 = ctl.kinematics.forward_kinematics(q0)
+    for k in range(60):
+        t = k * 1e-3 * 50  # a coarse sweep: every call a clearly different configuration
+        q = q0 + 0.3 * np.sin(2.0 * t + np.arange(6))
+        qd = 0.6 * np.cos(2.0 * t + np.arange(6))
+        ref = (x0 + 0.02 * np.sin(t), np.full(6, 0.02 * np.cos(t)), np.full(6, -0.02 * np.sin(t)))
+        a, b = fast.step(q, qd, ref), slow.step(q, qd, ref)
+        np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-11 * np.abs(b).max())
+    np.testing.assert_allclose(fast.weights, slow.weights, rtol=1e-11, atol=1e-13)

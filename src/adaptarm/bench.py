@@ -101,22 +101,38 @@ def _lhs_case2(repeats: int, numpy_repeats: int) -> dict:
             "lhs_case2_speedup": statistics.median(slow_t) / statistics.median(fast_t), "lhs_case2_max_abs_diff": diff}
 
 
-def _step_latency(controller, steps: int, backend: str) -> np.ndarray:
+def _step_latency(controller, steps: int, backend: str, q0=None) -> np.ndarray:
+    """Wall time of each ``RealtimeStepper.step`` along a moving trajectory: every call a new q, q̇
+    and reference (a 0.5 Hz sway of every joint around ``q0`` and a circle in the task), as a real
+    1 kHz loop sees them — no kinematics cache can answer. The trajectory is made before timing."""
     from .controllers import RealtimeStepper
 
     st = RealtimeStepper(controller, dt=1e-3, backend=backend)
     n, m = controller.n, controller.m
     rng = np.random.default_rng(0)
-    q = rng.uniform(0.2, 1.2, n)
-    qd = rng.normal(size=n) * 0.1
-    ref = (np.full(m, 0.5), np.zeros(m), np.zeros(m))
+    q0 = rng.uniform(0.2, 1.2, n) if q0 is None else np.asarray(q0, float)
+    phase = rng.uniform(0, 2 * np.pi, n)
+    t = np.arange(steps + 200) * 1e-3
+    w = 2 * np.pi * 0.5
+    qs = q0 + 0.3 * np.sin(w * t[:, None] + phase)
+    qds = 0.3 * w * np.cos(w * t[:, None] + phase)
+    x0 = controller.kinematics.forward_kinematics(q0)
+    c, s_ = np.cos(w * t), np.sin(w * t)
+    xd = np.repeat(x0[None, :], t.size, axis=0)
+    vd, ad = np.zeros_like(xd), np.zeros_like(xd)
+    xd[:, 0] += 0.04 * c
+    xd[:, 1] += 0.04 * s_
+    vd[:, 0], vd[:, 1] = -0.04 * w * s_, 0.04 * w * c
+    ad[:, 0], ad[:, 1] = -0.04 * w * w * c, -0.04 * w * w * s_
     out = np.empty(steps)
     pc = time.perf_counter_ns
-    for i in range(min(steps, 200)):  # warm caches
-        st.step(q, qd, ref)
+    for i in range(200):  # warm caches (not timed)
+        st.step(qs[i], qds[i], (xd[i], vd[i], ad[i]))
     for i in range(steps):
+        k = 200 + i
+        ref = (xd[k], vd[k], ad[k])
         t0 = pc()
-        st.step(q, qd, ref)
+        st.step(qs[k], qds[k], ref)
         out[i] = pc() - t0
     return out / 1e3  # µs
 
@@ -146,16 +162,38 @@ def _ur5_controller():
     return RBFTaskSpaceController(ur, *nets)
 
 
+def _panda_controller():
+    from .controllers import RBFTaskSpaceController
+    from .rbf import make_network
+    from .robots.pinocchio_robot import PinocchioRobot
+
+    # the 7 arm joints with the fingers locked, a 7-D task is not defined: lock the last joint too
+    # for a square 6-D pose task (the redundant case waits for the null-space term)
+    lock = {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02, "panda_joint7": 0.8}
+    pa = PinocchioRobot.from_example("panda", task="pose", lock=lock)
+    q0 = np.array([0.0, -0.6, 0.0, -2.2, 0.0, 1.6])
+    pa = pa.with_orientation_reference(pa._rotation(q0))
+    nets = (make_network(6, 6, 6, layout="lhs", nodes=100, ranges=[[-3, 3]] * 6, seed=0),
+            make_network(6, 6, 12, layout="lhs", nodes=200, ranges=[[-3, 3]] * 12, seed=1),
+            make_network(6, 1, 6, layout="lhs", nodes=100, ranges=[[-3, 3]] * 6, seed=2))
+    return RBFTaskSpaceController(pa, *nets), q0
+
+
 def _latency_ur5(steps: int) -> dict:
-    """UR5, 6-D pose task, 100/200/100-node networks: Pinocchio kinematics plus the compiled law."""
+    """UR5 and Panda (6 driven joints), 6-D pose task, 100/200/100-node networks, along a moving
+    trajectory: the compiled law with x and J from the compiled spatial chain."""
     try:
         ctl = _ur5_controller()
+        panda, pq0 = _panda_controller()
     except Exception as exc:  # the robots extra is optional: say why the figure is missing
         return {"step_us_median_ur5": None, "step_us_median_ur5_note": f"{type(exc).__name__}: {exc}"}
-    fast = _step_latency(ctl, steps, "numba")
-    slow = _step_latency(ctl, max(steps // 10, 200), "numpy")
+    q0 = np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])
+    fast = _step_latency(ctl, steps, "numba", q0)
+    slow = _step_latency(ctl, max(steps // 10, 200), "numpy", q0)
+    pf = _step_latency(panda, steps, "numba", pq0)
     return {"step_us_median_ur5": float(np.median(fast)), "step_us_p99_ur5": float(np.percentile(fast, 99)),
-            "step_us_median_ur5_numpy": float(np.median(slow)), "ur5_weights": ctl.n_weights}
+            "step_us_median_ur5_numpy": float(np.median(slow)), "ur5_weights": ctl.n_weights,
+            "step_us_median_panda": float(np.median(pf)), "step_us_p99_panda": float(np.percentile(pf, 99))}
 
 
 def _real_arms(repeats: int) -> dict:
@@ -296,7 +334,9 @@ def _table(res: dict) -> str:
                ("lhs_case2_speedup", "(over numpy, same run)", lambda v: True),
                ("lhs_case2_max_abs_diff", "≤ 1e-9", lambda v: v <= 1e-9),
                ("step_us_median_2link", "≤ 10 µs", lambda v: v <= 10), ("step_us_p99_2link", "≤ 30 µs", lambda v: v <= 30),
-               ("step_us_median_ur5", "≤ 15 µs", lambda v: v <= 15)]
+               ("step_us_median_ur5", "≤ 6 µs (moving q)", lambda v: v <= 6),
+               ("step_us_p99_ur5", "≤ 25 µs (moving q)", lambda v: v <= 25),
+               ("step_us_median_panda", "≤ 8 µs (moving q)", lambda v: v <= 8)]
     targets += [("ur5_circle_mujoco_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
                 ("ur5_circle_mujoco_no_analysis_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
                 ("ur5_circle_mujoco_max_abs_diff", "≤ 1e-9", lambda v: v <= 1e-9),

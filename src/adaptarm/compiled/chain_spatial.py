@@ -40,7 +40,7 @@ import numpy as np
 from .jit import kernel
 from .linalg import spd_solve
 
-__all__ = ["from_pinocchio", "ChainSpatial", "ChainSpatialWork", "spatial_forward", "spatial_task", "spatial_jdot",
+__all__ = ["from_pinocchio", "work_arrays", "ChainSpatial", "ChainSpatialWork", "spatial_forward", "spatial_task", "spatial_jdot",
            "spatial_mass_matrix", "spatial_bias", "spatial_forward_dynamics", "log3", "jlog3",
            "TASK_PLANAR", "TASK_POSITION", "TASK_POSE"]
 
@@ -499,6 +499,12 @@ def spatial_forward_dynamics(ch, q, qd, tau, cw, D, L, h, qdd):
 
 
 # ------------------------------------------------------------------ from a Pinocchio model
+
+
+def work_arrays(n: int) -> ChainSpatialWork:
+    """The work arrays of an ``n``-joint chain (:class:`ChainSpatialWork`)."""
+    return ChainSpatialWork(np.zeros((n + 1, 3, 3)), np.zeros((n + 1, 3)), np.zeros((9, n + 1, 3)), np.zeros((8, 3, 3)),
+                            np.zeros((2, 6, n)))
 
 
 def from_pinocchio(robot):

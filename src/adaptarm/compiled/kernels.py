@@ -13,8 +13,10 @@ from __future__ import annotations
 
 from .chain_planar import chain_angles, chain_coriolis_matrix, chain_dynamics, chain_fk_jac, chain_jdot
 from .jit import kernel
+from .chain_spatial import (spatial_bias, spatial_forward, spatial_forward_dynamics, spatial_jdot,
+                            spatial_mass_matrix, spatial_task)
 from .law import (VEXP_MIN_NODES, controller_core, controller_eval, gaussians, gl_fused, realtime_step,
-                  realtime_step_xj, saturation_aware)
+                  realtime_step_spatial, realtime_step_xj, saturation_aware)
 from .linalg import cond2, inverse, matmul, spd_solve, vexp, vexp_array, weighted_square_sum
 from .loop import (closed_loop_rhs, closed_loop_rk4, measure, record_core, record_sample, ref_eval, saturate,
                    sense_and_control)
@@ -25,7 +27,8 @@ __all__ = [
     "kernel", "Controller", "ControllerWork", "ChainPlant", "Reference", "LoopWork",
     "chain_angles", "chain_fk_jac", "chain_jdot", "chain_dynamics", "chain_coriolis_matrix",
     "gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "realtime_step",
-    "realtime_step_xj", "VEXP_MIN_NODES",
+    "realtime_step_xj", "realtime_step_spatial", "VEXP_MIN_NODES",
+    "spatial_forward", "spatial_task", "spatial_jdot", "spatial_mass_matrix", "spatial_bias", "spatial_forward_dynamics",
     "spd_solve", "matmul", "inverse", "cond2", "vexp", "vexp_array", "weighted_square_sum",
     "ref_eval", "measure", "saturate", "sense_and_control", "closed_loop_rhs", "record_sample", "record_core",
     "closed_loop_rk4",

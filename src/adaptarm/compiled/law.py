@@ -11,6 +11,7 @@ import math
 from numba import uint64
 
 from .chain_planar import chain_fk_jac
+from .chain_spatial import ChainSpatial, ChainSpatialWork, spatial_forward, spatial_task
 from .jit import kernel
 from .linalg import vexp
 from .spec import (BLK_BASE, BLK_BIAS, BLK_J, BLK_K, BLK_KIND, BLK_LO, BLK_MULT, BLK_NG, BLK_STRIDE, Controller,
@@ -19,7 +20,7 @@ from .spec import (BLK_BASE, BLK_BIAS, BLK_J, BLK_K, BLK_KIND, BLK_LO, BLK_MULT,
                    MAT_LAMBDA, SIG_DEL, SIG_DF, SIG_E, SIG_F, SIG_ONE, SIG_R, SIG_RL, SIG_TAU, SIG_X, SIG_XDOT,
                    SIG_XRD, SIG_XRDD, SIG_Z)
 
-__all__ = ["gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "realtime_step_xj", "realtime_step", "VEXP_MIN_NODES"]
+__all__ = ["gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "realtime_step_xj", "realtime_step", "realtime_step_spatial", "VEXP_MIN_NODES"]
 
 
 #: from this many distinct nodes on, the Gaussians go through :func:`~adaptarm.compiled.linalg.vexp` (below,
@@ -303,5 +304,20 @@ def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
     ctl = Controller(*ctl)
     cw = ControllerWork(*cw)
     controller_eval(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
+    for i in range(w_in.size):
+        w_out[i] = w_in[i] + dt * cw.dw[i]
+
+
+@kernel()
+def realtime_step_spatial(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw, ch, chw):
+    """As :func:`realtime_step`, x and J from the compiled spatial chain ``ch`` (work ``chw``): a URDF
+    arm's controller step with no Python kinematics (:mod:`adaptarm.compiled.chain_spatial`)."""
+    ctl = Controller(*ctl)
+    cw = ControllerWork(*cw)
+    ch = ChainSpatial(*ch)
+    chw = ChainSpatialWork(*chw)
+    spatial_forward(ch, q, qd, chw)
+    spatial_task(ch, q, chw, cw.sig[SIG_X, : ctl.ipar[IP_M]], cw.J)
+    controller_core(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
     for i in range(w_in.size):
         w_out[i] = w_in[i] + dt * cw.dw[i]

@@ -86,15 +86,26 @@ class RealtimeStepper:
         if choice.backend == "numba":
             from ..compiled import kernels, note_compile
 
+            from ..compiled import chain_spatial
+
             self._k = kernels
-            self._chain = hasattr(controller.kinematics, "chain_parameters") and \
-                controller.kinematics.chain_parameters() is not None
-            self._kernel = kernels.realtime_step if self._chain else kernels.realtime_step_xj
-            note_compile(self._kernel)
+            kin = controller.kinematics
+            self._chain = hasattr(kin, "chain_parameters") and kin.chain_parameters() is not None
+            spatial, _ = (None, "") if self._chain else chain_spatial.from_pinocchio(kin)
             self._packed = controller.compiled_form()
             self._work = controller_work(controller)
             # plain tuples across the call: see kernels.realtime_step
             self._args = (tuple(self._packed), tuple(self._work))
+            if self._chain:  # a planar chain: the kernel computes x and J
+                self._kernel = kernels.realtime_step
+            elif spatial is not None and spatial.fpar[1] == {2: 0, 3: 1, 6: 2}.get(self.m, -1):
+                # a Pinocchio arm: x and J from the compiled spatial chain, no Python kinematics per step
+                self._kernel = kernels.realtime_step_spatial
+                self._args += (tuple(spatial), tuple(chain_spatial.work_arrays(self.n)))
+                self._chain = True
+            else:  # any other kinematics: x and J from Python, the law compiled
+                self._kernel = kernels.realtime_step_xj
+            note_compile(self._kernel)
             self.backend = "numba"
             # compile (or load from cache) now, not in the first control period
             w = controller.init_state()

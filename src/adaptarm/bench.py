@@ -108,7 +108,7 @@ def _step_latency(controller, steps: int, backend: str, q0=None) -> np.ndarray:
     from .controllers import RealtimeStepper
 
     st = RealtimeStepper(controller, dt=1e-3, backend=backend)
-    n, m = controller.n, controller.m
+    n = controller.n
     rng = np.random.default_rng(0)
     q0 = rng.uniform(0.2, 1.2, n) if q0 is None else np.asarray(q0, float)
     phase = rng.uniform(0, 2 * np.pi, n)

@@ -27,8 +27,7 @@ TOL = 1e-10
 
 
 def work(n):
-    return cs.ChainSpatialWork(np.zeros((n + 1, 3, 3)), np.zeros((n + 1, 3)), np.zeros((9, n + 1, 3)),
-                               np.zeros((8, 3, 3)), np.zeros((2, 6, n)))
+    return cs.work_arrays(n)
 
 
 def compiled_all(ch, q, qd, tau):
@@ -154,3 +153,23 @@ def test_a_non_chain_joint_is_refused_with_its_reason():
     model = pin.buildSampleModelHumanoidRandom()
     ch, why = cs.from_pinocchio(SimpleNamespace(model=model, fid=1, task="position", R0=np.eye(3)))
     assert ch is None and "more than one configuration coordinate" in why
+
+
+def test_coriolis_matrix_is_pinocchios_and_makes_ddot_minus_2c_skew(registry):
+    """The Christoffel C against Pinocchio's computeCoriolisMatrix to 1e-10, and Ḋ − 2C skew-symmetric
+    (Ḋ by a central difference of D along q̇, h = 1e-6: error ~1e-10 of ‖D‖)."""
+    rng = np.random.default_rng(3)
+    names = {"ur5", "panda", "kinova", "z1", "so100", "xarm7", "bravo7_gripper"}
+    for r in [r for r in registry if r.name in names]:
+        ch, _ = cs.from_pinocchio(r)
+        n = r.n_joints
+        q, qd = rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n)
+        cw = cs.work_arrays(n)
+        C, dD = np.zeros((n, n)), np.zeros((n, n, n))
+        cs.spatial_forward(ch, q, qd, cw)
+        cs.spatial_coriolis_matrix(ch, q, qd, cw, dD, C)
+        assert close(C, r.coriolis_matrix(q, qd)), r.name
+        h = 1e-6
+        Ddot = (r.mass_matrix(q + h * qd) - r.mass_matrix(q - h * qd)) / (2 * h)
+        S = Ddot - 2 * C
+        assert np.abs(S + S.T).max() <= 1e-8 * max(1.0, np.abs(Ddot).max()), r.name

@@ -26,7 +26,8 @@ frame; ``Rp`` (n, 3, 3), ``pp`` (n, 3) each joint's placement in its parent's fr
 ``fpar`` (int) ``[frame's joint, task (0 planar, 1 position, 2 pose)]``; ``Rf`` (3, 3), ``pf`` (3,)
 the task frame in its joint's frame; ``R0`` (3, 3) the orientation reference; ``g`` (3,) gravity.
 Work (:class:`ChainSpatialWork`): ``R`` (n + 1, 3, 3), ``P`` (n + 1, 3), ``V`` (k, n + 1, 3) the
-per-joint vectors below, ``M3`` (8, 3, 3) small matrices, ``T`` (2, 6, n) Jacobian work.
+per-joint vectors below, ``M3`` (8, 3, 3) small matrices, ``T`` (2, 6, n) Jacobian work, ``Jb`` (n, 6, n)
+each body's centre-of-mass Jacobian, ``Iw`` (n, 3, 3) its world inertia, ``dJ`` (6, n) a derivative of one.
 """
 
 from __future__ import annotations
@@ -41,12 +42,12 @@ from .jit import kernel
 from .linalg import spd_solve
 
 __all__ = ["from_pinocchio", "work_arrays", "ChainSpatial", "ChainSpatialWork", "spatial_forward", "spatial_task", "spatial_jdot",
-           "spatial_mass_matrix", "spatial_bias", "spatial_forward_dynamics", "log3", "jlog3",
+           "spatial_mass_matrix", "spatial_bias", "spatial_coriolis_matrix", "spatial_forward_dynamics", "log3", "jlog3",
            "TASK_PLANAR", "TASK_POSITION", "TASK_POSE"]
 
 ChainSpatial = namedtuple("ChainSpatial", ["jtype", "parent", "anc", "axis", "Rp", "pp", "mass", "com", "Icom", "fpar",
                                            "Rf", "pf", "R0", "g"])
-ChainSpatialWork = namedtuple("ChainSpatialWork", ["R", "P", "V", "M3", "T"])
+ChainSpatialWork = namedtuple("ChainSpatialWork", ["R", "P", "V", "M3", "T", "Jb", "Iw", "dJ"])
 
 TASK_PLANAR, TASK_POSITION, TASK_POSE = 0, 1, 2
 #: rows of ``ChainSpatialWork.V`` (per joint, world frame): axis w, angular velocity ω, origin velocity v,
@@ -487,6 +488,136 @@ def spatial_bias(ch, q, qd, cw, h, gravity):
 
 
 @kernel()
+def _body_jacobians(ch, cw):
+    """Every body's centre-of-mass Jacobian (``Jb[k]``: linear rows 0–2, angular 3–5) and world
+    inertia about its centre (``Iw[k]``), after :func:`spatial_forward`; ``V[V_C]`` gets the centres."""
+    R, P, V, S = cw.R, cw.P, cw.V, cw.M3
+    n = ch.jtype.size
+    c = S[M_S3, 0]
+    d = S[M_S3, 1]
+    u = S[M_S3, 2]
+    for k in range(n):
+        _mv3(R[k + 1], ch.com[k], c)
+        for i in range(3):
+            c[i] += P[k + 1, i]
+            V[V_C, k + 1, i] = c[i]
+        _mm3(R[k + 1], ch.Icom[k], S[M_S0])
+        for i in range(3):
+            for j in range(3):
+                cw.Iw[k, i, j] = (S[M_S0, i, 0] * R[k + 1, j, 0] + S[M_S0, i, 1] * R[k + 1, j, 1]
+                                  + S[M_S0, i, 2] * R[k + 1, j, 2])
+        Jk = cw.Jb[k]
+        for j in range(n):
+            w = V[V_W, j + 1]
+            if not ch.anc[j, k]:
+                for i in range(6):
+                    Jk[i, j] = 0.0
+            elif ch.jtype[j] == 0:
+                for i in range(3):
+                    d[i] = c[i] - P[j + 1, i]
+                _cross(w, d, u)
+                for i in range(3):
+                    Jk[i, j] = u[i]
+                    Jk[3 + i, j] = w[i]
+            else:
+                for i in range(3):
+                    Jk[i, j] = w[i]
+                    Jk[3 + i, j] = 0.0
+
+
+@kernel()
+def spatial_coriolis_matrix(ch, q, qd, cw, dD, C):
+    """The Christoffel ``C(q, q̇)``, ``C_kj = Σ_i ½(∂D_kj/∂q_i + ∂D_ki/∂q_j − ∂D_ij/∂q_k) q̇_i`` (the
+    matrix Pinocchio's ``computeCoriolisMatrix`` gives), with ``∂D/∂q_m`` (into ``dD[m]``) exact: a
+    revolute joint m turns everything beyond it about its axis (``dv = w_m × v`` for a direction,
+    ``w_m × (x − p_m)`` for a point, ``[w_m]× I − I [w_m]×`` for an inertia), a prismatic one moves
+    the points beyond it along ``w_m``. After :func:`spatial_forward`. For recording only."""
+    P, V, S = cw.P, cw.V, cw.M3
+    n = q.size
+    _body_jacobians(ch, cw)
+    dJ = cw.dJ
+    u = S[M_S3, 0]
+    d = S[M_S3, 1]
+    e = S[M_S3, 2]
+    dI = S[M_S2]
+    for m in range(n):
+        for a in range(n):
+            for b in range(n):
+                dD[m, a, b] = 0.0
+        wm = V[V_W, m + 1]
+        rev_m = ch.jtype[m] == 0
+        for k in range(n):
+            if not ch.anc[m, k]:
+                continue
+            Jk = cw.Jb[k]
+            Ik = cw.Iw[k]
+            for j in range(n):
+                for i in range(6):
+                    dJ[i, j] = 0.0
+                if not ch.anc[j, k]:
+                    continue
+                beyond = ch.anc[m, j] and m != j  # m moves joint j itself
+                wj = V[V_W, j + 1]
+                if ch.jtype[j] == 0:
+                    if rev_m and beyond:
+                        _cross(wm, Jk[0:3, j], u)
+                        _cross(wm, wj, e)
+                        for i in range(3):
+                            dJ[i, j] = u[i]
+                            dJ[3 + i, j] = e[i]
+                    elif rev_m:
+                        for i in range(3):
+                            d[i] = V[V_C, k + 1, i] - P[m + 1, i]
+                        _cross(wm, d, e)
+                        _cross(wj, e, u)
+                        for i in range(3):
+                            dJ[i, j] = u[i]
+                    elif not beyond:
+                        _cross(wj, wm, u)
+                        for i in range(3):
+                            dJ[i, j] = u[i]
+                elif rev_m and beyond:
+                    _cross(wm, wj, u)
+                    for i in range(3):
+                        dJ[i, j] = u[i]
+            if rev_m:  # dI = [w_m]× I − I [w_m]×
+                Kw = S[M_S0]
+                _skew(wm, Kw)
+                _mm3(Kw, Ik, dI)
+                _mm3(Ik, Kw, S[M_S1])
+                for i in range(3):
+                    for jj in range(3):
+                        dI[i, jj] -= S[M_S1, i, jj]
+            mk = ch.mass[k]
+            for a in range(n):
+                if not ch.anc[a, k]:
+                    continue
+                # (I Jw_a), (I dJw_a), (dI Jw_a)
+                _mv3(Ik, Jk[3:6, a], u)
+                _mv3(Ik, dJ[3:6, a], d)
+                if rev_m:
+                    _mv3(dI, Jk[3:6, a], e)
+                else:
+                    e[0] = 0.0
+                    e[1] = 0.0
+                    e[2] = 0.0
+                for b in range(n):
+                    if not ch.anc[b, k]:
+                        continue
+                    s_ = 0.0
+                    for i in range(3):
+                        s_ += mk * (dJ[i, a] * Jk[i, b] + Jk[i, a] * dJ[i, b])
+                        s_ += d[i] * Jk[3 + i, b] + u[i] * dJ[3 + i, b] + e[i] * Jk[3 + i, b]
+                    dD[m, a, b] += s_
+    for kk in range(n):
+        for j in range(n):
+            s_ = 0.0
+            for i in range(n):
+                s_ += 0.5 * (dD[i, kk, j] + dD[j, kk, i] - dD[kk, i, j]) * qd[i]
+            C[kk, j] = s_
+
+
+@kernel()
 def spatial_forward_dynamics(ch, q, qd, tau, cw, D, L, h, qdd):
     """``q̈ = D⁻¹(τ − C q̇ − G)`` by a Cholesky solve (``D``, ``L``, ``h`` work: left holding D, its
     factor and τ − C q̇ − G); returns False when D is not positive definite."""
@@ -504,7 +635,7 @@ def spatial_forward_dynamics(ch, q, qd, tau, cw, D, L, h, qdd):
 def work_arrays(n: int) -> ChainSpatialWork:
     """The work arrays of an ``n``-joint chain (:class:`ChainSpatialWork`)."""
     return ChainSpatialWork(np.zeros((n + 1, 3, 3)), np.zeros((n + 1, 3)), np.zeros((9, n + 1, 3)), np.zeros((8, 3, 3)),
-                            np.zeros((2, 6, n)))
+                            np.zeros((2, 6, n)), np.zeros((n, 6, n)), np.zeros((n, 3, 3)), np.zeros((6, n)))
 
 
 def from_pinocchio(robot):

@@ -173,3 +173,31 @@ def test_coriolis_matrix_is_pinocchios_and_makes_ddot_minus_2c_skew(registry):
         Ddot = (r.mass_matrix(q + h * qd) - r.mass_matrix(q - h * qd)) / (2 * h)
         S = Ddot - 2 * C
         assert np.abs(S + S.T).max() <= 1e-8 * max(1.0, np.abs(Ddot).max()), r.name
+
+
+def test_continuous_loop_of_a_urdf_arm_is_compiled_and_pinned_to_numpy():
+    """The paper's co-simulation of the UR5 (6-D pose task) on the project's own plant, a payload
+    added mid-run, runs as one compiled kernel (plant, law, adaptation, RK4, recording with the
+    task-space analysis) and equals the numpy path: every signal to 1e-9 of its own scale, except
+    ‖C_x‖ (the numpy path takes J̇ from a central difference, h = 1e-6: ~1e-6 relative) and cond J
+    (the compiled Jacobi SVD stops at its own tolerance: ~1e-9 relative)."""
+    from pathlib import Path
+
+    from adaptarm.experiments import build_scenario, load_config, replace_fields, run_scenario
+
+    cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "ur5_circle.toml")
+    cfg = replace_fields(cfg, {"solver.plant": "internal", "solver.mode": "continuous", "solver.t_final": 0.3,
+                               "events": [{"t": 0.15, "payload": 2.0}]})
+    runs = {b: run_scenario(build_scenario(replace_fields(cfg, {"solver.backend": b}))) for b in ("numba", "numpy")}
+    a, b = runs["numba"], runs["numpy"]
+    assert a.ok and b.ok and a.info["backend"] == "numba" and b.info["backend"] == "numpy"
+    assert a.events == b.events and len(a.events) == 1
+    np.testing.assert_array_equal(a.t, b.t)
+    assert a.signals["payload"][-1] == 2.0 and a.signals["payload"][0] == 0.0
+    for k in a.signals:
+        x, y = a.signals[k], b.signals[k]
+        assert np.array_equal(np.isnan(x), np.isnan(y)), k
+        if np.any(np.isfinite(y)):
+            rel = {"Cx_norm": 1e-5, "cond_J": 1e-8}.get(k, 1e-9)
+            assert np.nanmax(np.abs(x - y)) <= rel * max(1.0, float(np.nanmax(np.abs(y)))), k
+    np.testing.assert_allclose(a.final_state, b.final_state, rtol=1e-9, atol=1e-9)

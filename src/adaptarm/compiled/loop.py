@@ -13,10 +13,14 @@ import math
 import numpy as np
 
 from .chain_planar import chain_coriolis_matrix, chain_dynamics, chain_fk_jac, chain_jdot
+from .chain_spatial import (ChainSpatial, spatial_bias, spatial_coriolis_matrix, spatial_forward, spatial_jdot,
+                            spatial_mass_matrix, spatial_task)
+from numba.extending import overload
+
 from .jit import kernel
-from .law import controller_eval
+from .law import controller_core
 from .linalg import cond2, inverse, matmul, spd_solve, weighted_square_sum
-from .spec import (CUR_PENDING, CUR_SAMPLES, CUR_SEGMENT, CUR_STEP, CUR_STEPS, IP_M, IP_N, IP_NW, M_C, M_COND, M_CX,
+from .spec import (FP_LENGTHS, IP_KPOSE, SIG_X, W_SPARE, SpatialPlant, CUR_PENDING, CUR_SAMPLES, CUR_SEGMENT, CUR_STEP, CUR_STEPS, IP_M, IP_N, IP_NW, M_C, M_COND, M_CX,
                    M_D, M_DX, M_J, M_JD, M_JI, M_L, M_T1, M_T2, M_T3, PP_G, PP_LENGTHS, PP_MAX_COND, PP_POSE,
                    PP_STATE_BOUND, REC_COND, REC_CXHN, REC_CXN, REC_DXHN, REC_DXN, REC_E, REC_FX, REC_GX, REC_GXH,
                    REC_GXHN, REC_GXN, REC_PAYLOAD, REC_Q, REC_QD, REC_R, REC_T, REC_TAU, REC_VR, REC_WN, REC_X,
@@ -70,7 +74,7 @@ def saturate(v, vmax):
 
 
 @kernel(inline="always")
-def sense_and_control(t, y, nz, ref, ctl, cw, lw, dw, dbase):
+def sense_and_control(t, y, plant, nz, ref, ctl, cw, lw, dw, dbase):
     """State ``y`` into ``pw`` (true q, q̇ in rows 6–7, measured in 10–11), the reference into ``R3``,
     then the controller on the measurements; the weight derivative goes to ``dw[dbase:]``."""
     pw, R3 = lw.pw, lw.R3
@@ -80,20 +84,120 @@ def sense_and_control(t, y, nz, ref, ctl, cw, lw, dw, dbase):
         pw[W_QD, i] = y[n + i]
     measure(t, pw[W_Q, :n], pw[W_QD, :n], nz, pw[W_QM, :n], pw[W_QDM, :n])
     ref_eval(t, ref.refc, ref.refp, R3[0], R3[1], R3[2])
-    controller_eval(pw[W_QM, :n], pw[W_QDM, :n], R3[0], R3[1], R3[2], y, 2 * n, ctl, cw, dw, dbase)
+    # the controller's kinematics (a planar chain, or the arm's spatial chain without payload), then the law
+    controller_kinematics(plant, pw[W_QM, :n], pw[W_QDM, :n], cw.sig[SIG_X, : ctl.ipar[IP_M]], cw.J, ctl)
+    controller_core(pw[W_QM, :n], pw[W_QDM, :n], R3[0], R3[1], R3[2], y, 2 * n, ctl, cw, dw, dbase)
+
+
+@kernel(inline="always")
+def spatial_epoch(sp, ep):
+    """A :class:`~adaptarm.compiled.spec.SpatialPlant`'s chain in payload epoch ``ep`` (the inertias
+    change, nothing else)."""
+    ch = sp.ch
+    return ChainSpatial(ch.jtype, ch.parent, ch.anc, ch.axis, ch.Rp, ch.pp, sp.mass[ep], sp.com[ep], sp.Icom[ep], ch.fpar,
+                        ch.Rf, ch.pf, ch.R0, ch.g)
+
+
+# ------------------------------------------------------------------ the plant's kind, chosen by type
+#
+# The loop takes a ChainPlant (a planar chain) or a SpatialPlant (a URDF arm); these three functions
+# are resolved by the plant's type when the loop compiles, so each kind gets its own specialization
+# of the one loop with no branch in it (a runtime switch cost the planar loop ~10 %).
+
+
+def controller_kinematics(plant, q, qd, x, J, ctl):
+    """The controller's x and J at the measured ``q``: a planar chain's from ``ctl.fpar`` (as
+    :func:`~adaptarm.compiled.law.controller_eval`), a spatial plant's from its kinematics chain."""
+
+
+def plant_dynamics(ep, plant, q, qd, lw):
+    """The plant's ``D`` (``pm[M_D]``), ``C q̇`` (``pw[W_H]``) and ``G`` (``pw[W_G]``) at epoch ``ep``; a
+    spatial chain gives ``C q̇ + G`` in one Newton–Euler pass (``pw[W_G]`` is then zero)."""
+
+
+def plant_kinematics(ep, plant, q, qd, x, Jp, Jd, C, lw, analysis):
+    """For the recorder: the plant's task x and J, and with ``analysis`` its J̇, C and G (``pw[W_G]``)."""
+
+
+@overload(controller_kinematics, inline="always")
+def _controller_kinematics(plant, q, qd, x, J, ctl):
+    if plant.instance_class is SpatialPlant:
+        def impl(plant, q, qd, x, J, ctl):
+            spatial_forward(plant.kin, q, qd, plant.kwork)
+            spatial_task(plant.kin, q, plant.kwork, x, J)
+        return impl
+
+    def impl(plant, q, qd, x, J, ctl):
+        n = q.size
+        chain_fk_jac(ctl.fpar[FP_LENGTHS: FP_LENGTHS + n], ctl.ipar[IP_KPOSE] != 0, q, x, J)
+    return impl
+
+
+@overload(plant_dynamics, inline="always")
+def _plant_dynamics(ep, plant, q, qd, lw):
+    if plant.instance_class is SpatialPlant:
+        def impl(ep, plant, q, qd, lw):
+            pw, pm = lw.pw, lw.pm
+            n = q.size
+            ch = spatial_epoch(plant, ep)
+            spatial_forward(ch, q, qd, plant.work)
+            spatial_mass_matrix(ch, q, plant.work, pm[M_D, :n, :n])
+            spatial_bias(ch, q, qd, plant.work, pw[W_H, :n], True)
+            for i in range(n):
+                pw[W_G, i] = 0.0
+        return impl
+
+    def impl(ep, plant, q, qd, lw):
+        pw, pm = lw.pw, lw.pm
+        n = q.size
+        chain_dynamics(plant.Mc[ep], plant.Ic[ep], plant.wv[ep], plant.ppar[PP_G], q, qd, pw[W_COS, :n], pw[W_SIN, :n],
+                       pm[M_D, :n, :n], pw[W_H, :n], pw[W_G, :n])
+    return impl
+
+
+@overload(plant_kinematics, inline="always")
+def _plant_kinematics(ep, plant, q, qd, x, Jp, Jd, C, lw, analysis):
+    if plant.instance_class is SpatialPlant:
+        def impl(ep, plant, q, qd, x, Jp, Jd, C, lw, analysis):
+            pw = lw.pw
+            n = q.size
+            ch = spatial_epoch(plant, ep)
+            if analysis:  # G alone (q̇ = 0), then C and J̇ at the state's velocity
+                zero = pw[W_SPARE, :n]
+                for i in range(n):
+                    zero[i] = 0.0
+                spatial_forward(ch, q, zero, plant.work)
+                spatial_bias(ch, q, zero, plant.work, pw[W_G, :n], True)
+            spatial_forward(ch, q, qd, plant.work)
+            spatial_task(ch, q, plant.work, x, Jp)
+            if analysis:
+                spatial_jdot(ch, q, qd, plant.work, Jp, Jd)
+                spatial_coriolis_matrix(ch, q, qd, plant.work, lw.dD, C)
+        return impl
+
+    def impl(ep, plant, q, qd, x, Jp, Jd, C, lw, analysis):
+        pw = lw.pw
+        n = q.size
+        plen = plant.ppar[PP_LENGTHS: PP_LENGTHS + n]
+        pose = plant.ppar[PP_POSE] != 0.0
+        chain_fk_jac(plen, pose, q, x, Jp)
+        if analysis:
+            chain_jdot(plen, pose, q, qd, Jd)
+            chain_coriolis_matrix(plant.Mc[ep], q, qd, pw[W_COS, :n], pw[W_SIN, :n], lw.dD, C)
+    return impl
 
 
 @kernel(inline="always")
 def closed_loop_rhs(t, y, ep, plant, nz, ref, ctl, cw, lw, out):
     """Closed-loop right-hand side ``[q̇, q̈, ẇ]`` at plant epoch ``ep``; returns False if D is not SPD."""
-    Mc, Ic, wv, ppar = plant.Mc, plant.Ic, plant.wv, plant.ppar
+    ppar = plant.ppar
     pw, pm, sig = lw.pw, lw.pm, cw.sig
     n = ctl.ipar[IP_N]
     # the weight derivative goes straight into out[2n:]
-    sense_and_control(t, y, nz, ref, ctl, cw, lw, out, 2 * n)
+    sense_and_control(t, y, plant, nz, ref, ctl, cw, lw, out, 2 * n)
     q = pw[W_Q, :n]
     qd = pw[W_QD, :n]
-    chain_dynamics(Mc[ep], Ic[ep], wv[ep], ppar[PP_G], q, qd, pw[W_COS, :n], pw[W_SIN, :n], pm[M_D, :n, :n], pw[W_H, :n], pw[W_G, :n])
+    plant_dynamics(ep, plant, q, qd, lw)
     for i in range(n):
         pw[W_RHS, i] = saturate(sig[SIG_TAU, i], ppar[PP_LENGTHS + n + i]) - pw[W_H, i] - pw[W_G, i]
     ok = spd_solve(pm[M_D, :n, :n], pw[W_RHS, :n], pm[M_L, :n, :n], pw[W_QDD, :n])
@@ -109,13 +213,10 @@ def record_sample(s, t, y, ep, plant, nz, ref, ctl, cw, lw, rec, analysis):
 
     Work: ``pw`` (12, M) vectors, ``pm`` (12, M, M) matrices, ``dD`` (n, n, n); no allocation.
     """
-    pw, pm = lw.pw, lw.pm
+    pw = lw.pw
     n = ctl.ipar[IP_N]
-    sense_and_control(t, y, nz, ref, ctl, cw, lw, cw.dw, 0)
-    q = pw[W_Q, :n]
-    qd = pw[W_QD, :n]
-    chain_dynamics(plant.Mc[ep], plant.Ic[ep], plant.wv[ep], plant.ppar[PP_G], q, qd, pw[W_COS, :n], pw[W_SIN, :n], pm[M_D, :n, :n],
-                   pw[W_H, :n], pw[W_G, :n])
+    sense_and_control(t, y, plant, nz, ref, ctl, cw, lw, cw.dw, 0)
+    plant_dynamics(ep, plant, pw[W_Q, :n], pw[W_QD, :n], lw)
     record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis)
 
 
@@ -126,26 +227,21 @@ def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
     — as they are right after the right-hand side's first RK4 stage, which the loop reuses.
     Without ``analysis`` the plant's task-space quantities (D_x, C_x, G_x, their norms, V_r) are
     left NaN and not computed."""
-    Mc, ppar, payload = plant.Mc, plant.ppar, plant.payload
+    ppar, payload = plant.ppar, plant.payload
     ipar, gain = ctl.ipar, ctl.gain
     sig, H = cw.sig, cw.H
-    pw, pm, dD, R3 = lw.pw, lw.pm, lw.dD, lw.R3
+    pw, pm, R3 = lw.pw, lw.pm, lw.R3
     n = ipar[IP_N]
     m = ipar[IP_M]
     q = pw[W_Q, :n]
     qd = pw[W_QD, :n]
     max_cond = ppar[PP_MAX_COND]
-    plen = ppar[PP_LENGTHS : PP_LENGTHS + n]
-    pose = ppar[PP_POSE] != 0.0
     x = pw[W_X, :m]
     Jp = pm[M_J, :m, :n]
     Jd = pm[M_JD, :m, :n]
     D = pm[M_D, :n, :n]
     C = pm[M_C, :n, :n]
-    chain_fk_jac(plen, pose, q, x, Jp)
-    if analysis:
-        chain_jdot(plen, pose, q, qd, Jd)
-        chain_coriolis_matrix(Mc[ep], q, qd, pw[W_COS, :n], pw[W_SIN, :n], dD, C)
+    plant_kinematics(ep, plant, q, qd, x, Jp, Jd, C, lw, analysis)
     col = lw.col  # each signal's first column in rec (from the signal table)
     rec[s, col[REC_T]] = t
     for i in range(n):

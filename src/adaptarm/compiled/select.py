@@ -6,7 +6,8 @@ and none decides again. It reads capabilities, never types:
 
 * a controller with a compiled form has ``compiled_obstacle()`` returning ``""`` (else why not);
 * a plant or kinematics with a compiled form has ``chain_parameters()`` returning a dict (a
-  planar chain: the paper's arm, :class:`~adaptarm.robots.PlanarArm`);
+  planar chain: the paper's arm, :class:`~adaptarm.robots.PlanarArm`), or is a Pinocchio arm of
+  revolute and prismatic joints (:func:`adaptarm.compiled.chain_spatial.from_pinocchio`);
 * a reference with one has ``compiled_form()`` returning its arrays;
 * an event with one has ``compiled = True`` (a payload change).
 
@@ -48,6 +49,19 @@ def _chain(obj) -> bool:
     return fn is not None and fn() is not None
 
 
+def _spatial_obstacle(plant, kinematics) -> str:
+    """Why a plant that is no planar chain has no compiled spatial chain either ("" if it has one)."""
+    from .chain_spatial import from_pinocchio
+
+    ch, why = from_pinocchio(plant)
+    if ch is None:
+        return f"plant {type(plant).__name__} has no compiled form" + (f" ({why})" if "Pinocchio" not in why else "")
+    kin, _ = from_pinocchio(kinematics)
+    if kin is None or kin.jtype.size != ch.jtype.size or kin.fpar[1] != ch.fpar[1]:
+        return "controller kinematics has no compiled form"
+    return ""
+
+
 def _obstacle(controller, loop: LoopNeeds | None) -> str:
     if not available():
         return "numba is not installed"
@@ -66,10 +80,13 @@ def _obstacle(controller, loop: LoopNeeds | None) -> str:
         return "recording V with ideal weights runs on the numpy path"
     if f is not None and (f.delay or f.has_ext_force or f.has_friction):
         return "delay, friction and external forces run on the numpy path"
-    if not _chain(loop.plant):
-        return f"plant {type(loop.plant).__name__} has no compiled form"
-    if not _chain(controller.kinematics):
-        return "controller kinematics has no compiled form"
+    if _chain(loop.plant):
+        if not _chain(controller.kinematics):
+            return "controller kinematics has no compiled form"
+    else:
+        why = _spatial_obstacle(loop.plant, controller.kinematics)
+        if why:
+            return why
     ref = getattr(loop.reference, "compiled_form", None)
     if ref is None or ref() is None:
         return f"reference {type(loop.reference).__name__} has no compiled form"

@@ -26,6 +26,9 @@ values, then work space; dw (nw + m_ε,) the state derivative where no caller's 
 ``ChainPlant`` — a planar chain per payload epoch: Mc (E, n, n), Ic (E, n, n), wv (E, n); ppar
 ``PPAR`` then the n link lengths from ``PP_LENGTHS``, then the n torque limits; payload (E,).
 
+``SpatialPlant`` — a URDF arm (:mod:`adaptarm.compiled.chain_spatial`) in place of a ``ChainPlant``: the
+loop specializes on the plant's type (``compiled/loop.py``), and both have ``ppar`` and ``payload``.
+
 ``LoopWork`` — the loop's work: pw (12, M) rows ``PW``; pm (12, M, M) matrices ``PM``; dD (n, n, n);
 K6 (6, N) the RK4 stages; R3 (3, m) the reference now; col the recording matrix's column of each
 ``REC`` signal (from :func:`adaptarm.signals.columns`, so the kernels never hard-code the order).
@@ -45,6 +48,10 @@ ControllerWork = namedtuple("ControllerWork", ["sig", "J", "H", "a", "dw"])
 ChainPlant = namedtuple("ChainPlant", ["Mc", "Ic", "wv", "ppar", "payload"])
 Reference = namedtuple("Reference", ["refc", "refp"])
 LoopWork = namedtuple("LoopWork", ["pw", "pm", "dD", "K6", "R3", "col"])
+#: a URDF arm as the compiled loop's plant: a spatial chain per payload epoch (``mass``, ``com``,
+#: ``Icom`` with a leading epoch axis; the rest of ``ch`` is shared), the controller's kinematics
+#: ``kin`` (the arm without payload), both works, and ``ppar``, ``payload`` as a ChainPlant's
+SpatialPlant = namedtuple("SpatialPlant", ["ch", "mass", "com", "Icom", "kin", "work", "kwork", "ppar", "payload"])
 
 #: rows of ``ControllerWork.sig``: x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z = [q; q̇], τ, ones, the laws' error
 #: (r, or r − ε), the saturation deficit δ, ΔF

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from .. import signals
-from ..compiled import note_compile, spec
+from ..compiled import chain_spatial, note_compile, spec
 from ..controllers.packed import collapse_weights, controller_work, pack_controller
 from ..results import SimulationResult
 from ..status import Status, status_message
@@ -47,14 +47,8 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     plants = [plant]
     for ev in events_later:
         plants.append(ev.apply(plants[-1]))
-    chains = [p.chain_parameters() for p in plants]
-    Mc = np.ascontiguousarray(np.stack([c["Mc"] for c in chains]))
-    Ic = np.ascontiguousarray(np.stack([c["Ic"] for c in chains]))
-    wv = np.ascontiguousarray(np.stack([c["w"] for c in chains]))
-    payload = np.array([float(getattr(p, "payload", np.nan)) for p in plants])
     faults = faults if faults is not None else Faults()
-    ppar = spec.pack_ppar(chains[0]["lengths"], faults.saturation(n), g=chains[0]["g"], pose=float(chains[0]["pose"]),
-                          max_cond=DEFAULT_MAX_COND, state_bound=state_bound)
+    loop_plant = _loop_plant(plants, controller.kinematics, faults.saturation(n), state_bound)
     if faults.has_noise:
         tab = faults.noise_table(n, t_final)
         nz = np.zeros((tab.shape[0] + 1, 2 * n))
@@ -63,7 +57,6 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     else:
         nz = np.zeros((2, max(2, 2 * n)))
     ref = kernels.Reference(*reference.compiled_form())
-    chain = kernels.ChainPlant(Mc, Ic, wv, ppar, payload)
     cw = controller_work(controller)
     # identical weights (the paper's μ = 0 nodes) are integrated once, with their multiplicity
     y0 = np.asarray(y0, dtype=float)
@@ -83,7 +76,8 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     cur = np.array([0, 0, 0, 0, 1], dtype=np.int64)
     while True:
         status, t_stop, s, steps = kernels.closed_loop_rk4(
-            y, seg, int(record_every), bool(record_analysis), chain, nz, ref, ctl, cw, lw, rec, cur, int(chunk_steps))
+            y, seg, int(record_every), bool(record_analysis), loop_plant, nz, ref, ctl, cw, lw, rec, cur,
+            int(chunk_steps))
         if status != Status.PAUSED:
             break
         if progress is not None:
@@ -112,3 +106,28 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
         info={"method": "rk4", "mode": "continuous", "dt": dt, "rhs_evaluations": 4 * int(steps), "steps": int(steps), "wall_s": wall,
               "backend": "numba", "faults": faults.describe()},
     )
+
+
+def _loop_plant(plants, kinematics, tau_max, state_bound):
+    """The plant, one epoch per event-separated segment: a :class:`~adaptarm.compiled.spec.ChainPlant`
+    (a planar chain's constant sums per epoch) or a :class:`~adaptarm.compiled.spec.SpatialPlant` (a
+    spatial chain's inertias per epoch, and the controller's kinematics as a chain of its own)."""
+    n = plants[0].n_joints
+    payload = np.array([float(getattr(p, "payload", np.nan)) for p in plants])
+    planar = getattr(plants[0], "chain_parameters", None)
+    if planar is not None and planar() is not None:
+        chains = [p.chain_parameters() for p in plants]
+        ppar = spec.pack_ppar(chains[0]["lengths"], tau_max, g=chains[0]["g"], pose=float(chains[0]["pose"]),
+                              max_cond=DEFAULT_MAX_COND, state_bound=state_bound)
+        chain = spec.ChainPlant(np.ascontiguousarray(np.stack([c["Mc"] for c in chains])),
+                                np.ascontiguousarray(np.stack([c["Ic"] for c in chains])),
+                                np.ascontiguousarray(np.stack([c["w"] for c in chains])), ppar, payload)
+        return chain
+    epochs = [chain_spatial.from_pinocchio(p)[0] for p in plants]
+    kin, _ = chain_spatial.from_pinocchio(kinematics)
+    ch = epochs[0]
+    ppar = spec.pack_ppar(np.zeros(n), tau_max, g=0.0, pose=0.0, max_cond=DEFAULT_MAX_COND, state_bound=state_bound)
+    return spec.SpatialPlant(ch, np.ascontiguousarray(np.stack([e.mass for e in epochs])),
+                             np.ascontiguousarray(np.stack([e.com for e in epochs])),
+                             np.ascontiguousarray(np.stack([e.Icom for e in epochs])), kin,
+                             chain_spatial.work_arrays(n), chain_spatial.work_arrays(n), ppar, payload)

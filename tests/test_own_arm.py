@@ -246,12 +246,13 @@ def test_sampled_loop_is_the_same_on_both_code_paths(robot, analysis):
         x, y = a.signals[k], b.signals[k]
         assert np.array_equal(np.isnan(x), np.isnan(y)), k
         if np.any(np.isfinite(x)):
-            # C_x of a URDF arm takes J̇ from a central difference (h = 1e-6), which turns the paths'
-            # ~1e-13 difference in q into ~1e-7 relative in ‖C_x‖; every other signal is pinned at 1e-9
-            # of its own scale (the compiled path takes a URDF arm's x and J from the compiled chain,
-            # equal to Pinocchio's to 1e-15; over 2,000 closed-loop samples that grows to ~4e-11 of τ)
+            # the numpy path's C_x of a URDF arm takes J̇ from a central difference (h = 1e-6), the
+            # compiled path's J̇ is analytic (the compiled spatial chain): ~1e-6 relative in ‖C_x‖; the
+            # compiled Jacobi SVD's cond J ~1e-9 relative; every other signal is pinned at 1e-9 of its
+            # own scale (x and J equal Pinocchio's to 1e-15; over 2,000 closed-loop samples the paths'
+            # round-off grows to ~4e-11 of τ)
             scale = max(1.0, float(np.nanmax(np.abs(x))))
-            tol = 1e-7 * scale if k == "Cx_norm" else 1e-9 * scale
+            tol = {"Cx_norm": 1e-5, "cond_J": 1e-8}.get(k, 1e-9) * scale
             assert np.nanmax(np.abs(x - y)) < tol, (k, np.nanmax(np.abs(x - y)))
     if not analysis:
         assert np.all(np.isnan(b.signals["Dx_norm"][:-1])) and np.isfinite(b.signals["Dx_norm"][-1])

@@ -19,7 +19,7 @@ from .law import (VEXP_MIN_NODES, controller_core, controller_eval, gaussians, g
                   realtime_step_spatial, realtime_step_xj, saturation_aware)
 from .linalg import cond2, inverse, matmul, spd_solve, vexp, vexp_array, weighted_square_sum
 from .loop import (closed_loop_rhs, closed_loop_rk4, measure, record_core, record_sample, ref_eval, saturate,
-                   sense_and_control)
+                   sense_and_control, spatial_analysis, task_space_analysis)
 from .spec import (SIG_DEL, SIG_DF, SIG_E, SIG_F, SIG_ONE, SIG_R, SIG_RL, SIG_TAU, SIG_X, SIG_XDOT, SIG_XRD, SIG_XRDD,
                    SIG_Z, ChainPlant, Controller, ControllerWork, LoopWork, Reference)
 
@@ -31,7 +31,7 @@ __all__ = [
     "spatial_forward", "spatial_task", "spatial_jdot", "spatial_mass_matrix", "spatial_bias", "spatial_forward_dynamics",
     "spd_solve", "matmul", "inverse", "cond2", "vexp", "vexp_array", "weighted_square_sum",
     "ref_eval", "measure", "saturate", "sense_and_control", "closed_loop_rhs", "record_sample", "record_core",
-    "closed_loop_rk4",
+    "closed_loop_rk4", "task_space_analysis", "spatial_analysis",
     "SIG_X", "SIG_XDOT", "SIG_E", "SIG_R", "SIG_XRD", "SIG_XRDD", "SIG_F", "SIG_Z", "SIG_TAU", "SIG_ONE", "SIG_RL",
     "SIG_DEL", "SIG_DF",
 ]

@@ -27,7 +27,7 @@ from .spec import (FP_LENGTHS, IP_KPOSE, SIG_X, W_SPARE, SpatialPlant, CUR_PENDI
                    REC_XD, REC_XDOT, REC_XDOTD, SIG_F, SIG_R, SIG_TAU, W_COS, W_G, W_H, W_Q, W_QD, W_QDD, W_QDM, W_QM,
                    W_RHS, W_SIN, W_X)
 
-__all__ = ["ref_eval", "measure", "saturate", "sense_and_control", "closed_loop_rhs", "record_sample", "record_core", "closed_loop_rk4"]
+__all__ = ["ref_eval", "measure", "saturate", "sense_and_control", "closed_loop_rhs", "record_sample", "record_core", "closed_loop_rk4", "task_space_analysis", "spatial_analysis"]
 
 
 @kernel(inline="always")
@@ -269,54 +269,8 @@ def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
         for jj in range(m):
             nDh += H[0, i, jj] ** 2
             nCh += H[1, i, jj] ** 2
-    cond = np.inf
-    ok = False
-    if m == n:
-        cond = cond2(Jp, pm[M_COND, :m, :m])
-        if analysis and math.isfinite(cond) and cond <= max_cond:
-            ok = inverse(Jp, pm[M_JI, :m, :m], pm[M_T1, :m, :m])
-    if ok:
-        Ji = pm[M_JI, :m, :m]
-        T1 = pm[M_T1, :n, :m]
-        Dx = pm[M_DX, :m, :m]
-        matmul(D, Ji, T1, False)  # D J⁻¹
-        matmul(Ji, T1, Dx, True)  # J⁻ᵀ D J⁻¹  (4.3)
-        T2 = pm[M_T2, :n, :n]
-        matmul(Ji, Jd, T2, False)  # J⁻¹ J̇
-        T3 = pm[M_T3, :n, :n]
-        matmul(D, T2, T3, False)
-        for i in range(n):
-            for jj in range(n):
-                T3[i, jj] = C[i, jj] - T3[i, jj]  # C − D J⁻¹ J̇
-        matmul(T3, Ji, T1, False)
-        Cx = pm[M_CX, :m, :m]
-        matmul(Ji, T1, Cx, True)  # (4.4)
-        nD = 0.0
-        nC = 0.0
-        nG = 0.0
-        vr = 0.0
-        for i in range(m):
-            g = 0.0
-            for l in range(n):
-                g += Ji[l, i] * pw[W_G, l]  # J⁻ᵀ G  (4.5)
-            rec[s, gx0 + i] = g
-            nG += g * g
-            for jj in range(m):
-                dij = 0.5 * (Dx[i, jj] + Dx[jj, i])
-                nD += dij * dij
-                nC += Cx[i, jj] * Cx[i, jj]
-                vr += sig[SIG_R, i] * dij * sig[SIG_R, jj]
-        nD = math.sqrt(nD)
-        nC = math.sqrt(nC)
-        nG = math.sqrt(nG)
-        vr *= 0.5
-    else:
-        nD = np.nan
-        nC = np.nan
-        nG = np.nan
-        vr = np.nan
-        for i in range(m):
-            rec[s, gx0 + i] = np.nan
+    cond, nD, nC, nG, vr = task_space_analysis(Jp, Jd, D, C, pw[W_G, :n], sig[SIG_R, :m], pm, max_cond, analysis,
+                                               rec[s, gx0: gx0 + m])
     ww = weighted_square_sum(gain[1], y, 2 * n, ipar[IP_NW])  # the weights, not ε; each as often as it stands for
     rec[s, col[REC_DXN]] = nD
     rec[s, col[REC_DXHN]] = math.sqrt(nDh)
@@ -328,6 +282,85 @@ def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
     rec[s, col[REC_WN]] = math.sqrt(ww)
     rec[s, col[REC_PAYLOAD]] = payload[ep]
     rec[s, col[REC_COND]] = cond
+
+
+@kernel(inline="always")
+def task_space_analysis(Jp, Jd, D, C, G, r, pm, max_cond, analysis, gx):
+    """``(cond J, ‖D_x‖, ‖C_x‖, ‖G_x‖, V_r)`` and ``G_x`` into ``gx`` (eq. 4.3–4.5, 5.9) from the plant's
+    J, J̇, D, C, G; without ``analysis`` (or a singular J) only cond J, the rest NaN. Work: ``pm``."""
+    m, n = Jp.shape
+    cond = np.inf
+    ok = False
+    if m == n:
+        cond = cond2(Jp, pm[M_COND, :m, :m])
+        if analysis and math.isfinite(cond) and cond <= max_cond:
+            ok = inverse(Jp, pm[M_JI, :m, :m], pm[M_T1, :m, :m])
+    if not ok:
+        for i in range(m):
+            gx[i] = np.nan
+        return cond, np.nan, np.nan, np.nan, np.nan
+    Ji = pm[M_JI, :m, :m]
+    T1 = pm[M_T1, :n, :m]
+    Dx = pm[M_DX, :m, :m]
+    matmul(D, Ji, T1, False)  # D J⁻¹
+    matmul(Ji, T1, Dx, True)  # J⁻ᵀ D J⁻¹  (4.3)
+    T2 = pm[M_T2, :n, :n]
+    matmul(Ji, Jd, T2, False)  # J⁻¹ J̇
+    T3 = pm[M_T3, :n, :n]
+    matmul(D, T2, T3, False)
+    for i in range(n):
+        for jj in range(n):
+            T3[i, jj] = C[i, jj] - T3[i, jj]  # C − D J⁻¹ J̇
+    matmul(T3, Ji, T1, False)
+    Cx = pm[M_CX, :m, :m]
+    matmul(Ji, T1, Cx, True)  # (4.4)
+    nD = 0.0
+    nC = 0.0
+    nG = 0.0
+    vr = 0.0
+    for i in range(m):
+        g = 0.0
+        for l in range(n):
+            g += Ji[l, i] * G[l]  # J⁻ᵀ G  (4.5)
+        gx[i] = g
+        nG += g * g
+        for jj in range(m):
+            dij = 0.5 * (Dx[i, jj] + Dx[jj, i])
+            nD += dij * dij
+            nC += Cx[i, jj] * Cx[i, jj]
+            vr += r[i] * dij * r[jj]
+    return cond, math.sqrt(nD), math.sqrt(nC), math.sqrt(nG), 0.5 * vr
+
+
+@kernel()
+def spatial_analysis(ch, q, qd, r, analysis, max_cond, chw, pw, pm, dD, x, J, gx, out):
+    """The recorded task-space quantities of a spatial chain at one sample, for the sampled loop's
+    recorder (the continuous loop records them in :func:`record_core`): ``x``, ``J`` and
+    ``out = [cond J, ‖D_x‖, ‖C_x‖, ‖G_x‖, V_r]``, ``G_x`` into ``gx``. Work: ``pw``, ``pm``, ``dD``."""
+    n = q.size
+    m = x.size
+    Jd = pm[M_JD, :m, :n]
+    D = pm[M_D, :n, :n]
+    C = pm[M_C, :n, :n]
+    G = pw[W_G, :n]
+    if analysis:
+        zero = pw[W_SPARE, :n]
+        for i in range(n):
+            zero[i] = 0.0
+        spatial_forward(ch, q, zero, chw)
+        spatial_bias(ch, q, zero, chw, G, True)
+    spatial_forward(ch, q, qd, chw)
+    spatial_task(ch, q, chw, x, J)
+    if analysis:
+        spatial_jdot(ch, q, qd, chw, J, Jd)
+        spatial_mass_matrix(ch, q, chw, D)
+        spatial_coriolis_matrix(ch, q, qd, chw, dD, C)
+    cond, nD, nC, nG, vr = task_space_analysis(J, Jd, D, C, G, r, pm, max_cond, analysis, gx)
+    out[0] = cond
+    out[1] = nD
+    out[2] = nC
+    out[3] = nG
+    out[4] = vr
 
 
 @kernel()

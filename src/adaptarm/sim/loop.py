@@ -158,7 +158,8 @@ def run(problem: Problem, stepper) -> SimulationResult:
             return p.controller.weight_lyapunov(w, ideal)
 
     rec = Recorder(rows, n, m, n_weights=getattr(p.controller, "n_weights", None), analysis=p.record_analysis,
-                   cond=stepper.cond_function(m, n), lyapunov=lyapunov)
+                   cond=stepper.cond_function(m, n), lyapunov=lyapunov,
+                   compiled_analysis=stepper.compiled_analysis(n, m))
     ctx = Context(p, n, rec)
     status, message, applied = Status.SUCCESS, "", []
     wall0 = time.perf_counter()

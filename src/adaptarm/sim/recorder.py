@@ -17,7 +17,7 @@ import numpy as np
 from .. import signals
 from ..taskspace import task_space_dynamics
 
-__all__ = ["Recorder"]
+__all__ = ["Recorder", "CompiledAnalysis"]
 
 
 
@@ -35,7 +35,7 @@ class Recorder:
     """
 
     def __init__(self, rows: int, n: int, m: int, *, n_weights=None, analysis: bool = True, cond=None,
-                 lyapunov=None):
+                 lyapunov=None, compiled_analysis=None):
         self.sig = {name: np.full(signals.shape(name, rows, n, m), np.nan) for name in signals.NAMES}
         self.t = np.zeros(rows)
         self.i = 0
@@ -43,13 +43,20 @@ class Recorder:
         self.n_weights = n_weights  # the weight part of the controller state (None: all of it)
         self.cond = cond if cond is not None else (lambda J: float(np.linalg.cond(J)))
         self.lyapunov = lyapunov
+        self.compiled_analysis = compiled_analysis  # a CompiledAnalysis, used for the models it covers
 
     def __call__(self, t, q, qd, ref, tau, out, w, *, kinematics, model=None, payload=np.nan, final=False):
         """Record one sample. ``kinematics`` gives x and J when there is no analysis ``model``."""
         i, S = self.i, self.sig
-        src = model if model is not None else kinematics
-        x = src.forward_kinematics(q)
-        J = src.jacobian(q)
+        full = self.analysis or final
+        fast = None if (self.compiled_analysis is None or model is None) else \
+            self.compiled_analysis(model, q, qd, out.r, full)
+        if fast is not None:
+            x, J, A = fast
+        else:
+            src = model if model is not None else kinematics
+            x = src.forward_kinematics(q)
+            J = src.jacobian(q)
         x_d, v_d, _ = ref
         r = out.r
         self.t[i] = t
@@ -62,7 +69,12 @@ class Recorder:
             S["Dx_hat_norm"][i] = _norm(out.Dx_hat)
             S["Cx_hat_norm"][i] = _norm(out.Cx_hat)
         V_r = np.nan
-        if model is not None and (self.analysis or final):
+        if fast is not None:
+            S["cond_J"][i] = A[0]
+            if full:
+                S["Dx_norm"][i], S["Cx_norm"][i], S["Gx_norm"][i], V_r = A[1], A[2], A[3], A[4]
+                S["Gx"][i] = A[5:]
+        elif model is not None and full:
             ts = task_space_dynamics(model, q, qd, on_singular="nan")
             S["Gx"][i] = ts.Gx
             S["Dx_norm"][i], S["Cx_norm"][i], S["Gx_norm"][i] = _norm(ts.Dx), _norm(ts.Cx), _norm(ts.Gx)
@@ -86,3 +98,30 @@ class Recorder:
 
     def signals(self) -> dict:
         return {k: v[: self.i].copy() for k, v in self.sig.items()}
+
+
+class CompiledAnalysis:
+    """The recorder's x, J and task-space analysis of a Pinocchio arm from the compiled spatial chain
+    (:func:`adaptarm.compiled.kernels.spatial_analysis`): one kernel call per sample instead of the
+    Pinocchio calls and finite differences of :func:`~adaptarm.taskspace.task_space_dynamics`.
+    Returns ``None`` for a model it does not cover (the recorder then takes the numpy path)."""
+
+    def __init__(self, n: int, m: int, max_cond: float):
+        from ..compiled import chain_spatial, kernels
+
+        self._k, self._cs = kernels, chain_spatial
+        M = max(n, m)
+        self.max_cond = float(max_cond)
+        self.chw = chain_spatial.work_arrays(n)
+        self.pw, self.pm, self.dD = np.zeros((12, M)), np.zeros((12, M, M)), np.zeros((n, n, n))
+        self.x, self.J, self.A = np.zeros(m), np.zeros((m, n)), np.zeros(5 + m)
+
+    def __call__(self, model, q, qd, r, full: bool):
+        ch, _ = self._cs.from_pinocchio(model)
+        if ch is None or {0: 2, 1: 3, 2: 6}[int(ch.fpar[1])] != self.x.size:
+            return None
+        A = self.A
+        self._k.spatial_analysis(ch, np.ascontiguousarray(q, float), np.ascontiguousarray(qd, float),
+                                 np.ascontiguousarray(r, float), bool(full), self.max_cond, self.chw, self.pw, self.pm,
+                                 self.dD, self.x, self.J, A[5:], A[:5])
+        return self.x.copy(), self.J.copy(), A

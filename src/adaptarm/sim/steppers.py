@@ -75,6 +75,9 @@ class CoSimRK4:
     def cond_function(self, m: int, n: int):
         return None  # numpy's, as the analysis itself
 
+    def compiled_analysis(self, n: int, m: int):
+        return None  # the numpy path records with numpy (the compiled loop records in its kernel)
+
     # ------------------------------------------------------------ the compiled twin
     def begin(self, p, now, choice) -> None:
         self.p = p
@@ -274,6 +277,17 @@ class ZOH:
 
         work = np.empty((m, m))
         return lambda J: float(cond2(np.ascontiguousarray(J, dtype=float), work))
+
+    def compiled_analysis(self, n: int, m: int):
+        """On the compiled path, a Pinocchio analysis model's x, J and D_x, C_x, G_x come from the
+        compiled spatial chain (:class:`~adaptarm.sim.recorder.CompiledAnalysis`)."""
+        if not self.compiled or self.model is None:
+            return None
+        from ..compiled.chain_spatial import from_pinocchio
+        from ..taskspace import DEFAULT_MAX_COND
+        from .recorder import CompiledAnalysis
+
+        return CompiledAnalysis(n, m, DEFAULT_MAX_COND) if from_pinocchio(self.model)[0] is not None else None
 
     # ------------------------------------------------------------ the loop
     def begin(self, p, now, choice) -> None:

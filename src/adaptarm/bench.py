@@ -199,7 +199,8 @@ def _latency_ur5(steps: int) -> dict:
 def _real_arms(repeats: int) -> dict:
     """``configs/ur5_circle.toml`` (UR5, MuJoCo plant, 10 s at 1 kHz) on the compiled and the numpy
     path of the sampled loop, with and without the per-sample task-space analysis, and the same
-    scenario on the project's own plant (Pinocchio ABA, RK4 sub-steps) in sampled mode."""
+    scenario on the project's own plant (Pinocchio ABA, RK4 sub-steps) in sampled mode, and in the
+    paper's continuous mode on both paths."""
     try:
         from .experiments import build_scenario, load_config, parse_config, run_scenario
 
@@ -224,10 +225,12 @@ def _real_arms(repeats: int) -> dict:
         out = {}
         fast, a = timed(backend="numba")
         slow, b = timed(backend="numpy")
-        diff = max(float(np.nanmax(np.abs(a.signals[k] - b.signals[k]))) for k in a.signals
-                   if k != "Cx_norm" and np.any(np.isfinite(a.signals[k])))
+        # relative to each signal's scale; ‖C_x‖ (numpy's J̇ by central differences) and cond J (the
+        # compiled Jacobi SVD) are pinned more loosely by the tests
+        diff = max(float(np.nanmax(np.abs(a.signals[k] - b.signals[k])) / max(1.0, float(np.nanmax(np.abs(b.signals[k])))))
+                   for k in a.signals if k not in ("Cx_norm", "cond_J") and np.any(np.isfinite(a.signals[k])))
         out.update(ur5_circle_mujoco_s=fast, ur5_circle_mujoco_numpy_s=slow, ur5_circle_mujoco_speedup=slow / fast,
-                   ur5_circle_mujoco_max_abs_diff=diff)
+                   ur5_circle_mujoco_max_rel_diff=diff)
         fast_na, _ = timed(backend="numba", record_analysis=False)
         slow_na, _ = timed(backend="numpy", record_analysis=False)
         out.update(ur5_circle_mujoco_no_analysis_s=fast_na, ur5_circle_mujoco_no_analysis_numpy_s=slow_na,
@@ -235,6 +238,14 @@ def _real_arms(repeats: int) -> dict:
         own, _ = timed(plant="internal", mode="sampled", backend="numba")
         own_na, _ = timed(plant="internal", mode="sampled", backend="numba", record_analysis=False)
         out.update(ur5_own_plant_s=own, ur5_own_plant_no_analysis_s=own_na)
+        # the paper's continuous co-simulation on the own plant: one compiled kernel (compiled spatial chain)
+        timed(plant="internal", mode="continuous", backend="numba")  # load the kernel
+        cont, c = timed(plant="internal", mode="continuous", backend="numba")
+        cont_np, cn = timed(plant="internal", mode="continuous", backend="numpy")
+        cdiff = max(float(np.nanmax(np.abs(c.signals[k] - cn.signals[k])) / max(1.0, float(np.nanmax(np.abs(cn.signals[k])))))
+                    for k in c.signals if k not in ("Cx_norm", "cond_J") and np.any(np.isfinite(cn.signals[k])))
+        out.update(ur5_own_plant_continuous_s=cont, ur5_own_plant_continuous_numpy_s=cont_np,
+                   ur5_own_plant_continuous_speedup=cont_np / cont, ur5_own_plant_continuous_max_rel_diff=cdiff)
         return out
     except Exception as exc:
         return {"ur5_circle_mujoco_s": None, "ur5_circle_mujoco_s_note": f"{type(exc).__name__}: {exc}"}
@@ -339,7 +350,10 @@ def _table(res: dict) -> str:
                ("step_us_median_panda", "≤ 8 µs (moving q)", lambda v: v <= 8)]
     targets += [("ur5_circle_mujoco_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
                 ("ur5_circle_mujoco_no_analysis_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
-                ("ur5_circle_mujoco_max_abs_diff", "≤ 1e-9", lambda v: v <= 1e-9),
+                ("ur5_circle_mujoco_max_rel_diff", "≤ 1e-9 (but ‖C_x‖, cond J)", lambda v: v <= 1e-9),
+                ("ur5_own_plant_continuous_s", "≤ 0.2 s (continuous, analysis recorded)", lambda v: v <= 0.2),
+                ("ur5_own_plant_continuous_speedup", "≥ 10 (compiled over numpy)", lambda v: v >= 10),
+                ("ur5_own_plant_continuous_max_rel_diff", "≤ 1e-9 (but ‖C_x‖, cond J)", lambda v: v <= 1e-9),
                 ("ur5_own_plant_s", "≤ 2 s", lambda v: v <= 2.0),
                 ("ur5_own_plant_no_analysis_s", "≤ 2 s", lambda v: v <= 2.0)]
     sweep_key = next((k for k in res if k.startswith("sweep_") and k.endswith("_s")), None)

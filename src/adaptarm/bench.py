@@ -384,6 +384,12 @@ def _table(res: dict) -> str:
                      f" {res['ur5_circle_mujoco_no_analysis_s']:.2f} s and {res['ur5_circle_mujoco_no_analysis_numpy_s']:.2f} s;"
                      f" own plant (sampled, compiled) {res['ur5_own_plant_s']:.2f} s ({res['ur5_own_plant_no_analysis_s']:.2f} s"
                      " without the analysis)")
+    if res.get("ur5_own_plant_continuous_s"):
+        lines.append(f"ur5_circle on the own plant, continuous (the paper's co-simulation, analysis recorded): compiled"
+                     f" {res['ur5_own_plant_continuous_s']:.3f} s, numpy {res['ur5_own_plant_continuous_numpy_s']:.2f} s;"
+                     f" real-time step along a moving trajectory: UR5 {res['step_us_median_ur5']:.1f} µs median,"
+                     f" {res['step_us_p99_ur5']:.1f} µs p99; Panda (6 driven joints) {res['step_us_median_panda']:.1f} µs,"
+                     f" {res['step_us_p99_panda']:.1f} µs p99")
     lines.append("")
     lines.append("| nodes per element | weights | compiled step (µs) | numpy step (µs) |")
     lines.append("|---|---|---|---|")
@@ -422,7 +428,7 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
          lambda: _lhs_case2(c2, n2)),
         (f"real-time step, 2-link: {20_000 if quick else 200_000:,} steps per path",
          lambda: _latency(20_000 if quick else 200_000)),
-        (f"real-time step, UR5 (Pinocchio kinematics): {5_000 if quick else 50_000:,} steps per path",
+        (f"real-time step along a moving trajectory, UR5 and Panda (compiled spatial chain): {5_000 if quick else 50_000:,} steps per path",
          lambda: _latency_ur5(5_000 if quick else 50_000)),
         (f"ur5_circle in MuJoCo and on the own plant, compiled and numpy, ×{ra}", lambda: _real_arms(ra)),
         (f"sweep of {runs:,} runs of the paper's study on {n_workers} worker(s)", lambda: _sweep(runs, n_workers)),

@@ -21,7 +21,11 @@ from adaptarm.sim import GymPlant, simulate_sampled
 
 
 def run(adapt: bool, seconds: float = 10.0) -> aa.SimulationResult:
-    import gymnasium as gym
+    try:
+        import gymnasium as gym
+    except ImportError:  # the library's one line, as the command line gives it
+        raise aa.MissingExtraError("examples/gym_reacher.py (a Gymnasium environment as the plant)",
+                                          "gym") from None
 
     env = gym.make("Reacher-v5", max_episode_steps=int(round(seconds / 0.02)) + 1)
     plant = GymPlant(env, joints=("joint0", "joint1"), seed=0)
@@ -51,7 +55,11 @@ def main(seconds: float = 10.0) -> dict:
 
 
 if __name__ == "__main__":
-    r = main(float(sys.argv[1]) if len(sys.argv) > 1 else 10.0)
+    try:
+        r = main(float(sys.argv[1]) if len(sys.argv) > 1 else 10.0)
+    except aa.AdaptarmError as exc:
+        print(f"gym_reacher: error: {exc}", file=sys.stderr)
+        sys.exit(2)
     for name, m in r.items():
         print(f"{name:>15}: rms error {m['rms_error'] * 1e3:.2f} mm (second half {m['rms_error_second_half'] * 1e3:.2f} mm),"
               f" max |τ| {m['max_torque']:.2f} N·m, {m['saturated_samples']} saturated samples,"

@@ -14,6 +14,7 @@ Euclidean norm of the vector.
 from __future__ import annotations
 
 import json
+import math
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -119,7 +120,9 @@ def _npz_entries(path: Path) -> dict:
                     shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
             if dtype.hasobject:
                 raise ResultFileError(f"{path}: entry {info.filename!r} holds Python objects, not numbers")
-            nbytes = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize if shape else dtype.itemsize
+            if any(int(d) < 0 for d in shape):
+                raise ResultFileError(f"{path}: entry {info.filename!r} declares a negative shape {tuple(shape)}")
+            nbytes = math.prod(int(d) for d in shape) * dtype.itemsize  # Python ints: no overflow
             name = info.filename[:-4]
             if name == "__meta__" and nbytes > MAX_META_BYTES:
                 raise ResultFileError(f"{path}: metadata entry of {nbytes} bytes exceeds {MAX_META_BYTES}")
@@ -233,6 +236,8 @@ def tracking_metrics(result: SimulationResult, windows=((0.0, 4.0), (4.0, 10.0))
     t_end = float(t[-1]) if t.size else 0.0
     for a, b in windows:
         mask = (t >= a) & ((t < b) | ((b >= t_end - 1e-12) & (t <= b + 1e-12)))
+        if a >= t_end - 1e-12:  # a window that starts at or after the last sample holds no time of the run
+            mask = np.zeros_like(t, dtype=bool)
         out[f"rms_error_{_fmt(a)}_{_fmt(b)}"] = rms(mask)
     g = result.signals["Gx_norm"]
     gh = result.signals["Gx_hat_norm"]

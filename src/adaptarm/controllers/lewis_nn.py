@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError
+from ..limits import MAX_NODES
 from ..rbf import GaussianRBF, lhs_centres
 from .common import gains, nan_matrix, square_task, tracking_signals
 from .ge1997 import ControlOutput
@@ -43,6 +44,9 @@ class LewisNN:
             raise ConfigError("controller.ranges", f"expected {d} [low, high] pairs for z = [q, q̇, ẋ_r, ẍ_r]")
         if not (int(nodes) >= 1):
             raise ConfigError("controller.nodes", "must be >= 1")
+        if int(nodes) > MAX_NODES:
+            raise ConfigError("controller.nodes", f"{int(nodes):.3g} Gaussian nodes, more than the {MAX_NODES:.0e} a"
+                              " network may have (adaptarm.limits)")
         for name, v in (("F", F), ("kappa", kappa), ("sigma2", sigma2)):
             if not (np.isfinite(v) and v >= 0) or (name != "kappa" and v == 0):
                 raise ConfigError(f"controller.{name}", f"must be {'>= 0' if name == 'kappa' else '> 0'}, got {v}")

@@ -37,6 +37,8 @@ come from the kinematics object and the law runs compiled. Otherwise it falls ba
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from ..compiled.select import BACKENDS, choose_backend, enforce
@@ -130,8 +132,22 @@ class RealtimeStepper:
         self._w_next = self._w.copy()
 
     # ------------------------------------------------------------ stepping
-    def step(self, q, qd, ref) -> np.ndarray:
-        """τ for this sample, advancing the stepper's own weights by one period."""
+    def step(self, q, qd, ref, *legacy) -> np.ndarray:
+        """τ for this sample, advancing the stepper's own weights by one period.
+
+        The 0.1.0 form ``step(q, qd, x_d, ẋ_d, ẍ_d, state, out)`` (state in, next state written into
+        ``out``) is still accepted for one minor version, with a ``DeprecationWarning``: it is
+        :meth:`advance` with ``ref = (x_d, ẋ_d, ẍ_d)``.
+        """
+        if legacy:
+            if len(legacy) != 4:
+                raise TypeError("RealtimeStepper.step takes (q, qd, ref) — or the 0.1.0 form (q, qd, x_d, xd_d,"
+                                f" xdd_d, state, out) — but got {3 + len(legacy)} arguments")
+            warnings.warn("RealtimeStepper.step(q, qd, x_d, xd_d, xdd_d, state, out) is the 0.1.0 form; use"
+                          " step(q, qd, (x_d, xd_d, xdd_d)) or advance(q, qd, ref, state, out) (CHANGELOG.md)",
+                          DeprecationWarning, stacklevel=2)
+            xdd_d, state, out = legacy[1], legacy[2], legacy[3]
+            return self.advance(q, qd, (ref, legacy[0], xdd_d), state, out)
         tau = self.advance(q, qd, ref, self._w, self._w_next)
         self._w, self._w_next = self._w_next, self._w
         return tau

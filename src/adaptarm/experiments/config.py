@@ -10,6 +10,7 @@ Every failure is a :class:`~adaptarm.errors.ConfigError` naming the field.
 
 from __future__ import annotations
 
+import difflib
 import functools
 import tomllib
 import types
@@ -596,9 +597,18 @@ def _field_path(loc) -> str:
 def format_validation_error(exc: ValidationError) -> ConfigError:
     """The first pydantic error as a one-line :class:`ConfigError` naming the field."""
     errors = exc.errors()
-    first = errors[0]
+    # an unknown key first: it is usually the cause of the others (a misspelt key leaves its real
+    # name "required"), so it is the one to name, with the closest missing or valid sibling suggested
+    unknown = [e for e in errors if e["type"] == "extra_forbidden"]
+    first = unknown[0] if unknown else errors[0]
     field = _field_path(first["loc"])
-    msg = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
+    msg = first["msg"]
+    if first["type"] == "extra_forbidden":
+        key = str(first["loc"][-1])
+        parent = _field_path(first["loc"][:-1])
+        missing = [str(e["loc"][-1]) for e in errors if e["type"] == "missing" and _field_path(e["loc"][:-1]) == parent]
+        close = difflib.get_close_matches(key, missing, n=1, cutoff=0.6)
+        msg = f"unknown key {key!r}" + (f" (did you mean {close[0]!r}?)" if close else "")
     others = {_field_path(e["loc"]) for e in errors} - {field}
     extra = f" (and problems in {len(others)} more field{'s' if len(others) > 1 else ''})" if others else ""
     return ConfigError(field, f"{msg}{extra}")

@@ -62,8 +62,9 @@ from scipy.stats import qmc
 
 from .._io import OutputError, atomic_write
 from .._version import __version__
-from ..errors import ConfigError, MissingExtraError
+from ..errors import ConfigError
 from ..limits import MAX_RUNS
+from .cluster import dask_client
 from .config import (PathText, SafeName, StrictModel, check_field_path, load_config, parse_config, read_toml,
                      resolve_paths, set_field, validate)
 
@@ -579,11 +580,10 @@ def _run_local(base, todo, runs_dir, workers, finished):
 
 
 def _run_dask(scheduler, base, todo, runs_dir, finished):
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError:
-        raise MissingExtraError("running a sweep on a Dask cluster", "distributed") from None
-    with Client(scheduler) as client:
+    client = dask_client(scheduler, "running a sweep on a Dask cluster")
+    from dask.distributed import as_completed
+
+    with client:
         futures = client.map(run_point, [base] * len(todo), [p for _, p in todo], [str(runs_dir)] * len(todo),
                              [rid for rid, _ in todo], pure=False)
         try:

@@ -355,14 +355,9 @@ def _jobs(job: tuple, trials: int, n: int, seed: int) -> list[tuple]:
 
 
 def _run_on_dask(scheduler: str, job: tuple, trials: int, seed: int) -> None:
-    try:
-        from dask.distributed import Client
-    except ImportError:
-        raise MissingExtraError("adaptarm tune --scheduler", "distributed") from None
-    try:
-        client = Client(scheduler, timeout="10s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise ConfigError("--scheduler", f"cannot reach the Dask scheduler at {scheduler}: {str(exc)[:200]}") from None
+    from .cluster import dask_client
+
+    client = dask_client(scheduler, "adaptarm tune --scheduler")
     with client:
         n = max(1, min(trials, sum(client.nthreads().values())))
         futures = client.map(_worker, _jobs(job, trials, n, seed), pure=False)

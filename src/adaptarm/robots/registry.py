@@ -47,16 +47,34 @@ def urdf_tree(urdf_text: str):
     except ET.ParseError as exc:
         raise ConfigError("robot.path", f"not a valid URDF (XML error: {exc})") from None
     children: dict[str, list] = {}
-    child_links = set()
+    parent_of: dict[str, str] = {}
     links = [ln.get("name") for ln in robot.findall("link")]
     for j in robot.findall("joint"):
         p, c = j.find("parent"), j.find("child")
         if p is None or c is None:
             continue
-        children.setdefault(p.get("link"), []).append((j.get("name"), j.get("type"), c.get("link")))
-        child_links.add(c.get("link"))
-    roots = [ln for ln in links if ln not in child_links]
-    return (roots[0] if roots else (links[0] if links else "")), children
+        child = c.get("link")
+        if child in parent_of:  # a link with two parents closes a loop: a URDF is a tree
+            raise ConfigError("robot.path", f"not a valid URDF: link {child!r} is the child of two joints"
+                              f" ({parent_of[child]!r} and {j.get('name')!r}); the joints must form a tree")
+        parent_of[child] = j.get("name")
+        children.setdefault(p.get("link"), []).append((j.get("name"), j.get("type"), child))
+    roots = [ln for ln in links if ln not in parent_of]
+    if links and not roots:
+        raise ConfigError("robot.path", "not a valid URDF: its joints form a cycle (every link has a parent)")
+    root = roots[0] if roots else ""
+    # every link below the root is reached once; a cycle detached from the root is refused too
+    seen, stack = {root}, [root]
+    while stack:
+        for _, _, child in children.get(stack.pop(), []):
+            if child in seen:
+                raise ConfigError("robot.path", f"not a valid URDF: its joints form a cycle through link {child!r}")
+            seen.add(child)
+            stack.append(child)
+    cyclic = [c for c in parent_of if c not in seen]
+    if cyclic:
+        raise ConfigError("robot.path", f"not a valid URDF: its joints form a cycle through link {cyclic[0]!r}")
+    return root, children
 
 
 def _moving_below(link: str, children: dict) -> int:

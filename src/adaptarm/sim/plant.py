@@ -97,4 +97,13 @@ class ModelPlant:
         self._y = y
 
 
+def __getattr__(name):  # the old home of simulate_sampled (0.2.0.dev0), one minor version more
+    if name == "simulate_sampled":
+        import warnings
 
+        from .simulate import simulate_sampled
+
+        warnings.warn("adaptarm.sim.plant.simulate_sampled moved to adaptarm.sim.simulate_sampled", DeprecationWarning,
+                      stacklevel=2)
+        return simulate_sampled
+    raise AttributeError(name)

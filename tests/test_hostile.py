@@ -1,0 +1,153 @@
+"""Hostile and mistaken input: each case a one-line error (or a null), never a hang, a traceback or
+a silent coercion. Each test fails on the code before its fix."""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import sys
+import warnings
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adaptarm.errors import ConfigError, ResultFileError
+from adaptarm.experiments import ge1997_config, parse_config
+from adaptarm.results import SimulationResult, load_result, tracking_metrics
+from adaptarm.robots.registry import default_frame, urdf_tree
+
+ROOT = Path(__file__).resolve().parents[1]
+
+LINK = '<link name="{0}"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+JOINT = ('<joint name="{0}" type="revolute"><parent link="{1}"/><child link="{2}"/><axis xyz="0 0 1"/>'
+         '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
+
+
+def urdf(links, joints):
+    return "<robot name='r'>" + "".join(LINK.format(x) for x in links) + "".join(
+        JOINT.format(*j) for j in joints) + "</robot>"
+
+
+def test_a_urdf_whose_joints_form_a_cycle_is_refused_not_walked_forever():
+    cyclic = urdf(["a", "b", "c"], [("j1", "a", "b"), ("j2", "b", "c"), ("j3", "c", "a")])
+    with pytest.raises(ConfigError, match="cycle"):
+        default_frame(cyclic)
+    two_parents = urdf(["a", "b", "c"], [("j1", "a", "b"), ("j2", "a", "c"), ("j3", "b", "c")])
+    with pytest.raises(ConfigError, match="child of two joints"):
+        urdf_tree(two_parents)
+    detached = urdf(["base", "a", "b"], [("j0", "base", "a"), ("j1", "a", "b")] + [("j2", "b", "a")])
+    with pytest.raises(ConfigError, match="two joints|cycle"):
+        urdf_tree(detached)
+    # a tree is still a tree
+    root, children = urdf_tree(urdf(["a", "b", "c"], [("j1", "a", "b"), ("j2", "b", "c")]))
+    assert root == "a" and default_frame(urdf(["a", "b", "c"], [("j1", "a", "b"), ("j2", "b", "c")])) == "c"
+
+
+def _npy_header(shape, descr="<f8") -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": descr, "fortran_order": False, "shape": shape})
+    return buf.getvalue()
+
+
+def test_a_results_file_declaring_a_negative_shape_is_refused_before_anything_is_read(tmp_path):
+    """A negative size placed before an 8 GiB signal used to pass the 4 GiB total (sizes summed)."""
+    res = SimulationResult(t=np.zeros(2), signals={}, final_state=np.zeros(1))
+    good = tmp_path / "good.npz"
+    res.save(good)
+    bad = tmp_path / "bad.npz"
+    with zipfile.ZipFile(good) as src, zipfile.ZipFile(bad, "w") as dst:
+        dst.writestr("aaa.npy", _npy_header((-(2 ** 40),)))
+        dst.writestr("signal.q.npy", _npy_header((2 ** 30,)))  # 8 GiB declared
+        for info in src.infolist():
+            dst.writestr(info, src.read(info))
+    with pytest.raises(ResultFileError, match="negative shape"):
+        load_result(bad)
+
+
+def test_control_characters_in_a_path_field_are_one_line_errors(tmp_path):
+    from adaptarm.experiments.sweep import load_sweep
+
+    p = tmp_path / "sweep.toml"
+    p.write_text('name = "t"\nbase = "ba\\u0000se.toml"\n[[parameters]]\nfield = "controller.K"\nvalues = [1.0]\n')
+    with pytest.raises(ConfigError) as e:
+        load_sweep(p)
+    assert e.value.field == "base" and "control character" in str(e.value)
+
+
+def test_a_bad_scheduler_address_is_a_one_line_error():
+    pytest.importorskip("distributed")
+    from adaptarm.experiments.cluster import dask_client
+
+    with pytest.raises(ConfigError) as e:
+        dask_client("foo://bar:1", "a sweep")
+    assert e.value.field == "--scheduler" and "foo://bar:1" in str(e.value)
+
+
+def test_every_controllers_networks_have_a_node_limit():
+    d = ge1997_config(2).model_dump(mode="json")
+    d["controller"] = {"type": "lewis_nn", "nodes": 100_000_000}
+    from adaptarm.experiments import build_scenario
+
+    with pytest.raises(ConfigError) as e:
+        build_scenario(parse_config(d))  # refused before any centre is allocated
+    assert e.value.field == "controller.nodes"
+
+
+def test_a_misspelt_key_is_named_with_the_closest_valid_one():
+    d = ge1997_config(2).model_dump(mode="json")
+    d["reference"]["raduis"] = d["reference"].pop("radius")
+    with pytest.raises(ConfigError) as e:
+        parse_config(d)
+    assert e.value.field == "reference.raduis"
+    assert "unknown key 'raduis'" in str(e.value) and "did you mean 'radius'" in str(e.value)
+
+
+def test_a_metrics_window_that_starts_at_the_last_sample_is_null():
+    t = np.linspace(0.0, 1.0, 11)
+    sig = {"x": np.zeros((11, 2)), "x_d": np.ones((11, 2)), "tau": np.zeros((11, 2)), "Gx_norm": np.ones(11),
+           "Gx_hat_norm": np.ones(11), "weight_norm": np.zeros(11)}
+    res = SimulationResult(t=t, signals=sig, final_state=np.zeros(1))
+    m = tracking_metrics(res, windows=((0.0, 1.0), (1.0, 2.0), (0.5, 1.0)))
+    assert m["rms_error_0_1"] == pytest.approx(np.sqrt(2.0))
+    assert np.isnan(m["rms_error_1_2"])  # no time of the run inside
+    assert m["rms_error_0p5_1"] == pytest.approx(np.sqrt(2.0))
+
+
+def test_the_gym_example_without_gymnasium_gives_the_missing_extra_line():
+    code = ("import sys, runpy; sys.modules['gymnasium'] = None; sys.argv = ['gym_reacher.py', '0.1'];"
+            f" runpy.run_path({str(ROOT / 'examples' / 'gym_reacher.py')!r}, run_name='__main__')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2, out.stderr[-2000:]
+    assert "Traceback" not in out.stderr and "pip install 'adaptarm[gym]'" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_the_0_1_0_realtime_step_form_still_works_with_a_deprecation_warning():
+    from adaptarm.controllers import RealtimeStepper
+    from adaptarm.experiments import build_scenario
+
+    ctl = build_scenario(ge1997_config(2)).controller
+    st = RealtimeStepper(ctl, dt=1e-3, backend="numpy")
+    q, qd = np.array([0.1, 1.4]), np.array([0.2, -0.1])
+    ref = (np.array([1.1, 1.0]), np.array([0.0, 0.6]), np.array([-2.0, 0.0]))
+    w = ctl.init_state()
+    out_old, out_new = np.empty_like(w), np.empty_like(w)
+    with pytest.warns(DeprecationWarning, match="0.1.0 form"):
+        tau_old = st.step(q, qd, ref[0], ref[1], ref[2], w, out_old)
+    tau_new = st.advance(q, qd, ref, w, out_new)
+    np.testing.assert_array_equal(tau_old, tau_new)
+    np.testing.assert_array_equal(out_old, out_new)
+    with pytest.raises(TypeError, match="0.1.0 form"):
+        st.step(q, qd, ref[0], ref[1])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        st.step(q, qd, ref)  # the current form warns nothing
+
+
+def test_the_changelog_names_every_break_of_this_version():
+    text = (ROOT / "CHANGELOG.md").read_text()
+    assert "## [Unreleased]" in text and "### Deprecated" in text
+    for name in ("compiled.backend", "simulate_sampled", "RealtimeStepper.step", "cond2"):
+        assert name in text, name

@@ -151,3 +151,19 @@ def test_the_changelog_names_every_break_of_this_version():
     assert "## [Unreleased]" in text and "### Deprecated" in text
     for name in ("compiled.backend", "simulate_sampled", "RealtimeStepper.step", "cond2"):
         assert name in text, name
+
+
+@pytest.mark.parametrize("field,value,expected", [
+    ("controller.K", "10", "valid number"), ("controller.adapt", "yes", "valid boolean"),
+    ("controller.adapt", 0, "valid boolean"), ("solver.t_final", "10", "valid number"),
+    ("controller.networks.D.nodes", 3.5, "valid integer"),
+])
+def test_config_types_are_strict(field, value, expected):
+    """No string-to-number or number-to-bool coercion (``adapt = 0`` used to turn adaptation off
+    quietly); an integer is still a valid float."""
+    from adaptarm.experiments import replace_fields
+
+    with pytest.raises(ConfigError) as e:
+        replace_fields(ge1997_config(2), {field: value})
+    assert e.value.field == field and expected in str(e.value)
+    assert replace_fields(ge1997_config(2), {"controller.K": 20}).controller.K == 20.0

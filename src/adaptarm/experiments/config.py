@@ -30,9 +30,12 @@ __all__ = ["ScenarioConfig", "load_config", "parse_config", "replace_fields", "f
 
 
 class StrictModel(BaseModel):
-    """Every config table: unknown keys refused, frozen, no inf or NaN, field docstrings kept."""
+    """Every config table: unknown keys refused, frozen, no inf or NaN, field docstrings kept, and
+    strict types — no string to number (``K = "10"``) or number to bool (``adapt = 0``) coercion
+    (an integer is still a valid float)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, use_attribute_docstrings=True,
+                              strict=True)
 
 
 def _no_control(v: str) -> str:
@@ -79,6 +82,11 @@ PathText = Annotated[str, Field(min_length=1, max_length=4096), AfterValidator(_
 
 
 PositiveGain = Annotated[float, Field(gt=0)]
+#: ``[a, b]``: a pair as TOML writes it (an array; every config table is strict, and a strict tuple
+#: would refuse TOML's arrays)
+FloatPair = Annotated[list[float], Field(min_length=2, max_length=2)]
+TimePair = Annotated[list[NonNegativeFloat], Field(min_length=2, max_length=2)]
+IndexPair = Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=2, max_length=2)]
 # scalar, diagonal, or full matrix; definiteness and size are checked against the robot later
 GainSpec = Union[float, list[float], list[list[float]]]
 # adaptation gains: one scalar for all rows or one positive scalar per row
@@ -193,7 +201,7 @@ class CircleConfig(_ReferenceBase):
     """[rad/s] Angular rate ω (the paper: π)."""
     phase: float = 0.0
     """[rad] Phase φ₀ at t = 0."""
-    axes: tuple[int, int] = (0, 1)
+    axes: IndexPair = [0, 1]
     """The two task axes (0-based) the circle lies on."""
 
 
@@ -244,7 +252,7 @@ class NetworkConfig(StrictModel):
     """[input units²] Variance σ² of every Gaussian (eq. 3.2)."""
     bias: bool = False
     """Add a constant node to every element network."""
-    ranges: list[tuple[float, float]] | None = None
+    ranges: list[FloatPair] | None = None
     """[rad, rad/s] One [low, high] per network input (q, or q and q̇ for C); needed by lattice, random and lhs."""
     points: Union[Annotated[int, Field(ge=1)], list[Annotated[int, Field(ge=1)]], None] = None
     """Lattice points per input axis (one count or one per axis); the node count is their product."""
@@ -371,7 +379,7 @@ class LewisNNConfig(_ControllerBase):
     """[s/m] e-modification gain κ."""
     seed: int = 0
     """Seed of the Latin-hypercube centres."""
-    ranges: list[tuple[float, float]] | None = None
+    ranges: list[FloatPair] | None = None
     """One [low, high] per input of z; unset: [−π, π] for q, [−3, 3] for q̇ and ẋ_r, [−10, 10] for ẍ_r."""
 
 
@@ -469,7 +477,7 @@ class SolverConfig(StrictModel):
 class MetricsConfig(StrictModel):
     """What metrics.json reports beside the whole-run error."""
 
-    windows: list[tuple[NonNegativeFloat, NonNegativeFloat]] = [(0.0, 4.0), (4.0, 10.0)]
+    windows: list[TimePair] = [[0.0, 4.0], [4.0, 10.0]]
     """[s] Time windows [start, end] of the rms-error metrics (rms_error_A_B); the paper's: before and after the payload."""
 
 
@@ -478,9 +486,9 @@ class TuneConfig(StrictModel):
 
     parameters: list[str] | None = None
     """The parameters to tune (K_position, K_orientation, Lambda_…, Gamma_…, Q_…, N_…, sigma_mod, e_mod); unset: K, Λ, Γ, Q, N of every row group of the task."""
-    ranges: dict[str, tuple[float, float]] = {}
+    ranges: dict[str, FloatPair] = {}
     """Log-scale ranges [low, high] (both > 0) that replace the defaults, by parameter name."""
-    window: tuple[NonNegativeFloat, NonNegativeFloat] | None = None
+    window: TimePair | None = None
     """[s] The objective's window [start, end]; unset: from the last event (or the middle of the run) to the end."""
     saturation_weight: NonNegativeFloat = 0.01
     """[m] Objective penalty per unit fraction of control samples with a saturated actuator."""

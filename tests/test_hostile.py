@@ -167,3 +167,33 @@ def test_config_types_are_strict(field, value, expected):
         replace_fields(ge1997_config(2), {field: value})
     assert e.value.field == field and expected in str(e.value)
     assert replace_fields(ge1997_config(2), {"controller.K": 20}).controller.K == 20.0
+
+
+def test_a_storage_password_is_never_printed():
+    from adaptarm.experiments.tune import _redacted, redact_url
+
+    url = "postgresql://alice:S3cretPW@db.example:5432/studies"
+    assert redact_url(url) == "postgresql://alice:***@db.example:5432/studies"
+    assert redact_url("sqlite:////tmp/tune.db") == "sqlite:////tmp/tune.db"
+    assert "S3cretPW" not in _redacted(f"could not connect to {url} as alice/S3cretPW", url)
+    pytest.importorskip("optuna")
+    out = subprocess.run([sys.executable, "-m", "adaptarm", "tune", str(ROOT / "configs" / "ur10_circle.toml"),
+                          "--trials", "1", "--out", "/tmp/adaptarm-never-written",
+                          "--storage", "mysql://alice:S3cretPW@127.0.0.1:1/db"], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 2 and "S3cretPW" not in out.stderr + out.stdout and "alice:***@" in out.stderr, out.stderr
+
+
+def test_an_unrelated_sqlite_file_in_out_is_not_given_optuna_tables(tmp_path):
+    import sqlite3
+
+    pytest.importorskip("optuna")
+    db = tmp_path / "tune.db"
+    with sqlite3.connect(db) as c:
+        c.execute("CREATE TABLE invoices (id INTEGER)")
+    out = subprocess.run([sys.executable, "-m", "adaptarm", "tune", str(ROOT / "configs" / "ur10_circle.toml"),
+                          "--trials", "1", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2 and "not an Optuna study" in out.stderr, out.stderr
+    with sqlite3.connect(db) as c:
+        tables = {r[0] for r in c.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    assert tables == {"invoices"}

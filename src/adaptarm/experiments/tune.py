@@ -248,6 +248,48 @@ class _Runner:
         return parts["objective"]
 
 
+def redact_url(url: str) -> str:
+    """``url`` with its password replaced by ``***`` (``postgresql://alice:***@host/db``): what every
+    message and log shows of a storage URL."""
+    from urllib.parse import urlsplit, urlunsplit
+
+    try:
+        parts = urlsplit(url)
+    except ValueError:
+        return "<unparsable URL>"
+    if parts.password is None:
+        return url
+    user = parts.username or ""
+    host = parts.hostname or ""
+    port = f":{parts.port}" if parts.port else ""
+    return urlunsplit(parts._replace(netloc=f"{user}:***@{host}{port}"))
+
+
+def _redacted(text: str, url: str) -> str:
+    """``text`` with the URL's password (wherever it appears, e.g. in a driver's error) as ``***``."""
+    from urllib.parse import urlsplit
+
+    try:
+        pw = urlsplit(url).password
+    except ValueError:
+        pw = None
+    return text.replace(pw, "***") if pw else text
+
+
+def _not_optuna_sqlite(path: Path) -> str:
+    """Why an existing SQLite file is not an Optuna study ("" when it is one, or is empty)."""
+    import sqlite3
+
+    try:
+        with sqlite3.connect(f"file:{path}?mode=ro", uri=True) as db:
+            tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    except sqlite3.Error as exc:
+        return f"unreadable as SQLite ({exc})"
+    if tables and not {"studies", "trials"} <= tables:
+        return f"an SQLite file with other tables ({', '.join(sorted(tables)[:4])})"
+    return ""
+
+
 def _storage(optuna, url: str):
     return optuna.storages.RDBStorage(url, heartbeat_interval=5, grace_period=20)
 
@@ -313,18 +355,22 @@ def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: s
         head = (out / STUDY_FILE).read_bytes()[:16]
         if not head.startswith(b"SQLite format 3"):
             raise ConfigError("--out", f"{out / STUDY_FILE} is not an Optuna study (not an SQLite file)")
+        why = _not_optuna_sqlite(out / STUDY_FILE)
+        if why:  # never add Optuna's tables to somebody else's database
+            raise ConfigError("--out", f"{out / STUDY_FILE} is not an Optuna study ({why}); use another --out")
     try:
         study = optuna.create_study(study_name=name, storage=_storage(optuna, url), direction="minimize",
                                     load_if_exists=True)
     except Exception as exc:  # a file that is SQLite but not Optuna's schema, a bad URL
-        raise ConfigError("--storage" if storage else "--out", f"cannot open the study at {url}: "
-                          f"{str(exc).splitlines()[0][:200]}") from None
+        detail = _redacted(str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__, url)
+        raise ConfigError("--storage" if storage else "--out",
+                          f"cannot open the study at {redact_url(url)}: {detail}") from None
     held = study.user_attrs.get("fingerprint")
     if held is None:
         study.set_user_attr("fingerprint", fp)
         study.set_user_attr("config", str(path))
     elif held != fp:
-        raise ConfigError("--out", f"the study in {url} is of another scenario or search space (made from "
+        raise ConfigError("--out", f"the study in {redact_url(url)} is of another scenario or search space (made from "
                           f"{study.user_attrs.get('config', '?')}); use another --out")
     seed = int(options.get("seed", 0))
     t0 = time.perf_counter()

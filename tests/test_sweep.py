@@ -130,17 +130,19 @@ def test_bad_sweep_files(tmp_path):
 
 def test_killed_sweep_resumes_without_losing_runs(tmp_path):
     """SIGKILL a CLI sweep after a few runs, start the same command again: it skips what is done,
-    finishes the rest, and the final table has every run exactly once."""
+    finishes the rest, and the final table has every run exactly once. (Enough runs, of 3 s each,
+    that the sweep is still running when the test kills it, however the machine is loaded.)"""
+    N = 400
     p = write_sweep(tmp_path, """
 [sampling]
 method = "random"
-samples = 24
+samples = {N}
 seed = 5
 [[parameters]]
 field = "controller.K"
 low = 5.0
 high = 20.0
-""", horizon=1.0)
+""".replace("{N}", str(N)), horizon=3.0)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "adaptarm", "sweep", str(p), "--out", str(out), "--workers", "2", "--quiet"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -151,14 +153,14 @@ high = 20.0
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     before = {f.name for f in runs.glob("*.json")}
-    assert 3 <= len(before) < 24
+    assert 3 <= len(before) < N
     for f in runs.glob("*.json"):  # whatever is there is complete, valid JSON (atomic writes)
         json.loads(f.read_text())
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
-    assert f"{24 - len(before)} run now" in r.stdout
+    assert f"{N - len(before)} run now" in r.stdout
     rows = read_csv(out / "results.csv")
-    assert len(rows) == 24 and len({row["id"] for row in rows}) == 24
+    assert len(rows) == N and len({row["id"] for row in rows}) == N
     assert all(row["status"] == "success" for row in rows)
 
 

@@ -276,16 +276,21 @@ def _redacted(text: str, url: str) -> str:
     return text.replace(pw, "***") if pw else text
 
 
+#: tables of Optuna's RDB storage (any one of them marks a study, also one left half-made by a kill)
+_OPTUNA_TABLES = {"studies", "trials", "version_info", "alembic_version", "study_directions", "trial_values"}
+
+
 def _not_optuna_sqlite(path: Path) -> str:
-    """Why an existing SQLite file is not an Optuna study ("" when it is one, or is empty)."""
+    """Why an existing SQLite file is clearly somebody else's database ("" when it holds Optuna's
+    tables, none at all, or cannot be read now — Optuna then says what is wrong)."""
     import sqlite3
 
     try:
-        with sqlite3.connect(f"file:{path}?mode=ro", uri=True) as db:
+        with sqlite3.connect(path, timeout=10.0) as db:  # read-write: a killed writer's journal is rolled back
             tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-    except sqlite3.Error as exc:
-        return f"unreadable as SQLite ({exc})"
-    if tables and not {"studies", "trials"} <= tables:
+    except sqlite3.Error:
+        return ""
+    if tables and not tables & _OPTUNA_TABLES:
         return f"an SQLite file with other tables ({', '.join(sorted(tables)[:4])})"
     return ""
 

@@ -10,8 +10,10 @@ the named indices of :mod:`adaptarm.compiled.spec`.
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
+from numba.core.errors import NumbaIRAssumptionWarning
 
 from .. import signals
 from ..compiled import chain_spatial, note_compile, spec
@@ -75,9 +77,13 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     wall0 = time.perf_counter()
     cur = np.array([0, 0, 0, 0, 1], dtype=np.int64)
     while True:
-        status, t_stop, s, steps = kernels.closed_loop_rk4(
-            y, seg, int(record_every), bool(record_analysis), loop_plant, nz, ref, ctl, cw, lw, rec, cur,
-            int(chunk_steps))
+        with warnings.catch_warnings():
+            # the first call compiles: numba's SSA pass reports variables of the inlined plant kernels
+            # as "not in scope" (an internal pedantic check, harmless: the kernels are pinned by tests)
+            warnings.simplefilter("ignore", NumbaIRAssumptionWarning)
+            status, t_stop, s, steps = kernels.closed_loop_rk4(
+                y, seg, int(record_every), bool(record_analysis), loop_plant, nz, ref, ctl, cw, lw, rec, cur,
+                int(chunk_steps))
         if status != Status.PAUSED:
             break
         if progress is not None:

@@ -197,3 +197,32 @@ def test_an_unrelated_sqlite_file_in_out_is_not_given_optuna_tables(tmp_path):
     with sqlite3.connect(db) as c:
         tables = {r[0] for r in c.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
     assert tables == {"invoices"}
+
+
+def test_outputs_replace_a_symlink_never_write_through_it(tmp_path):
+    """Every file a comparison writes (table, JSON, runs, figures) and a run's figures: a symlink
+    planted at an output name is replaced by the output; its target is untouched."""
+    from adaptarm.experiments import build_scenario, run_scenario
+    from adaptarm.experiments.compare import run_comparison
+    from adaptarm.plots import scenario_figures
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    out = tmp_path / "out"
+    out.mkdir()
+    names = ["comparison.csv", "comparison.json", "compare_path.png", "compare_error_torque.png", "ge1997.npz",
+             "pd.npz"]
+    for name in names:
+        (out / name).symlink_to(victim)
+    base = ge1997_config(2, t_final=0.2).model_dump(mode="json")
+    run_comparison("t", base, {"ge1997": {}, "pd": {"type": "pd", "K": 10.0, "Lambda": 5.0}}, out)
+    res = run_scenario(build_scenario(ge1997_config(2, t_final=0.2)))
+    figs = tmp_path / "figs"
+    figs.mkdir()
+    first = scenario_figures(res, figs, "t")[0]
+    first.unlink()
+    first.symlink_to(victim)
+    scenario_figures(res, figs, "t")
+    assert victim.read_text() == "precious"
+    for p in [out / name for name in names] + [first]:
+        assert p.is_file() and not p.is_symlink(), p

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from .errors import AdaptarmError, ConfigError
 
-__all__ = ["atomic_write", "atomic_path", "read_user_file", "prepare_output_dir", "OutputError", "os_error_message"]
+__all__ = ["atomic_write", "atomic_path", "write_figure", "read_user_file", "prepare_output_dir", "OutputError", "os_error_message"]
 
 
 class OutputError(AdaptarmError, OSError):
@@ -64,6 +64,15 @@ def atomic_write(path, data: str | bytes) -> Path:
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
             fh.write(raw)
+    return path
+
+
+def write_figure(fig, path, dpi: int = 110) -> Path:
+    """Save a Matplotlib figure to ``path`` atomically (the format from the suffix): like every
+    write here, a symlink at ``path`` is replaced, never written through."""
+    path = Path(path)
+    with atomic_path(path, suffix=path.suffix) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or None)
     return path
 
 

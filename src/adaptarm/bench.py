@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._io import atomic_write, write_figure
+
 __all__ = ["run_bench"]
 
 
@@ -333,9 +335,7 @@ def _plot(out: Path, sc: dict) -> Path:
     a2.set_title("100/200/100 nodes per element")
     a2.legend()
     fig.tight_layout()
-    p = out / "scaling.png"
-    fig.savefig(p, dpi=110)
-    return p
+    return write_figure(fig, out / "scaling.png")
 
 
 def _table(res: dict) -> str:
@@ -443,7 +443,7 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
         say(f"[{i}/{len(parts)}] done in {time.perf_counter() - t0:.1f} s")
     res["scaling_plot"] = str(_plot(out, res))
     table = _table(res)
-    (out / "bench.md").write_text(table + "\n")
-    (out / "bench.json").write_text(json.dumps(res, indent=2) + "\n")
+    atomic_write(out / "bench.md", table + "\n")
+    atomic_write(out / "bench.json", json.dumps(res, indent=2) + "\n")
     res["table"] = table
     return res

@@ -10,6 +10,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ._io import write_figure
 from .results import SimulationResult
 
 __all__ = [
@@ -158,8 +159,7 @@ def save_figure(fig: Figure, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    return path
+    return write_figure(fig, path)
 
 
 def scenario_figures(result: SimulationResult, out_dir, name: str) -> list[Path]:

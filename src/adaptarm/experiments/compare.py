@@ -26,6 +26,7 @@ from typing import Annotated
 import numpy as np
 from pydantic import AfterValidator, Field, TypeAdapter, ValidationError
 
+from .._io import atomic_path, write_figure
 from ..errors import ConfigError
 from ..results import SimulationResult, tracking_metrics, write_json
 from .config import (AnyController, PathText, SafeName, StrictModel, format_validation_error, load_config,
@@ -120,8 +121,7 @@ def _figures(out: Path, runs: dict) -> list[Path]:
     a1.legend(fontsize=8, ncol=2)
     fig.suptitle("Tracking error and torque, all controllers")
     fig.tight_layout()
-    p = out / "compare_error_torque.png"
-    fig.savefig(p, dpi=110)
+    p = write_figure(fig, out / "compare_error_torque.png")
     made.append(p)
     fig = Figure(figsize=(6, 6))
     FigureCanvasAgg(fig)
@@ -136,8 +136,7 @@ def _figures(out: Path, runs: dict) -> list[Path]:
     ax.legend(fontsize=8)
     ax.set_title("End-effector path")
     fig.tight_layout()
-    p = out / "compare_path.png"
-    fig.savefig(p, dpi=110)
+    p = write_figure(fig, out / "compare_path.png")
     made.append(p)
     return made
 
@@ -166,7 +165,7 @@ def run_comparison(name: str, base: dict, controllers: dict, out_dir, progress=N
         runs[cname] = res
         rows.append(comparison_row(cname, ctable.get("type", "ge1997"), res, cfg.metrics.windows))
     header = list(rows[0])
-    with open(out / "comparison.csv", "w", newline="") as fh:
+    with atomic_path(out / "comparison.csv") as tmp, open(tmp, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=header)
         w.writeheader()
         for r in rows:

@@ -226,3 +226,22 @@ def test_outputs_replace_a_symlink_never_write_through_it(tmp_path):
     assert victim.read_text() == "precious"
     for p in [out / name for name in names] + [first]:
         assert p.is_file() and not p.is_symlink(), p
+
+
+def test_mjcf_includes_are_under_the_size_cap_too(tmp_path):
+    """The 64 MiB cap covers the MJCF and everything it includes, checked before MuJoCo reads any."""
+    from adaptarm.experiments.scenario import MAX_MJCF_BYTES, _check_mjcf_files
+    from adaptarm._io import read_user_file
+
+    (tmp_path / "arm.xml").write_text('<mujoco><include file="parts.xml"/><worldbody/></mujoco>')
+    (tmp_path / "parts.xml").write_text('<mujoco><include file="huge.xml"/></mujoco>')
+    with open(tmp_path / "huge.xml", "wb") as fh:  # sparse: nothing is written
+        fh.truncate(MAX_MJCF_BYTES + 1)
+    with pytest.raises(ConfigError) as e:
+        _check_mjcf_files(tmp_path / "arm.xml", read_user_file)
+    assert e.value.field == "solver.mjcf" and "huge.xml" in str(e.value) and "included by arm.xml" in str(e.value)
+    (tmp_path / "huge.xml").write_text("<mujoco/>")
+    _check_mjcf_files(tmp_path / "arm.xml", read_user_file)  # small includes pass
+    (tmp_path / "parts.xml").write_text("<mujoco><include file='/dev/zero'/></mujoco>")
+    with pytest.raises(ConfigError, match="not a regular file"):
+        _check_mjcf_files(tmp_path / "arm.xml", read_user_file)

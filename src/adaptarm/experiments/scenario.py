@@ -329,6 +329,35 @@ def _frame_body(plant):
     return link, (link_frame.inverse() * placement).translation
 
 
+#: the most an MJCF and every file it includes may hold together
+MAX_MJCF_BYTES = 64 * 2**20
+
+
+def _check_mjcf_files(path: Path, read_user_file) -> None:
+    """The size cap (and a text check) on the MJCF and on every file it ``<include>``s, recursively
+    (relative to the main file's folder, as MuJoCo resolves them), before MuJoCo reads any."""
+    import xml.etree.ElementTree as ET
+
+    folder, total, seen, todo = path.parent, 0, set(), [path]
+    while todo:
+        f = todo.pop()
+        if f.resolve() in seen:
+            continue  # MuJoCo refuses a repeated include itself, in one line
+        seen.add(f.resolve())
+        try:
+            raw = read_user_file(f, "MJCF", MAX_MJCF_BYTES - total)
+            text = raw.decode("utf-8")
+            root = ET.fromstring(text)
+        except ConfigError as exc:
+            raise ConfigError("solver.mjcf", exc.message + (f" (included by {path.name})" if f != path else "")) from None
+        except UnicodeDecodeError:
+            raise ConfigError("solver.mjcf", f"{f}: not an MJCF file (not UTF-8 text)") from None
+        except ET.ParseError as exc:
+            raise ConfigError("solver.mjcf", f"{f}: not valid XML ({exc})") from None
+        total += len(raw)
+        todo.extend(folder / inc.get("file") for inc in root.iter("include") if inc.get("file"))
+
+
 def _user_mjcf(scn: Scenario, shape: dict):
     """``solver.mjcf``: the user's MuJoCo model; its arm joints (``solver.joints`` or the robot's
     joint names) must match the robot's, in number and order."""
@@ -336,12 +365,7 @@ def _user_mjcf(scn: Scenario, shape: dict):
     from ..sim.mujoco_plant import MujocoPlant
 
     s = scn.config.solver
-    try:
-        read_user_file(s.mjcf, "MJCF", 64 * 2**20).decode("utf-8")  # the size cap and a text check first
-    except ConfigError as exc:
-        raise ConfigError("solver.mjcf", exc.message) from None
-    except UnicodeDecodeError:
-        raise ConfigError("solver.mjcf", f"{s.mjcf}: not an MJCF file (not UTF-8 text)") from None
+    _check_mjcf_files(Path(s.mjcf), read_user_file)
     plant = scn.plant
     n = plant.n_joints
     if s.joints is not None:

@@ -245,3 +245,17 @@ def test_mjcf_includes_are_under_the_size_cap_too(tmp_path):
     (tmp_path / "parts.xml").write_text("<mujoco><include file='/dev/zero'/></mujoco>")
     with pytest.raises(ConfigError, match="not a regular file"):
         _check_mjcf_files(tmp_path / "arm.xml", read_user_file)
+
+
+def test_mesh_stripping_is_xml_not_a_regex():
+    """A ``<visual>`` inside a comment used to delete everything up to the next ``</visual>`` (the
+    joints with it); unclosed ``<visual`` tags made the regex quadratic. Now: elements, linear."""
+    from adaptarm.robots.urdf import strip_meshes
+
+    text = urdf(["a", "b"], [("j1", "a", "b")]).replace(
+        "<link name=\"a\">", "<!-- <visual> old --><link name=\"a\"><visual><geometry><mesh filename=\"x.stl\"/>"
+        "</geometry></visual><collision><geometry><box size=\"1 1 1\"/></geometry></collision>")
+    out = strip_meshes(text)
+    assert "<joint" in out and "j1" in out and "mesh" not in out and "collision" not in out and "<visual" not in out
+    with pytest.raises(ConfigError, match="not a valid URDF"):
+        strip_meshes("<robot>" + "<visual " * 20000)

@@ -10,7 +10,6 @@ other URDF reader build the same reduced arm from the same text.
 
 from __future__ import annotations
 
-import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -50,10 +49,20 @@ def planar_urdf(arm, name: str = "planar_arm") -> str:
 
 
 def strip_meshes(urdf: str) -> str:
-    """The URDF without ``<visual>``/``<collision>`` elements (and so without mesh file references)."""
-    out = re.sub(r"<visual\b.*?</visual>", "", urdf, flags=re.S)
-    out = re.sub(r"<collision\b.*?</collision>", "", out, flags=re.S)
-    return out
+    """The URDF without ``<visual>``/``<collision>`` elements (and so without mesh file references).
+
+    Parsed as XML (linear in the text; comments, which the parser drops, cannot hide or fake an
+    element), the elements removed from their links, written back; a text that is not XML is a
+    one-line :class:`~adaptarm.errors.ConfigError`.
+    """
+    try:
+        root = ET.fromstring(urdf)
+    except ET.ParseError as exc:
+        raise ConfigError("robot.path", f"not a valid URDF (XML error: {exc})") from None
+    for parent in root.iter():
+        for child in [c for c in parent if c.tag in ("visual", "collision")]:
+            parent.remove(child)
+    return ET.tostring(root, encoding="unicode")
 
 
 def _floats(text, default, n=3):

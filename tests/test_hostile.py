@@ -259,3 +259,15 @@ def test_mesh_stripping_is_xml_not_a_regex():
     assert "<joint" in out and "j1" in out and "mesh" not in out and "collision" not in out and "<visual" not in out
     with pytest.raises(ConfigError, match="not a valid URDF"):
         strip_meshes("<robot>" + "<visual " * 20000)
+
+
+def test_the_public_api_is_exactly_what_docs_api_md_lists():
+    import re
+
+    import adaptarm
+
+    text = (ROOT / "docs" / "api.md").read_text()
+    section = text.split("## The public API", 1)[1]
+    documented = set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)`", section))  # every bare name in backticks
+    assert documented == set(adaptarm.__all__), documented ^ set(adaptarm.__all__)
+    assert all(hasattr(adaptarm, n) for n in adaptarm.__all__)

@@ -202,3 +202,19 @@ def test_replace_fields_gives_a_validated_copy():
         aa.replace_fields(cfg, {"controler.K": 1.0})
     with pytest.raises(aa.ConfigError, match=r"solver\.dt"):
         aa.replace_fields(cfg, {"solver.dt": -1.0})
+
+
+def test_simulate_set_changes_fields_and_refuses_bad_ones_in_one_line(tmp_path):
+    import json as _json
+
+    cfg = ROOT / "configs" / "ge1997_case2.toml"
+    r = run_cli("simulate", str(cfg), "--out", str(tmp_path / "a"), "--no-figures", "--quiet",
+                "--set", "solver.t_final=0.5", "--set", "controller.K=20", "--set", "name=\"k20\"")
+    assert r.returncode == 0, r.stderr
+    m = _json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert list(m["cases"]) == ["k20"] and m["cases"]["k20"]["t_final"] == 0.5
+    for bad, needle in (("controller.K=\"10\"", "controller.K"), ("controller.nope=1", "controller.nope"),
+                        ("controller.K", "FIELD=VALUE")):
+        r = run_cli("simulate", str(cfg), "--out", str(tmp_path / "b"), "--quiet", "--set", bad)
+        assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr, (bad, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1

@@ -86,12 +86,34 @@ def cmd_reproduce(args) -> int:
     return max(exit_code(m["status"]) for m in metrics["cases"].values())
 
 
+def _overrides(items) -> dict:
+    """``--set FIELD=VALUE`` pairs as ``{field: value}``, each value read as a TOML value (``20``,
+    ``[1, 2]``, ``"text"``, ``true``), a bare word as a string."""
+    import tomllib
+
+    out = {}
+    for item in items:
+        field, sep, text = item.partition("=")
+        if not sep or not field.strip():
+            raise AdaptarmError(f"--set: expected FIELD=VALUE (e.g. controller.K=20), got {item!r}")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        out[field.strip()] = value
+    return out
+
+
 def cmd_simulate(args) -> int:
     from .experiments import build_scenario, load_config, run_scenario
     from .plots import scenario_figures
     from .results import tracking_metrics, write_json
 
     cfg = load_config(args.config)
+    if args.set:
+        from .experiments import replace_fields
+
+        cfg = replace_fields(cfg, _overrides(args.set))
     scn = build_scenario(cfg)
     out = _out_dir(args.out)
     factory = _progress_factory(not args.quiet)
@@ -290,6 +312,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="output directory")
     s.add_argument("--no-figures", action="store_true", help="skip the figures")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="change one field of the config, validated like the file (repeatable), e.g. --set controller.K=20")
     s.set_defaults(func=cmd_simulate)
 
     pl = sub.add_parser("plot", help="the figures of a saved result (RESULT.npz) again",

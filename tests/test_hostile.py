@@ -169,7 +169,7 @@ def test_config_types_are_strict(field, value, expected):
     assert replace_fields(ge1997_config(2), {"controller.K": 20}).controller.K == 20.0
 
 
-def test_a_storage_password_is_never_printed():
+def test_a_storage_password_is_never_printed(tmp_path):
     from adaptarm.experiments.tune import _redacted, redact_url
 
     url = "postgresql://alice:S3cretPW@db.example:5432/studies"
@@ -178,7 +178,7 @@ def test_a_storage_password_is_never_printed():
     assert "S3cretPW" not in _redacted(f"could not connect to {url} as alice/S3cretPW", url)
     pytest.importorskip("optuna")
     out = subprocess.run([sys.executable, "-m", "adaptarm", "tune", str(ROOT / "configs" / "ur10_circle.toml"),
-                          "--trials", "1", "--out", "/tmp/adaptarm-never-written",
+                          "--trials", "1", "--out", str(tmp_path / "out"),
                           "--storage", "mysql://alice:S3cretPW@127.0.0.1:1/db"], capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 2 and "S3cretPW" not in out.stderr + out.stdout and "alice:***@" in out.stderr, out.stderr

@@ -98,6 +98,22 @@ def _cross(a, b, out):
     out[2] = z
 
 
+@kernel(inline="always")
+def _point_column(revolute, w, pj, point, d, out):
+    """Column j of a point's Jacobian (``out``: 6, linear rows first) for joint j at ``pj`` with world
+    axis ``w``: ``[w × (point − p_j); w]`` (revolute) or ``[w; 0]`` (prismatic); ``d`` work."""
+    if revolute:
+        for i in range(3):
+            d[i] = point[i] - pj[i]
+        _cross(w, d, out[0:3])
+        for i in range(3):
+            out[3 + i] = w[i]
+    else:
+        for i in range(3):
+            out[i] = w[i]
+            out[3 + i] = 0.0
+
+
 @kernel()
 def spatial_forward(ch, q, qd, cw):
     """Poses ``R[i+1], P[i+1]`` of every joint frame (row 0 the base), world axes, and — with the
@@ -241,18 +257,7 @@ def spatial_task(ch, q, cw, x, J):
             for i in range(6):
                 T[0, i, j] = 0.0
             continue
-        w = V[V_W, j + 1]
-        if ch.jtype[j] == 0:
-            for i in range(3):
-                d[i] = pfw[i] - P[j + 1, i]
-            _cross(w, d, c)
-            for i in range(3):
-                T[0, i, j] = c[i]
-                T[0, 3 + i, j] = w[i]
-        else:
-            for i in range(3):
-                T[0, i, j] = w[i]
-                T[0, 3 + i, j] = 0.0
+        _point_column(ch.jtype[j] == 0, V[V_W, j + 1], P[j + 1], pfw, d, T[0, :, j])
     rows = 2 if task == TASK_PLANAR else 3
     for i in range(rows):
         x[i] = pfw[i]
@@ -367,49 +372,25 @@ def spatial_jdot(ch, q, qd, cw, J, Jd):
 @kernel()
 def spatial_mass_matrix(ch, q, cw, D):
     """``D(q)`` (n × n) after :func:`spatial_forward`: the sum over links of their centre-of-mass
-    Jacobians weighted by mass and world inertia."""
-    R, P, V, S, T = cw.R, cw.P, cw.V, cw.M3, cw.T
+    Jacobians weighted by mass and world inertia (:func:`_body_jacobians`)."""
+    S = cw.M3
     n = q.size
+    _body_jacobians(ch, cw)
+    u = S[M_S3, 2]
     for i in range(n):
         for j in range(n):
             D[i, j] = 0.0
-    c = S[M_S3, 0]
-    d = S[M_S3, 1]
-    u = S[M_S3, 2]
-    Iw = S[M_S1]
     for k in range(n):
-        _mv3(R[k + 1], ch.com[k], c)
-        for i in range(3):
-            c[i] += P[k + 1, i]
-        # world inertia about the centre of mass: R I Rᵀ
-        _mm3(R[k + 1], ch.Icom[k], S[M_S0])
-        for i in range(3):
-            for j in range(3):
-                Iw[i, j] = S[M_S0, i, 0] * R[k + 1, j, 0] + S[M_S0, i, 1] * R[k + 1, j, 1] + S[M_S0, i, 2] * R[k + 1, j, 2]
-        for j in range(k + 1):
-            w = V[V_W, j + 1]
-            if not ch.anc[j, k]:
-                for i in range(6):
-                    T[0, i, j] = 0.0
-            elif ch.jtype[j] == 0:
-                for i in range(3):
-                    d[i] = c[i] - P[j + 1, i]
-                _cross(w, d, u)
-                for i in range(3):
-                    T[0, i, j] = u[i]
-                    T[0, 3 + i, j] = w[i]
-            else:
-                for i in range(3):
-                    T[0, i, j] = w[i]
-                    T[0, 3 + i, j] = 0.0
-        mk = ch.mass[k]
+        Jk, Iw, mk = cw.Jb[k], cw.Iw[k], ch.mass[k]
         for a in range(k + 1):
             if not ch.anc[a, k]:
                 continue
-            _mv3(Iw, T[0, 3:6, a], u)
+            _mv3(Iw, Jk[3:6, a], u)
             for b in range(a + 1):
-                s = mk * (T[0, 0, a] * T[0, 0, b] + T[0, 1, a] * T[0, 1, b] + T[0, 2, a] * T[0, 2, b])
-                s += u[0] * T[0, 3, b] + u[1] * T[0, 4, b] + u[2] * T[0, 5, b]
+                if not ch.anc[b, k]:
+                    continue
+                s = mk * (Jk[0, a] * Jk[0, b] + Jk[1, a] * Jk[1, b] + Jk[2, a] * Jk[2, b])
+                s += u[0] * Jk[3, b] + u[1] * Jk[4, b] + u[2] * Jk[5, b]
                 D[a, b] += s
     for a in range(n):
         for b in range(a + 1, n):
@@ -495,7 +476,6 @@ def _body_jacobians(ch, cw):
     n = ch.jtype.size
     c = S[M_S3, 0]
     d = S[M_S3, 1]
-    u = S[M_S3, 2]
     for k in range(n):
         _mv3(R[k + 1], ch.com[k], c)
         for i in range(3):
@@ -508,21 +488,11 @@ def _body_jacobians(ch, cw):
                                   + S[M_S0, i, 2] * R[k + 1, j, 2])
         Jk = cw.Jb[k]
         for j in range(n):
-            w = V[V_W, j + 1]
-            if not ch.anc[j, k]:
+            if ch.anc[j, k]:
+                _point_column(ch.jtype[j] == 0, V[V_W, j + 1], P[j + 1], c, d, Jk[:, j])
+            else:
                 for i in range(6):
                     Jk[i, j] = 0.0
-            elif ch.jtype[j] == 0:
-                for i in range(3):
-                    d[i] = c[i] - P[j + 1, i]
-                _cross(w, d, u)
-                for i in range(3):
-                    Jk[i, j] = u[i]
-                    Jk[3 + i, j] = w[i]
-            else:
-                for i in range(3):
-                    Jk[i, j] = w[i]
-                    Jk[3 + i, j] = 0.0
 
 
 @kernel()

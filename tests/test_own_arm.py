@@ -496,3 +496,24 @@ def test_reacher_kinematics_match_the_env(rng):
         assert mujoco is not None
     finally:
         env.close()
+
+
+def test_sampled_mode_feeds_the_velocity_noise_and_applies_a_payload_at_its_sample():
+    """Two behaviours no other test pinned (mutants survived): the q̇ sensor noise reaches the
+    controller in sampled mode, and a payload event takes effect at its own sample, not one period
+    later (the plant's dynamics change from that period on)."""
+    from adaptarm.sim import PayloadChange, simulate
+    from adaptarm.sim.faults import Faults
+
+    scn = build_scenario(ge1997_config(2, t_final=0.05))
+    kw = dict(q0=scn.q0, t_final=0.05, mode="sampled", control_dt=1e-3, backend="numpy")
+    clean = simulate(scn.plant, scn.controller, scn.reference, **kw)
+    noisy = simulate(scn.plant, scn.controller, scn.reference, faults=Faults(noise_qd=0.01, seed=3), **kw)
+    assert np.abs(noisy.Fx[0] - clean.Fx[0]).max() > 1e-4  # the first sample already sees δq̇
+    np.testing.assert_array_equal(noisy.q[0], clean.q[0])  # the true state is recorded, not the reading
+    ev = simulate(scn.plant, scn.controller, scn.reference, events=[PayloadChange(0.02, 3.0)], **kw)
+    k = int(np.argmin(np.abs(ev.t - 0.02)))
+    assert ev.t[k] == pytest.approx(0.02) and ev.payload[k] == 3.0 and ev.payload[k - 1] == 0.0
+    # the state one period after the event already differs from the run without it (3 kg pulls down)
+    np.testing.assert_array_equal(ev.q[k], clean.q[k])
+    assert np.abs(ev.q[k + 1] - clean.q[k + 1]).max() > 1e-9

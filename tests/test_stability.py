@@ -88,7 +88,13 @@ def test_leak_and_filter_margins_are_reported():
     got = {m.field: m for m in sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, 1.0, 0.02)}
     assert got["controller.sigma_mod"].factor == pytest.approx(0.02 * 0.5 * 5.0)  # γmax = N = 5
     assert got["controller.augmentation_bandwidth"].factor == pytest.approx(1.0)
-    assert got["controller.e_mod"].factor > 0
+    # the e-modification margin h·ν·‖r(0)‖·γmax with r(0) = ẋ_d(0) + Λ(x_d(0) − x(0)) − J q̇(0), by hand
+    # (a margin computed without the Λe(0) term survived a mutation run: this start is off the circle)
+    ctl, q0 = scn.controller, np.asarray(scn.q0, float)
+    x_d, v_d, _ = scn.reference.evaluate(0.0)
+    r0 = v_d + ctl.Lambda @ (x_d - scn.plant.forward_kinematics(q0)) - scn.plant.jacobian(q0) @ scn.qd0
+    assert np.linalg.norm(ctl.Lambda @ (x_d - scn.plant.forward_kinematics(q0))) > 0.1 * np.linalg.norm(r0)
+    assert got["controller.e_mod"].factor == pytest.approx(0.02 * 0.1 * np.linalg.norm(r0) * 5.0, rel=1e-12)
     notes = check_margins([got["controller.augmentation_bandwidth"]], 0.02, "refuse")  # 50 %: no note
     assert notes == []
 

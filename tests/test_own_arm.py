@@ -517,3 +517,13 @@ def test_sampled_mode_feeds_the_velocity_noise_and_applies_a_payload_at_its_samp
     # the state one period after the event already differs from the run without it (3 kg pulls down)
     np.testing.assert_array_equal(ev.q[k], clean.q[k])
     assert np.abs(ev.q[k + 1] - clean.q[k + 1]).max() > 1e-9
+
+
+@pytest.mark.parametrize("name", ["baxter", "tiago_dual"])
+def test_a_robot_with_several_arms_asks_for_its_frame(name):
+    """Two arms (or an arm and a head) are several long chains: the default-frame walk stops at the
+    branch and asks for robot.frame, naming candidates (a looser rule once loaded Baxter at its
+    torso with 19 joints: a surviving mutant)."""
+    with pytest.raises(ConfigError, match="branches into several chains") as info:
+        PinocchioRobot.from_example(name)
+    assert info.value.field == "robot.frame" and "name the end-effector frame" in str(info.value)

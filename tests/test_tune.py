@@ -166,3 +166,16 @@ def test_trials_on_a_local_dask_cluster_join_the_study(tmp_path):
     assert s["trials"] == 4 and len(_rows(out)) == 4
     s = run_tune(cfg, out, 1)  # and the local path continues that study
     assert s["trials"] == 5
+
+
+def test_trials_whose_margin_is_gone_are_pruned_before_they_run(tmp_path):
+    """With gains past the sampled-data margin every trial is refused by the margin check, before
+    its run (a trial that ran and diverged would also end pruned: the reason tells them apart)."""
+    text = SCENARIO.replace("t_final = 2.0\ndt = 0.002", 't_final = 2.0\ndt = 0.002\nmode = "sampled"\ncontrol_dt = 0.01')
+    text = text.replace("[tune]\nseed = 3", "[tune]\nseed = 3\nparameters = [\"K_position\"]\nranges.K_position = [2000.0, 5000.0]")
+    out = tmp_path / "out"
+    out.mkdir()
+    run_tune(_config(tmp_path, text), out, 3)
+    rows = _rows(out)
+    assert len(rows) == 3
+    assert all(r["state"] == "pruned" and "sampled-data margin gone" in r["note"] for r in rows), rows

@@ -151,7 +151,7 @@ def test_first_compilation_is_announced_once(tmp_path):
            " aa.simulate(s.plant, s.controller, s.reference, q0=s.q0, t_final=0.01, backend='numba')"]
     first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
     second = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
-    assert first.returncode == 0 and "compiling the numba kernels (first run only" in first.stderr
+    assert first.returncode == 0 and "compiling the numba kernels this kind of run needs (once" in first.stderr
     assert second.returncode == 0 and "compiling" not in second.stderr
 
 

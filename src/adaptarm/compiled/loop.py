@@ -209,7 +209,7 @@ def closed_loop_rhs(t, y, ep, plant, nz, ref, ctl, cw, lw, out):
 
 @kernel()
 def record_sample(s, t, y, ep, plant, nz, ref, ctl, cw, lw, rec, analysis):
-    """Every recorded signal at one sample into row ``s`` of ``rec`` (columns: ``backend.rec_columns``).
+    """Every recorded signal at one sample into row ``s`` of ``rec`` (at the columns ``lw.col`` gives).
 
     Work: ``pw`` (12, M) vectors, ``pm`` (12, M, M) matrices, ``dD`` (n, n, n); no allocation.
     """

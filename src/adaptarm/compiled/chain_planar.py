@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 from .jit import kernel
+from .linalg import christoffel
 
 __all__ = ["chain_angles", "chain_fk_jac", "chain_jdot", "chain_dynamics", "chain_coriolis_matrix"]
 
@@ -139,9 +140,4 @@ def chain_coriolis_matrix(Mc, q, qd, phi, phid, dD, C):
                         if sel != 0.0:
                             s += C[k, kk] * sel
                 dD[l, j, m] = s
-    for k in range(n):
-        for j in range(n):
-            s = 0.0
-            for i in range(n):
-                s += 0.5 * (dD[i, k, j] + dD[j, k, i] - dD[k, i, j]) * qd[i]
-            C[k, j] = s
+    christoffel(dD, qd, C)

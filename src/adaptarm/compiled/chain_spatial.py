@@ -39,7 +39,7 @@ from collections import namedtuple
 import numpy as np
 
 from .jit import kernel
-from .linalg import spd_solve
+from .linalg import christoffel, spd_solve
 
 __all__ = ["from_pinocchio", "work_arrays", "ChainSpatial", "ChainSpatialWork", "spatial_forward", "spatial_task", "spatial_jdot",
            "spatial_mass_matrix", "spatial_bias", "spatial_coriolis_matrix", "spatial_forward_dynamics", "log3", "jlog3",
@@ -579,12 +579,7 @@ def spatial_coriolis_matrix(ch, q, qd, cw, dD, C):
                         s_ += mk * (dJ[i, a] * Jk[i, b] + Jk[i, a] * dJ[i, b])
                         s_ += d[i] * Jk[3 + i, b] + u[i] * dJ[3 + i, b] + e[i] * Jk[3 + i, b]
                     dD[m, a, b] += s_
-    for kk in range(n):
-        for j in range(n):
-            s_ = 0.0
-            for i in range(n):
-                s_ += 0.5 * (dD[i, kk, j] + dD[j, kk, i] - dD[kk, i, j]) * qd[i]
-            C[kk, j] = s_
+    christoffel(dD, qd, C)
 
 
 @kernel()

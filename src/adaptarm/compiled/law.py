@@ -283,14 +283,21 @@ def saturation_aware(ctl, cw, w, uw, nw, dw, ud):
         dw[ud + nw + ui] = lam * (s - w[uw + nw + ui])
 
 
+@kernel(inline="always")
+def euler_step(w_in, w_out, dt, dw):
+    """``w_out = w_in + dt·ẇ``: the forward-Euler discretisation of the adaptation law (5.6)–(5.8)
+    between two samples of the real-time step."""
+    for i in range(w_in.size):
+        w_out[i] = w_in[i] + dt * dw[i]
+
+
 @kernel()
 def realtime_step_xj(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
     """As :func:`realtime_step`, with ``cw.sig[SIG_X]`` and ``cw.J`` filled in by the caller (e.g. Pinocchio)."""
     ctl = Controller(*ctl)
     cw = ControllerWork(*cw)
     controller_core(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
-    for i in range(w_in.size):
-        w_out[i] = w_in[i] + dt * cw.dw[i]
+    euler_step(w_in, w_out, dt, cw.dw)
 
 
 @kernel()
@@ -304,8 +311,7 @@ def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
     ctl = Controller(*ctl)
     cw = ControllerWork(*cw)
     controller_eval(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
-    for i in range(w_in.size):
-        w_out[i] = w_in[i] + dt * cw.dw[i]
+    euler_step(w_in, w_out, dt, cw.dw)
 
 
 @kernel()
@@ -319,5 +325,4 @@ def realtime_step_spatial(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw, ch, chw):
     spatial_forward(ch, q, qd, chw)
     spatial_task(ch, q, chw, cw.sig[SIG_X, : ctl.ipar[IP_M]], cw.J)
     controller_core(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
-    for i in range(w_in.size):
-        w_out[i] = w_in[i] + dt * cw.dw[i]
+    euler_step(w_in, w_out, dt, cw.dw)

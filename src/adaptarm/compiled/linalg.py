@@ -15,7 +15,7 @@ from numba import uint64
 
 from .jit import kernel
 
-__all__ = ["spd_solve", "matmul", "inverse", "cond2", "vexp", "vexp_array", "weighted_square_sum"]
+__all__ = ["spd_solve", "matmul", "inverse", "cond2", "vexp", "vexp_array", "weighted_square_sum", "christoffel"]
 
 
 # ------------------------------------------------------------------ a vectorisable exp
@@ -208,3 +208,16 @@ def weighted_square_sum(m, y, lo, count):
         v = y[ulo + i]
         s += m[i] * v * v
     return s
+
+
+@kernel(inline="always")
+def christoffel(dD, qd, C):
+    """``C_kj = Σ_i ½(∂D_kj/∂q_i + ∂D_ki/∂q_j − ∂D_ij/∂q_k) q̇_i`` from ``dD[i] = ∂D/∂q_i`` (the
+    Christoffel form of C, shared by the planar and the spatial chain)."""
+    n = qd.size
+    for k in range(n):
+        for j in range(n):
+            s = 0.0
+            for i in range(n):
+                s += 0.5 * (dD[i, k, j] + dD[j, k, i] - dD[k, i, j]) * qd[i]
+            C[k, j] = s

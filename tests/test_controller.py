@@ -133,6 +133,6 @@ def test_bad_gains_and_shapes_name_the_field(rng):
         make(rng, Gamma=-0.1)
     with pytest.raises(ConfigError, match="boundary_layer"):
         make(rng, ks=1.0, switching="sat")
-    with pytest.raises(ConfigError, match="square Jacobian"):
-        arm = PlanarArm((1.0, 1.0, 1.0), (1.0, 1.0, 1.0))
-        RBFTaskSpaceController(arm, make_network(2, 2, 3), make_network(2, 2, 6), make_network(2, 1, 3))
+    with pytest.raises(ConfigError, match="robot.task: the task is 3-D but the arm has only 2 joints"):
+        arm = PlanarArm((1.0, 1.0), (1.0, 1.0), task="pose")
+        RBFTaskSpaceController(arm, make_network(3, 3, 2), make_network(3, 3, 4), make_network(3, 1, 2))

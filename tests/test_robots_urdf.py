@@ -79,16 +79,17 @@ def test_payload_is_a_point_mass_at_the_frame(ur5, rng):
     np.testing.assert_allclose(loaded.gravity(q) - ur5.gravity(q), -2.0 * Jp.T @ np.array([0, 0, -9.81]), atol=1e-10)
 
 
-def test_redundant_arm_is_refused_unless_made_square():
+def test_redundant_arm_runs_with_a_null_space_term_or_locked_square():
     cfg = {"name": "panda7", "robot": {"model": "urdf", "name": "panda", "task": "pose",
                                          "lock": {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}},
            "initial": {"q": [0.0] * 7}, "reference": {"type": "setpoint", "target": [0.3, 0.0, 0.5, 0, 0, 0]},
            "controller": {"networks": {"D": {"nodes": 2}, "C": {"nodes": 2}, "G": {"nodes": 2}}}}
-    with pytest.raises(ConfigError, match="square Jacobian"):
-        build_scenario(parse_config(cfg))
+    scn = build_scenario(parse_config(cfg))
+    assert (scn.plant.n_joints, scn.plant.task_dim) == (7, 6) and scn.controller.null_space is not None
     cfg["robot"]["lock"]["panda_joint7"] = 0.0
     cfg["initial"]["q"] = [0.0, -0.5, 0.0, -2.0, 0.0, 1.5]
-    assert build_scenario(parse_config(cfg)).plant.n_joints == 6
+    scn = build_scenario(parse_config(cfg))
+    assert scn.plant.n_joints == 6 and scn.controller.null_space is None  # square: N = 0
 
 
 def test_missing_extra_is_named(monkeypatch, tmp_path):

@@ -61,7 +61,7 @@ def test_singularity_is_reported():
         task_force(model, q, np.ones(2))
 
 
-def test_non_square_task_refused():
-    arm = PlanarArm((0.5, 0.4, 0.3), (1.0, 1.0, 1.0), task="position")
-    with pytest.raises(SingularityError, match="square"):
-        task_space_dynamics(arm, np.zeros(3), np.zeros(3))
+def test_task_wider_than_the_arm_refused():
+    arm = PlanarArm((0.5, 0.4), (1.0, 1.0), task="pose")  # 3-D task on 2 joints
+    with pytest.raises(SingularityError, match="at least as many joints as task rows"):
+        task_space_dynamics(arm, np.zeros(2), np.zeros(2))

@@ -28,6 +28,29 @@ def square_task(kinematics, field: str = "robot.task"):
     return n, m
 
 
+def task_shape(kinematics, field: str = "robot.task"):
+    """``(n, m)`` for a task of at most n rows (n > m: a redundant arm, with a null-space term)."""
+    n, m = int(kinematics.n_joints), int(kinematics.task_dim)
+    if m > n:
+        raise ConfigError(field, f"the task is {m}-D but the arm has only {n} joints: choose a task of at most"
+                          f" {n} dimensions")
+    return n, m
+
+
+def check_null_space(null_space, n: int, m: int):
+    """The null-space term a controller keeps: ``None`` for a square task (N = 0), else the one given."""
+    if null_space is None or m == n:
+        return None
+    if int(null_space.n) != n:
+        raise ConfigError("controller.null_space.posture", f"expected {n} joint values, got {null_space.n}")
+    return null_space
+
+
+def null_torque(null_space, q, qd, J):
+    """:math:`N^T\tau_0`, or zero without a null-space term."""
+    return 0.0 if null_space is None else null_space.torque(q, qd, J)
+
+
 def gains(K, Lambda, m):
     return gain_matrix("controller.K", K, m, field=True), gain_matrix("controller.Lambda", Lambda, m, field=True)
 

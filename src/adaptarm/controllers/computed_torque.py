@@ -6,6 +6,13 @@ Automation* 3(1), 1987; Craig, *Introduction to Robotics*, §10):
 
 .. math:: \ddot q_c = J^{-1}(a - \dot J\dot q),\qquad \tau = \hat D\ddot q_c + \hat C\dot q + \hat G.
 
+On a redundant arm (n > m) it is Khatib's operational-space law with the model's inertia:
+:math:`\hat\Lambda = (J\hat D^{-1}J^T)^{-1}`, :math:`\bar J = \hat D^{-1}J^T\hat\Lambda` and
+
+.. math:: \tau = J^T\hat\Lambda(a - \dot J\dot q) + \hat C\dot q + \hat G + (I - J^T\bar J^T)\tau_0,
+
+with the posture torque :math:`\tau_0` of ``null_space`` (the model's inertia is the projector's).
+
 With an exact model the error obeys :math:`\ddot e + K_d\dot e + K_p e = 0`. The model here is
 what the scenario gives the controller — by default the arm without its payload, so an unknown
 payload is a model error, exactly the situation the paper's adaptive controller addresses. Needs
@@ -19,7 +26,7 @@ import numpy as np
 from .._checks import gain_matrix
 from ..errors import SingularityError
 from ..taskspace import DEFAULT_MAX_COND
-from .common import nan_matrix, square_task
+from .common import check_null_space, nan_matrix, task_shape
 from .ge1997 import ControlOutput
 
 __all__ = ["ComputedTorque"]
@@ -28,10 +35,11 @@ __all__ = ["ComputedTorque"]
 class ComputedTorque:
     """Computed torque in task space with model ``model`` (a robot model with D, C, G)."""
 
-    def __init__(self, model, *, Kp=100.0, Kd=20.0):
+    def __init__(self, model, *, Kp=100.0, Kd=20.0, null_space=None):
         self.kinematics = model
         self.model = model
-        self.n, self.m = square_task(model)
+        self.n, self.m = task_shape(model)
+        self.null_space = check_null_space(null_space, self.n, self.m)
         self.Kp = gain_matrix("controller.Kp", Kp, self.m, field=True)
         self.Kd = gain_matrix("controller.Kd", Kd, self.m, field=True)
         self.n_weights = 0
@@ -49,9 +57,20 @@ class ComputedTorque:
         cond = np.linalg.cond(J)
         if not np.isfinite(cond) or cond > DEFAULT_MAX_COND:
             raise SingularityError(f"computed torque needs J⁻¹, but J is singular (condition number {cond:.3g})")
-        qdd_c = np.linalg.solve(J, a - md.jacobian_dot(q, qd) @ qd)
-        tau = md.mass_matrix(q) @ qdd_c + md.coriolis_matrix(q, qd) @ qd + md.gravity(q)
-        Fx = np.linalg.solve(J.T, tau)
+        D, h = md.mass_matrix(q), md.coriolis_matrix(q, qd) @ qd + md.gravity(q)
+        if self.m == self.n:
+            qdd_c = np.linalg.solve(J, a - md.jacobian_dot(q, qd) @ qd)
+            tau = D @ qdd_c + h
+            Fx = np.linalg.solve(J.T, tau)
+        else:
+            DiJT = np.linalg.solve(D, J.T)
+            Lam = np.linalg.inv(J @ DiJT)
+            Jbar = DiJT @ Lam
+            Fx = Lam @ (a - md.jacobian_dot(q, qd) @ qd) + Jbar.T @ h
+            tau = J.T @ Lam @ (a - md.jacobian_dot(q, qd) @ qd) + h
+            if self.null_space is not None:
+                t0 = self.null_space.posture_torque(q, qd)
+                tau = tau + t0 - J.T @ (Jbar.T @ t0)
         nan = nan_matrix(self.m)
         return ControlOutput(tau, Fx, np.zeros(0), x, xdot, e, edot + e, v_d, a_d, nan, nan.copy(), np.full(self.m, np.nan))
 

@@ -84,12 +84,21 @@ from .._checks import finite_array, gain_matrix
 from ..errors import ConfigError, ShapeError
 from ..gl import flat_gl_product
 from ..rbf import ElementwiseRBF
+from .common import check_null_space, task_shape
 from .gains import as_row_gains
 
 __all__ = ["RBFTaskSpaceController", "ControlOutput", "SWITCHING", "SATURATION"]
 
 SWITCHING = ("sign", "sat", "tanh")
 SATURATION = ("none", "conditional", "augmented")
+
+
+def _task_deficit(J, delta):
+    r"""ΔF with :math:`J^T\Delta F = \delta`: the solution for a square J, the least-squares one
+    :math:`(JJ^T)^{-1}J\delta` for a redundant arm (the part of δ the task can see)."""
+    if J.shape[0] == J.shape[1]:
+        return np.linalg.solve(J.T, delta)
+    return np.linalg.solve(J @ J.T, J @ delta)
 
 
 class ControlOutput(NamedTuple):
@@ -116,7 +125,8 @@ class RBFTaskSpaceController:
     ----------
     kinematics
         Object with ``forward_kinematics(q)`` and ``jacobian(q)`` (a robot model; only
-        these two methods are used). The Jacobian must be square (``task_dim == n_joints``).
+        these two methods are used). The task has at most as many rows as the arm has joints
+        (``task_dim <= n_joints``); a redundant arm (n > m) takes ``null_space``.
     D_net, C_net, G_net
         :class:`~adaptarm.rbf.ElementwiseRBF` bases of :math:`\\{\\Xi(q)\\}` (m×m, input q),
         :math:`\\{Z(z)\\}` (m×m, input z = [q; q̇]) and :math:`\\{H(q)\\}` (m×1, input q).
@@ -131,6 +141,10 @@ class RBFTaskSpaceController:
         ``False`` freezes the weights (the paper's Case 1).
     initial_weights
         Flat ``[θ̂ | α̂ | β̂]``; zero by default.
+    null_space
+        A :class:`~adaptarm.controllers.null_space.NullSpace` posture term for a redundant arm:
+        :math:`\tau = J^T F_x + N^T\tau_0`. ``None``: :math:`\tau = J^T F_x` only (the self-motion
+        is then neither driven nor damped). Ignored for a square task (:math:`N = 0`).
     """
 
     def __init__(
@@ -157,18 +171,13 @@ class RBFTaskSpaceController:
         saturation: str = "none",
         tau_limits=None,
         augmentation_bandwidth: float = 10.0,
+        null_space=None,
     ):
         self.kinematics = kinematics
         n = int(kinematics.n_joints)
         m = int(kinematics.task_dim)
-        if m != n:
-            raise ConfigError(
-                "robot.task",
-                f"the paper's controller needs a square Jacobian, but the task is {m}-D on {n} joints"
-                " (lock joints or choose a task of dimension n_joints)",
-            )
-        self.n = n
-        self.m = m
+        self.n, self.m = task_shape(kinematics)
+        self.null_space = check_null_space(null_space, n, m)
         for name, net, shape, dim in (
             ("D_net", D_net, (m, m), n),
             ("C_net", C_net, (m, m), 2 * n),
@@ -247,6 +256,12 @@ class RBFTaskSpaceController:
             return f"controller {type(self).__name__} has no compiled form"
         if any(g.kind != "diagonal" for g in (self.Gamma, self.Q, self.N)):
             return "full-block adaptation gains run on the numpy path"
+        if self.m < self.n:
+            return "redundant arm (compiled form pending)"
+        if self.null_space is not None and self.null_space.constant_weight_inverse is None:
+            return "a null-space projector with the model's inertia D̂(q) runs on the numpy path"
+        if self.m < self.n and self.saturation == "augmented":
+            return "saturation = 'augmented' on a redundant arm runs on the numpy path"
         return ""
 
     def compiled_form(self):
@@ -309,6 +324,8 @@ class RBFTaskSpaceController:
         if self.ks:
             Fx = Fx + self.ks * self._switch(r)
         tau = J.T @ Fx
+        if self.null_space is not None:
+            tau = tau + self.null_space.torque(q, qd, J)
 
         if self.adapt:
             rl = r  # the error the laws use
@@ -322,7 +339,7 @@ class RBFTaskSpaceController:
                 elif self.saturation == "augmented":
                     eps = w[self.n_weights:]
                     rl = r - eps
-                    dF = np.linalg.solve(J.T, delta) if saturated else np.zeros(self.m)
+                    dF = _task_deficit(J, delta) if saturated else np.zeros(self.m)
                     deps = self.augmentation_bandwidth * (self._K_inv @ dF - eps)
             dtheta = self.Gamma.apply(xi * (xr_ddot[self._D_col] * rl[self._D_row]))  # (5.6)
             dalpha = self.Q.apply(zeta * (xr_dot[self._C_col] * rl[self._C_row]))  # (5.7)
@@ -386,6 +403,7 @@ class RBFTaskSpaceController:
             "saturation": self.saturation,
             "tau_limits": None if self.tau_limits is None else self.tau_limits.tolist(),
             "augmentation_bandwidth": self.augmentation_bandwidth,
+            "null_space": None if self.null_space is None else self.null_space.describe(),
             "networks": {"D": self.D_net.describe(), "C": self.C_net.describe(), "G": self.G_net.describe()},
             "n_weights": self.n_weights,
         }

@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..limits import MAX_NODES
 from ..rbf import GaussianRBF, lhs_centres
-from .common import gains, nan_matrix, square_task, tracking_signals
+from .common import check_null_space, gains, nan_matrix, null_torque, task_shape, tracking_signals
 from .ge1997 import ControlOutput
 
 __all__ = ["LewisNN"]
@@ -32,9 +32,11 @@ __all__ = ["LewisNN"]
 class LewisNN:
     """One RBF network for the whole task-space dynamics, e-modification tuning (Lewis et al. 1995)."""
 
-    def __init__(self, kinematics, *, K=10.0, Lambda=5.0, nodes=100, sigma2=20.0, ranges=None, F=50.0, kappa=0.01, seed=0):
+    def __init__(self, kinematics, *, K=10.0, Lambda=5.0, nodes=100, sigma2=20.0, ranges=None, F=50.0, kappa=0.01, seed=0,
+                 null_space=None):
         self.kinematics = kinematics
-        self.n, self.m = square_task(kinematics)
+        self.n, self.m = task_shape(kinematics)
+        self.null_space = check_null_space(null_space, self.n, self.m)
         self.K, self.Lambda = gains(K, Lambda, self.m)
         d = 2 * self.n + 2 * self.m
         if ranges is None:
@@ -65,7 +67,7 @@ class LewisNN:
         Fx = W.T @ phi + self.K @ r
         dW = self.F * (np.outer(phi, r) - self.kappa * np.linalg.norm(r) * W)
         nan = nan_matrix(self.m)
-        return ControlOutput(J.T @ Fx, Fx, dW.ravel(), x, xdot, e, r, xr_dot, xr_ddot, nan, nan.copy(),
+        return ControlOutput(J.T @ Fx + null_torque(self.null_space, q, qd, J), Fx, dW.ravel(), x, xdot, e, r, xr_dot, xr_ddot, nan, nan.copy(),
                              np.full(self.m, np.nan))
 
     def describe(self):

@@ -172,7 +172,7 @@ class InitialConfig(StrictModel):
     """Initial state: joint angles ``q``, or a task position ``x`` with the elbow branch (2-link)."""
 
     q: list[float] | None = None
-    """[rad or m] Initial joint positions, one per joint; unset: from x (2-link) or the robot's zero."""
+    """[rad or m] Initial joint positions, one per joint; unset: from x (2-link), else the robot's zero (its neutral configuration)."""
     x: list[float] | None = None
     """[m] Initial task position of the 2-link arm (inverse kinematics on the elbow branch); not with q."""
     elbow: Literal["positive", "negative"] = "positive"
@@ -275,9 +275,26 @@ class NetworksConfig(StrictModel):
     """Networks of Ĝ_x, input q."""
 
 
+class NullSpaceConfig(StrictModel):
+    """The posture task of a redundant arm (more joints than task rows): τ = Jᵀ F_x + Nᵀτ₀ (adaptarm.controllers.null_space)."""
+
+    projector: Literal["kinematic", "dynamic", "none"] = "kinematic"
+    """Nᵀ = I − Jᵀ J̄ᵀ with J̄ the pseudo-inverse J⁺ ("kinematic", needs J only) or the inverse dynamically consistent with an inertia estimate ("dynamic"); "none" leaves the self-motion undriven and undamped."""
+    inertia: Union[Literal["model"], Annotated[list[PositiveFloat], Field(min_length=1)], list[list[float]]] = "model"
+    """[kg·m²] The inertia estimate of the "dynamic" projector: "model" (the robot model's D(q) without payload), n diagonal values or an n×n SPD matrix."""
+    posture: list[float] | None = None
+    """[rad or m] Rest posture q₀ of τ₀ = −K₀(q − q₀) − B₀q̇, one value per joint, inside the joint limits; unset: the initial q."""
+    stiffness: Union[NonNegativeFloat, list[NonNegativeFloat]] = 10.0
+    """[N·m/rad] Posture stiffness K₀ (one value or one per joint)."""
+    damping: Union[NonNegativeFloat, list[NonNegativeFloat]] = 5.0
+    """[N·m·s/rad] Posture damping B₀ (one value or one per joint): what keeps the self-motion bounded."""
+
+
 class _ControllerBase(StrictModel):
     kinematics_lengths: Annotated[list[PositiveFloat], Field(min_length=1)] | None = None
     """[m] Link lengths of the controller's kinematics (planar arms): unset uses the arm's own (set: a wrong-model fault)."""
+    null_space: NullSpaceConfig = NullSpaceConfig()
+    """A redundant arm's posture task in the null space of J (ignored when the task has as many rows as the arm has joints)."""
 
 
 class ControllerConfig(_ControllerBase):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controllers import ComputedTorque, LewisNN, RBFTaskSpaceController, SlotineLi2Link, TaskSpacePD
+from ..controllers import ComputedTorque, LewisNN, NullSpace, RBFTaskSpaceController, SlotineLi2Link, TaskSpacePD
 from ..errors import ConfigError, ShapeError
 from ..rbf import make_network
 from ..references import Circle, Polyline, Reference, Setpoint
@@ -104,8 +104,9 @@ def _initial(cfg: ScenarioConfig, plant: RobotModel):
             q0 = plant.inverse_kinematics(ini.x, ini.elbow)
         except ShapeError as exc:
             raise ConfigError("initial.x", str(exc).partition(": ")[2]) from None
-    else:
-        raise ConfigError("initial", "give the initial joint angles q (or, for the 2-link arm, a position x)")
+    else:  # the robot's zero (its neutral configuration)
+        neutral = getattr(plant, "neutral", None)
+        q0 = np.asarray(neutral(), dtype=float) if neutral is not None else np.zeros(n)
     if ini.qd is not None and len(ini.qd) != n:
         raise ConfigError("initial.qd", f"expected {n} joint velocities, got {len(ini.qd)}")
     qd0 = np.zeros(n) if ini.qd is None else np.array(ini.qd, dtype=float)
@@ -182,11 +183,57 @@ def torque_limits(cfg: ScenarioConfig, plant: RobotModel):
     return lim
 
 
-def build_controller(cfg: ScenarioConfig, plant: RobotModel):
-    """The scenario's controller, of any ``controller.type``."""
+def joint_limits(plant) -> tuple[np.ndarray, np.ndarray]:
+    """``(lower, upper)`` joint position limits of a robot model (±inf where it has none)."""
+    fn = getattr(plant, "joint_limits", None)
+    if fn is None:
+        return np.full(plant.n_joints, -np.inf), np.full(plant.n_joints, np.inf)
+    return fn()
+
+
+def build_null_space(cfg: ScenarioConfig, plant: RobotModel, kin, q0):
+    """The posture term of a redundant arm (``controller.null_space``), or None for a square task."""
+    ns = cfg.controller.null_space
+    n, m = plant.n_joints, plant.task_dim
+    if m >= n or ns.projector == "none":
+        return None
+    field = "controller.null_space"
+    posture = np.asarray(q0 if ns.posture is None else ns.posture, dtype=float)
+    if posture.shape != (n,):
+        raise ConfigError(f"{field}.posture", f"expected {n} joint values, got {posture.size}")
+    lo, hi = joint_limits(plant)
+    out = np.flatnonzero((posture < lo - 1e-12) | (posture > hi + 1e-12))
+    if ns.posture is not None and out.size:
+        i = int(out[0])
+        names = getattr(plant, "joint_names", None)
+        name = names[i] if names is not None else f"joint {i}"
+        raise ConfigError(f"{field}.posture", f"{name} = {posture[i]:.6g} is outside its limits"
+                          f" [{lo[i]:.6g}, {hi[i]:.6g}]")
+    inertia = None
+    if ns.projector == "dynamic":
+        if ns.inertia == "model":
+            if not hasattr(kin, "mass_matrix"):
+                raise ConfigError(f"{field}.inertia", "this robot model has no mass matrix: give the estimate as"
+                                  " n diagonal values or an n×n matrix")
+            inertia = kin.mass_matrix
+        else:
+            inertia = np.asarray(ns.inertia, dtype=float)
+    tup = lambda v: np.asarray(v, dtype=float)
+    out_ns = NullSpace(n, posture, stiffness=tup(ns.stiffness), damping=tup(ns.damping), projector=ns.projector,
+                       inertia=inertia)
+    out_ns.check_inertia_at(q0)
+    return out_ns
+
+
+def build_controller(cfg: ScenarioConfig, plant: RobotModel, q0=None):
+    """The scenario's controller, of any ``controller.type`` (``q0``: the start, the default posture
+    of a redundant arm's null-space term)."""
     c = cfg.controller
     n, m = plant.n_joints, plant.task_dim
     kin = _kinematics(cfg, plant)
+    if m < n and c.type == "slotine_li":
+        raise ConfigError("controller.type", "slotine_li has the 2-link arm's regressor only")
+    ns = build_null_space(cfg, plant, kin, np.zeros(n) if q0 is None else q0) if m < n else None
     try:
         if c.type == "ge1997":
             nets = c.networks
@@ -198,19 +245,19 @@ def build_controller(cfg: ScenarioConfig, plant: RobotModel):
                 boundary_layer=c.boundary_layer, Gamma=c.Gamma, Q=c.Q, N=c.N, adapt=c.adapt,
                 sigma_mod=c.sigma_mod, e_mod=c.e_mod, projection_radius=c.projection_radius, dead_zone=c.dead_zone,
                 saturation=c.saturation, tau_limits=torque_limits(cfg, plant) if c.saturation != "none" else None,
-                augmentation_bandwidth=c.augmentation_bandwidth,
+                augmentation_bandwidth=c.augmentation_bandwidth, null_space=ns,
             )
         if c.type == "pd":
-            return TaskSpacePD(kin, K=c.K, Lambda=c.Lambda)
+            return TaskSpacePD(kin, K=c.K, Lambda=c.Lambda, null_space=ns)
         if c.type == "computed_torque":
             model = plant.with_payload(c.model_payload)
             if c.kinematics_lengths is not None:
                 model = _kinematics(cfg, plant).with_payload(c.model_payload)
-            return ComputedTorque(model, Kp=c.Kp, Kd=c.Kd)
+            return ComputedTorque(model, Kp=c.Kp, Kd=c.Kd, null_space=ns)
         if c.type == "slotine_li":
             return SlotineLi2Link(kin, K=c.K, Lambda=c.Lambda, Gamma=c.Gamma, initial_params=c.initial_params)
         return LewisNN(kin, K=c.K, Lambda=c.Lambda, nodes=c.nodes, sigma2=c.sigma2, F=c.F, kappa=c.kappa, seed=c.seed,
-                       ranges=c.ranges)
+                       ranges=c.ranges, null_space=ns)
     except ShapeError as exc:
         raise ConfigError("controller", str(exc)) from None
 
@@ -264,7 +311,7 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
     if getattr(plant, "task", None) == "pose" and hasattr(plant, "with_orientation_reference"):
         # orientation coordinates relative to the initial rotation: φ(q0) = 0, far from |φ| = π
         plant = plant.with_orientation_reference(plant._rotation(q0))
-    controller = build_controller(cfg, plant)
+    controller = build_controller(cfg, plant, q0)
     reference = _reference(cfg, m, plant.forward_kinematics(q0))
     if cfg.reference.check_reach and getattr(reference, "smoothness", 2) >= 2:
         _check_reach_once(cfg, plant, reference, q0)

@@ -254,6 +254,21 @@ class PinocchioRobot(RobotModel):
     def neutral(self) -> np.ndarray:
         return self._pin.neutral(self.model)
 
+    @property
+    def joint_names(self) -> list[str]:
+        """The moving joints, in the order of q."""
+        return [self.model.names[j] for j in range(1, self.model.njoints)]
+
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lower, upper)`` position limits of q from the URDF (±inf where a joint has none)."""
+        lo = np.asarray(self.model.lowerPositionLimit, dtype=float).copy()
+        hi = np.asarray(self.model.upperPositionLimit, dtype=float).copy()
+        none = ~(np.isfinite(lo) & np.isfinite(hi)) | (lo >= hi)  # URDF continuous joints give 0 = 0 or ±max
+        lo[none], hi[none] = -np.inf, np.inf
+        big = (np.abs(lo) > 1e300) | (np.abs(hi) > 1e300)
+        lo[big], hi[big] = -np.inf, np.inf
+        return lo, hi
+
     def inverse_kinematics(self, x, q_guess, iters: int = 200, tol: float = 1e-10) -> np.ndarray:
         """Damped least-squares IK for the task coordinates ``x`` from ``q_guess``."""
         q = np.asarray(q_guess, dtype=float).copy()

@@ -178,3 +178,36 @@ def test_config_null_space_defaults_and_errors():
         build_scenario(parse_config(_panda(null_space={"posture": [0.0] * 7})))
     with pytest.raises(ConfigError, match="controller.null_space.inertia.*singular"):
         build_scenario(parse_config(_panda(null_space={"projector": "dynamic", "inertia": [1.0] * 6 + [1e-20]})))
+
+
+def test_compiled_redundant_loop_equals_numpy():
+    """The compiled continuous loop (null-space term in the law, J̄ in the recorded analysis) against
+    the numpy path on the 3-joint arm with a 2-D task: every recorded signal to 1e-9 (round-off of
+    2000 RK4 steps is ~1e-13)."""
+    pytest.importorskip("numba")
+    ns = NullSpace(3, Q0, stiffness=5.0, damping=3.0)
+    kw = dict(K=60.0, Lambda=10.0, Gamma=5.0, Q=5.0, N=200.0, null_space=ns)
+    ref = Circle(center=ARM.forward_kinematics(Q0) + [-0.05, 0.0], radius=0.05, omega=2.0)
+    a = simulate(ARM, _rbf(3, 2, **kw), ref, q0=Q0, t_final=1.0, dt=1e-3, backend="numpy")
+    b = simulate(ARM, _rbf(3, 2, **kw), ref, q0=Q0, t_final=1.0, dt=1e-3, backend="numba")
+    for name in ("q", "qd", "tau", "Fx", "e", "Dx_norm", "Cx_norm", "Gx", "V_r", "cond_J", "weight_norm"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.all(np.isfinite(x)), name
+        np.testing.assert_allclose(y, x, rtol=1e-9, atol=1e-9, err_msg=name)
+
+
+def test_compiled_realtime_step_with_null_space_equals_numpy(rng):
+    """The real-time step of the 7-joint Panda (3-D task, kinematic projector) on the compiled path
+    equals the numpy path at random states, torques to 1e-10 N·m."""
+    pytest.importorskip("numba")
+    pytest.importorskip("pinocchio")
+    from adaptarm.controllers import RealtimeStepper
+
+    scn = build_scenario(parse_config(_panda()))
+    fast = RealtimeStepper(scn.controller, dt=1e-3, backend="numba")
+    slow = RealtimeStepper(scn.controller, dt=1e-3, backend="numpy")
+    for _ in range(20):
+        q = scn.q0 + 0.2 * rng.normal(size=7)
+        qd = rng.normal(size=7)
+        ref = (scn.plant.forward_kinematics(scn.q0) + 0.01 * rng.normal(size=3), rng.normal(size=3), rng.normal(size=3))
+        np.testing.assert_allclose(fast.step(q, qd, ref), slow.step(q, qd, ref), rtol=1e-10, atol=1e-10)

@@ -51,7 +51,8 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["Margin", "sampled_margins", "check_margins", "inverse_task_inertias", "StabilityWarning", "WARN_FRACTION"]
+__all__ = ["Margin", "sampled_margins", "check_margins", "inverse_task_inertias", "largest_passing_gains",
+           "continuous_margins", "RK4_LIMIT", "StabilityWarning", "WARN_FRACTION"]
 
 #: A factor at or above this fraction of its limit is reported as a warning.
 WARN_FRACTION = 0.8
@@ -71,6 +72,7 @@ class Margin:
     limit: float
     where: str = ""
     extra: dict = field(default_factory=dict)
+    hint: str = ""  # a value that would pass, said with a refusal
 
     @property
     def used(self) -> float:
@@ -120,14 +122,16 @@ def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: fl
     ts, qs = follow_reference(plant, reference, q0, t_final, samples)
     K, Lam = ctl.K, ctl.Lambda
     k_min = float(np.min(np.linalg.eigvalsh(0.5 * (K + K.T))))
-    worst_k, at_k = 0.0, 0.0
+    worst_k, at_k, row_k = 0.0, 0.0, 0
     worst_p, at_p, row_p = 0.0, 0.0, 0
     with np.errstate(all="ignore"):
         for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs, armature)):
-            lam = np.linalg.eigvals(Dx_inv @ K)
+            lam, vec = np.linalg.eig(Dx_inv @ K) if np.all(np.isfinite(Dx_inv)) else (np.array([np.inf]), None)
             lk = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
             if lk > worst_k:
                 worst_k, at_k = lk, float(t)
+                if vec is not None and np.isfinite(lk):
+                    row_k = int(np.argmax(np.abs(vec[:, int(np.argmax(lam.real))])))
             if ctl.adapt:
                 x_d, v_d, a_d = reference.evaluate(float(t))
                 qd = np.linalg.lstsq(J, v_d, rcond=None)[0]
@@ -137,7 +141,8 @@ def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: fl
                 if v > worst_p:
                     worst_p, at_p, row_p = v, float(t), k
     out = [
-        Margin("controller.K", "h·λmax(D_x⁻¹K)", h * worst_k, 2.0, f"t = {at_k:.3g} s of the reference"),
+        Margin("controller.K", "h·λmax(D_x⁻¹K)", h * worst_k, 2.0, f"t = {at_k:.3g} s of the reference, task row"
+               f" {row_k + 1}", extra={"row": row_k}, hint=_k_hint(K, h * worst_k, 2.0, row_k)),
         Margin("controller.Lambda", "h·λmax(Λ)", h * float(np.max(np.linalg.eigvals(Lam).real)), 2.0),
     ]
     if ctl.adapt:
@@ -159,20 +164,71 @@ def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: fl
     return out
 
 
-def check_margins(margins: list[Margin], h: float, policy: str = "refuse") -> list[str]:
+def _k_hint(K, factor: float, limit: float, row: int) -> str:
+    """What K would pass: the factor is linear in K, so K scaled by limit/factor sits on the limit."""
+    if not (np.isfinite(factor) and factor > 0):
+        return ""
+    scale = limit / factor
+    if scale >= 1:
+        return ""
+    return (f"K scaled by {scale:.3g} reaches the limit (task row {row + 1}: K = {K[row, row]:.4g} → below"
+            f" {scale * K[row, row]:.4g})")
+
+
+def largest_passing_gains(plant, reference, q0, t_final: float, h: float, *, m: int, armature=None,
+                          samples: int = 50, limit: float = 2.0) -> dict:
+    """The gains the K margin allows at period ``h`` along the reference: ``"scalar"``, the largest
+    K = k·I with h·λmax(D_x⁻¹)·k below ``limit``, and ``"rows"``, per task row the largest diagonal
+    K_kk with h·max_t (D_x⁻¹)_kk·K_kk below it (exact for a row that is decoupled from the others;
+    with couplings the scalar bound is the safe one)."""
+    from .reach import follow_reference
+
+    _, qs = follow_reference(plant, reference, q0, t_final, samples)
+    lam_max, diag = 0.0, np.zeros(m)
+    for _, Dx_inv in inverse_task_inertias(plant, qs, armature):
+        if np.all(np.isfinite(Dx_inv)):
+            lam_max = max(lam_max, float(np.max(np.linalg.eigvalsh(0.5 * (Dx_inv + Dx_inv.T)))))
+            diag = np.maximum(diag, np.diag(Dx_inv))
+    with np.errstate(divide="ignore"):
+        return {"scalar": limit / (h * lam_max) if lam_max > 0 else np.inf,
+                "rows": [float(limit / (h * d)) if d > 0 else np.inf for d in diag]}
+
+
+#: RK4's stability interval on the negative real axis: |R(z)| ≤ 1 for z ∈ [−2.785, 0]
+RK4_LIMIT = 2.785
+
+
+def continuous_margins(plant, controller, reference, q0, qd0, t_final: float, dt: float) -> list[Margin]:
+    """The step-size margins of the continuous mode's fixed-step RK4: the fast loops ṙ = −D_x⁻¹K r
+    and ė = −Λe integrated with step ``dt`` are stable while dt·λmax < 2.785 (RK4's real stability
+    interval). The adaptation is part of the ODE there (no forward Euler), so only K and Λ count."""
+    out = []
+    for mg in sampled_margins(plant, controller, reference, q0, qd0, t_final, dt):
+        if mg.field in ("controller.K", "controller.Lambda"):
+            hint = _k_hint(controller.K, mg.factor, RK4_LIMIT, mg.extra["row"]) if mg.field == "controller.K" else ""
+            out.append(Margin(mg.field, mg.what.replace("h·", "dt·"), mg.factor, RK4_LIMIT, mg.where, hint=hint))
+    return out
+
+
+def check_margins(margins: list[Margin], h: float, policy: str = "refuse", *, step: str = "control_dt",
+                  kind: str = "sampled-data margin") -> list[str]:
     """Refuse (``ConfigError`` naming the gain) a margin that is gone unless ``policy`` is "warn";
-    return one-line warnings for the factors past :data:`WARN_FRACTION` of their limit."""
+    return one-line warnings for the factors past :data:`WARN_FRACTION` of their limit. ``step``
+    and ``kind`` name the period and the margin (``"dt"``, ``"RK4 step-size margin"`` for the
+    continuous mode)."""
     notes = []
+    lower = "the control period" if step == "control_dt" else "solver.dt"
     for mg in margins:
         where = f" ({mg.where})" if mg.where else ""
-        text = (f"{mg.what} = {mg.factor:.3g} at control_dt = {h:g} s, limit {mg.limit:g}{where}")
+        text = (f"{mg.what} = {mg.factor:.3g} at {step} = {h:g} s, limit {mg.limit:g}{where}")
         if mg.used >= 1.0:
             if policy == "refuse":
-                raise ConfigError(mg.field, f"sampled-data margin gone: {text}; lower the gain or the control period,"
+                hint = f"; {mg.hint}" if mg.hint else ""
+                raise ConfigError(mg.field, f"{kind} gone: {text}{hint}; lower the gain or {lower},"
                                   " or set solver.stability_check = \"warn\" to run anyway")
-            notes.append(f"{mg.field}: sampled-data margin gone: {text}")
+            notes.append(f"{mg.field}: {kind} gone: {text}")
         elif mg.used >= WARN_FRACTION:
-            notes.append(f"{mg.field}: {mg.used:.0%} of the sampled-data margin used: {text}")
+            notes.append(f"{mg.field}: {mg.used:.0%} of the {kind} used: {text}")
     for note in notes:
         warnings.warn(note, StabilityWarning, stacklevel=2)
     return notes

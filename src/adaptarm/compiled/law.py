@@ -13,14 +13,14 @@ from numba import uint64
 from .chain_planar import chain_fk_jac
 from .chain_spatial import ChainSpatial, ChainSpatialWork, spatial_forward, spatial_task
 from .jit import kernel
-from .linalg import vexp
+from .linalg import spd_solve, vexp
 from .spec import (BLK_BASE, BLK_BIAS, BLK_J, BLK_K, BLK_KIND, BLK_LO, BLK_MULT, BLK_NG, BLK_STRIDE, Controller,
                    ControllerWork, FP_AUG, FP_DEAD_ZONE, FP_KS, FP_LENGTHS, FP_NU, FP_PHI, FP_RADIUS, FP_SIGMA,
-                   IP_ADAPT, IP_KPOSE, IP_M, IP_N, IP_SATURATION, IP_SWITCHING, IP_UC0, IP_UC1, MAT_K, MAT_KINV,
-                   MAT_LAMBDA, SIG_DEL, SIG_DF, SIG_E, SIG_F, SIG_ONE, SIG_R, SIG_RL, SIG_TAU, SIG_X, SIG_XDOT,
-                   SIG_XRD, SIG_XRDD, SIG_Z)
+                   H_NSA, H_NSL, IP_ADAPT, IP_KPOSE, IP_M, IP_N, IP_NULL, IP_SATURATION, IP_SWITCHING, IP_UC0, IP_UC1,
+                   MAT_K, MAT_KINV, MAT_LAMBDA, SIG_DEL, SIG_DF, SIG_E, SIG_F, SIG_NSB, SIG_NSC, SIG_NSY, SIG_ONE, SIG_R,
+                   SIG_RL, SIG_T0, SIG_TAU, SIG_X, SIG_XDOT, SIG_XRD, SIG_XRDD, SIG_Z)
 
-__all__ = ["gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "realtime_step_xj", "realtime_step", "realtime_step_spatial", "VEXP_MIN_NODES"]
+__all__ = ["gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "null_space_torque", "realtime_step_xj", "realtime_step", "realtime_step_spatial", "VEXP_MIN_NODES"]
 
 
 #: from this many distinct nodes on, the Gaussians go through :func:`~adaptarm.compiled.linalg.vexp` (below,
@@ -178,6 +178,8 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
         for i in range(m):
             s += J[i, jj] * sig[SIG_F, i]
         sig[SIG_TAU, jj] = s  # τ = Jᵀ F_x
+    if ipar[IP_NULL] != 0:
+        null_space_torque(q, qd, ctl, cw)
     if not adapt:
         for i in range(uint64(0), nw):
             dw[ud + i] = 0.0
@@ -212,6 +214,48 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
             c = wd / wgw
             for i in range(uint64(0), nw):
                 dw[ud + i] -= c * gain[0, i] * w[uw + i]
+
+
+@kernel()
+def null_space_torque(q, qd, ctl, cw):
+    """Adds the posture term of a redundant arm to ``sig[SIG_TAU]`` (:mod:`adaptarm.controllers.null_space`):
+    τ₀ = −K₀(q − q₀) − B₀q̇ and Nᵀτ₀ = τ₀ − Jᵀ(J W⁻¹ Jᵀ)⁻¹ J W⁻¹ τ₀, with W⁻¹ from ``fpar``."""
+    ipar, fpar = ctl.ipar, ctl.fpar
+    sig, J, H = cw.sig, cw.J, cw.H
+    n = ipar[IP_N]
+    m = ipar[IP_M]
+    b0 = FP_LENGTHS + 2 * n  # after the link lengths and the torque limits
+    bw = b0 + 3 * n
+    for i in range(n):
+        sig[SIG_T0, i] = -fpar[b0 + n + i] * (q[i] - fpar[b0 + i]) - fpar[b0 + 2 * n + i] * qd[i]
+    for i in range(n):
+        s = 0.0
+        for jj in range(n):
+            s += fpar[bw + i * n + jj] * sig[SIG_T0, jj]
+        sig[SIG_NSY, i] = s  # W⁻¹τ₀
+    A = H[H_NSA]
+    for i in range(m):
+        s = 0.0
+        for jj in range(n):
+            s += J[i, jj] * sig[SIG_NSY, jj]
+        sig[SIG_NSB, i] = s  # J W⁻¹ τ₀
+        for k in range(i + 1):
+            a = 0.0
+            for jj in range(n):
+                wj = 0.0
+                for l in range(n):
+                    wj += fpar[bw + jj * n + l] * J[k, l]
+                a += J[i, jj] * wj
+            A[i, k] = a
+            A[k, i] = a  # J W⁻¹ Jᵀ (symmetric)
+    ok = spd_solve(A, sig[SIG_NSB, :m], H[H_NSL], sig[SIG_NSC, :m])
+    if not ok:  # J lost rank: no null-space term this instant (the singularity check reports it)
+        return
+    for jj in range(n):
+        s = sig[SIG_T0, jj]
+        for i in range(m):
+            s -= J[i, jj] * sig[SIG_NSC, i]
+        sig[SIG_TAU, jj] += s
 
 
 @kernel()

@@ -115,25 +115,33 @@ def inverse(A, Ainv, W):
 
 @kernel()
 def cond2(J, A):
-    """2-norm condition number of square ``J`` as σ_max/σ_min, the singular values by one-sided
-    (Hestenes) Jacobi rotations of J's columns in the work matrix ``A``.
+    """2-norm condition number of ``J`` (m×n, m ≤ n) as σ_max/σ_min, the singular values by one-sided
+    (Hestenes) Jacobi rotations of the columns of J (square) or of Jᵀ (a redundant arm's m×n J) in the
+    work matrix ``A``.
 
-    Rotating the columns of J itself, never forming JᵀJ, keeps the small singular values to
+    Rotating the columns themselves, never forming JᵀJ, keeps the small singular values to
     full relative accuracy, so the result agrees with ``numpy.linalg.cond`` (LAPACK SVD) to
     round-off up to and beyond the singularity cut-off of 1e8 (tested at the boundary).
     """
-    n = J.shape[0]
-    for i in range(n):
-        for j in range(n):
-            A[i, j] = J[i, j]
+    m, n = J.shape
+    rows = n  # the columns rotated: J's own (m = n), or Jᵀ's m columns of length n
+    cols = m
+    if m == n:
+        for i in range(n):
+            for j in range(n):
+                A[i, j] = J[i, j]
+    else:
+        for i in range(n):
+            for j in range(m):
+                A[i, j] = J[j, i]
     for sweep in range(80):
         rotated = False
-        for p in range(n):
-            for q in range(p + 1, n):
+        for p in range(cols):
+            for q in range(p + 1, cols):
                 alpha = 0.0
                 beta = 0.0
                 gamma = 0.0
-                for k in range(n):
+                for k in range(rows):
                     alpha += A[k, p] * A[k, p]
                     beta += A[k, q] * A[k, q]
                     gamma += A[k, p] * A[k, q]
@@ -144,7 +152,7 @@ def cond2(J, A):
                 t = (1.0 if zeta >= 0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
                 c = 1.0 / math.sqrt(1.0 + t * t)
                 s = c * t
-                for k in range(n):
+                for k in range(rows):
                     akp = A[k, p]
                     akq = A[k, q]
                     A[k, p] = c * akp - s * akq
@@ -153,9 +161,9 @@ def cond2(J, A):
             break
     lo = np.inf
     hi = 0.0
-    for j in range(n):
+    for j in range(cols):
         v = 0.0
-        for k in range(n):
+        for k in range(rows):
             v += A[k, j] * A[k, j]
         v = math.sqrt(v)
         lo = min(lo, v)

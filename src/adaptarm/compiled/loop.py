@@ -287,19 +287,22 @@ def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
 @kernel(inline="always")
 def task_space_analysis(Jp, Jd, D, C, G, r, pm, max_cond, analysis, gx):
     """``(cond J, ‖D_x‖, ‖C_x‖, ‖G_x‖, V_r)`` and ``G_x`` into ``gx`` (eq. 4.3–4.5, 5.9) from the plant's
-    J, J̇, D, C, G; without ``analysis`` (or a singular J) only cond J, the rest NaN. Work: ``pm``."""
+    J, J̇, D, C, G; without ``analysis`` (or a singular J) only cond J, the rest NaN. Work: ``pm``.
+    A redundant arm (m < n) has J̄ = D⁻¹JᵀΛ, Λ = (J D⁻¹ Jᵀ)⁻¹ in place of J⁻¹ (:mod:`adaptarm.taskspace`)."""
     m, n = Jp.shape
     cond = np.inf
     ok = False
-    if m == n:
-        cond = cond2(Jp, pm[M_COND, :m, :m])
-        if analysis and math.isfinite(cond) and cond <= max_cond:
+    cond = cond2(Jp, pm[M_COND, :n, :m])
+    if analysis and math.isfinite(cond) and cond <= max_cond:
+        if m == n:
             ok = inverse(Jp, pm[M_JI, :m, :m], pm[M_T1, :m, :m])
+        else:
+            ok = consistent_inverse(Jp, D, pm)
     if not ok:
         for i in range(m):
             gx[i] = np.nan
         return cond, np.nan, np.nan, np.nan, np.nan
-    Ji = pm[M_JI, :m, :m]
+    Ji = pm[M_JI, :n, :m]
     T1 = pm[M_T1, :n, :m]
     Dx = pm[M_DX, :m, :m]
     matmul(D, Ji, T1, False)  # D J⁻¹
@@ -330,6 +333,31 @@ def task_space_analysis(Jp, Jd, D, C, G, r, pm, max_cond, analysis, gx):
             nC += Cx[i, jj] * Cx[i, jj]
             vr += r[i] * dij * r[jj]
     return cond, math.sqrt(nD), math.sqrt(nC), math.sqrt(nG), 0.5 * vr
+
+
+@kernel()
+def consistent_inverse(J, D, pm):
+    """J̄ = D⁻¹Jᵀ(J D⁻¹ Jᵀ)⁻¹ into ``pm[M_JI, :n, :m]`` for an m×n J (m < n); False if D or J D⁻¹ Jᵀ is singular.
+    Work: ``pm[M_T1]`` (D⁻¹Jᵀ), ``pm[M_T2]`` (Cholesky factor), ``pm[M_T3]`` (two vectors), ``pm[M_DX]``, ``pm[M_CX]``."""
+    m, n = J.shape
+    Y = pm[M_T1, :n, :m]
+    L = pm[M_T2, :n, :n]
+    b = pm[M_T3, 0, :n]
+    y = pm[M_T3, 1, :n]
+    for k in range(m):
+        for i in range(n):
+            b[i] = J[k, i]
+        if not spd_solve(D, b, L, y):
+            return False
+        for i in range(n):
+            Y[i, k] = y[i]
+    A = pm[M_DX, :m, :m]
+    matmul(J, Y, A, False)  # J D⁻¹ Jᵀ
+    Lam = pm[M_CX, :m, :m]
+    if not inverse(A, Lam, pm[M_COND, :m, :m]):
+        return False
+    matmul(Y, Lam, pm[M_JI, :n, :m], False)
+    return True
 
 
 @kernel()

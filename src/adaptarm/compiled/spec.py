@@ -17,10 +17,13 @@ and the constants are checked against the lists by ``tests/test_kernels_spec.py`
     mats (3, m, m)              K, Λ, K⁻¹ (``MAT_K``, ``MAT_LAMBDA``, ``MAT_KINV``)
     ipar int                    ``IPAR``
     fpar float                  ``FPAR``, then the kinematics' n link lengths from ``FP_LENGTHS``,
-                                then the n torque limits τ̄
+                                then the n torque limits τ̄, then (``null`` = 1, a redundant arm's
+                                posture term) the posture q₀, stiffness K₀, damping B₀ (n each) and
+                                the projector's W⁻¹ (n·n, row-major; the identity for "kinematic")
 
 ``ControllerWork`` — where the law writes (:func:`adaptarm.controllers.packed.controller_work`):
-sig (13, M) rows ``SIG``; J (m, n); H (4, m, m) D̂, Ĉ, Ĝ and a scratch matrix; a (2U,) Gaussian
+sig (17, M) rows ``SIG``; J (m, n); H (6, m, m) D̂, Ĉ, Ĝ, a scratch matrix, J W⁻¹ Jᵀ and its
+Cholesky factor; a (2U,) Gaussian
 values, then work space; dw (nw + m_ε,) the state derivative where no caller's array takes it.
 
 ``ChainPlant`` — a planar chain per payload epoch: Mc (E, n, n), Ic (E, n, n), wv (E, n); ppar
@@ -54,15 +57,21 @@ LoopWork = namedtuple("LoopWork", ["pw", "pm", "dD", "K6", "R3", "col"])
 SpatialPlant = namedtuple("SpatialPlant", ["ch", "mass", "com", "Icom", "kin", "work", "kwork", "ppar", "payload"])
 
 #: rows of ``ControllerWork.sig``: x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z = [q; q̇], τ, ones, the laws' error
-#: (r, or r − ε), the saturation deficit δ, ΔF
-SIG = ("x", "xdot", "e", "r", "xr_dot", "xr_ddot", "F", "z", "tau", "one", "r_law", "delta", "dF")
-SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE, SIG_RL, SIG_DEL, SIG_DF = range(13)
+#: (r, or r − ε), the saturation deficit δ, ΔF; the null-space term's τ₀, W⁻¹τ₀, J W⁻¹τ₀ and the solve's result
+SIG = ("x", "xdot", "e", "r", "xr_dot", "xr_ddot", "F", "z", "tau", "one", "r_law", "delta", "dF", "tau0", "ns_y",
+       "ns_b", "ns_c")
+(SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE, SIG_RL, SIG_DEL, SIG_DF, SIG_T0,
+ SIG_NSY, SIG_NSB, SIG_NSC) = range(17)
+
+#: ``ControllerWork.H`` matrices: D̂_x, Ĉ_x, Ĝ_x, a scratch matrix, J W⁻¹ Jᵀ, its Cholesky factor
+H_D, H_C, H_G, H_SCRATCH, H_NSA, H_NSL = range(6)
 
 #: ``Controller.ipar``: adapting?, pose kinematics?, switching function, joints, task rows, node
-#: ranges of the D, C, G networks, saturation mode (0 none, 1 conditional, 2 augmented), weights stored
-IPAR = ("adapt", "kpose", "switching", "n", "m", "uD0", "uD1", "uC0", "uC1", "uG0", "uG1", "saturation", "nw")
+#: ranges of the D, C, G networks, saturation mode (0 none, 1 conditional, 2 augmented), weights stored,
+#: a null-space posture term (0 none, 1 with the W⁻¹ in ``fpar``)
+IPAR = ("adapt", "kpose", "switching", "n", "m", "uD0", "uD1", "uC0", "uC1", "uG0", "uG1", "saturation", "nw", "null")
 (IP_ADAPT, IP_KPOSE, IP_SWITCHING, IP_N, IP_M, IP_UD0, IP_UD1, IP_UC0, IP_UC1, IP_UG0, IP_UG1, IP_SATURATION,
- IP_NW) = range(13)
+ IP_NW, IP_NULL) = range(14)
 
 #: ``Controller.fpar`` scalars: k_s, boundary layer φ, σ- and ν (e-) modification, projection radius
 #: (0: off), dead zone δ, augmentation bandwidth λ_a; the link lengths follow, then the torque limits
@@ -117,9 +126,13 @@ def pack_ipar(**values) -> np.ndarray:
     return _pack(IPAR, values, np.int64)
 
 
-def pack_fpar(lengths, tau_limits, **values) -> np.ndarray:
-    """``Controller.fpar``: the ``FPAR`` scalars, then the link lengths, then the torque limits."""
-    return np.concatenate([_pack(FPAR, values, float), np.asarray(lengths, float), np.asarray(tau_limits, float)])
+def pack_fpar(lengths, tau_limits, null=None, **values) -> np.ndarray:
+    """``Controller.fpar``: the ``FPAR`` scalars, then the link lengths, then the torque limits, then
+    (``null`` = ``(posture, stiffness, damping, W⁻¹)``) the null-space term's parameters."""
+    parts = [_pack(FPAR, values, float), np.asarray(lengths, float), np.asarray(tau_limits, float)]
+    if null is not None:
+        parts += [np.asarray(v, float).ravel() for v in null]
+    return np.concatenate(parts)
 
 
 def pack_ppar(lengths, tau_max, **values) -> np.ndarray:

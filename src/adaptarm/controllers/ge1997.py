@@ -256,8 +256,6 @@ class RBFTaskSpaceController:
             return f"controller {type(self).__name__} has no compiled form"
         if any(g.kind != "diagonal" for g in (self.Gamma, self.Q, self.N)):
             return "full-block adaptation gains run on the numpy path"
-        if self.m < self.n:
-            return "redundant arm (compiled form pending)"
         if self.null_space is not None and self.null_space.constant_weight_inverse is None:
             return "a null-space projector with the model's inertia D̂(q) runs on the numpy path"
         if self.m < self.n and self.saturation == "augmented":

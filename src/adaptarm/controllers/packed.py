@@ -47,9 +47,12 @@ def pack_controller(ctl: RBFTaskSpaceController):
     uD0, uD1, uC0, uC1, uG0, uG1 = ranges
     ipar = spec.pack_ipar(adapt=int(ctl.adapt), kpose=int(bool(kin["pose"])), switching=SWITCHING.index(ctl.switching),
                           n=n, m=m, uD0=uD0, uD1=uD1, uC0=uC0, uC1=uC1, uG0=uG0, uG1=uG1,
-                          saturation=SATURATION.index(ctl.saturation), nw=ctl.n_weights)
+                          saturation=SATURATION.index(ctl.saturation), nw=ctl.n_weights,
+                          null=int(ctl.null_space is not None))
+    ns = ctl.null_space
+    null = None if ns is None else (ns.posture, ns.stiffness, ns.damping, ns.constant_weight_inverse)
     limits = ctl.tau_limits if ctl.tau_limits is not None else np.full(n, np.inf)
-    fpar = spec.pack_fpar(kin["lengths"], limits, ks=ctl.ks, phi=ctl.boundary_layer or 1.0, sigma=ctl.sigma_mod,
+    fpar = spec.pack_fpar(kin["lengths"], limits, null, ks=ctl.ks, phi=ctl.boundary_layer or 1.0, sigma=ctl.sigma_mod,
                           nu=ctl.e_mod, radius=ctl.projection_radius or 0.0, dead_zone=ctl.dead_zone,
                           aug_bandwidth=ctl.augmentation_bandwidth)
     # centres transposed, one row per input coordinate: the distance loops then run over nodes (vectorised)
@@ -106,6 +109,6 @@ def controller_work(ctl: RBFTaskSpaceController):
 
     n, m = ctl.n, ctl.m
     U = sum(net.node_table()[0].shape[0] for net in (ctl.D_net, ctl.C_net, ctl.G_net))
-    sig = np.zeros((13, max(m, 2 * n)))
-    sig[9, :] = 1.0  # SIG_ONE: the "v = 1" of the G networks' adaptation (5.8)
-    return ControllerWork(sig, np.zeros((m, n)), np.zeros((4, m, m)), np.zeros(2 * U), np.zeros(ctl.init_state().size))
+    sig = np.zeros((len(spec.SIG), max(m, 2 * n)))
+    sig[spec.SIG_ONE, :] = 1.0  # the "v = 1" of the G networks' adaptation (5.8)
+    return ControllerWork(sig, np.zeros((m, n)), np.zeros((6, m, m)), np.zeros(2 * U), np.zeros(ctl.init_state().size))

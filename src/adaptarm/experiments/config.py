@@ -486,7 +486,7 @@ class SolverConfig(StrictModel):
     atol: PositiveFloat = 1e-10
     """Absolute tolerance of the SciPy methods."""
     stability_check: Literal["refuse", "warn", "off"] = "refuse"
-    """Sampled mode: the discrete-time margins of K, Λ, the adaptation and leak gains at control_dt, from the plant's inertia along the reference (adaptarm.stability): "refuse" a run whose margin is gone, "warn" and run, or "off"."""
+    """Sampled mode: the discrete-time margins of K, Λ, the adaptation and leak gains at control_dt, from the plant's inertia along the reference (adaptarm.stability); continuous mode with rk4: the step-size margins of K and Λ at dt. "refuse" a run whose margin is gone, "warn" and run, or "off"."""
     state_bound: PositiveFloat = 1e4
     """[rad, rad/s] A run whose |q| or |q̇| passes this stops as "diverged" (what it computed is kept)."""
 

@@ -456,6 +456,11 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
                                 armature=s.armature if s.plant == "mujoco" else None)
         check_margins(found, s.control_dt, s.stability_check)
         margins = [m.describe() for m in found]
+    elif s.method == "rk4" and s.stability_check != "off":
+        from ..stability import check_margins, continuous_margins
+
+        found = continuous_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, s.dt)
+        check_margins(found, s.dt, s.stability_check, step="dt", kind="RK4 step-size margin")
     if mode == "sampled":
         plant = mujoco_plant(scn) if s.plant == "mujoco" else ModelPlant(
             scn.plant, physics_dt=s.physics_dt if s.physics_dt is not None else min(s.dt, s.control_dt))

@@ -106,8 +106,15 @@ def urdf_kinematics(urdf, frame: str | None = None, *, task: str = "position", l
 
     from .pinocchio_robot import PinocchioRobot
 
+    from ..errors import ConfigError
+
     text = str(urdf)
-    if "<robot" not in text:
+    if "<" in text:  # URDF text (a path has no '<'): parsed as such, so a missing <robot> is named
+        if "<robot" not in text:
+            raise ConfigError("robot.path", "this text is not a URDF: it has no <robot> element")
+    else:
+        if len(text) > 4096 or "\n" in text:
+            raise ConfigError("robot.path", "neither URDF text (no <robot> element) nor a file path")
         return PinocchioRobot.from_urdf_file(Path(text), frame, task=task, lock=lock)
     if frame is None:
         from .registry import default_frame

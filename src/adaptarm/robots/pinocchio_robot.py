@@ -133,8 +133,13 @@ class PinocchioRobot(RobotModel):
         from .._io import read_user_file
 
         p = Path(path)
-        if not p.is_file():
-            raise ConfigError("robot.path", f"{p}: no such URDF file")
+        try:
+            found = p.is_file()
+        except (OSError, ValueError) as exc:  # a name too long, a NUL byte
+            raise ConfigError("robot.path", f"not a usable file path ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0][:120]})") from None
+        if not found:
+            raise ConfigError("robot.path", f"{str(p)[:200]}: no such URDF file")
         try:
             text = read_user_file(p, "URDF", 64 * 2**20).decode("utf-8")
         except UnicodeDecodeError:

@@ -38,6 +38,14 @@ class ExampleRobot:
     free_flyer: bool
     arm: bool
     reason: str = ""
+    note: str = ""  # a correction of the registry's own entry, said when the arm loads
+
+
+#: registry entries whose loader points at another robot's file: name → (the file meant, why)
+_CORRECTIONS = {
+    "ur3": ("ur3_robot.urdf", "example-robot-data's 'ur3' entry loads the UR5 (its UR3 loader is subclassed by"
+            " the UR5's); adaptarm loads the UR3's own ur3_robot.urdf from the same package"),
+}
 
 
 def urdf_tree(urdf_text: str):
@@ -168,8 +176,11 @@ def example_robots() -> dict[str, ExampleRobot]:
         if path is None or not path.is_file():
             out[name] = ExampleRobot(name, None, free, False, "its URDF file is not installed")
             continue
+        note = ""
+        if name in _CORRECTIONS and path.name != _CORRECTIONS[name][0] and (path.parent / _CORRECTIONS[name][0]).is_file():
+            path, note = path.parent / _CORRECTIONS[name][0], _CORRECTIONS[name][1]
         if not free:
-            out[name] = ExampleRobot(name, path, free, True)
+            out[name] = ExampleRobot(name, path, free, True, note=note)
             continue
         try:
             text = path.read_text()

@@ -108,8 +108,9 @@ def lock_joints(urdf: str, lock: dict) -> str:
 
     A revolute joint's child frame is ``origin · Rot(axis, θ)``: the fixed joint keeps the origin's
     position and gets the rotation ``R(rpy) · Rot(axis, θ)`` written back as roll-pitch-yaw; a
-    prismatic joint's origin moves by ``R(rpy) · axis · d``. Mimic joints that follow a locked
-    joint are locked at the value they would take. Unknown or already fixed joints are one-line
+    prismatic joint's origin moves by ``R(rpy) · axis · d``. Moving mimic joints that follow a locked
+    joint are locked at the value they would take; a fixed joint carrying a ``<mimic>`` tag (some
+    URDFs have them, e.g. TALOS's gripper) stays fixed and loses the tag. Unknown or already fixed joints are one-line
     :class:`~adaptarm.errors.ConfigError` naming ``robot.lock``.
     """
     if not lock:
@@ -120,9 +121,10 @@ def lock_joints(urdf: str, lock: dict) -> str:
         raise ConfigError("robot.path", f"not a valid URDF (XML error: {exc})") from None
     joints = {j.get("name"): j for j in root.findall("joint")}
     values = {str(k): float(v) for k, v in lock.items()}
-    for j in joints.values():  # mimic joints follow the joint they copy
+    for j in joints.values():  # moving mimic joints follow the joint they copy (a fixed one stays as it is)
         mimic = j.find("mimic")
-        if mimic is not None and mimic.get("joint") in values and j.get("name") not in values:
+        if (mimic is not None and mimic.get("joint") in values and j.get("name") not in values
+                and j.get("type") in ("revolute", "continuous", "prismatic")):
             values[j.get("name")] = float(mimic.get("multiplier", 1.0)) * values[mimic.get("joint")] + float(
                 mimic.get("offset", 0.0))
     moving = [n for n, j in joints.items() if j.get("type") in ("revolute", "continuous", "prismatic")]

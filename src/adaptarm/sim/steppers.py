@@ -271,11 +271,11 @@ class ZOH:
         return None  # only the controller is compiled: the plant advances itself
 
     def cond_function(self, m: int, n: int):
-        if not self.compiled or m != n:
+        if not self.compiled or m > n:
             return None
         from ..compiled.kernels import cond2  # the compiled 2-norm condition number, pinned to numpy's
 
-        work = np.empty((m, m))
+        work = np.empty((n, m))
         return lambda J: float(cond2(np.ascontiguousarray(J, dtype=float), work))
 
     def compiled_analysis(self, n: int, m: int):

@@ -281,6 +281,23 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_robot(args) -> int:
+    import json
+
+    from .errors import ConfigError
+    from .experiments.robot_info import format_robot_info, robot_info
+
+    q = None
+    if args.q is not None:
+        try:
+            q = [float(v) for v in args.q.split(",")]
+        except ValueError:
+            raise ConfigError("--q", f"expected comma-separated numbers, got {args.q!r}") from None
+    info = robot_info(args.robot, frame=args.frame, control_dt=args.control_dt, q=q)
+    print(json.dumps(info, indent=2) if args.json else format_robot_info(info))
+    return 0
+
+
 EXIT_CODES = ("exit codes: 0 success; 1 a run ended early (diverged, non-finite, failed — what it computed is"
               " saved); 2 a user or file-system error (bad config, bad file, missing extra, unwritable output,"
               " a size past the limits), one line on stderr; 130 interrupted (Ctrl-C)")
@@ -375,6 +392,17 @@ def build_parser() -> argparse.ArgumentParser:
                          " reachable from its workers)")
     tu.add_argument("--quiet", action="store_true", help="no progress bar")
     tu.set_defaults(func=cmd_tune)
+
+    ro = sub.add_parser("robot", help="what an arm is: joints, limits, frames, mass, possible tasks, gains that pass",
+                        description="Describe an arm (a registry name, a URDF or an MJCF file) before writing a config.")
+    ro.add_argument("robot", metavar="NAME|FILE", help="an example-robot-data arm (ur5, panda, …) or a .urdf/.xml file")
+    ro.add_argument("--frame", default=None, help="the end-effector frame (default: read off the URDF tree)")
+    ro.add_argument("--control-dt", type=float, default=1e-3,
+                    help="control period for the largest passing K (default 0.001 s)")
+    ro.add_argument("--q", default=None, metavar="Q1,Q2,…",
+                    help="the configuration the gains are computed near (default: neutral, inside the limits)")
+    ro.add_argument("--json", action="store_true", help="print the report as JSON")
+    ro.set_defaults(func=cmd_robot)
 
     b = sub.add_parser("bench", help="speed benchmarks against the numpy reference path (table + bench.json)",
                        description="Measure the compiled paths against the plain-numpy reference in the same run.")

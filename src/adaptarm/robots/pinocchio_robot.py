@@ -264,6 +264,25 @@ class PinocchioRobot(RobotModel):
         """The moving joints, in the order of q."""
         return [self.model.names[j] for j in range(1, self.model.njoints)]
 
+    def joint_types(self) -> list[str]:
+        """``"revolute"`` or ``"prismatic"`` per moving joint (continuous joints are revolute here)."""
+        return ["prismatic" if "P" in self.model.joints[j].shortname().replace("JointModel", "")[:1] else "revolute"
+                for j in range(1, self.model.njoints)]
+
+    def total_mass(self) -> float:
+        """[kg] The arm's mass (every moving body, payload included)."""
+        return float(sum(self.model.inertias[j].mass for j in range(1, self.model.njoints)))
+
+    def candidate_frames(self) -> list[str]:
+        """Links that end a chain of the URDF or carry a tool-like name: the frames worth a ``robot.frame``."""
+        import xml.etree.ElementTree as ET
+
+        root = ET.fromstring(self.model_urdf)
+        parents = {j.find("parent").get("link") for j in root.findall("joint") if j.find("parent") is not None}
+        tool = ("tool", "tcp", "ee", "flange", "tip", "hand", "gripper", "end")
+        return [link.get("name") for link in root.findall("link")
+                if link.get("name") not in parents or any(k in link.get("name").lower() for k in tool)]
+
     def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """``(lower, upper)`` position limits of q from the URDF (±inf where a joint has none)."""
         lo = np.asarray(self.model.lowerPositionLimit, dtype=float).copy()

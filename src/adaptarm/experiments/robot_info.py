@@ -1,0 +1,138 @@
+"""What an arm is, before a config is written: ``adaptarm robot NAME|FILE``.
+
+:func:`robot_info` loads an arm by registry name or from a URDF (or MJCF) file and reports its
+joints (names, types, limits), degrees of freedom, default and candidate end-effector frames, total
+mass, which task dimensions it can take (square or redundant), and — at a given control period —
+the largest feedback gain K the sampled-data margin allows (:mod:`adaptarm.stability`): one scalar
+K for every row, and per task row the largest diagonal K_kk. The numbers are taken over
+configurations near the start (the neutral configuration or ``q``), where a run begins; far from it
+the task inertia changes and so do they.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConfigError
+
+__all__ = ["robot_info", "format_robot_info"]
+
+#: task rows of each ``robot.task``
+TASK_ROWS = {"planar": 2, "position": 3, "pose": 6}
+_TASKS = tuple(TASK_ROWS)
+
+
+def _load(spec: str, frame: str | None, task: str, lock: dict | None):
+    """An arm model from a registry name, a URDF file or an MJCF file."""
+    p = Path(spec)
+    if spec.endswith((".xml", ".mjcf")):
+        from ..robots.mjcf import MujocoArm
+
+        return MujocoArm.from_file(p, frame=frame, task=task)
+    from ..robots.pinocchio_robot import PinocchioRobot
+
+    if spec.endswith(".urdf") or p.is_file():
+        return PinocchioRobot.from_urdf_file(p, frame, task=task, lock=lock)
+    return PinocchioRobot.from_example(spec, frame=frame, task=task, lock=lock)
+
+
+def _joints(arm) -> list[dict]:
+    lo, hi = arm.joint_limits()
+    types = arm.joint_types() if hasattr(arm, "joint_types") else ["revolute"] * arm.n_joints
+    return [{"name": n, "type": t, "lower": float(a), "upper": float(b)}
+            for n, t, a, b in zip(arm.joint_names, types, lo, hi)]
+
+
+def _near(arm, q0, count: int, rng) -> list[np.ndarray]:
+    lo, hi = arm.joint_limits()
+    qs = [q0]
+    for _ in range(count):
+        qs.append(np.clip(q0 + rng.uniform(-0.2, 0.2, q0.size), lo, hi))
+    return qs
+
+
+def _gains(arm, qs, h: float) -> dict:
+    from ..stability import inverse_task_inertias
+
+    lam, diag, conds = 0.0, np.zeros(arm.task_dim), []
+    for J, Dx_inv in inverse_task_inertias(arm, qs):
+        conds.append(float(np.linalg.cond(J)))
+        if np.all(np.isfinite(Dx_inv)):
+            lam = max(lam, float(np.max(np.linalg.eigvalsh(0.5 * (Dx_inv + Dx_inv.T)))))
+            diag = np.maximum(diag, np.diag(Dx_inv))
+    scalar = 2.0 / (h * lam) if lam > 0 else float("inf")
+    return {"K_scalar": scalar, "K_rows": [float(2.0 / (h * d)) if d > 0 else float("inf") for d in diag],
+            "cond_J": max(conds)}
+
+
+def robot_info(spec: str, *, frame: str | None = None, control_dt: float = 1e-3, q=None, lock: dict | None = None,
+               samples: int = 20, seed: int = 0) -> dict:
+    """A description of the arm ``spec`` (registry name, URDF or MJCF file) as a dict (see the module docstring)."""
+    if not (np.isfinite(control_dt) and control_dt > 0):
+        raise ConfigError("--control-dt", f"must be a positive number of seconds, got {control_dt}")
+    base = _load(spec, frame, "position", lock)
+    n = base.n_joints
+    lo, hi = base.joint_limits()
+    if q is None:  # the neutral configuration; a joint whose neutral value is not inside its limits: their middle
+        q0 = np.asarray(base.neutral(), dtype=float).copy()
+        bad = ~((q0 > lo) & (q0 < hi))
+        q0[bad] = 0.5 * (lo[bad] + hi[bad])
+    else:
+        q0 = np.asarray(q, dtype=float)
+        if q0.shape != (n,):
+            raise ConfigError("--q", f"expected {n} joint values, got {q0.size}")
+        out = np.flatnonzero((q0 < lo) | (q0 > hi))
+        if out.size:
+            i = int(out[0])
+            raise ConfigError("--q", f"{base.joint_names[i]} = {q0[i]:.6g} is outside its limits [{lo[i]:.6g}, {hi[i]:.6g}]")
+    info = {"robot": spec, "frame": base.frame, "dof": n, "joints": _joints(base),
+            "mass": float(base.total_mass()) if hasattr(base, "total_mass") else None,
+            "frames": base.candidate_frames() if hasattr(base, "candidate_frames") else [base.frame],
+            "control_dt": control_dt, "q": q0.tolist(), "tasks": {}}
+    if getattr(base, "note", ""):
+        info["note"] = base.note
+    rng = np.random.default_rng(seed)
+    qs = None
+    for task in _TASKS:
+        m = TASK_ROWS[task]
+        if m > n:
+            info["tasks"][task] = {"rows": m, "possible": False,
+                                   "why": f"{m} task rows on {n} joints (at most {n})"}
+            continue
+        arm = base if task == "position" else _load(spec, base.frame, task, lock)
+        qs = qs if qs is not None else _near(base, q0, samples, rng)
+        entry = {"rows": m, "possible": True, "kind": "square" if m == n else f"redundant ({n - m} null-space"
+                 f" dimension{'s' if n - m > 1 else ''})"}
+        entry.update(_gains(arm, qs, control_dt))
+        info["tasks"][task] = entry
+    return info
+
+
+def format_robot_info(info: dict) -> str:
+    """The report of :func:`robot_info` as text."""
+    lines = [f"{info['robot']}: {info['dof']} moving joints, end-effector frame {info['frame']!r}"
+             + (f", mass {info['mass']:.3g} kg" if info.get("mass") is not None else "")]
+    if info.get("note"):
+        lines.append(f"  note: {info['note']}")
+    lines.append("  joints:")
+    for j in info["joints"]:
+        lim = ("no limits" if not np.isfinite(j["lower"]) else f"[{j['lower']:.4g}, {j['upper']:.4g}]")
+        lines.append(f"    {j['name']:<32} {j['type']:<10} {lim}")
+    lines.append(f"  frames (robot.frame): {', '.join(info['frames'])}")
+    lines.append(f"  tasks (robot.task), largest K passing the margin at control_dt = {info['control_dt']:g} s"
+                 f" near q = {np.round(info['q'], 3).tolist()}:")
+    for task, t in info["tasks"].items():
+        if not t["possible"]:
+            lines.append(f"    {task:<9} not possible: {t['why']}")
+            continue
+        if t["cond_J"] > 1e8:
+            lines.append(f"    {task:<9} {t['rows']}-D, {t['kind']}; J is singular near this q (cond {t['cond_J']:.3g}):"
+                         " give another configuration (--q)")
+            continue
+        rows = ", ".join(f"{v:.4g}" for v in t["K_rows"])
+        lines.append(f"    {task:<9} {t['rows']}-D, {t['kind']}; K ≤ {t['K_scalar']:.4g} for every row"
+                     f" (per row alone: [{rows}]); cond J ≤ {t['cond_J']:.3g}")
+    return "\n".join(lines)

@@ -1,0 +1,127 @@
+"""`adaptarm robot`: what an arm is, and gains that carry over from one arm to another; the margin
+refusal names the task row and a value that passes; the defects met on real arms."""
+
+import re
+
+import numpy as np
+import pytest
+
+from adaptarm.cli import main
+from adaptarm.errors import ConfigError
+
+pytest.importorskip("pinocchio")
+pytest.importorskip("example_robot_data")
+
+from adaptarm.experiments import build_scenario, parse_config  # noqa: E402
+from adaptarm.experiments.robot_info import robot_info  # noqa: E402
+from adaptarm.stability import inverse_task_inertias, sampled_margins  # noqa: E402
+
+
+def test_robot_info_panda():
+    info = robot_info("panda", control_dt=1e-3)
+    assert info["dof"] == 9 and info["frame"] == "panda_hand"
+    j4 = next(j for j in info["joints"] if j["name"] == "panda_joint4")
+    assert j4["type"] == "revolute" and j4["upper"] < 0  # the URDF's limits, as loaded
+    assert [j["type"] for j in info["joints"]][-2:] == ["prismatic", "prismatic"]
+    assert 10 < info["mass"] < 25
+    assert "panda_hand_tcp" in info["frames"]
+    lo = np.array([j["lower"] for j in info["joints"]])
+    hi = np.array([j["upper"] for j in info["joints"]])
+    assert np.all((np.array(info["q"]) > lo) & (np.array(info["q"]) < hi))  # the default q respects the limits
+    pose = info["tasks"]["pose"]
+    assert pose["kind"].startswith("redundant (3") and len(pose["K_rows"]) == 6
+    assert pose["K_scalar"] <= min(pose["K_rows"]) * (1 + 1e-9)  # a bound for every row is the smallest
+
+
+def test_scalar_bound_sits_on_the_margin():
+    """K = k·I with k the reported scalar bound gives h·λmax(D_x⁻¹K) = 2 at the worst sampled
+    configuration (the margin's own definition), to round-off."""
+    from adaptarm.experiments.robot_info import _load, _near
+
+    info = robot_info("ur5", control_dt=2e-3, samples=5)
+    arm = _load("ur5", None, "position", None)
+    qs = _near(arm, np.array(info["q"]), 5, np.random.default_rng(0))
+    k = info["tasks"]["position"]["K_scalar"]
+    worst = max(float(np.max(np.linalg.eigvals(Dx_inv * k).real)) for _, Dx_inv in inverse_task_inertias(arm, qs))
+    assert worst * 2e-3 == pytest.approx(2.0, rel=1e-9)
+
+
+def test_robot_command(capsys, tmp_path):
+    assert main(["robot", "ur5", "--control-dt", "0.001"]) == 0
+    out = capsys.readouterr().out
+    assert "shoulder_pan_joint" in out and re.search(r"position\s+3-D, square", out) is None
+    assert re.search(r"position\s+3-D, redundant \(3 null-space dimensions\)", out)
+    assert re.search(r"pose\s+6-D, square", out)
+    assert main(["robot", "ur5", "--json"]) == 0
+    assert '"dof": 6' in capsys.readouterr().out
+    for argv, field in ((["robot", "nosuch"], "robot.name"), (["robot", "ur5", "--control-dt", "0"], "--control-dt"),
+                        (["robot", "ur5", "--q", "0,0"], "--q"), (["robot", "ur5", "--q", "a,b"], "--q"),
+                        (["robot", "ur5", "--frame", "nosuch"], "robot.frame"),
+                        (["robot", str(tmp_path / "missing.urdf")], "robot.path")):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"adaptarm: error: {field}"), (argv, err)
+
+
+PANDA_POSE = {"name": "pp", "robot": {"model": "urdf", "name": "panda", "task": "pose",
+                                       "lock": {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}},
+              "initial": {"q": [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]},
+              "reference": {"type": "circle", "center": "start", "radius": 0.04, "omega": 3.14159},
+              "controller": {"K": [300.0, 300.0, 300.0, 30.0, 30.0, 30.0],
+                             "networks": {"D": {"nodes": 2}, "C": {"nodes": 2}, "G": {"nodes": 2}}},
+              "solver": {"mode": "sampled", "t_final": 2.0}}
+
+
+def test_margin_refusal_names_row_and_a_value_that_passes():
+    from adaptarm.experiments import run_scenario
+
+    scn = build_scenario(parse_config(PANDA_POSE))
+    with pytest.raises(ConfigError, match=r"controller.K: sampled-data margin gone") as exc:
+        run_scenario(scn)
+    msg = str(exc.value)
+    row, _, bound = re.search(r"task row (\d+): K = ([\d.]+) → below ([\d.]+)", msg).groups()
+    K = np.diag([300.0, 300.0, 300.0, 30.0, 30.0, 30.0])
+    K[int(row) - 1, int(row) - 1] = 0.98 * float(bound)  # the stated row below the stated value
+    other = [float(v) for v in np.diag(K)]
+    cfg = dict(PANDA_POSE, controller={**PANDA_POSE["controller"], "K": other})
+    scn = build_scenario(parse_config(cfg))
+    k_margin = next(m for m in sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, 2.0, 1e-3)
+                    if m.field == "controller.K")
+    assert k_margin.used < 1.0
+
+
+def test_continuous_mode_step_size_check():
+    """finger_edu at dt = 2 ms with K = 300: RK4's stability interval (2.785) is passed; refused in one
+    line naming K and the task row, and run anyway with stability_check = "warn" it diverges."""
+    cfg = {"name": "fe", "robot": {"model": "urdf", "name": "finger_edu"}, "initial": {"q": [0.0, 0.6, -1.2]},
+           "reference": {"type": "circle", "center": "start", "radius": 0.04, "omega": 1.0},
+           "controller": {"K": 300.0, "networks": {"D": {"nodes": 2}, "C": {"nodes": 2}, "G": {"nodes": 2}}},
+           "solver": {"dt": 0.002, "t_final": 0.2}}
+    from adaptarm.experiments import run_scenario
+
+    with pytest.raises(ConfigError, match=r"controller.K: RK4 step-size margin gone: dt·λmax\(D_x⁻¹K\) = .* limit 2.785"
+                                          r" .*task row \d"):
+        run_scenario(build_scenario(parse_config(cfg)))
+    cfg["solver"]["stability_check"] = "warn"
+    with pytest.warns(UserWarning, match="RK4 step-size margin gone"):
+        res = run_scenario(build_scenario(parse_config(cfg)))
+    assert res.status == "diverged"
+    cfg["solver"].update(dt=0.0002, stability_check="refuse")  # a tenth of the step passes and runs
+    assert run_scenario(build_scenario(parse_config(cfg))).status == "success"
+
+
+def test_registry_defects():
+    from adaptarm.robots.kinematics import urdf_kinematics
+    from adaptarm.robots.pinocchio_robot import PinocchioRobot
+    from adaptarm.robots.registry import example_robots
+
+    ur3, ur5 = PinocchioRobot.from_example("ur3"), PinocchioRobot.from_example("ur5")
+    assert example_robots()["ur3"].urdf_path.name == "ur3_robot.urdf" and "UR5" in example_robots()["ur3"].note
+    assert ur3.total_mass() < 0.7 * ur5.total_mass()  # the UR3 itself, not the UR5 under its name
+    # a <mimic> tag on a fixed joint (TALOS's gripper) no longer blocks locking the joint it names
+    talos = PinocchioRobot.from_example("talos_arm", lock={"gripper_left_joint": 0.0})
+    assert "gripper_left_joint" not in talos.joint_names
+    with pytest.raises(ConfigError, match="robot.path: this text is not a URDF"):
+        urdf_kinematics("<foo/>" + "x" * 10000)
+    with pytest.raises(ConfigError, match="robot.path"):
+        urdf_kinematics("y" * 300)  # a name too long for the file system: one line, no OSError

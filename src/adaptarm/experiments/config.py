@@ -165,7 +165,29 @@ class UrdfRobotConfig(StrictModel):
     """[m/s²] Gravity vector in the base frame."""
 
 
-RobotConfig = Annotated[Union[TwoLinkRobotConfig, PlanarRobotConfig, UrdfRobotConfig], Field(discriminator="model")]
+class MjcfRobotConfig(StrictModel):
+    """An arm that exists as a MuJoCo model (MJCF): kinematics and dynamics from MuJoCo itself (extra "mujoco")."""
+
+    model: Literal["mjcf"]
+    """Selects this robot: an arm of a MuJoCo model, x, J, J̇, D and the bias forces from MuJoCo (adaptarm.robots.mjcf)."""
+    path: PathText
+    """The MJCF file, relative to the config file's folder (includes and assets relative to it)."""
+    frame: Identifier | None = None
+    """The task frame: a site, or a body's origin; unset: the body of the last arm joint."""
+    joints: Annotated[list[Identifier], Field(min_length=1)] | None = None
+    """The arm's hinge and slide joints, in order; unset: every hinge and slide joint of the model."""
+    hold: dict[Identifier, float] = {}
+    """[rad or m] Values of the other joints, held fixed (by an equality constraint in the plant); unset: the model's qpos0."""
+    task: Literal["planar", "position", "pose"] = "position"
+    """Task coordinates: "position" (x, y, z), "pose" (position and rotation vector) or "planar" (x, y)."""
+    payload: NonNegativeFloat = 0.0
+    """[kg] Point mass at the frame at t = 0 (merged into the frame's body; events change it)."""
+    payload_inertia: NonNegativeFloat = 0.0
+    """[kg·m²] Rotational inertia of the payload about each axis."""
+
+
+RobotConfig = Annotated[Union[TwoLinkRobotConfig, PlanarRobotConfig, UrdfRobotConfig, MjcfRobotConfig],
+                        Field(discriminator="model")]
 
 
 class InitialConfig(StrictModel):
@@ -467,6 +489,12 @@ class SolverConfig(StrictModel):
     """A MuJoCo model (MJCF) to use as the plant instead of one generated from the robot's URDF; relative to the config file."""
     joints: list[Identifier] | None = None
     """The arm's joints in the MuJoCo model, in the robot's joint order; unset: the robot's joint names."""
+    frame: Identifier | None = None
+    """The site or body of the MuJoCo model at the robot's task frame, for the consistency check; unset: robot.frame's name, else a body named payload, tip, fingertip, ee or end_effector."""
+    consistency_check: Literal["on", "off"] = "on"
+    """Before a MuJoCo or Gymnasium run, compare the robot model's x(q) and J(q) with the plant's at several configurations near the start, and refuse a mismatch above consistency_tolerance ("off": skip)."""
+    consistency_tolerance: PositiveFloat = 1e-4
+    """[m, m/rad] The largest gap allowed between the model's and the plant's frame displacement and Jacobian (position rows)."""
     armature: JointValues = None
     """[kg·m²] Joint armature set on the MuJoCo model (one value or one per joint); unset: the model's."""
     damping: JointValues = None

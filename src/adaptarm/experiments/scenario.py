@@ -39,6 +39,16 @@ class Scenario:
 
 
 def build_robot(cfg) -> RobotModel:
+    if cfg.model == "mjcf":
+        from .._io import read_user_file
+        from ..robots.mjcf import MujocoArm
+
+        _check_mjcf_files(Path(cfg.path), read_user_file, field="robot.path")
+        try:
+            return MujocoArm.from_file(cfg.path, cfg.frame, joints=cfg.joints, task=cfg.task, hold=cfg.hold,
+                                       payload=cfg.payload, payload_inertia=cfg.payload_inertia)
+        except ShapeError as exc:
+            raise ConfigError("robot", str(exc)) from None
     if cfg.model == "urdf":
         from ..robots.pinocchio_robot import PinocchioRobot
 
@@ -335,6 +345,13 @@ def mujoco_plant(scn: Scenario):
     s = scn.config.solver
     plant = scn.plant
     shape = dict(armature=s.armature, damping=s.damping)
+    from ..robots.mjcf import MujocoArm
+
+    if isinstance(plant, MujocoArm):
+        if s.mjcf is not None or s.joints is not None:
+            raise ConfigError("solver.mjcf" if s.mjcf is not None else "solver.joints",
+                              "an MJCF robot (robot.model = \"mjcf\") is its own plant: its file and robot.joints say it")
+        return MujocoPlant.for_arm(plant, scn.config.robot.path, physics_dt=s.physics_dt, **shape)
     if s.mjcf is not None:
         return _user_mjcf(scn, shape)
     if s.joints is not None:
@@ -380,7 +397,7 @@ def _frame_body(plant):
 MAX_MJCF_BYTES = 64 * 2**20
 
 
-def _check_mjcf_files(path: Path, read_user_file) -> None:
+def _check_mjcf_files(path: Path, read_user_file, field: str = "solver.mjcf") -> None:
     """The size cap (and a text check) on the MJCF and on every file it ``<include>``s, recursively
     (relative to the main file's folder, as MuJoCo resolves them), before MuJoCo reads any."""
     import xml.etree.ElementTree as ET
@@ -396,11 +413,11 @@ def _check_mjcf_files(path: Path, read_user_file) -> None:
             text = raw.decode("utf-8")
             root = ET.fromstring(text)
         except ConfigError as exc:
-            raise ConfigError("solver.mjcf", exc.message + (f" (included by {path.name})" if f != path else "")) from None
+            raise ConfigError(field, exc.message + (f" (included by {path.name})" if f != path else "")) from None
         except UnicodeDecodeError:
-            raise ConfigError("solver.mjcf", f"{f}: not an MJCF file (not UTF-8 text)") from None
+            raise ConfigError(field, f"{f}: not an MJCF file (not UTF-8 text)") from None
         except ET.ParseError as exc:
-            raise ConfigError("solver.mjcf", f"{f}: not valid XML ({exc})") from None
+            raise ConfigError(field, f"{f}: not valid XML ({exc})") from None
         total += len(raw)
         todo.extend(folder / inc.get("file") for inc in root.iter("include") if inc.get("file"))
 
@@ -437,6 +454,43 @@ def _user_mjcf(scn: Scenario, shape: dict):
     return mj
 
 
+def check_consistency(scn: Scenario, mj, *, count: int = 6, seed: int = 0) -> dict:
+    """The robot model against the MuJoCo plant before a run: at the start and ``count − 1``
+    configurations near it (±0.3 rad, inside the limits), the displacement of the task frame from the
+    start and the position rows of J, model against plant. A gap above ``solver.consistency_tolerance``
+    is a one-line :class:`ConfigError` naming the worst configuration and the gap; returns the gaps."""
+    s, model = scn.config.solver, scn.plant
+    frame = mj.find_frame([s.frame, getattr(model, "frame", None), "payload", "tip", "fingertip", "ee",
+                           "end_effector"])
+    if frame is None:
+        raise ConfigError("solver.frame", "the MuJoCo model has no site or body named like the robot's task frame:"
+                          " name it in solver.frame (or set solver.consistency_check = \"off\")")
+    pd = model.position_dims
+    rows = min(pd, 3)
+    lo, hi = joint_limits(model)
+    rng = np.random.default_rng(seed)
+    q0 = np.asarray(scn.q0, dtype=float)
+    qs = [q0] + [np.clip(q0 + rng.uniform(-0.3, 0.3, q0.size), lo, hi) for _ in range(count - 1)]
+    x0m = model.forward_kinematics(q0)[:rows]
+    x0p = mj.frame_kinematics(q0, frame)[0][:rows]
+    worst = (0.0, 0.0, q0)
+    for q in qs:
+        xm, Jm = model.forward_kinematics(q)[:rows], model.jacobian(q)[:rows]
+        xp, Jp = mj.frame_kinematics(q, frame)
+        gx = float(np.max(np.abs((xm - x0m) - (xp[:rows] - x0p))))
+        gj = float(np.max(np.abs(Jm - Jp[:rows])))
+        if max(gx, gj) > max(worst[0], worst[1]):
+            worst = (gx, gj, q)
+    gx, gj, q = worst
+    if max(gx, gj) > s.consistency_tolerance:
+        raise ConfigError("solver.consistency_check", f"the robot model and the MuJoCo plant disagree: at q ="
+                          f" {np.round(q, 3).tolist()} the task frame's displacement differs by {gx:.3g} m and J by"
+                          f" {gj:.3g} m/rad (plant frame {frame[2]!r}; tolerance {s.consistency_tolerance:g}): fix the"
+                          " robot model, name the plant's frame in solver.frame, or set solver.consistency_check ="
+                          " \"off\"")
+    return {"frame": frame[2], "gap_x": gx, "gap_J": gj, "configurations": len(qs)}
+
+
 def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
     """Simulate a built scenario with its solver settings; the config is embedded in the result.
 
@@ -461,9 +515,12 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
 
         found = continuous_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, s.dt)
         check_margins(found, s.dt, s.stability_check, step="dt", kind="RK4 step-size margin")
+    consistency = None
     if mode == "sampled":
         plant = mujoco_plant(scn) if s.plant == "mujoco" else ModelPlant(
             scn.plant, physics_dt=s.physics_dt if s.physics_dt is not None else min(s.dt, s.control_dt))
+        if s.plant == "mujoco" and s.consistency_check == "on":
+            consistency = check_consistency(scn, plant)
         res = simulate_sampled(
             plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, control_dt=s.control_dt,
             analysis_model=scn.plant, events=scn.events, faults=scn.faults, state_bound=s.state_bound, config=config,
@@ -471,6 +528,8 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
         )
         if margins:
             res.info["stability"] = margins
+        if consistency is not None:
+            res.info["consistency"] = consistency
         return res
     return simulate(
         scn.plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, dt=s.dt,

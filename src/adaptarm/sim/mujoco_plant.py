@@ -31,11 +31,13 @@ matrix and bias forces against eq. 6.1.
 
 from __future__ import annotations
 
+import copy
 import os
 
 import numpy as np
 
 from ..errors import ConfigError, MissingExtraError
+from ..robots.mjcf import joint_map
 
 __all__ = ["MujocoPlant", "ge1997_mjcf", "joint_map", "motor_actuators"]
 
@@ -79,38 +81,6 @@ def ge1997_mjcf(P=(1.66, 0.42, 0.63, 3.75, 1.25), l1: float = 1.0, l2: float = 1
 """, {"link1": k1, "link2": k2}
 
 
-def joint_map(mj, model, joints, field: str = "solver.joints"):
-    """``(names, joint ids, qpos addresses, dof addresses)`` of the arm's joints in a MuJoCo model.
-
-    ``joints`` names them (hinge or slide joints, in the robot's order); ``None`` takes every hinge
-    and slide joint and requires that the model has no other joints.
-    """
-    kinds = {int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE)}
-    have = [mj.mj_id2name(model, mj.mjtObj.mjOBJ_JOINT, i) for i in range(model.njnt)]
-    if joints is None:
-        ids = [j for j in range(model.njnt) if int(model.jnt_type[j]) in kinds]
-        if model.njnt - len(ids):
-            raise ConfigError(field, f"the MuJoCo model has {model.njnt - len(ids)} free or ball joints; name the"
-                              " arm's joints")
-        names = [have[j] for j in ids]
-    else:
-        names = [str(j) for j in joints]
-        ids = []
-        for name in names:
-            j = mj.mj_name2id(model, mj.mjtObj.mjOBJ_JOINT, name)
-            if j < 0:
-                raise ConfigError(field, f"the MuJoCo model has no joint {name!r}; it has {', '.join(map(str, have))}")
-            if int(model.jnt_type[j]) not in kinds:
-                raise ConfigError(field, f"joint {name!r} is not a hinge or slide joint")
-            ids.append(j)
-        if len(set(ids)) != len(ids):
-            raise ConfigError(field, "a joint is named twice")
-    if not ids:
-        raise ConfigError(field, "the MuJoCo model has no hinge or slide joints")
-    return (tuple(names), np.array(ids, dtype=int), np.array([model.jnt_qposadr[j] for j in ids], dtype=int),
-            np.array([model.jnt_dofadr[j] for j in ids], dtype=int))
-
-
 def motor_actuators(mj, model, joint_ids, names, field: str = "solver.joints"):
     """``(actuator ids, joint torque per unit ctrl, ctrl ranges)`` of the motors driving the arm's
     joints, or ``None`` when no actuator drives any of them (torques then go to ``qfrc_applied``).
@@ -151,7 +121,7 @@ class MujocoPlant:
     def __init__(self, xml, *, physics_dt: float | None = None, integrator: str | None = None,
                  payload_body: str = "payload", payload: float = 0.0, payload_inertia: float = 0.0,
                  extra_weight: dict | None = None, joints=None, armature=None, damping=None,
-                 use_actuators: bool = True):
+                 use_actuators: bool = True, payload_frame=None, hold_qpos=None):
         mujoco = _mj()
         if isinstance(xml, (str, os.PathLike)):
             try:
@@ -176,7 +146,12 @@ class MujocoPlant:
         self._shape("damping", damping, model.dof_damping)
         self.data = mujoco.MjData(model)
         self._actuators(use_actuators)
-        self.pid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, payload_body)
+        # a payload merged into a body at a point (an MJCF arm's frame), or carried by a "payload" body
+        self.payload_frame = payload_frame
+        self._base = copy.copy(model) if payload_frame is not None else None
+        self.hold_qpos = None if hold_qpos is None else np.asarray(hold_qpos, dtype=float)
+        self.pid = payload_frame[0] if payload_frame is not None else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY,
+                                                                                        payload_body)
         # constant extra weights (a factor of a body's own weight, applied at its centre of mass)
         self._xfrc = np.zeros((model.nbody, 6))
         for name, k in (extra_weight or {}).items():
@@ -248,7 +223,45 @@ class MujocoPlant:
         return cls(model, **kw)
 
     # ------------------------------------------------------------ the Plant protocol
+    @classmethod
+    def for_arm(cls, arm, path, **kw) -> "MujocoPlant":
+        """The plant of an MJCF arm (:class:`~adaptarm.robots.mjcf.MujocoArm`) from its file: the arm's
+        joints driven, every other hinge and slide joint held at the arm's hold values by a joint
+        equality constraint, payloads merged into the frame's body as the model does."""
+        mujoco = _mj()
+        try:
+            spec = mujoco.MjSpec.from_file(os.fspath(path))
+        except Exception as exc:
+            raise ConfigError("robot.path", f"MuJoCo cannot load this model ({str(exc).splitlines()[0]})") from None
+        base = arm.base_model
+        kinds = {int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)}
+        for j in range(base.njnt):
+            if j in set(int(i) for i in arm.joint_ids) or int(base.jnt_type[j]) not in kinds:
+                continue
+            name = mujoco.mj_id2name(base, mujoco.mjtObj.mjOBJ_JOINT, j)
+            if not name:
+                raise ConfigError("robot.joints", f"joint {j} of the MJCF has no name and cannot be held")
+            eq = spec.add_equality()
+            eq.type = mujoco.mjtEq.mjEQ_JOINT
+            eq.name1 = name
+            data = np.zeros(len(eq.data))
+            data[0] = arm.hold_qpos[base.jnt_qposadr[j]]
+            eq.data = data
+        try:
+            model = spec.compile()
+        except Exception as exc:
+            raise ConfigError("robot.path", f"MuJoCo cannot compile this model ({str(exc).splitlines()[0]})") from None
+        return cls(model, joints=arm.joint_names, payload_frame=arm.frame_point, hold_qpos=arm.hold_qpos,
+                   payload=arm.payload, payload_inertia=arm.payload_inertia, **kw)
+
     def set_payload(self, mass: float, inertia: float = 0.0):
+        if self.payload_frame is not None:
+            from ..robots.mjcf import merge_point_mass
+
+            body, r = self.payload_frame
+            merge_point_mass(self._mj, self.model, self._base, body, r, float(mass), float(inertia))
+            self.payload = float(mass)
+            return
         if self.pid < 0:
             raise ConfigError("events", "the MuJoCo model has no body 'payload' to carry a payload")
         self.model.body_mass[self.pid] = max(float(mass), 1e-12)
@@ -258,6 +271,8 @@ class MujocoPlant:
     def reset(self, q0, qd0):
         mj, d = self._mj, self.data
         mj.mj_resetData(self.model, d)
+        if self.hold_qpos is not None:
+            d.qpos[:] = self.hold_qpos
         d.qpos[self.qadr] = q0
         d.qvel[self.dadr] = qd0
         d.qfrc_applied[:] = 0.0
@@ -287,6 +302,41 @@ class MujocoPlant:
     def step(self, tau, n_steps: int):
         """Hold ``tau`` for ``n_steps`` MuJoCo steps (as :meth:`advance`)."""
         self.advance(tau, n_steps * self.physics_dt)
+
+    # ------------------------------------------------------------ the plant's own kinematics
+    def find_frame(self, names) -> tuple[str, int, str] | None:
+        """The first of ``names`` that is a site or a body of the model: ``(kind, id, name)``, or None."""
+        mj = self._mj
+        for name in names:
+            if not name:
+                continue
+            sid = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_SITE, name)
+            if sid >= 0:
+                return "site", sid, name
+            bid = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_BODY, name)
+            if bid > 0:
+                return "body", bid, name
+        return None
+
+    def frame_kinematics(self, q, frame) -> tuple[np.ndarray, np.ndarray]:
+        """``(p, Jp)``: the world position of ``frame`` (from :meth:`find_frame`) and its position
+        Jacobian over the arm's joints, at arm configuration ``q`` (scratch data: the run's state is untouched)."""
+        mj, model = self._mj, self.model
+        d = getattr(self, "_scratch", None)
+        if d is None:
+            d = self._scratch = mj.MjData(model)
+        d.qpos[:] = model.qpos0 if self.hold_qpos is None else self.hold_qpos
+        d.qpos[self.qadr] = np.asarray(q, dtype=float)
+        mj.mj_kinematics(model, d)
+        mj.mj_comPos(model, d)
+        kind, i, _ = frame
+        if kind == "site":
+            p, body = d.site_xpos[i].copy(), int(model.site_bodyid[i])
+        else:
+            p, body = d.xpos[i].copy(), i
+        jp = np.zeros((3, model.nv))
+        mj.mj_jac(model, d, jp, None, p, body)
+        return p, jp[:, self.dadr]
 
     # ------------------------------------------------------------ the model's dynamics, for tests
     def mass_matrix(self, q):

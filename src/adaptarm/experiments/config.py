@@ -170,8 +170,8 @@ class MjcfRobotConfig(StrictModel):
 
     model: Literal["mjcf"]
     """Selects this robot: an arm of a MuJoCo model, x, J, J̇, D and the bias forces from MuJoCo (adaptarm.robots.mjcf)."""
-    path: PathText
-    """The MJCF file, relative to the config file's folder (includes and assets relative to it)."""
+    path: PathText | None = None
+    """The MJCF file, relative to the config file's folder (includes and assets relative to it); unset with solver.plant = "gym": the environment's own model."""
     frame: Identifier | None = None
     """The task frame: a site, or a body's origin; unset: the body of the last arm joint."""
     joints: Annotated[list[Identifier], Field(min_length=1)] | None = None
@@ -475,8 +475,12 @@ JointValues = Union[NonNegativeFloat, list[NonNegativeFloat], None]
 class SolverConfig(StrictModel):
     """How the closed loop is simulated: plant, mode, code path, steps and horizon."""
 
-    plant: Literal["internal", "mujoco"] = "internal"
-    """The plant: "internal" (the robot model itself) or "mujoco" (MuJoCo physics; extra "mujoco")."""
+    plant: Literal["internal", "mujoco", "gym"] = "internal"
+    """The plant: "internal" (the robot model itself), "mujoco" (MuJoCo physics; extra "mujoco") or "gym" (a Gymnasium MuJoCo environment, solver.env, at its own control rate; extra "gym")."""
+    env: Identifier | None = None
+    """solver.plant = "gym": the environment id (e.g. "Pusher-v5"); its episode is made long enough for t_final."""
+    env_kwargs: dict[Identifier, Union[bool, int, float, str]] = {}
+    """solver.plant = "gym": keyword arguments of gymnasium.make (e.g. frame_skip = 1 for a faster control rate)."""
     mode: Literal["continuous", "sampled"] | None = None
     """"continuous": the paper's co-simulation (weights in the ODE state, one integrator); "sampled": the controller every control_dt under a zero-order hold, forward-Euler adaptation. Unset: continuous for the internal plant, sampled for MuJoCo (its only mode)."""
     backend: Literal["auto", "numpy", "numba"] = "auto"
@@ -586,8 +590,15 @@ class ScenarioConfig(StrictModel):
             raise FieldRule("controller.boundary_layer", f"must be > 0 with switching = {c.switching!r}")
         if f.delay and f.delay < sv.dt:
             raise FieldRule("faults.delay", f"must be 0 or at least solver.dt = {sv.dt}")
-        if sv.plant == "mujoco" and sv.mode == "continuous":
+        if sv.plant in ("mujoco", "gym") and sv.mode == "continuous":
             raise FieldRule("solver.mode", "MuJoCo runs in sampled-data mode only (the controller every control_dt)")
+        if sv.plant == "gym" and sv.env is None:
+            raise FieldRule("solver.env", "solver.plant = \"gym\" needs the environment id (e.g. \"Pusher-v5\")")
+        if sv.plant != "gym" and (sv.env is not None or sv.env_kwargs):
+            raise FieldRule("solver.env", "applies to the Gymnasium plant only (solver.plant = \"gym\")")
+        if self.robot.model == "mjcf" and self.robot.path is None and sv.plant != "gym":
+            raise FieldRule("robot.path", "an MJCF robot needs its file (unset only with solver.plant = \"gym\":"
+                            " the environment's model)")
         if sv.plant != "mujoco":
             for key in ("mjcf", "joints", "armature", "damping"):
                 if getattr(sv, key) is not None:

@@ -38,15 +38,27 @@ class Scenario:
     faults: Faults = field(default_factory=Faults)
 
 
-def build_robot(cfg) -> RobotModel:
+def build_robot(cfg, solver=None) -> RobotModel:
     if cfg.model == "mjcf":
         from .._io import read_user_file
         from ..robots.mjcf import MujocoArm
 
-        _check_mjcf_files(Path(cfg.path), read_user_file, field="robot.path")
+        kw = dict(joints=cfg.joints, task=cfg.task, hold=cfg.hold, payload=cfg.payload,
+                  payload_inertia=cfg.payload_inertia)
         try:
-            return MujocoArm.from_file(cfg.path, cfg.frame, joints=cfg.joints, task=cfg.task, hold=cfg.hold,
-                                       payload=cfg.payload, payload_inertia=cfg.payload_inertia)
+            if cfg.path is None:  # solver.plant = "gym": the environment's own model
+                import copy
+
+                from ..sim.gym_plant import make_env
+
+                env = make_env(solver.env, solver.env_kwargs)
+                try:
+                    model = copy.copy(env.unwrapped.model)
+                finally:
+                    env.close()
+                return MujocoArm(model, cfg.frame, name=solver.env, **kw)
+            _check_mjcf_files(Path(cfg.path), read_user_file, field="robot.path")
+            return MujocoArm.from_file(cfg.path, cfg.frame, **kw)
         except ShapeError as exc:
             raise ConfigError("robot", str(exc)) from None
     if cfg.model == "urdf":
@@ -315,7 +327,7 @@ def _check_reach_once(cfg: ScenarioConfig, plant, reference, q0) -> None:
 
 def build_scenario(cfg: ScenarioConfig) -> Scenario:
     """Build plant, controller, reference, events and faults; checks everything that depends on the robot."""
-    plant = build_robot(cfg.robot)
+    plant = build_robot(cfg.robot, cfg.solver)
     n, m = plant.n_joints, plant.task_dim
     q0, qd0 = _initial(cfg, plant)
     if getattr(plant, "task", None) == "pose" and hasattr(plant, "with_orientation_reference"):
@@ -373,6 +385,21 @@ def mujoco_plant(scn: Scenario):
         mj.model.opt.gravity[:] = plant.gravity_vector
         return mj
     raise ConfigError("solver.plant", f"no MuJoCo model for {type(plant).__name__}")
+
+
+def gym_plant(scn: Scenario):
+    """``solver.plant = "gym"``: the environment ``solver.env`` as the plant, driving the robot's joints."""
+    from ..sim.gym_plant import GymPlant, make_env
+
+    s = scn.config.solver
+    env = make_env(s.env, s.env_kwargs, s.t_final)
+    joints = getattr(scn.plant, "joint_names", None)
+    try:
+        return GymPlant(env, joints=joints, seed=0)
+    except ConfigError as exc:
+        env.close()
+        field = "robot.joints" if exc.field == "joints" else ("solver.env" if exc.field == "env" else exc.field)
+        raise ConfigError(field, exc.message) from None
 
 
 def _urdf_joints(plant) -> list[str]:
@@ -500,37 +527,49 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
     from ..sim import ModelPlant, simulate_sampled
 
     s = scn.config.solver
-    mode = s.mode or ("sampled" if s.plant == "mujoco" else "continuous")
+    mode = s.mode or ("sampled" if s.plant in ("mujoco", "gym") else "continuous")
     config = scn.config.model_dump(mode="json")
-    margins = []
-    if mode == "sampled" and s.stability_check != "off":
-        from ..stability import check_margins, sampled_margins
+    margins, consistency, plant = [], None, None
+    h = s.control_dt
+    if s.plant == "mujoco":
+        plant = mujoco_plant(scn)
+    elif s.plant == "gym":
+        plant = gym_plant(scn)
+        h = plant.control_dt  # the environment's own rate
+    try:
+        if mode == "sampled" and s.stability_check != "off":
+            from ..stability import check_margins, sampled_margins
 
-        found = sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, s.control_dt,
-                                armature=s.armature if s.plant == "mujoco" else None)
-        check_margins(found, s.control_dt, s.stability_check)
-        margins = [m.describe() for m in found]
-    elif s.method == "rk4" and s.stability_check != "off":
-        from ..stability import check_margins, continuous_margins
+            found = sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, h,
+                                    armature=s.armature if s.plant == "mujoco" else None)
+            check_margins(found, h, s.stability_check)
+            margins = [m.describe() for m in found]
+        elif mode == "continuous" and s.method == "rk4" and s.stability_check != "off":
+            from ..stability import check_margins, continuous_margins
 
-        found = continuous_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, s.dt)
-        check_margins(found, s.dt, s.stability_check, step="dt", kind="RK4 step-size margin")
-    consistency = None
-    if mode == "sampled":
-        plant = mujoco_plant(scn) if s.plant == "mujoco" else ModelPlant(
-            scn.plant, physics_dt=s.physics_dt if s.physics_dt is not None else min(s.dt, s.control_dt))
-        if s.plant == "mujoco" and s.consistency_check == "on":
+            found = continuous_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, s.dt)
+            check_margins(found, s.dt, s.stability_check, step="dt", kind="RK4 step-size margin")
+        if plant is not None and s.consistency_check == "on":
             consistency = check_consistency(scn, plant)
-        res = simulate_sampled(
-            plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, control_dt=s.control_dt,
-            analysis_model=scn.plant, events=scn.events, faults=scn.faults, state_bound=s.state_bound, config=config,
-            progress=progress, backend=s.backend, record_every=s.record_every, record_analysis=s.record_analysis,
-        )
-        if margins:
-            res.info["stability"] = margins
-        if consistency is not None:
-            res.info["consistency"] = consistency
-        return res
+        if mode == "sampled":
+            if plant is None:
+                plant = ModelPlant(scn.plant, physics_dt=s.physics_dt if s.physics_dt is not None else min(s.dt, h))
+            res = simulate_sampled(
+                plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, control_dt=h,
+                analysis_model=scn.plant, events=scn.events, faults=scn.faults, state_bound=s.state_bound,
+                config=config, progress=progress, backend=s.backend, record_every=s.record_every,
+                record_analysis=s.record_analysis,
+            )
+            if margins:
+                res.info["stability"] = margins
+            if consistency is not None:
+                res.info["consistency"] = consistency
+            if s.plant == "gym":
+                res.info["held_joints"] = list(plant.held_joints)
+            return res
+    finally:
+        if s.plant == "gym" and plant is not None:
+            plant.env.close()
     return simulate(
         scn.plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, dt=s.dt,
         method=s.method, events=scn.events, record_every=s.record_every, rtol=s.rtol, atol=s.atol,

@@ -8,7 +8,10 @@ its actuators, its frame skip, its integrator — is what the controller meets:
   observation: no atan2 or unwrapping of cos/sin features);
 * τ becomes the action through the actuators' gear (``action = τ / (gear · gain)``), clipped to
   the action space; ``applied_torque`` is what the actuators then applied;
-* other joints of the model (a target's slide joints, an object) are left to the environment.
+* the model's other actuated joints (arm joints the task does not use) are held at their values
+  after the reset by a joint-space PD through their own actuators, critically damped with gains
+  from the joint's inertia and the control period (k_d = ½·D_ii/h, k_p = k_d²/(4 D_ii)) — they do not
+  drift; unactuated joints (a target's slide joints, an object) are left to the environment.
 
 Use it with :func:`~adaptarm.sim.plant.simulate_sampled` (or ``adaptarm.simulate(..., plant=…)``)::
 
@@ -28,7 +31,47 @@ import numpy as np
 from ..errors import ConfigError, MissingExtraError
 from .mujoco_plant import joint_map, motor_actuators
 
-__all__ = ["GymPlant", "EnvTerminated"]
+__all__ = ["GymPlant", "EnvTerminated", "make_env"]
+
+
+def make_env(env_id: str, kwargs: dict | None = None, t_final: float | None = None):
+    """``gymnasium.make(env_id, **kwargs)`` with an episode long enough for ``t_final``; a one-line
+    error for an id that is not installed or an environment without a MuJoCo model."""
+    try:
+        import gymnasium as gym
+    except ImportError:
+        raise MissingExtraError("a Gymnasium environment as the plant (solver.plant = \"gym\")", "gym") from None
+    kwargs = dict(kwargs or {})
+    try:
+        probe = gym.spec(env_id)
+    except Exception as exc:  # gymnasium.error.NameNotFound, NamespaceNotFound, VersionNotFound
+        raise ConfigError("solver.env", f"no Gymnasium environment {env_id!r} is installed ({str(exc).splitlines()[0]})"
+                          ) from None
+    steps = None
+    if t_final is not None:
+        try:
+            env = gym.make(env_id, **kwargs)
+        except TypeError as exc:
+            raise ConfigError("solver.env_kwargs", f"{env_id} does not take these arguments ({exc})") from None
+        except Exception as exc:
+            raise ConfigError("solver.env", f"{env_id} cannot be made here ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+        dt = float(getattr(env.unwrapped, "dt", 0.0) or 0.0)
+        env.close()
+        steps = int(np.ceil(t_final / dt - 1e-9)) + 1 if dt > 0 else None
+    try:
+        env = gym.make(env_id, max_episode_steps=steps, **kwargs) if steps else gym.make(env_id, **kwargs)
+    except TypeError as exc:
+        raise ConfigError("solver.env_kwargs", f"{env_id} does not take these arguments ({exc})") from None
+    except Exception as exc:
+        raise ConfigError("solver.env", f"{env_id} cannot be made here ({type(exc).__name__}: "
+                          f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+    u = env.unwrapped
+    if not (hasattr(u, "model") and hasattr(u, "data") and hasattr(u, "set_state")):
+        env.close()
+        raise ConfigError("solver.env", f"{env_id} ({probe.entry_point}) has no MuJoCo model: only Gymnasium MuJoCo"
+                          " environments can be the plant")
+    return env
 
 
 class EnvTerminated(ArithmeticError):
@@ -40,7 +83,7 @@ class EnvTerminated(ArithmeticError):
 class GymPlant:
     """A Gymnasium MuJoCo environment as a :class:`~adaptarm.sim.plant.Plant` (module docstring)."""
 
-    def __init__(self, env, joints, *, seed: int | None = 0):
+    def __init__(self, env, joints, *, seed: int | None = 0, hold: bool = True):
         try:
             import mujoco
         except ImportError:
@@ -70,6 +113,37 @@ class GymPlant:
         self.steps = 0
         self.applied_torque = np.zeros(self.n_joints)
         self._action = np.zeros(self.model.nu, dtype=np.asarray(space.low).dtype)
+        # actuated joints outside the arm: held in place (module docstring)
+        self._hold_acts = np.zeros(0, dtype=int)
+        if hold:
+            mine = set(int(a) for a in self.act_ids)
+            acts, dofs, qadr, gear = [], [], [], []
+            for a in range(self.model.nu):
+                if a in mine or int(self.model.actuator_trntype[a]) != int(mujoco.mjtTrn.mjTRN_JOINT):
+                    continue
+                j = int(self.model.actuator_trnid[a, 0])
+                acts.append(a)
+                dofs.append(int(self.model.jnt_dofadr[j]))
+                qadr.append(int(self.model.jnt_qposadr[j]))
+                gear.append(float(self.model.actuator_gear[a, 0] * self.model.actuator_gainprm[a, 0]))
+            self._hold_acts = np.array(acts, dtype=int)
+            self._hold_dofs, self._hold_qadr, self._hold_gear = np.array(dofs, int), np.array(qadr, int), np.array(gear)
+        self.held_joints = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_JOINT,
+                                              int(self.model.actuator_trnid[a, 0])) for a in self._hold_acts]
+
+    hold_qpos = None  # the kinematics below take the other joints at the model's qpos0
+
+    def find_frame(self, names):
+        """As :meth:`adaptarm.sim.mujoco_plant.MujocoPlant.find_frame`, on the environment's model."""
+        from .mujoco_plant import MujocoPlant
+
+        return MujocoPlant.find_frame(self, names)
+
+    def frame_kinematics(self, q, frame):
+        """As :meth:`adaptarm.sim.mujoco_plant.MujocoPlant.frame_kinematics` (scratch data: the env is untouched)."""
+        from .mujoco_plant import MujocoPlant
+
+        return MujocoPlant.frame_kinematics(self, q, frame)
 
     @property
     def max_time(self) -> float | None:
@@ -85,6 +159,13 @@ class GymPlant:
         qvel[self.dadr] = qd0
         self.env.unwrapped.set_state(qpos, qvel)
         self.steps = 0
+        if self._hold_acts.size:
+            self._hold_q = self.data.qpos[self._hold_qadr].copy()
+            M = np.zeros((self.model.nv, self.model.nv))
+            self._mj.mj_fullM(self.model, self.data, M)
+            d = np.diag(M)[self._hold_dofs]
+            self._hold_kd = 0.5 * d / self.control_dt
+            self._hold_kp = self._hold_kd ** 2 / (4.0 * d)
 
     def state(self):
         return self.data.qpos[self.qadr].copy(), self.data.qvel[self.dadr].copy()
@@ -95,6 +176,12 @@ class GymPlant:
         a = self._action
         a[:] = 0.0
         a[self.act_ids] = np.clip(np.asarray(tau, dtype=float) / self.gear, self.low, self.high)
+        if self._hold_acts.size:
+            d = self.data
+            th = -self._hold_kp * (d.qpos[self._hold_qadr] - self._hold_q) - self._hold_kd * d.qvel[self._hold_dofs]
+            space = self.env.action_space
+            a[self._hold_acts] = np.clip(th / self._hold_gear, np.asarray(space.low)[self._hold_acts],
+                                         np.asarray(space.high)[self._hold_acts])
         _, _, terminated, _, _ = self.env.step(a)
         self.steps += 1
         self.applied_torque = self.data.actuator_force[self.act_ids] * self.model.actuator_gear[self.act_ids, 0]

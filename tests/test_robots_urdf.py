@@ -13,7 +13,7 @@ import pytest
 
 pin = pytest.importorskip("pinocchio")
 
-from adaptarm.errors import ConfigError, MissingExtraError  # noqa: E402
+from adaptarm.errors import MissingExtraError  # noqa: E402
 from adaptarm.experiments import build_scenario, ge1997_config, parse_config, run_scenario  # noqa: E402
 from adaptarm.results import tracking_metrics  # noqa: E402
 from adaptarm.robots import Ge1997TwoLink, PlanarArm  # noqa: E402

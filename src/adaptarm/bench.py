@@ -165,24 +165,24 @@ def _ur5_controller():
 
 
 def _panda_controller():
-    from .controllers import RBFTaskSpaceController
+    from .controllers import NullSpace, RBFTaskSpaceController
     from .rbf import make_network
     from .robots.pinocchio_robot import PinocchioRobot
 
-    # the 7 arm joints with the fingers locked, a 7-D task is not defined: lock the last joint too
-    # for a square 6-D pose task (the redundant case waits for the null-space term)
-    lock = {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02, "panda_joint7": 0.8}
+    # all 7 arm joints (fingers locked), 6-D pose task: a redundant arm, with the kinematic
+    # null-space posture term in the law
+    lock = {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02}
     pa = PinocchioRobot.from_example("panda", task="pose", lock=lock)
-    q0 = np.array([0.0, -0.6, 0.0, -2.2, 0.0, 1.6])
+    q0 = np.array([0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.8])
     pa = pa.with_orientation_reference(pa._rotation(q0))
-    nets = (make_network(6, 6, 6, layout="lhs", nodes=100, ranges=[[-3, 3]] * 6, seed=0),
-            make_network(6, 6, 12, layout="lhs", nodes=200, ranges=[[-3, 3]] * 12, seed=1),
-            make_network(6, 1, 6, layout="lhs", nodes=100, ranges=[[-3, 3]] * 6, seed=2))
-    return RBFTaskSpaceController(pa, *nets), q0
+    nets = (make_network(6, 6, 7, layout="lhs", nodes=100, ranges=[[-3, 3]] * 7, seed=0),
+            make_network(6, 6, 14, layout="lhs", nodes=200, ranges=[[-3, 3]] * 14, seed=1),
+            make_network(6, 1, 7, layout="lhs", nodes=100, ranges=[[-3, 3]] * 7, seed=2))
+    return RBFTaskSpaceController(pa, *nets, null_space=NullSpace(7, q0, stiffness=10.0, damping=5.0)), q0
 
 
 def _latency_ur5(steps: int) -> dict:
-    """UR5 and Panda (6 driven joints), 6-D pose task, 100/200/100-node networks, along a moving
+    """UR5 and Panda (all 7 joints, null-space term), 6-D pose task, 100/200/100-node networks, along a moving
     trajectory: the compiled law with x and J from the compiled spatial chain."""
     try:
         ctl = _ur5_controller()
@@ -388,7 +388,7 @@ def _table(res: dict) -> str:
         lines.append(f"ur5_circle on the own plant, continuous (the paper's co-simulation, analysis recorded): compiled"
                      f" {res['ur5_own_plant_continuous_s']:.3f} s, numpy {res['ur5_own_plant_continuous_numpy_s']:.2f} s;"
                      f" real-time step along a moving trajectory: UR5 {res['step_us_median_ur5']:.1f} µs median,"
-                     f" {res['step_us_p99_ur5']:.1f} µs p99; Panda (6 driven joints) {res['step_us_median_panda']:.1f} µs,"
+                     f" {res['step_us_p99_ur5']:.1f} µs p99; Panda (7 joints, null-space term) {res['step_us_median_panda']:.1f} µs,"
                      f" {res['step_us_p99_panda']:.1f} µs p99")
     lines.append("")
     lines.append("| nodes per element | weights | compiled step (µs) | numpy step (µs) |")

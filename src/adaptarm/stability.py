@@ -92,7 +92,10 @@ def inverse_task_inertias(plant, qs, armature=None):
     with np.errstate(all="ignore"):
         for q in qs:
             J = plant.jacobian(q)
-            yield J, J @ np.linalg.solve(plant.mass_matrix(q) + arm, J.T)
+            try:
+                yield J, J @ np.linalg.solve(plant.mass_matrix(q) + arm, J.T)
+            except np.linalg.LinAlgError:  # a singular inertia: no finite margin (the scenario refuses it)
+                yield J, np.full((J.shape[0], J.shape[0]), np.nan)
 
 
 def _p_rows(ctl, q, qd, xr_dot, xr_ddot) -> np.ndarray:
@@ -145,6 +148,20 @@ def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: fl
                f" {row_k + 1}", extra={"row": row_k}, hint=_k_hint(K, h * worst_k, 2.0, row_k)),
         Margin("controller.Lambda", "h·λmax(Λ)", h * float(np.max(np.linalg.eigvals(Lam).real)), 2.0),
     ]
+    ns = getattr(ctl, "null_space", None)
+    if ns is not None and np.any(ns.damping > 0):
+        # the posture loop's damping held over a period: q̇_{k+1} ≈ (I − h D⁻¹B₀) q̇_k (its null-space part)
+        worst_b, at_b = 0.0, 0.0
+        for t, q in zip(ts, qs):
+            D = plant.mass_matrix(q) + (0.0 if armature is None else np.diag(
+                np.broadcast_to(np.asarray(armature, float), (plant.n_joints,))))
+            with np.errstate(all="ignore"):
+                lam = np.linalg.eigvals(np.linalg.solve(D, np.diag(ns.damping)))
+            v = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
+            if v > worst_b:
+                worst_b, at_b = v, float(t)
+        out.append(Margin("controller.null_space.damping", "h·λmax(D⁻¹B₀)", h * worst_b, 2.0,
+                          f"t = {at_b:.3g} s of the reference"))
     if ctl.adapt:
         gmax = float(max(np.max(g.diagonal) if g.kind == "diagonal" else
                          max(np.max(np.linalg.eigvalsh(g.row_matrix(k))) for k in range(ctl.m))
@@ -204,7 +221,7 @@ def continuous_margins(plant, controller, reference, q0, qd0, t_final: float, dt
     interval). The adaptation is part of the ODE there (no forward Euler), so only K and Λ count."""
     out = []
     for mg in sampled_margins(plant, controller, reference, q0, qd0, t_final, dt):
-        if mg.field in ("controller.K", "controller.Lambda"):
+        if mg.field in ("controller.K", "controller.Lambda", "controller.null_space.damping"):
             hint = _k_hint(controller.K, mg.factor, RK4_LIMIT, mg.extra["row"]) if mg.field == "controller.K" else ""
             out.append(Margin(mg.field, mg.what.replace("h·", "dt·"), mg.factor, RK4_LIMIT, mg.where, hint=hint))
     return out

@@ -306,10 +306,10 @@ class NullSpaceConfig(StrictModel):
     """[kg·m²] The inertia estimate of the "dynamic" projector: "model" (the robot model's D(q) without payload), n diagonal values or an n×n SPD matrix."""
     posture: list[float] | None = None
     """[rad or m] Rest posture q₀ of τ₀ = −K₀(q − q₀) − B₀q̇, one value per joint, inside the joint limits; unset: the initial q."""
-    stiffness: Union[NonNegativeFloat, list[NonNegativeFloat]] = 10.0
-    """[N·m/rad] Posture stiffness K₀ (one value or one per joint)."""
-    damping: Union[NonNegativeFloat, list[NonNegativeFloat]] = 5.0
-    """[N·m·s/rad] Posture damping B₀ (one value or one per joint): what keeps the self-motion bounded."""
+    stiffness: Union[NonNegativeFloat, list[NonNegativeFloat], None] = None
+    """[N·m/rad] Posture stiffness K₀ (one value or one per joint); unset: scaled to the arm, K₀ = 25·D_ii(q₀) (with the damping's default, a critically damped 5 rad/s posture loop per joint)."""
+    damping: Union[NonNegativeFloat, list[NonNegativeFloat], None] = None
+    """[N·m·s/rad] Posture damping B₀ (one value or one per joint), what keeps the self-motion bounded; unset: B₀ = 10·D_ii(q₀)."""
 
 
 class _ControllerBase(StrictModel):

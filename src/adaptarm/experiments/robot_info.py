@@ -11,7 +11,6 @@ the task inertia changes and so do they.
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np

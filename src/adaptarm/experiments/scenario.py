@@ -241,7 +241,17 @@ def build_null_space(cfg: ScenarioConfig, plant: RobotModel, kin, q0):
         else:
             inertia = np.asarray(ns.inertia, dtype=float)
     tup = lambda v: np.asarray(v, dtype=float)
-    out_ns = NullSpace(n, posture, stiffness=tup(ns.stiffness), damping=tup(ns.damping), projector=ns.projector,
+    stiffness, damping = ns.stiffness, ns.damping
+    if stiffness is None or damping is None:  # scaled to the arm: a 5 rad/s critically damped loop per joint
+        D = plant.mass_matrix(np.asarray(q0, dtype=float)) if hasattr(plant, "mass_matrix") else np.eye(n)
+        d = np.diag(D).copy()
+        # coupled light joints (a finger on a hand) make D⁻¹·diag(B₀) faster than B₀/D_ii: keep the
+        # posture loop's fastest rate at 10 /s
+        rate = float(np.max(np.linalg.eigvals(np.linalg.solve(D, np.diag(10.0 * d))).real)) / 10.0
+        s_ = max(1.0, rate) if np.isfinite(rate) else 1.0
+        stiffness = 25.0 * d / s_ ** 2 if stiffness is None else stiffness
+        damping = 10.0 * d / s_ if damping is None else damping
+    out_ns = NullSpace(n, posture, stiffness=tup(stiffness), damping=tup(damping), projector=ns.projector,
                        inertia=inertia)
     out_ns.check_inertia_at(q0)
     return out_ns
@@ -302,6 +312,21 @@ def _faults(cfg) -> Faults:
 _REACHED: dict = {}  # reachability verdicts already found in this process (a sweep's points share them)
 
 
+def _check_inertia(plant, q0) -> None:
+    """A robot whose joint-space inertia is singular at the start cannot be simulated (a joint moves
+    nothing with mass): a one-line error naming the joints."""
+    if not hasattr(plant, "mass_matrix"):
+        return
+    D = plant.mass_matrix(np.asarray(q0, dtype=float))
+    ev = np.linalg.eigvalsh(0.5 * (D + D.T)) if np.all(np.isfinite(D)) else np.array([np.nan])
+    if not (np.all(np.isfinite(ev)) and ev[0] > 1e-12 * max(1.0, ev[-1])):
+        names = getattr(plant, "joint_names", [f"joint {i + 1}" for i in range(plant.n_joints)])
+        light = [names[i] for i in np.flatnonzero(np.diag(D) <= 1e-12 * max(1.0, float(np.max(np.abs(D)))))]
+        which = f" ({', '.join(light[:6])} move no mass)" if light else ""
+        raise ConfigError("robot", f"the arm's inertia matrix is singular at the start{which}: the URDF has links"
+                          " without mass or inertia; lock those joints (robot.lock) or give the links inertias")
+
+
 def _check_reach_once(cfg: ScenarioConfig, plant, reference, q0) -> None:
     """:func:`adaptarm.reach.check_reachable`, remembered per (robot, initial state, reference,
     horizon): the verdict depends on nothing else, so sweep points that vary gains check once."""
@@ -330,6 +355,7 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
     plant = build_robot(cfg.robot, cfg.solver)
     n, m = plant.n_joints, plant.task_dim
     q0, qd0 = _initial(cfg, plant)
+    _check_inertia(plant, q0)
     if getattr(plant, "task", None) == "pose" and hasattr(plant, "with_orientation_reference"):
         # orientation coordinates relative to the initial rotation: φ(q0) = 0, far from |φ| = π
         plant = plant.with_orientation_reference(plant._rotation(q0))

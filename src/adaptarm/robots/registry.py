@@ -22,7 +22,7 @@ from pathlib import Path
 
 from ..errors import ConfigError, MissingExtraError
 
-__all__ = ["ExampleRobot", "example_robots", "arm_names", "example_robot", "default_frame", "urdf_tree"]
+__all__ = ["ExampleRobot", "example_robots", "arm_names", "example_robot", "default_frame", "branch_frames", "urdf_tree"]
 
 _TOOL_NAMES = ("tool0", "tcp", "ee_link", "end_effector", "ee", "flange", "tool", "tip")
 _MOVING = {"revolute", "continuous", "prismatic"}
@@ -121,6 +121,18 @@ def _leaves(link: str, children: dict) -> list[str]:
     return out
 
 
+def branch_frames(urdf_text: str) -> list[str]:
+    """The end links of the several chains a branching robot splits into (the candidates for
+    ``robot.frame`` that :func:`default_frame` names); empty for a single chain."""
+    end, branched, _, children = _walk(urdf_text)
+    if not branched:
+        return []
+    long_branches = [c for _, kind, c in children.get(end, []) if (kind in _MOVING) + _moving_below(c, children) >= 2]
+    if not long_branches:
+        return []
+    return sorted({leaf for c in long_branches for leaf in _leaves(c, children)})
+
+
 def default_frame(urdf_text: str) -> str:
     """The default end-effector frame of a URDF arm (see the module docstring).
 
@@ -128,11 +140,13 @@ def default_frame(urdf_text: str) -> str:
     mobile base's wheels and an arm) has no single end effector: that is a one-line error asking
     for ``robot.frame`` and naming candidates.
     """
-    end, branched, _, children = _walk(urdf_text)
+    end, branched, n, children = _walk(urdf_text)
     if branched:
         long_branches = [c for _, kind, c in children.get(end, [])
                          if (kind in _MOVING) + _moving_below(c, children) >= 2]
-        if len(long_branches) >= 2:
+        if len(long_branches) >= 2 or (n == 0 and long_branches):
+            # several multi-joint chains, or a fixed base (no joint above the branch: a mobile base
+            # with wheels and an arm) whose own frame would not move at all
             leaves = sorted({leaf for c in long_branches for leaf in _leaves(c, children)})
             raise ConfigError("robot.frame", f"this robot branches into several chains at {end!r}; name the"
                               f" end-effector frame (for example one of {', '.join(leaves[:8])})")

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["planar_urdf", "strip_meshes", "lock_joints", "joint_names", "continuous_as_revolute"]
+__all__ = ["planar_urdf", "strip_meshes", "lock_joints", "joint_names", "continuous_as_revolute", "repair_inertias"]
 
 
 def planar_urdf(arm, name: str = "planar_arm") -> str:
@@ -182,3 +182,34 @@ def continuous_as_revolute(urdf: str) -> str:
             lim.set("velocity", lim.get("velocity", "1e6"))
             changed = True
     return ET.tostring(root, encoding="unicode") if changed else urdf
+
+
+def repair_inertias(urdf: str) -> tuple[str, list[str]]:
+    """The URDF with every link inertia that is not positive definite made so: its principal moments
+    raised to at least 1e-6 of the largest (1e-12 kg·m² at least) and to the triangle inequality
+    (each moment at most the sum of the other two), the axes kept. Returns the text and the links
+    changed. (MuJoCo refuses such tensors, which Pinocchio accepts.)"""
+    root = ET.fromstring(urdf)
+    changed = []
+    for link in root.findall("link"):
+        el = link.find("inertial/inertia")
+        if el is None:
+            continue
+        g = lambda k: float(el.get(k, 0.0))
+        I = np.array([[g("ixx"), g("ixy"), g("ixz")], [g("ixy"), g("iyy"), g("iyz")], [g("ixz"), g("iyz"), g("izz")]])
+        ev, V = np.linalg.eigh(I)
+        floor = max(1e-12, 1e-6 * float(np.max(np.abs(ev))))
+        new = np.maximum(ev, floor)
+        for _ in range(3):  # the triangle inequality, by raising the two smaller moments
+            k = int(np.argmax(new))
+            others = new.sum() - new[k]
+            if new[k] > others:
+                new[new != new[k]] += 0.5 * (new[k] - others) + floor
+        if np.allclose(new, ev, rtol=0, atol=0):
+            continue
+        J = V @ np.diag(new) @ V.T
+        for key, (i, j) in (("ixx", (0, 0)), ("ixy", (0, 1)), ("ixz", (0, 2)), ("iyy", (1, 1)), ("iyz", (1, 2)),
+                            ("izz", (2, 2))):
+            el.set(key, repr(float(J[i, j])))
+        changed.append(link.get("name"))
+    return (ET.tostring(root, encoding="unicode") if changed else urdf), changed

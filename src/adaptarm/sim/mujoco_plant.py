@@ -217,7 +217,44 @@ class MujocoPlant:
         try:
             model = spec.compile()
         except Exception as exc:
+            first = str(exc).splitlines()[0]
+            if "balanceinertia" not in first and "inertia must have positive eigenvalues" not in first:
+                raise ConfigError("robot", f"MuJoCo cannot load this URDF ({first})") from None
+            # link inertias Pinocchio accepts and MuJoCo does not (not positive definite, or past the
+            # triangle inequality): repaired, and said, since the plant then differs a little
+            from ..robots.urdf import repair_inertias
+
+            fixed, links = repair_inertias(strip_meshes(urdf))
+            return cls._from_repaired(fixed, frame_body, offset, first, links, **kw)
+        kw.setdefault("integrator", "RK4")
+        kw.setdefault("physics_dt", 1e-3)
+        return cls(model, **kw)
+
+    @classmethod
+    def _from_repaired(cls, urdf: str, frame_body: str, offset, why: str, links, **kw) -> "MujocoPlant":
+        import warnings
+
+        mujoco = _mj()
+        spec = mujoco.MjSpec.from_string(urdf)
+        spec.compiler.fusestatic = False
+        spec.compiler.balanceinertia = True
+        body = spec.body(frame_body)
+        child = body.add_body()
+        child.name = "payload"
+        child.pos = np.asarray(offset, dtype=float)
+        child.ipos = np.zeros(3)
+        child.iquat = np.array([1.0, 0.0, 0.0, 0.0])
+        child.mass = 1e-12
+        child.inertia = np.full(3, 1e-12)
+        child.explicitinertial = True
+        try:
+            model = spec.compile()
+        except Exception as exc:
             raise ConfigError("robot", f"MuJoCo cannot load this URDF ({str(exc).splitlines()[0]})") from None
+        names = ", ".join(links[:4]) + (" …" if len(links) > 4 else "")
+        warnings.warn(f"MuJoCo refused link inertias of this URDF ({why.split(':')[-1].strip()}); the MuJoCo plant"
+                      f" uses them made valid ({names or 'balanced by MuJoCo'}), the robot model the URDF's",
+                      UserWarning, stacklevel=3)
         kw.setdefault("integrator", "RK4")
         kw.setdefault("physics_dt", 1e-3)
         return cls(model, **kw)

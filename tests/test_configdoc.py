@@ -47,9 +47,12 @@ def test_every_schema_key_and_allowed_value_is_in_the_reference(root):
                     assert json.dumps(v) in text, f"{name}.{key}: allowed value {v!r} missing"
 
 
+FREE_TABLES = {("robot", "lock"), ("robot", "hold"), ("solver", "env_kwargs")}  # tables of user-chosen names
+
+
 def _flat_keys(data: dict, prefix: str = ""):
     for k, v in data.items():
-        if isinstance(v, dict) and not (prefix == "robot" and k == "lock") and not prefix.startswith("controllers"):
+        if isinstance(v, dict) and (prefix, k) not in FREE_TABLES and not prefix.startswith("controllers"):
             yield from _flat_keys(v, f"{prefix}.{k}" if prefix else k)
         elif isinstance(v, list) and v and all(isinstance(i, dict) for i in v):
             for item in v:

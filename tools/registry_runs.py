@@ -7,8 +7,9 @@ frame, or — for a robot that branches into several chains (two arms, a hand's 
 ends, tool-like names first; the start is the neutral configuration with any joint outside its
 limits moved to the middle of them, else bent toward the middle of the joint ranges. The first
 (frame, start) whose position Jacobian is well conditioned (cond < 1e3) and whose circle passes the
-reachability check is taken (at most 12 tries). MuJoCo steps at 1 ms, or 0.1 ms for an arm whose
-lightest joint inertia D_ii is below 1e-3 kg·m² (a hand's fingers), with the controller at 1 kHz. The task is a 3-D
+reachability check is taken (at most 12 tries). The plants step at 1 ms (MuJoCo; the own plant's
+RK4), or at 0.1 ms for an arm whose lightest joint inertia D_ii is below 1e-3 kg·m² (a hand's
+fingers); the MuJoCo controller runs at 1 kHz. The task is a 3-D
 position circle of 4 cm radius through the start (ω = π/2 rad/s; in the x-y plane, else x-z, else
 y-z, the first the reachability check passes), the controller the paper's with
 the shipped ``configs/ur5_position_circle.toml`` gains (K = 600, Λ = 10, Γ = Q = 1, N = 1000, 10
@@ -77,8 +78,8 @@ def _config(name, frame, q0, plant, t_final, K, scale_adapt, physics_dt=None, ax
     if frame is not None:
         robot["frame"] = frame
     solver = {"plant": plant, "t_final": t_final}
-    if plant == "mujoco" and physics_dt is not None:
-        solver["physics_dt"] = physics_dt
+    if physics_dt is not None:  # the plant's step: MuJoCo's, or the own plant's RK4 step
+        solver["physics_dt" if plant == "mujoco" else "dt"] = physics_dt
     return {"name": f"{name}_{plant}", "robot": robot, "initial": {"q": [float(v) for v in q0]},
             "reference": {"type": "circle", "center": "start",
                           "offset": [-0.04 if i == axes[0] else 0.0 for i in range(3)], "radius": 0.04,
@@ -132,7 +133,7 @@ def run_arm(name, t_final):
             if mg.field == "controller.Gamma" and mg.used > 0.5:
                 scale *= 0.5 / mg.used
         light = float(np.min(np.diag(scn.plant.mass_matrix(scn.q0))))
-        physics_dt = 1e-4 if light < 1e-3 else None  # light links (fingers): a finer MuJoCo step
+        physics_dt = 1e-4 if light < 1e-3 else None  # light links (fingers): a finer plant step
         row.update(K=K, adapt_scale=scale, q0=[float(v) for v in q0], physics_dt=physics_dt or 1e-3, axes=list(axes))
     except AdaptarmError as exc:
         row["refused"] = str(exc).splitlines()[0]

@@ -307,7 +307,7 @@ class NullSpaceConfig(StrictModel):
     posture: list[float] | None = None
     """[rad or m] Rest posture q₀ of τ₀ = −K₀(q − q₀) − B₀q̇, one value per joint, inside the joint limits; unset: the initial q."""
     stiffness: Union[NonNegativeFloat, list[NonNegativeFloat], None] = None
-    """[N·m/rad] Posture stiffness K₀ (one value or one per joint); unset: scaled to the arm, K₀ = 25·D_ii(q₀) (with the damping's default, a critically damped 5 rad/s posture loop per joint)."""
+    """[N·m/rad] Posture stiffness K₀ (one value or one per joint); unset: scaled to the arm, K₀ = 25·D_ii(q₀) (with the damping's default, a critically damped 5 rad/s posture loop per joint; both scaled down where coupled light joints would make the loop use more than a quarter of the step's margin)."""
     damping: Union[NonNegativeFloat, list[NonNegativeFloat], None] = None
     """[N·m·s/rad] Posture damping B₀ (one value or one per joint), what keeps the self-motion bounded; unset: B₀ = 10·D_ii(q₀)."""
 

@@ -245,10 +245,13 @@ def build_null_space(cfg: ScenarioConfig, plant: RobotModel, kin, q0):
     if stiffness is None or damping is None:  # scaled to the arm: a 5 rad/s critically damped loop per joint
         D = plant.mass_matrix(np.asarray(q0, dtype=float)) if hasattr(plant, "mass_matrix") else np.eye(n)
         d = np.diag(D).copy()
-        # coupled light joints (a finger on a hand) make D⁻¹·diag(B₀) faster than B₀/D_ii: keep the
-        # posture loop's fastest rate at 10 /s
-        rate = float(np.max(np.linalg.eigvals(np.linalg.solve(D, np.diag(10.0 * d))).real)) / 10.0
-        s_ = max(1.0, rate) if np.isfinite(rate) else 1.0
+        # coupled light joints (a finger on a hand) can make D⁻¹·diag(B₀) much faster than B₀/D_ii:
+        # scaled down where its fastest rate would use more than a quarter of the step's margin
+        sv = cfg.solver
+        h = sv.control_dt if (sv.mode == "sampled" or sv.plant in ("mujoco", "gym")) else sv.dt
+        with np.errstate(all="ignore"):
+            rate = float(np.max(np.linalg.eigvals(np.linalg.solve(D, np.diag(10.0 * d))).real))
+        s_ = max(1.0, rate * h / 0.5) if np.isfinite(rate) else 1.0
         stiffness = 25.0 * d / s_ ** 2 if stiffness is None else stiffness
         damping = 10.0 * d / s_ if damping is None else damping
     out_ns = NullSpace(n, posture, stiffness=tup(stiffness), damping=tup(damping), projector=ns.projector,

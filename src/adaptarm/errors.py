@@ -7,6 +7,14 @@ these into a one-line message and exit code 2.
 from __future__ import annotations
 
 
+def one_line(text: str) -> str:
+    """``text`` with control characters (a newline in a key name, a NUL in a path) written as
+    escapes, so that an error about hostile input is still one line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 class AdaptarmError(Exception):
     """Base class of the errors a user can cause (bad config, bad arrays, bad files)."""
 
@@ -18,9 +26,9 @@ class ConfigError(AdaptarmError, ValueError):
     """
 
     def __init__(self, field: str, message: str):
-        self.field = field
-        self.message = message
-        super().__init__(f"{field}: {message}" if field else message)
+        self.field = one_line(str(field))
+        self.message = one_line(str(message))
+        super().__init__(f"{self.field}: {self.message}" if self.field else self.message)
 
 
 class ShapeError(AdaptarmError, ValueError):

@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import json
 import math
+import struct
+import tokenize
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -179,7 +182,10 @@ def load_result(path) -> SimulationResult:
             final_state = z["final_state"]
     except ResultFileError:
         raise
-    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError, json.JSONDecodeError, RecursionError) as exc:
+    except (zipfile.BadZipFile, EOFError, ValueError, KeyError, OSError, json.JSONDecodeError, RecursionError,
+            zlib.error, NotImplementedError, struct.error, TypeError, SyntaxError, tokenize.TokenError, IndexError,
+            OverflowError) as exc:  # damaged compressed data, an unsupported compression method, a broken
+        # array header (numpy parses it as a Python literal) or header field: all a damaged file
         raise ResultFileError(f"{path}: unreadable or truncated results file ({type(exc).__name__})") from None
     if t.ndim != 1 or not np.issubdtype(t.dtype, np.number):
         raise ResultFileError(f"{path}: time base 't' has shape {t.shape}, expected one dimension")

@@ -673,6 +673,8 @@ def format_validation_error(exc: ValidationError) -> ConfigError:
         missing = [str(e["loc"][-1]) for e in errors if e["type"] == "missing" and _field_path(e["loc"][:-1]) == parent]
         close = difflib.get_close_matches(key, missing, n=1, cutoff=0.6)
         msg = f"unknown key {key!r}" + (f" (did you mean {close[0]!r}?)" if close else "")
+        if not field:
+            field = "(top level)"
     others = {_field_path(e["loc"]) for e in errors} - {field}
     extra = f" (and problems in {len(others)} more field{'s' if len(others) > 1 else ''})" if others else ""
     return ConfigError(field, f"{msg}{extra}")

@@ -107,7 +107,7 @@ def _overrides(items) -> dict:
 def cmd_simulate(args) -> int:
     from .experiments import build_scenario, load_config, run_scenario
     from .plots import scenario_figures
-    from .results import tracking_metrics, write_json
+    from .results import tracking_metrics, tracking_verdict, write_json
 
     cfg = load_config(args.config)
     if args.set:
@@ -119,8 +119,13 @@ def cmd_simulate(args) -> int:
     factory = _progress_factory(not args.quiet)
     res = run_scenario(scn, progress=factory(cfg.name) if factory else None)
     m = tracking_metrics(res, cfg.metrics.windows)
+    tol = cfg.metrics.tolerance
+    v = tracking_verdict(res, tol.position, tol.orientation, cfg.metrics.settle_time)
+    m.update(v)
+    m["start_warnings"] = list(scn.warnings)
+    verdict = {"ok": "tracking ok", "missed": f"tracking {v.get('tracking_detail', '')}", "n/a": "tracking n/a"}
     print(f"{cfg.name}: rms error {_num(m['rms_error'], '.4f')} m, max after 1 s {_num(m['max_error_after_1s'], '.4f')} m"
-          f" [{res.status}]")
+          f" [{res.status}, {verdict[v['tracking']]}]")
     saved = _save_or_say("result.npz (all signals)", out / "result.npz", lambda: res.save(out / "result.npz"))
     saved &= _save_or_say("metrics.json", out / "metrics.json",
                           lambda: write_json(out / "metrics.json", {"cases": {cfg.name: m}}))
@@ -130,7 +135,12 @@ def cmd_simulate(args) -> int:
         return 2
     if not res.ok:
         print(f"adaptarm: run stopped early: {res.status}: {res.message} (results up to then saved in {out})", file=sys.stderr)
-    return exit_code(res.status)
+    code = exit_code(res.status)
+    if code == 0 and getattr(args, "strict", False) and (v["tracking"] != "ok" or scn.warnings):
+        why = v.get("tracking_detail") or "; ".join(scn.warnings)
+        print(f"adaptarm: --strict: {why} (results saved in {out})", file=sys.stderr)
+        return 3
+    return code
 
 
 def cmd_plot(args) -> int:
@@ -300,7 +310,8 @@ def cmd_robot(args) -> int:
 
 EXIT_CODES = ("exit codes: 0 success; 1 a run ended early (diverged, non-finite, failed — what it computed is"
               " saved); 2 a user or file-system error (bad config, bad file, missing extra, unwritable output,"
-              " a size past the limits), one line on stderr; 130 interrupted (Ctrl-C)")
+              " a size past the limits), one line on stderr; 3 simulate --strict: the run ended but missed its"
+              " tracking tolerance or its start drew a warning; 130 interrupted (Ctrl-C)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -331,6 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="change one field of the config, validated like the file (repeatable), e.g. --set controller.K=20")
+    s.add_argument("--strict", action="store_true",
+                   help="exit 3 when the run ends but misses metrics.tolerance, or its start drew a warning")
     s.set_defaults(func=cmd_simulate)
 
     pl = sub.add_parser("plot", help="the figures of a saved result (RESULT.npz) again",

@@ -254,6 +254,35 @@ def tracking_metrics(result: SimulationResult, windows=((0.0, 4.0), (4.0, 10.0))
     return out
 
 
+def tracking_verdict(result: SimulationResult, position: float = 0.01, orientation: float = 0.05,
+                     settle: float = 1.0) -> dict:
+    """Whether a run tracked its reference: the rms task-position error (m) and, for a pose task,
+    the rms orientation error (rad, the norm of the orientation rows of e) over ``t ≥ settle``,
+    against the tolerances. ``tracking`` is ``"ok"``, ``"missed"`` or ``"n/a"`` (no sample after
+    ``settle``); a run that ended early has only what it recorded."""
+    t = result.t
+    late = t >= settle
+    out = {"tolerance_position": float(position), "tolerance_orientation": float(orientation),
+           "settle_time": float(settle)}
+    if not np.any(late):
+        return {**out, "tracking": "n/a", "rms_position_after_settle": float("nan")}
+    pos = float(np.sqrt(np.mean(result.error_norm[late] ** 2)))
+    out["rms_position_after_settle"] = pos
+    missed = []
+    if not pos <= position:
+        missed.append(f"{pos:.3g} m > {position:g} m")
+    k = int(result.info.get("position_dims", result.signals["x"].shape[1]))
+    e = result.signals["e"]
+    if e.shape[1] > k:  # a pose task: its orientation rows
+        ori = float(np.sqrt(np.mean(np.sum(e[late, k:] ** 2, axis=1))))
+        out["rms_orientation_after_settle"] = ori
+        if not ori <= orientation:
+            missed.append(f"{ori:.3g} rad > {orientation:g} rad")
+    out["tracking"] = "missed" if missed else "ok"
+    out["tracking_detail"] = ", ".join(missed)
+    return out
+
+
 def json_safe(o):
     if isinstance(o, dict):
         return {k: json_safe(v) for k, v in o.items()}

@@ -523,11 +523,24 @@ class SolverConfig(StrictModel):
     """[rad, rad/s] A run whose |q| or |q̇| passes this stops as "diverged" (what it computed is kept)."""
 
 
+class ToleranceConfig(StrictModel):
+    """What counts as tracking: the rms error after metrics.settle_time, per task part."""
+
+    position: PositiveFloat = 0.01
+    """[m] Largest rms task-position error that counts as tracking."""
+    orientation: PositiveFloat = 0.05
+    """[rad] Largest rms orientation error (pose tasks) that counts as tracking."""
+
+
 class MetricsConfig(StrictModel):
     """What metrics.json reports beside the whole-run error."""
 
     windows: list[TimePair] = [[0.0, 4.0], [4.0, 10.0]]
     """[s] Time windows [start, end] of the rms-error metrics (rms_error_A_B); the paper's: before and after the payload."""
+    tolerance: ToleranceConfig = ToleranceConfig()
+    """The tracking verdict's tolerances (metrics.json "tracking", the summary line, --strict)."""
+    settle_time: NonNegativeFloat = 1.0
+    """[s] The verdict judges the rms error from this time on (the transient before it does not count)."""
 
 
 class TuneConfig(StrictModel):

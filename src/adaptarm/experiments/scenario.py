@@ -36,6 +36,28 @@ class Scenario:
     q0: np.ndarray
     qd0: np.ndarray
     faults: Faults = field(default_factory=Faults)
+    warnings: tuple = ()  # what the start drew (outside the joint limits, outside the networks' reach)
+
+
+class StartWarning(UserWarning):
+    """The start of a run looks wrong (a joint outside its limits, the networks silent there)."""
+
+
+def start_warnings(plant, controller, q0) -> list[str]:
+    """One-line warnings about the start: a joint outside its limits; the paper's networks'
+    Gaussians all ≈ 0 at q0 (the start far outside their centres and widths — a start in degrees?)."""
+    out = []
+    lo, hi = joint_limits(plant)
+    names = getattr(plant, "joint_names", None) or [f"joint {i + 1}" for i in range(plant.n_joints)]
+    for i in np.flatnonzero((q0 < lo - 1e-9) | (q0 > hi + 1e-9)):
+        out.append(f"initial.q: {names[i]} = {q0[i]:.6g} is outside its limits [{lo[i]:.6g}, {hi[i]:.6g}]")
+    nets = [getattr(controller, k, None) for k in ("D_net", "G_net")]
+    if all(n is not None for n in nets):
+        act = max(float(np.max(np.abs(n.evaluate(q0)), initial=0.0)) for n in nets)
+        if act < 1e-6 and any(n.size for n in nets):
+            out.append(f"initial.q: the networks' Gaussians are ≈ 0 at the start (largest {act:.2g}): q0 ="
+                       f" {np.round(q0, 3).tolist()} is far outside their centres and widths (angles in radians?)")
+    return out
 
 
 def build_robot(cfg, solver=None) -> RobotModel:
@@ -373,7 +395,13 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
                           ("ext_force_step", f.ext_force_step, m), ("ext_force_amplitude", f.ext_force_amplitude, m)):
         if isinstance(v, list) and len(v) != size:
             raise ConfigError(f"faults.{name}", f"expected {size} values, got {len(v)}")
-    return Scenario(cfg.name, cfg, plant, controller, reference, events, q0, qd0, faults)
+    found = start_warnings(plant, controller, q0)
+    if found:
+        import warnings as _w
+
+        for text in found:
+            _w.warn(text, StartWarning, stacklevel=2)
+    return Scenario(cfg.name, cfg, plant, controller, reference, events, q0, qd0, faults, tuple(found))
 
 
 def mujoco_plant(scn: Scenario):

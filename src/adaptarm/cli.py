@@ -104,6 +104,16 @@ def _overrides(items) -> dict:
     return out
 
 
+def _set_base(base, items):
+    """A sweep's or comparison's base scenario (a config or its mapping) with ``--set`` applied,
+    validated; returned in the form it came."""
+    from .experiments import parse_config, replace_fields
+
+    if isinstance(base, dict):
+        return replace_fields(parse_config(base), _overrides(items)).model_dump(mode="json")
+    return replace_fields(base, _overrides(items))
+
+
 def cmd_simulate(args) -> int:
     from .experiments import build_scenario, load_config, run_scenario
     from .plots import scenario_figures
@@ -188,6 +198,8 @@ def cmd_sweep(args) -> int:
     from .experiments.sweep import load_sweep, run_sweep
 
     cfg, base = load_sweep(args.sweep)
+    if args.set:
+        base = _set_base(base, args.set)
     if args.workers is not None and args.workers < 1:
         raise AdaptarmError(f"--workers: must be >= 1, got {args.workers}")
     out = _out_dir(args.out)
@@ -215,6 +227,8 @@ def cmd_compare(args) -> int:
     from .experiments.compare import load_comparison, run_comparison
 
     name, base, controllers = load_comparison(args.config)
+    if args.set:
+        base = _set_base(base, args.set)
     out = _out_dir(args.out)
     rows = run_comparison(name, base, controllers, out, progress=_progress_factory(not args.quiet))
     w = max(len(r["controller"]) for r in rows)
@@ -245,6 +259,11 @@ def cmd_tune(args) -> int:
         raise AdaptarmError(f"--trials: must be >= 1, got {args.trials}")
     if args.workers is not None and args.workers < 1:
         raise AdaptarmError(f"--workers: must be >= 1, got {args.workers}")
+    overrides = _overrides(args.set) if args.set else None
+    if overrides:  # refused before the study opens or a bar is drawn
+        from .experiments import load_config, replace_fields
+
+        replace_fields(load_config(args.config), {k: v for k, v in overrides.items() if not k.startswith("tune.")})
     out = _out_dir(args.out)
     bar = None
     if not args.quiet:
@@ -257,7 +276,8 @@ def cmd_tune(args) -> int:
 
     try:
         s = run_tune(args.config, out, args.trials, workers=args.workers or 1, storage=args.storage,
-                     scheduler=args.scheduler, progress=progress if bar is not None else None)
+                     scheduler=args.scheduler, progress=progress if bar is not None else None,
+                     overrides=overrides)
     finally:
         if bar is not None:
             bar.close()
@@ -377,6 +397,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on a Dask cluster at ADDRESS (e.g. tcp://host:8786; extra 'distributed')")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="change one field of the base scenario, validated like the file (repeatable)")
     w.set_defaults(func=cmd_sweep)
 
     c = sub.add_parser("compare", help="run several controllers on one scenario (comparison.csv + figures)",
@@ -384,6 +406,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("config", help="comparison TOML file (see configs/compare_ge1997.toml)")
     c.add_argument("--out", required=True, help="output directory")
     c.add_argument("--quiet", action="store_true", help="no progress bars")
+    c.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="change one field of the base scenario, validated like the file (repeatable)")
     c.set_defaults(func=cmd_compare)
 
     st = sub.add_parser("stress", help="fixed seeded stress suite (noise, saturation, disturbances, singularity…)",
@@ -404,6 +428,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="run the trials on a Dask cluster at ADDRESS (extra 'distributed'; the storage must be"
                          " reachable from its workers)")
     tu.add_argument("--quiet", action="store_true", help="no progress bar")
+    tu.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="change one field of the scenario (or of its [tune] table), validated like the file (repeatable)")
     tu.set_defaults(func=cmd_tune)
 
     ro = sub.add_parser("robot", help="what an arm is: joints, limits, frames, mass, possible tasks, gains that pass",

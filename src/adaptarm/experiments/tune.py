@@ -311,16 +311,17 @@ def _worker(args):
 
 
 def run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: str | None = None,
-             scheduler: str | None = None, progress=None) -> dict:
+             scheduler: str | None = None, progress=None, overrides: dict | None = None) -> dict:
     """Add ``trials`` trials to the study in ``out_dir`` (created or continued); write the outputs
-    (:func:`_run_tune`, with the tuning run's warnings scoped to it)."""
+    (:func:`_run_tune`, with the tuning run's warnings scoped to it). ``overrides``: dotted fields
+    changed as ``adaptarm tune --set`` does (validated like the file)."""
     with _quiet_trials(_optuna()):
         return _run_tune(config_path, out_dir, trials, workers=workers, storage=storage, scheduler=scheduler,
-                         progress=progress)
+                         progress=progress, overrides=overrides)
 
 
 def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: str | None = None,
-              scheduler: str | None = None, progress=None) -> dict:
+              scheduler: str | None = None, progress=None, overrides: dict | None = None) -> dict:
     """Add ``trials`` trials to the study in ``out_dir`` (created or continued); write the outputs.
 
     ``workers`` local processes, or with ``scheduler`` (a Dask scheduler address; extra
@@ -335,6 +336,18 @@ def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: s
     path = Path(config_path)
     raw = resolve_paths(read_toml(path, "config"), path.parent.resolve())
     cfg = parse_config(raw)
+    if overrides:
+        from .config import replace_fields, set_field
+
+        for key, value in overrides.items():  # the search table is read from the raw file
+            if key.startswith("tune."):
+                if not isinstance(raw.setdefault("tune", {}), dict):
+                    raise ConfigError("tune", "must be a table")
+                set_field(raw, key, value)
+        cfg = parse_config(raw)
+        rest = {k: v for k, v in overrides.items() if not k.startswith("tune.")}
+        if rest:
+            cfg = replace_fields(cfg, rest)
     if cfg.controller.type != "ge1997":
         raise ConfigError("controller.type", "adaptarm tune tunes the paper's controller (type = \"ge1997\")")
     base = cfg.model_dump(mode="json")

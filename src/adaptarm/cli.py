@@ -311,6 +311,24 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_export(args) -> int:
+    from .controllers.export_c import export_c
+    from .experiments import build_scenario, load_config, replace_fields
+
+    cfg = load_config(args.config)
+    if args.set:
+        cfg = replace_fields(cfg, _overrides(args.set))
+    scn = build_scenario(cfg)
+    dt = cfg.solver.control_dt if args.dt is None else args.dt
+    if not (math.isfinite(dt) and dt > 0):
+        raise AdaptarmError(f"--dt: must be a positive number of seconds, got {dt}")
+    out = _out_dir(args.out)
+    h, c = export_c(scn.controller, out, dt)
+    print(f"wrote {h} and {c} ({scn.controller.n} joints, {scn.controller.m} task rows,"
+          f" {scn.controller.n_weights} weights, step {dt:g} s)")
+    return 0
+
+
 def cmd_robot(args) -> int:
     import json
 
@@ -431,6 +449,16 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="change one field of the scenario (or of its [tune] table), validated like the file (repeatable)")
     tu.set_defaults(func=cmd_tune)
+
+    ex = sub.add_parser("export", help="the configured controller as C99 source (header + .c, libm only)",
+                        description="Write the scenario's controller as self-contained, allocation-free C99.")
+    ex.add_argument("config", help="scenario TOML file whose controller is exported")
+    ex.add_argument("--out", required=True, help="output directory (adaptarm_controller.h, adaptarm_controller.c)")
+    ex.add_argument("--dt", type=float, default=None,
+                    help="sample period of adaptarm_step (default: solver.control_dt)")
+    ex.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="change one field of the config first, validated like the file (repeatable)")
+    ex.set_defaults(func=cmd_export)
 
     ro = sub.add_parser("robot", help="what an arm is: joints, limits, frames, mass, possible tasks, gains that pass",
                         description="Describe an arm (a registry name, a URDF or an MJCF file) before writing a config.")

@@ -271,3 +271,42 @@ def test_the_public_api_is_exactly_what_docs_api_md_lists():
     documented = set(re.findall(r"`([A-Za-z_][A-Za-z0-9_]*)`", section))  # every bare name in backticks
     assert documented == set(adaptarm.__all__), documented ^ set(adaptarm.__all__)
     assert all(hasattr(adaptarm, n) for n in adaptarm.__all__)
+
+
+def test_workers_get_the_storage_url_by_a_channel_that_does_not_print_it(tmp_path):
+    """The URL reaches a worker job inside a StorageURL: repr/str of the job (tracebacks, a Dask
+    dashboard or task log) show the redacted URL; unpickled in the worker it is the real one, and a
+    worker given a StorageURL opens the study with it."""
+    import pickle
+
+    pytest.importorskip("optuna")
+    from adaptarm.experiments.tune import StorageURL, _worker
+
+    url = "postgresql://alice:S3cretPW@db.example:5432/studies"
+    job = ({"name": "x"}, [], {}, 2, 2, (0.0, 1.0), None, StorageURL(url), "study")
+    assert "S3cretPW" not in repr(job) and "S3cretPW" not in str(job) and "alice:***@" in repr(job)
+    back = pickle.loads(pickle.dumps(job))
+    assert back[7].reveal() == url
+    import optuna
+
+    sq = f"sqlite:///{tmp_path / 's.db'}"
+    optuna.create_study(study_name="study", storage=sq)
+    calls = {}
+
+    class Probe(Exception):
+        pass
+
+    import adaptarm.experiments.tune as tune
+
+    def fake_storage(optuna_, u):
+        calls["url"] = u
+        raise Probe
+
+    old = tune._storage
+    tune._storage = fake_storage
+    try:
+        with pytest.raises(Probe):
+            _worker(job[:7] + (StorageURL(sq),) + job[8:] + (1, 0))
+    finally:
+        tune._storage = old
+    assert calls["url"] == sq  # the worker opened the real URL

@@ -265,6 +265,29 @@ def redact_url(url: str) -> str:
     return urlunsplit(parts._replace(netloc=f"{user}:***@{host}{port}"))
 
 
+class StorageURL:
+    """A storage URL on its way to the workers: pickled whole (the worker process or Dask worker
+    gets the real URL), but its ``repr`` and ``str`` — what a traceback, a Dask dashboard, a task
+    log or a worker's error shows of a job's arguments — are the redacted form."""
+
+    __slots__ = ("_url",)
+
+    def __init__(self, url: str):
+        self._url = str(url)
+
+    def reveal(self) -> str:
+        """The URL itself, for the one call that opens the storage."""
+        return self._url
+
+    def __repr__(self) -> str:
+        return f"StorageURL({redact_url(self._url)!r})"
+
+    __str__ = __repr__
+
+    def __reduce__(self):
+        return (StorageURL, (self._url,))
+
+
 def _redacted(text: str, url: str) -> str:
     """``text`` with the URL's password (wherever it appears, e.g. in a driver's error) as ``***``."""
     from urllib.parse import urlsplit
@@ -303,6 +326,7 @@ def _worker(args):
     """One worker process: its share of the trials on the shared storage."""
     base, space, options, m, k, window, limits, url, name, n_trials, seed = args
     optuna = _optuna()
+    url = url.reveal() if isinstance(url, StorageURL) else url
     study = optuna.load_study(study_name=name, storage=_storage(optuna, url),
                               sampler=optuna.samplers.TPESampler(seed=seed))
     with _quiet_trials(optuna):
@@ -394,7 +418,8 @@ def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: s
     t0 = time.perf_counter()
     before = len(study.trials)
     workers = max(1, min(int(workers), trials))
-    job = (base, space, options, m, k, window, None if limits is None else limits.tolist(), url, name)
+    # the URL travels to the workers inside a StorageURL: pickled whole, printed redacted
+    job = (base, space, options, m, k, window, None if limits is None else limits.tolist(), StorageURL(url), name)
     if scheduler:
         _run_on_dask(scheduler, job, trials, seed + before)
     elif workers == 1:

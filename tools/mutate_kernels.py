@@ -26,7 +26,8 @@ ROOT = Path(__file__).resolve().parents[1]
 COMPILED = ROOT / "src" / "adaptarm" / "compiled"
 #: the modules that hold kernels (kernels.py only re-exports them)
 KERNEL_FILES = [COMPILED / f"{m}.py" for m in ("chain_planar", "law", "linalg", "loop")]
-TESTS = ["tests/test_compiled.py", "tests/test_reference_run.py", "tests/test_study.py", "tests/test_realtime.py"]
+TESTS = ["tests/test_compiled.py", "tests/test_reference_run.py", "tests/test_study.py", "tests/test_realtime.py",
+         "tests/test_redundant.py"]
 
 # (name, text in the kernel modules, replacement): each text must occur exactly once among them all
 MUTANTS = [
@@ -54,6 +55,10 @@ MUTANTS = [
      "v = y[jj] + (hh / 4.0) * (k1[jj] + k2[jj] + k3[jj] + k4[jj])"),
     ("gravity of the chain's links reversed", "G[k] = g * w[k] * phi[k]", "G[k] = -g * w[k] * phi[k]"),
     ("condition number: no rotation", "                rotated = True\n", "                rotated = False\n                continue\n"),
+    ("null-space term not projected (N^T dropped)", "            s -= J[i, jj] * sig[SIG_NSC, i]",
+     "            s -= 0.0 * J[i, jj] * sig[SIG_NSC, i]"),
+    ("redundant analysis: J̄ = D⁻¹Jᵀ(JD⁻¹Jᵀ) (Λ⁻¹ for Λ)", "    matmul(Y, Lam, pm[M_JI, :n, :m], False)",
+     "    matmul(Y, A, pm[M_JI, :n, :m], False)"),
 ]
 
 

@@ -52,7 +52,7 @@ import numpy as np
 from .errors import ConfigError
 
 __all__ = ["Margin", "sampled_margins", "check_margins", "inverse_task_inertias", "largest_passing_gains",
-           "continuous_margins", "RK4_LIMIT", "StabilityWarning", "WARN_FRACTION"]
+           "continuous_margins", "reference_inertias", "RK4_LIMIT", "StabilityWarning", "WARN_FRACTION"]
 
 #: A factor at or above this fraction of its limit is reported as a warning.
 WARN_FRACTION = 0.8
@@ -215,15 +215,58 @@ def largest_passing_gains(plant, reference, q0, t_final: float, h: float, *, m: 
 RK4_LIMIT = 2.785
 
 
-def continuous_margins(plant, controller, reference, q0, qd0, t_final: float, dt: float) -> list[Margin]:
-    """The step-size margins of the continuous mode's fixed-step RK4: the fast loops ṙ = −D_x⁻¹K r
-    and ė = −Λe integrated with step ``dt`` are stable while dt·λmax < 2.785 (RK4's real stability
-    interval). The adaptation is part of the ODE there (no forward Euler), so only K and Λ count."""
+def reference_inertias(plant, reference, q0, t_final: float, samples: int = 50) -> list:
+    """``(t, q, J, D_x⁻¹, D)`` along the reference (joint positions by damped least squares): what the
+    margins of K, Λ and the posture damping read. It depends on the robot, the start and the
+    reference only, so a sweep that varies gains computes it once (:func:`continuous_margins`)."""
+    from .reach import follow_reference
+
+    ts, qs = follow_reference(plant, reference, q0, t_final, samples)
     out = []
-    for mg in sampled_margins(plant, controller, reference, q0, qd0, t_final, dt):
-        if mg.field in ("controller.K", "controller.Lambda", "controller.null_space.damping"):
-            hint = _k_hint(controller.K, mg.factor, RK4_LIMIT, mg.extra["row"]) if mg.field == "controller.K" else ""
-            out.append(Margin(mg.field, mg.what.replace("h·", "dt·"), mg.factor, RK4_LIMIT, mg.where, hint=hint))
+    for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs)):
+        out.append((float(t), q, J, Dx_inv, plant.mass_matrix(q)))
+    return out
+
+
+def continuous_margins(plant, controller, reference, q0, qd0, t_final: float, dt: float, *,
+                       inertias: list | None = None) -> list[Margin]:
+    """The step-size margins of the continuous mode's fixed-step RK4: the fast loops ṙ = −D_x⁻¹K r,
+    ė = −Λe and the posture damping q̇' = −D⁻¹B₀q̇ integrated with step ``dt`` are stable while
+    dt·λmax < 2.785 (RK4's real stability interval). The adaptation is part of the ODE there (no
+    forward Euler), so it does not count. ``inertias``: :func:`reference_inertias`, if already known."""
+    from .controllers.ge1997 import RBFTaskSpaceController
+
+    if not isinstance(controller, RBFTaskSpaceController):
+        return []
+    rows = reference_inertias(plant, reference, q0, t_final) if inertias is None else inertias
+    K = controller.K
+    worst_k, at_k, row_k = 0.0, 0.0, 0
+    worst_b, at_b = 0.0, 0.0
+    ns = controller.null_space
+    with np.errstate(all="ignore"):
+        for t, _q, _J, Dx_inv, D in rows:
+            if np.all(np.isfinite(Dx_inv)):
+                lam, vec = np.linalg.eig(Dx_inv @ K)
+                lk = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
+            else:
+                lam, vec, lk = None, None, np.inf
+            if lk > worst_k:
+                worst_k, at_k = lk, t
+                if vec is not None:
+                    row_k = int(np.argmax(np.abs(vec[:, int(np.argmax(lam.real))])))
+            if ns is not None and np.any(ns.damping > 0):
+                lb = np.linalg.eigvals(np.linalg.solve(D, np.diag(ns.damping)))
+                vb = float(np.max(lb.real)) if np.all(np.isfinite(lb)) else np.inf
+                if vb > worst_b:
+                    worst_b, at_b = vb, t
+    out = [Margin("controller.K", "dt·λmax(D_x⁻¹K)", dt * worst_k, RK4_LIMIT,
+                  f"t = {at_k:.3g} s of the reference, task row {row_k + 1}", extra={"row": row_k},
+                  hint=_k_hint(K, dt * worst_k, RK4_LIMIT, row_k)),
+           Margin("controller.Lambda", "dt·λmax(Λ)", dt * float(np.max(np.linalg.eigvals(controller.Lambda).real)),
+                  RK4_LIMIT)]
+    if ns is not None and np.any(ns.damping > 0):
+        out.append(Margin("controller.null_space.damping", "dt·λmax(D⁻¹B₀)", dt * worst_b, RK4_LIMIT,
+                          f"t = {at_b:.3g} s of the reference"))
     return out
 
 

@@ -337,6 +337,25 @@ def _faults(cfg) -> Faults:
 _REACHED: dict = {}  # reachability verdicts already found in this process (a sweep's points share them)
 
 
+_INERTIAS: dict = {}  # the inertias along a reference, per (robot, start, reference, horizon): sweeps share them
+
+
+def _reference_inertias_once(scn: Scenario):
+    """:func:`adaptarm.stability.reference_inertias`, remembered as the reachability verdict is."""
+    import json
+
+    from ..stability import reference_inertias
+
+    cfg = scn.config
+    key = json.dumps([cfg.robot.model_dump(mode="json"), cfg.initial.model_dump(mode="json"),
+                      cfg.reference.model_dump(mode="json"), cfg.solver.t_final], sort_keys=True)
+    if key not in _INERTIAS:
+        if len(_INERTIAS) >= 64:
+            _INERTIAS.clear()
+        _INERTIAS[key] = reference_inertias(scn.plant, scn.reference, scn.q0, cfg.solver.t_final)
+    return _INERTIAS[key]
+
+
 def _check_inertia(plant, q0) -> None:
     """A robot whose joint-space inertia is singular at the start cannot be simulated (a joint moves
     nothing with mass): a one-line error naming the joints."""
@@ -604,7 +623,8 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
         elif mode == "continuous" and s.method == "rk4" and s.stability_check != "off":
             from ..stability import check_margins, continuous_margins
 
-            found = continuous_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, s.dt)
+            found = continuous_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, s.dt,
+                                       inertias=_reference_inertias_once(scn))
             check_margins(found, s.dt, s.stability_check, step="dt", kind="RK4 step-size margin")
         if plant is not None and s.consistency_check == "on":
             consistency = check_consistency(scn, plant)

@@ -40,7 +40,7 @@ def test_gif_has_one_frame_per_frame_time(two_link, tmp_path):
 
 
 def test_refuses_what_it_cannot_draw(two_link, tmp_path):
-    with pytest.raises(AdaptarmError, match="planar arms"):
+    with pytest.raises(AdaptarmError, match="planar arms"):  # a URDF arm is drawn by animate_3d instead
         link_lengths(SimpleNamespace(config={"robot": {"model": "urdf", "name": "ur5"}}))
     with pytest.raises(AdaptarmError, match=".gif or .mp4"):
         animate(two_link, tmp_path / "a.png")
@@ -59,3 +59,65 @@ def test_cli_animate(two_link, tmp_path):
     assert Image.open(tmp_path / "anim" / "r.gif").n_frames == 6
     r = run("animate", str(tmp_path / "r.npz"), "--out", str(tmp_path / "r.webm"))
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and ".gif or .mp4" in r.stderr
+
+
+def _spatial_run(config, **changes):
+    pytest.importorskip("pinocchio")
+    from pathlib import Path
+
+    from adaptarm.experiments import load_config, replace_fields
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = replace_fields(load_config(root / "configs" / config), {"solver.t_final": 0.3, **changes})
+    return run_scenario(build_scenario(cfg))
+
+
+@pytest.mark.parametrize("config,changes", [("ur5_circle.toml", {}),  # 6-D pose, MuJoCo plant
+                                            ("panda_circle.toml", {"solver.plant": "internal"})])  # 7 joints, redundant
+def test_3d_animation_draws_the_recorded_tip(tmp_path, config, changes):
+    """Any URDF arm in 3-D: the skeleton's last point (the drawn tip) is the recorded task position
+    at every frame (1e-9 m: the same forward kinematics); frames and progress as many as frame times."""
+    from adaptarm.animate import animate_3d
+    from adaptarm.experiments import parse_config
+    from adaptarm.experiments.scenario import build_robot
+
+    res = _spatial_run(config, **changes)
+    cfg = parse_config(res.config)
+    robot = build_robot(cfg.robot, cfg.solver)
+    seen = []
+    path, tips = animate_3d(res, tmp_path / "a.gif", robot.skeleton, fps=10, speed=0.1, dpi=30,
+                            progress=lambda i, n: seen.append((i, n)))
+    frames = Image.open(path).n_frames
+    nf = int(np.floor((res.t[-1] - res.t[0]) / 0.1 * 10)) + 1  # the frame times of 0.3 s at 0.1 s per second, 10 fps
+    assert frames == tips.shape[0] == nf >= 30 and seen[-1] == (nf, nf)
+    idx = np.minimum(np.searchsorted(res.t, res.t[0] + np.arange(nf) * 0.01 - 1e-12), res.t.size - 1)
+    np.testing.assert_allclose(tips, res.x[idx, :3], atol=1e-9)
+
+
+def test_3d_animation_of_an_mjcf_arm_and_the_cli(tmp_path):
+    pytest.importorskip("mujoco")
+    from pathlib import Path
+
+    from adaptarm.animate import animate_3d
+    from adaptarm.robots.mjcf import MujocoArm
+
+    root = Path(__file__).resolve().parents[1]
+    xml = root / "tests" / "data" / "arm3.xml"
+    cfg = {"name": "arm3", "robot": {"model": "mjcf", "path": str(xml), "frame": "tip",
+                                      "joints": ["yaw", "shoulder", "elbow"], "hold": {"wrist": 0.3}},
+           "initial": {"q": [0.2, -0.6, 1.2]},
+           "reference": {"type": "circle", "center": "start", "radius": 0.04, "omega": 3.14159},
+           "controller": {"K": 100.0, "networks": {"D": {"nodes": 2}, "C": {"nodes": 2}, "G": {"nodes": 2}}},
+           "solver": {"plant": "mujoco", "t_final": 0.3}}
+    from adaptarm.experiments import parse_config
+
+    res = run_scenario(build_scenario(parse_config(cfg)))
+    arm = MujocoArm.from_file(xml, "tip", joints=["yaw", "shoulder", "elbow"], hold={"wrist": 0.3})
+    _, tips = animate_3d(res, tmp_path / "m.gif", arm.skeleton, fps=10, speed=0.1, dpi=30)
+    idx = np.minimum(np.searchsorted(res.t, res.t[0] + np.arange(tips.shape[0]) * 0.01 - 1e-12), res.t.size - 1)
+    np.testing.assert_allclose(tips, res.x[idx, :3], atol=1e-9)
+    res.save(tmp_path / "m.npz")
+    r = subprocess.run([sys.executable, "-m", "adaptarm", "animate", str(tmp_path / "m.npz"), "--out",
+                        str(tmp_path / "cli.gif"), "--fps", "5", "--dpi", "30", "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert Image.open(tmp_path / "cli.gif").n_frames == 2

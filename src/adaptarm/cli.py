@@ -166,13 +166,40 @@ def cmd_plot(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    from .animate import animate
+    from .animate import animate, animate_3d, is_planar
     from .results import load_result
 
     res = load_result(args.result)
     out = Path(args.out)
     prepare_output_dir(out.parent if str(out.parent) else ".", "--out")
-    path = animate(res, out, fps=args.fps, speed=args.speed, dpi=args.dpi)
+    bar = None
+
+    def progress(done, total):  # the bar appears with the first frame, after every check passed
+        nonlocal bar
+        if bar is None:
+            from tqdm import tqdm
+
+            bar = tqdm(total=total, desc="frames", unit="frame", leave=True)
+        bar.update(done - bar.n)
+
+    kw = dict(fps=args.fps, speed=args.speed, dpi=args.dpi, progress=None if args.quiet else progress)
+    try:
+        if is_planar(res):
+            path = animate(res, out, **kw)
+        else:  # any other arm in 3-D, its links from the robot model rebuilt from the result's config
+            from .experiments import parse_config
+            from .experiments.scenario import build_robot
+
+            if not isinstance(res.config, dict) or "robot" not in res.config:
+                raise AdaptarmError(f"animate: {args.result} records no robot config to draw the arm from")
+            cfg = parse_config(res.config)
+            robot = build_robot(cfg.robot, cfg.solver)
+            if not hasattr(robot, "skeleton"):
+                raise AdaptarmError(f"animate: cannot draw a {type(robot).__name__}")
+            path, _ = animate_3d(res, out, robot.skeleton, **kw)
+    finally:
+        if bar is not None:
+            bar.close()
     print(f"wrote {path}")
     return 0
 
@@ -390,13 +417,15 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", required=True, help="output directory for the figures")
     pl.set_defaults(func=cmd_plot)
 
-    an = sub.add_parser("animate", help="an animation of a planar arm tracking its reference (GIF or MP4)",
-                        description="Animate a saved result of a planar arm: links, reference path, tip trace.")
-    an.add_argument("result", help="a result file (.npz) of a ge1997_two_link or planar arm")
+    an = sub.add_parser("animate", help="an animation of an arm tracking its reference (GIF or MP4; 3-D for spatial arms)",
+                        description="Animate a saved result: links, reference path, tip trace (planar arms in their"
+                                    " plane, URDF and MJCF arms in 3-D).")
+    an.add_argument("result", help="a result file (.npz) written by simulate, reproduce, compare or stress")
     an.add_argument("--out", required=True, help="the animation file: .gif (Pillow) or .mp4 (needs ffmpeg)")
     an.add_argument("--fps", type=float, default=20.0, help="frames per second of video (default 20)")
     an.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of video (default 1)")
     an.add_argument("--dpi", type=int, default=80, help="resolution (default 80: 400 × 400 pixels)")
+    an.add_argument("--quiet", action="store_true", help="no progress bar")
     an.set_defaults(func=cmd_animate)
 
     sc = sub.add_parser("schema", help="the JSON Schema of a config file (for editors and validators)",

@@ -258,6 +258,16 @@ class MujocoArm(RobotModel):
     def joint_names(self) -> list[str]:
         return list(self._joint_names)
 
+    def skeleton(self, q) -> np.ndarray:
+        """World positions (m) of the base, the arm's joint anchors and the task frame at ``q``,
+        shape ``(n + 2, 3)``: the polyline an animation draws."""
+        mj, model = self._mj, self.model
+        d = self._set(q)
+        mj.mj_kinematics(model, d)
+        base = d.xpos[int(model.jnt_bodyid[self.joint_ids[0]])].copy()
+        pts = [base] + [d.xanchor[j].copy() for j in self.joint_ids] + [self._frame_pose(d)[0]]
+        return np.array(pts)
+
     def joint_types(self) -> list[str]:
         hinge = int(self._mj.mjtJoint.mjJNT_HINGE)
         return ["revolute" if int(self.model.jnt_type[j]) == hinge else "prismatic" for j in self.joint_ids]

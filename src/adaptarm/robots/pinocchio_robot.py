@@ -264,6 +264,19 @@ class PinocchioRobot(RobotModel):
         """The moving joints, in the order of q."""
         return [self.model.names[j] for j in range(1, self.model.njoints)]
 
+    def skeleton(self, q) -> np.ndarray:
+        """World positions (m) of the base, every moving joint and the task frame at ``q``: the
+        polyline an animation draws, shape ``(njoints + 1, 3)`` (a tree is drawn joint by joint in
+        Pinocchio's order)."""
+        pin = self._pin
+        data = self.data
+        q = np.asarray(q, dtype=float)
+        pin.forwardKinematics(self.model, data, q)
+        pin.updateFramePlacement(self.model, data, self.fid)
+        pts = [np.zeros(3)] + [data.oMi[j].translation.copy() for j in range(1, self.model.njoints)]
+        pts.append(data.oMf[self.fid].translation.copy())
+        return np.array(pts)
+
     def joint_types(self) -> list[str]:
         """``"revolute"`` or ``"prismatic"`` per moving joint (continuous joints are revolute here)."""
         return ["prismatic" if "P" in self.model.joints[j].shortname().replace("JointModel", "")[:1] else "revolute"

@@ -14,6 +14,9 @@ from ._io import write_figure
 from .results import SimulationResult
 
 __all__ = [
+    "path_figure",
+    "error_rows",
+    "adaptation_figure",
     "position_tracking",
     "velocity_tracking",
     "control_torques",
@@ -53,6 +56,17 @@ def _coordinates(result: SimulationResult):
     return out
 
 
+def _dot(sym: str) -> str:
+    """The time derivative's symbol with the dot on the letter, not on its subscript: ``\\dot{x}_1``."""
+    base, sep, sub = sym.partition("_")
+    return f"\\dot{{{base}}}{sep}{sub}"
+
+
+def _legend(ax, **kw):
+    """A legend beside the axes, off the data (the last period of a curve is never covered)."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=kw.pop("fontsize", 8), **kw)
+
+
 def _status_note(fig, result: SimulationResult):
     if not result.ok:
         fig.text(0.01, 0.01, f"run stopped: {result.status} — {result.message}", color="C3", fontsize=8)
@@ -67,7 +81,7 @@ def position_tracking(result: SimulationResult, title: str = "Position tracking"
         ax.plot(result.t, result.x[:, i], "C0", lw=1.2, label=f"${sym}$")
         ax.set_ylabel(f"${sym}$ ({unit})")
         _mark_events(ax, result)
-        ax.legend(loc="upper right", fontsize=8)
+        _legend(ax)
     axes[-1].set_xlabel("time (s)")
     _status_note(fig, result)
     return fig
@@ -78,23 +92,35 @@ def velocity_tracking(result: SimulationResult, title: str = "Velocity tracking"
     m = result.xdot.shape[1]
     fig, axes = _new(m, title)
     for i, (ax, (sym, unit)) in enumerate(zip(axes, _coordinates(result))):
-        ax.plot(result.t, result.xdot_d[:, i], "k--", lw=1.0, label=f"desired $\\dot{{{sym}}}^d$")
-        ax.plot(result.t, result.xdot[:, i], "C1", lw=1.2, label=f"$\\dot{{{sym}}}$")
-        ax.set_ylabel(f"$\\dot{{{sym}}}$ ({unit}/s)")
+        d = _dot(sym)
+        ax.plot(result.t, result.xdot_d[:, i], "k--", lw=1.0, label=f"desired ${d}^d$")
+        ax.plot(result.t, result.xdot[:, i], "C1", lw=1.2, label=f"${d}$")
+        ax.set_ylabel(f"${d}$ ({unit}/s)")
         _mark_events(ax, result)
-        ax.legend(loc="upper right", fontsize=8)
+        _legend(ax)
     axes[-1].set_xlabel("time (s)")
     _status_note(fig, result)
     return fig
 
 
 def control_torques(result: SimulationResult, title: str = "Control signals") -> Figure:
-    """Joint torques τ_i (Figs. 4 and 7)."""
+    """Joint torques τ_i (Figs. 4 and 7); where the actuators' limits are known (``info["torque_limits"]``)
+    the limits are drawn and the samples at a limit shaded."""
     n = result.tau.shape[1]
     fig, axes = _new(n, title)
+    limits = result.info.get("torque_limits") if isinstance(result.info, dict) else None
     for i, ax in enumerate(axes):
         ax.plot(result.t, result.tau[:, i], f"C{2 + i % 7}", lw=1.0)
         ax.set_ylabel(f"$\\tau_{i+1}$ (N·m)")
+        lim = limits[i] if limits is not None and i < len(limits) else None
+        if lim is not None and np.isfinite(lim):
+            at = np.abs(result.tau[:, i]) >= (1.0 - 1e-6) * lim
+            ax.axhline(lim, color="0.4", lw=0.6, ls="--")
+            ax.axhline(-lim, color="0.4", lw=0.6, ls="--")
+            if np.any(at):
+                ax.fill_between(result.t, 0, 1, where=at, color="C3", alpha=0.15, lw=0,
+                                transform=ax.get_xaxis_transform(), label="at the limit")
+                _legend(ax)
         _mark_events(ax, result)
     axes[-1].set_xlabel("time (s)")
     _status_note(fig, result)
@@ -121,7 +147,7 @@ def norm_comparison(result: SimulationResult, which: str, title: str | None = No
     ax.set_ylabel(f"{true_lbl} ({unit})")
     ax.set_xlabel("time (s)")
     _mark_events(ax, result)
-    ax.legend(loc="best", fontsize=9)
+    _legend(ax, fontsize=9)
     _status_note(fig, result)
     return fig
 
@@ -151,7 +177,76 @@ def tracking_error(results: dict, title: str = "Tracking error") -> Figure:
     ax = axes[0]
     error_lines(ax, results)
     ax.set_xlabel("time (s)")
-    ax.legend(loc="best", fontsize=8)
+    _legend(ax)
+    return fig
+
+
+def path_figure(result: SimulationResult, title: str = "Path") -> Figure:
+    """The tip's path x against the reference x_d in task space: 2-D for a planar task, 3-D for a
+    spatial one (the position coordinates)."""
+    k = int(result.info.get("position_dims", result.x.shape[1]))
+    fig = Figure(figsize=(6.0, 5.0))
+    FigureCanvasAgg(fig)
+    fig.suptitle(title)
+    if k >= 3:
+        ax = fig.add_subplot(projection="3d")
+        ax.plot(*result.x_d[:, :3].T, "k--", lw=0.9, label="reference $x_d$")
+        ax.plot(*result.x[:, :3].T, "C0", lw=1.0, label="tip $x$")
+        ax.plot(*result.x[:1, :3].T, "o", color="C0", ms=4, label="start")
+        ax.set_xlabel("$x_1$ (m)")
+        ax.set_ylabel("$x_2$ (m)")
+        ax.set_zlabel("$x_3$ (m)")
+        ax.legend(loc="upper left", fontsize=8)
+    else:
+        ax = fig.subplots()
+        ax.plot(result.x_d[:, 0], result.x_d[:, 1], "k--", lw=0.9, label="reference $x_d$")
+        ax.plot(result.x[:, 0], result.x[:, 1], "C0", lw=1.0, label="tip $x$")
+        ax.plot(result.x[:1, 0], result.x[:1, 1], "o", color="C0", ms=4, label="start")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("$x_1$ (m)")
+        ax.set_ylabel("$x_2$ (m)")
+        _legend(ax)
+    _status_note(fig, result)
+    return fig
+
+
+def error_rows(result: SimulationResult, title: str = "Error per task row") -> Figure:
+    """|e_i(t)| of every task row on a log scale: positions (m) and, for a pose, orientations (rad)
+    on their own axes."""
+    coords = _coordinates(result)
+    k = int(result.info.get("position_dims", result.x.shape[1]))
+    groups = [(range(k), "m")] + ([(range(k, len(coords)), "rad")] if len(coords) > k else [])
+    fig, axes = _new(len(groups), title, height=2.6)
+    e = np.abs(result.signals["e"])
+    for ax, (rows, unit) in zip(axes, groups):
+        for i in rows:
+            ax.semilogy(result.t, np.maximum(e[:, i], ERROR_FLOOR), f"C{i % 10}", lw=1.0, label=f"$|e_{{{coords[i][0]}}}|$")
+        ax.set_ylabel(f"$|e_i|$ ({unit})")
+        _mark_events(ax, result)
+        _legend(ax)
+    axes[-1].set_xlabel("time (s)")
+    _status_note(fig, result)
+    return fig
+
+
+def adaptation_figure(result: SimulationResult, title: str = "Adaptation") -> Figure:
+    """‖ŵ‖ (every network weight) and V_r = ½ rᵀ D_x r (the error part of the Lyapunov function
+    (5.9), from the plant's own D_x; log scale) over time."""
+    fig, axes = _new(2, title, height=2.4)
+    axes[0].plot(result.t, result.signals["weight_norm"], "C4", lw=1.1, label="$\\|\\hat w\\|$")
+    axes[0].set_ylabel("$\\|\\hat w\\|$")
+    vr = result.signals["V_r"]
+    if np.any(np.isfinite(vr)):
+        axes[1].semilogy(result.t, np.maximum(vr, ERROR_FLOOR), "C5", lw=1.1, label="$V_r = \\frac{1}{2} r^T D_x r$")
+    else:
+        axes[1].text(0.5, 0.5, "V_r not recorded (solver.record_analysis = false)", ha="center", va="center",
+                     transform=axes[1].transAxes, fontsize=9)
+    axes[1].set_ylabel("$V_r$ (J)")
+    for ax in axes:
+        _mark_events(ax, result)
+        _legend(ax)
+    axes[-1].set_xlabel("time (s)")
+    _status_note(fig, result)
     return fig
 
 
@@ -163,13 +258,17 @@ def save_figure(fig: Figure, path) -> Path:
 
 
 def scenario_figures(result: SimulationResult, out_dir, name: str) -> list[Path]:
-    """The standard set for one run: position, velocity, torques and the three norm comparisons."""
+    """The standard set for one run: position, velocity, torques (limits shaded), error, path, error
+    per task row, ‖ŵ‖ and V_r, and the three norm comparisons."""
     out_dir = Path(out_dir)
     made = [
         save_figure(position_tracking(result, f"{name}: position tracking"), out_dir / "position.png"),
         save_figure(velocity_tracking(result, f"{name}: velocity tracking"), out_dir / "velocity.png"),
         save_figure(control_torques(result, f"{name}: control signals"), out_dir / "torques.png"),
         save_figure(tracking_error({name: result}, f"{name}: tracking error"), out_dir / "error.png"),
+        save_figure(path_figure(result, f"{name}: path"), out_dir / "path.png"),
+        save_figure(error_rows(result, f"{name}: error per task row"), out_dir / "error_rows.png"),
+        save_figure(adaptation_figure(result, f"{name}: weights and V_r"), out_dir / "adaptation.png"),
     ]
     if np.any(np.isfinite(result.signals["Dx_hat_norm"])):
         for which in "DCG":

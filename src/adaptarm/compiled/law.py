@@ -169,9 +169,9 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
                 s += ks * (1.0 if ri > 0 else (-1.0 if ri < 0 else 0.0))
             elif switching == 1:
                 v = ri / phi_bl
-                s -= ks * (1.0 if v > 1.0 else (-1.0 if v < -1.0 else v))
+                s += ks * (1.0 if v > 1.0 else (-1.0 if v < -1.0 else v))
             else:
-                s += ks * math.tanh(ri / phi_bl)
+                s -= ks * math.tanh(ri / phi_bl)
         sig[SIG_F, i] = s  # (5.4)
     for jj in range(n):
         s = 0.0

@@ -334,9 +334,9 @@ def sweep_figures(out_dir: Path, cfg: SweepConfig, records: list[dict]) -> list[
                 ax.legend()
             else:
                 ax.plot(xs[order], ys[order], "C0-o", ms=3)
-            ax.set_xlabel(f)
-            ax.set_ylabel(pl.metric)
-            if xs.min() > 0 and xs.max() / xs.min() > 20:
+            ax.set_xlabel(_label(f))
+            ax.set_ylabel(_metric_label(pl.metric))
+            if _log_axis(cfg, f, xs):
                 ax.set_xscale("log")
         else:
             fx, fy = pl.fields
@@ -358,11 +358,15 @@ def sweep_figures(out_dir: Path, cfg: SweepConfig, records: list[dict]) -> list[
                 ax.set_xticks(range(len(ux)), [f"{u:g}" for u in ux])
                 ax.set_yticks(range(len(uy)), [f"{u:g}" for u in uy])
                 averaged = any(len(zl) > 1 for zl in cells.values())
-            else:
+            else:  # scattered samples: on the axes' own scale (logarithmic where they were sampled so)
                 im = ax.scatter(xs, ys, c=zs, cmap="viridis", s=12)
-            fig.colorbar(im, ax=ax, label=pl.metric)
-            ax.set_xlabel(fx)
-            ax.set_ylabel(fy)
+                if _log_axis(cfg, fx, xs):
+                    ax.set_xscale("log")
+                if _log_axis(cfg, fy, ys):
+                    ax.set_yscale("log")
+            fig.colorbar(im, ax=ax, label=_metric_label(pl.metric))
+            ax.set_xlabel(_label(fx))
+            ax.set_ylabel(_label(fy))
         note = " (mean over the other swept fields)" if len(pl.fields) == 2 and averaged else ""
         ax.set_title(f"{cfg.name}: {pl.metric}{note}", fontsize=10)
         fig.tight_layout()
@@ -373,6 +377,62 @@ def sweep_figures(out_dir: Path, cfg: SweepConfig, records: list[dict]) -> list[
             fig.savefig(tmp, dpi=110)
         made.append(p)
     return made
+
+
+def _log_axis(cfg, field: str, values) -> bool:
+    """A swept field's axis is logarithmic when it was sampled in log(value), or its positive values
+    span more than a factor of 20."""
+    for prm in getattr(cfg, "parameters", []):
+        if getattr(prm, "field", None) == field and getattr(prm, "log", False):
+            return True
+    v = np.asarray(values, dtype=float)
+    return bool(v.size and v.min() > 0 and v.max() / v.min() > 20)
+
+
+def field_unit(field: str) -> str:
+    """The unit of a scenario field, from its documentation in the schema (``"[N·s/m per task row] …"``)."""
+    import re
+    import typing
+
+    from pydantic import BaseModel
+
+    from .config import ControllerConfig, ScenarioConfig
+
+    model = ScenarioConfig
+    parts = [p for p in field.split(".") if not p.isdigit()]
+    desc = ""
+    for i, name in enumerate(parts):
+        f = model.model_fields.get(name) if model is not None else None
+        if f is None:
+            return ""
+        desc = f.description or ""
+        nxt = None
+        for tp in [f.annotation, *typing.get_args(f.annotation)]:
+            for cand in [tp, *typing.get_args(tp)]:
+                if isinstance(cand, type) and issubclass(cand, BaseModel):
+                    nxt = cand
+                    break
+            if nxt is not None:
+                break
+        if name == "controller":
+            nxt = ControllerConfig
+        model = nxt
+    m = re.match(r"\[([^\]]+)\]", desc)
+    return m.group(1) if m else ""
+
+
+def _label(field: str) -> str:
+    unit = field_unit(field)
+    return f"{field} ({unit})" if unit else field
+
+
+_METRIC_UNITS = {"rms_error": "m", "max_error": "m", "final_error": "m", "gx_final_relative_error": "",
+                 "final_weight_norm": "", "rms_position_after_settle": "m", "max_torque": "N·m", "rms_torque": "N·m"}
+
+
+def _metric_label(metric: str) -> str:
+    unit = next((u for k, u in _METRIC_UNITS.items() if metric.startswith(k)), "")
+    return f"{metric} ({unit})" if unit else metric
 
 
 class SweepInterrupted(KeyboardInterrupt):

@@ -95,6 +95,8 @@ class CoSimRK4:
                               state_bound=float(p.state_bound), config=p.config, faults=p.faults, progress=p.progress,
                               record_analysis=p.record_analysis)
         res.info["position_dims"] = int(self.plant.position_dims)
+        if p.faults is not None and p.faults.tau_max is not None:
+            res.info["torque_limits"] = [float(v) for v in self.tau_max]
         return res
 
     # ------------------------------------------------------------ the numpy path
@@ -211,8 +213,11 @@ class CoSimRK4:
         return self.y
 
     def info(self) -> dict:
-        return {"method": self.method, "mode": "continuous", "dt": self.dt, "rhs_evaluations": self.counts["rhs"],
-                "steps": self.counts["steps"], "position_dims": int(self.plant.position_dims)}
+        out = {"method": self.method, "mode": "continuous", "dt": self.dt, "rhs_evaluations": self.counts["rhs"],
+               "steps": self.counts["steps"], "position_dims": int(self.plant.position_dims)}
+        if self.p.faults.tau_max is not None:
+            out["torque_limits"] = [float(v) for v in self.tau_max]
+        return out
 
 
 class ZOH:
@@ -389,4 +394,11 @@ class ZOH:
             out["backend_note"] = self.stepper.fallback_reason
         if hasattr(plant, "physics_dt"):
             out["physics_dt"] = float(plant.physics_dt)
+        limits = np.asarray(self.tau_max, dtype=float) if self.p.faults.tau_max is not None else None
+        plant_limits = getattr(plant, "torque_limits", None)
+        if plant_limits is not None:
+            pl = np.asarray(plant_limits, dtype=float)
+            limits = pl if limits is None else np.minimum(limits, pl)
+        if limits is not None and np.any(np.isfinite(limits)):
+            out["torque_limits"] = [float(v) if np.isfinite(v) else None for v in limits]
         return out

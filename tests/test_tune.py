@@ -71,8 +71,9 @@ def test_repeated_tune_continues_the_study_and_best_toml_runs(tmp_path):
     assert (out / "history.png").stat().st_size > 5_000
     best = load_config(out / "best.toml")  # runs as is
     res = run_scenario(build_scenario(best))
-    m = objective_value(res, (1.0, 2.0), None, 0.01, 0.0)
+    m = objective_value(res, (1.0, 2.0), None, 0.01, 0.0, run_weight=1.0, settle_time=1.0)
     assert m["objective"] == pytest.approx(s2["best_value"], rel=1e-9)  # the run reproduces the trial
+    assert all(r["rms_error_run"] for r in rows if r["state"] == "complete")  # the run part is in the table
     done = [r for r in rows if r["state"] == "complete"]
     assert min(float(r["objective"]) for r in done) == pytest.approx(s2["best_value"], rel=1e-5)
     assert best.controller.K == pytest.approx([s2["best_params"]["K_position"]] * 2)
@@ -146,6 +147,12 @@ def test_objective_parts():
     assert m["rms_error"] == pytest.approx(0.01)
     assert m["saturated_fraction"] == pytest.approx(np.mean(t < 0.5))
     assert m["objective"] == pytest.approx(0.01 + 0.1 * np.mean(t < 0.5) + 0.001 * 5.0)
+    # the default objective of adaptarm tune counts the transient too: here the window hides a 1 m
+    # error over [0, 1) s, which the run part after a 0.5 s settling time sees
+    w = objective_value(res, (1.0, 2.0), None, 0.0, 0.0, run_weight=1.0, settle_time=0.5)
+    run = np.sqrt(np.mean(err[t >= 0.5] ** 2))
+    assert w["rms_error_run"] == pytest.approx(run) and w["objective"] == pytest.approx(0.01 + run)
+    assert w["objective"] > 10 * m["rms_error"]
 
 
 def test_best_toml_is_toml_with_the_tune_table(tmp_path):

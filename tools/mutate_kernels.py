@@ -9,6 +9,7 @@ project's cache is never polluted, and the file is restored afterwards whatever 
 
     python tools/mutate_kernels.py            # all mutants, prints a table, exit 1 if any survives
     python tools/mutate_kernels.py --list     # the mutants only
+    python tools/mutate_kernels.py --only null   # the mutants whose name contains "null"
 
 Takes about a minute per mutant on a 2-core machine (the kernels recompile each time).
 """
@@ -103,12 +104,17 @@ def run(selected: list[tuple[str, str, str]]) -> int:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--list", action="store_true", help="list the mutants and exit")
+    p.add_argument("--only", default=None, metavar="TEXT", help="only the mutants whose name contains TEXT")
     args = p.parse_args()
+    chosen = [m for m in MUTANTS if args.only is None or args.only in m[0]]
     if args.list:
-        for name, old, new in MUTANTS:
+        for name, old, new in chosen:
             print(f"- {name}: `{old.strip()}` → `{new.strip()}`")
         return 0
-    return run(MUTANTS)
+    if not chosen:
+        print(f"no mutant's name contains {args.only!r}", file=sys.stderr)
+        return 2
+    return run(chosen)
 
 
 if __name__ == "__main__":

@@ -558,6 +558,12 @@ class TuneConfig(StrictModel):
     """[m/(N·m)] Objective penalty per N·m of peak joint torque."""
     orientation_weight: NonNegativeFloat = 0.1
     """[m/rad] Weight of a pose task's rms orientation error in the objective."""
+    run_weight: NonNegativeFloat = 1.0
+    """Weight of the rms error over the whole run after settle_time (the transient counts; 0: the window alone)."""
+    window_weight: NonNegativeFloat = 1.0
+    """Weight of the rms error over the objective window."""
+    settle_time: NonNegativeFloat = 1.0
+    """[s] The run part of the objective starts here."""
     seed: int = 0
     """Seed of the TPE sampler."""
 

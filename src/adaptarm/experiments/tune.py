@@ -2,12 +2,15 @@
 
 The search runs the scenario again and again with sampled gains and minimises
 
-.. math:: J = \\mathrm{rms}_{[t_a, t_b]}\\|e_p\\| + w_o\\,\\mathrm{rms}_{[t_a, t_b]}\\|e_o\\|
-          + w_s\\,f_{sat} + w_\\tau\\,\\max|\\tau|,
+.. math:: J = \\sum_{W \\in \\{\\text{run}, \\text{window}\\}} w_W\\,\\big(\\mathrm{rms}_W\\|e_p\\|
+          + w_o\\,\\mathrm{rms}_W\\|e_o\\|\\big) + w_s\\,f_{sat} + w_\\tau\\,\\max|\\tau|,
 
 the rms task-position error (m) and, for a pose task, the rms orientation error (rad) over the
-objective window (default: from the last event, or from the middle of the run when there is
-none, to the end), the fraction of control samples with a saturated actuator (``f_sat``) and the
+whole run after the settling time (``run``: from ``settle_time``, 1 s by default, to the end —
+so the transient counts and ``best.toml`` is good everywhere, not only after the payload) and
+over the objective window (``window``: default from the last event, or from the middle of the run
+when there is none, to the end), weighted by ``run_weight`` and ``window_weight`` (1 and 1;
+``run_weight = 0`` is the window-only objective of version 0.2.0.dev0), the fraction of control samples with a saturated actuator (``f_sat``) and the
 peak torque (N·m), with the weights of the ``[tune]`` table (``orientation_weight`` 0.1 m/rad by
 default: without it a pose task's search gives up the orientation to win millimetres). A trial whose sampled-data margin is gone (:mod:`adaptarm.stability`) is pruned before it
 runs; one that diverges stops as soon as |q| or |q̇| passes 100 (rad, rad/s) and is pruned. In
@@ -121,8 +124,8 @@ def tune_space(cfg_dict: dict, m: int, k: int, defaults: dict | None = None) -> 
             raise ConfigError(f"tune.ranges.{name}", f"a log-scale range needs low > 0 and high > 0, got [{lo}, {hi}]")
         if lo >= hi:
             raise ConfigError(f"tune.ranges.{name}", f"low {lo} must be below high {hi}")
-    options = {k2: table[k2] for k2 in ("window", "saturation_weight", "torque_weight", "orientation_weight", "seed")
-               if k2 in table}
+    options = {k2: table[k2] for k2 in ("window", "saturation_weight", "torque_weight", "orientation_weight", "seed",
+                                        "run_weight", "window_weight", "settle_time") if k2 in table}
     return space, options
 
 
@@ -180,26 +183,33 @@ def _apply(base: dict, params: dict, m: int, k: int) -> dict:
 
 
 def objective_value(res, window, limits, saturation_weight: float, torque_weight: float,
-                    orientation_weight: float = 0.1) -> dict:
-    """The objective of the module docstring and its parts for one finished run."""
+                    orientation_weight: float = 0.1, *, run_weight: float = 0.0, window_weight: float = 1.0,
+                    settle_time: float = 1.0) -> dict:
+    """The objective of the module docstring and its parts for one finished run (``run_weight = 0``:
+    the window alone)."""
     t, err = res.t, res.error_norm
-    sel = (t >= window[0]) & (t <= window[1])
-    rms = float(np.sqrt(np.mean(err[sel] ** 2))) if np.any(sel) else float("nan")
     e = getattr(res, "e", None)
     k = int(getattr(res, "info", {}).get("position_dims", 0) or 0) if e is not None else 0
-    if e is not None and k and e.shape[1] > k and np.any(sel):
-        rms_o = float(np.sqrt(np.mean(np.sum(e[sel, k:] ** 2, axis=1))))
-    else:
-        rms_o = 0.0
+
+    def rms_pair(sel):
+        p = float(np.sqrt(np.mean(err[sel] ** 2))) if np.any(sel) else float("nan")
+        o = float(np.sqrt(np.mean(np.sum(e[sel, k:] ** 2, axis=1)))) if (
+            e is not None and k and e.shape[1] > k and np.any(sel)) else 0.0
+        return p, o
+
+    rms, rms_o = rms_pair((t >= window[0]) & (t <= window[1]))
+    rms_run, rms_o_run = rms_pair(t >= settle_time) if run_weight else (float("nan"), 0.0)
     tau = np.abs(res.tau)
     if limits is not None:
         sat = float(np.mean(np.any(tau >= np.asarray(limits) * (1 - 1e-9), axis=1)))
     else:
         sat = 0.0
     peak = float(np.nanmax(tau)) if tau.size else float("nan")
-    value = rms + orientation_weight * rms_o + saturation_weight * sat + torque_weight * peak
-    return {"objective": value, "rms_error": rms, "rms_orientation_error": rms_o, "saturated_fraction": sat,
-            "peak_torque": peak}
+    value = window_weight * (rms + orientation_weight * rms_o) + saturation_weight * sat + torque_weight * peak
+    if run_weight:
+        value += run_weight * (rms_run + orientation_weight * rms_o_run)
+    return {"objective": value, "rms_error": rms, "rms_orientation_error": rms_o, "rms_error_run": rms_run,
+            "rms_orientation_error_run": rms_o_run, "saturated_fraction": sat, "peak_torque": peak}
 
 
 def _fingerprint(base: dict, space: dict) -> str:
@@ -216,6 +226,9 @@ class _Runner:
         self.w_sat = float(options.get("saturation_weight", 0.01))
         self.w_tau = float(options.get("torque_weight", 0.0))
         self.w_rot = float(options.get("orientation_weight", 0.1))
+        self.w_run = float(options.get("run_weight", 1.0))
+        self.w_win = float(options.get("window_weight", 1.0))
+        self.settle = float(options.get("settle_time", 1.0))
 
     def __call__(self, trial):
         optuna = _optuna()
@@ -240,7 +253,8 @@ class _Runner:
             trial.set_user_attr("pruned_because", f"{res.status}: {res.message}"[:300])
             trial.report(PRUNED_VALUE, 0)
             raise optuna.TrialPruned(res.status)
-        parts = objective_value(res, self.window, self.limits, self.w_sat, self.w_tau, self.w_rot)
+        parts = objective_value(res, self.window, self.limits, self.w_sat, self.w_tau, self.w_rot,
+                                run_weight=self.w_run, window_weight=self.w_win, settle_time=self.settle)
         for key, v in parts.items():
             trial.set_user_attr(key, v)
         if not math.isfinite(parts["objective"]):
@@ -391,7 +405,10 @@ def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: s
         limits = None
     out = Path(out_dir)
     url = storage or f"sqlite:///{(out / STUDY_FILE).resolve()}"
-    fp = _fingerprint(base, space)
+    # the objective's definition is part of the study: trials scored another way are not mixed in
+    objective = {key: options.get(key) for key in ("window", "saturation_weight", "torque_weight", "orientation_weight",
+                                                    "run_weight", "window_weight", "settle_time")}
+    fp = _fingerprint(base, {**space, "__objective__": [objective, list(window)]})
     name = f"{cfg.name}"
     if storage is None and (out / STUDY_FILE).exists():
         head = (out / STUDY_FILE).read_bytes()[:16]
@@ -466,13 +483,14 @@ def _write_outputs(study, base, m, k, out: Path, wall: float, before: int, raw: 
     names = sorted({p for t in trials for p in t.params})
     with atomic_path(out / "trials.csv") as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["number", "state", "objective", "rms_error", "rms_orientation_error", "saturated_fraction",
-                    "peak_torque", "wall_s", *names, "note"])
+        w.writerow(["number", "state", "objective", "rms_error", "rms_orientation_error", "rms_error_run",
+                    "rms_orientation_error_run", "saturated_fraction", "peak_torque", "wall_s", *names, "note"])
         for t in trials:
             ua = t.user_attrs
             w.writerow([t.number, t.state.name.lower(), "" if t.value is None else f"{t.value:.6g}",
                         *(f"{ua[c]:.6g}" if isinstance(ua.get(c), float) else "" for c in
-                          ("rms_error", "rms_orientation_error", "saturated_fraction", "peak_torque", "wall_s")),
+                          ("rms_error", "rms_orientation_error", "rms_error_run", "rms_orientation_error_run",
+                           "saturated_fraction", "peak_torque", "wall_s")),
                         *(f"{t.params[p]:.6g}" if p in t.params else "" for p in names), ua.get("pruned_because", "")])
     summary = {"trials": len(trials), "added": len(trials) - before, "complete": len(complete),
                "pruned": sum(t.state == optuna.trial.TrialState.PRUNED for t in trials),
@@ -494,7 +512,14 @@ def _write_outputs(study, base, m, k, out: Path, wall: float, before: int, raw: 
 
             ax = plot_optimization_history(study)
             fig = ax.figure
-            ax.set_ylabel("objective (m)")
+            for key, label, style in (("rms_error_run", "rms error after settling (run part)", "C2."),
+                                      ("rms_error", "rms error in the window", "C3.")):
+                pts = [(t.number, t.user_attrs[key]) for t in complete
+                       if isinstance(t.user_attrs.get(key), float) and math.isfinite(t.user_attrs[key])]
+                if pts:
+                    ax.plot(*zip(*pts), style, ms=4, label=label)
+            ax.legend(fontsize=7)
+            ax.set_ylabel("objective and its parts (m)")
             ax.set_yscale("log")
             fig.tight_layout()
             with atomic_path(out / "history.png", suffix=".png") as tmp:

@@ -186,3 +186,15 @@ def test_trials_whose_margin_is_gone_are_pruned_before_they_run(tmp_path):
     rows = _rows(out)
     assert len(rows) == 3
     assert all(r["state"] == "pruned" and "sampled-data margin gone" in r["note"] for r in rows), rows
+
+
+def test_progress_with_workers(tmp_path):
+    """--workers 2: progress is reported while the workers run (from the study's finished trials),
+    not only at the end, and reaches the number of trials."""
+    cfg, out = _config(tmp_path), tmp_path / "w"
+    out.mkdir()
+    seen = []
+    s = run_tune(cfg, out, 6, workers=2, progress=lambda done, total: seen.append((done, total)))
+    assert s["added"] == 6 and len(seen) >= 2 and seen[-1] == (6, 6)  # workers take seconds to start: several reports
+    assert all(total == 6 and 0 <= done <= 6 for done, total in seen)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)  # never goes back

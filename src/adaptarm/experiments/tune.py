@@ -447,11 +447,27 @@ def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: s
         from concurrent.futures import ProcessPoolExecutor
         import multiprocessing as mp
 
+        from concurrent.futures import FIRST_EXCEPTION, wait
+
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            list(pool.map(_worker, _jobs(job, trials, workers, seed + before)))
+            futures = [pool.submit(_worker, j) for j in _jobs(job, trials, workers, seed + before)]
+            while True:  # the workers write to the study: its finished trials are the progress
+                _, pending = wait(futures, timeout=1.0, return_when=FIRST_EXCEPTION)
+                if progress is not None:
+                    progress(min(trials, _finished(study) - before), trials)
+                if not pending or any(f.done() and f.exception() is not None for f in futures):
+                    break
+            for f in futures:
+                f.result()
     wall = time.perf_counter() - t0
     study = optuna.load_study(study_name=name, storage=_storage(optuna, url))
     return _write_outputs(study, base, m, k, out, wall, before, raw)
+
+
+def _finished(study) -> int:
+    """Trials of the study that have ended (complete, pruned or failed), read from its storage."""
+    running = _optuna().trial.TrialState.RUNNING
+    return sum(t.state != running for t in study.get_trials(deepcopy=False))
 
 
 def _jobs(job: tuple, trials: int, n: int, seed: int) -> list[tuple]:

@@ -254,7 +254,7 @@ def null_space_torque(q, qd, ctl, cw):
     for jj in range(n):
         s = sig[SIG_T0, jj]
         for i in range(m):
-            s -= 0.0 * J[i, jj] * sig[SIG_NSC, i]
+            s -= J[i, jj] * sig[SIG_NSC, i]
         sig[SIG_TAU, jj] += s
 
 

@@ -150,6 +150,75 @@ def _latency(steps: int) -> dict:
             "step_speedup_2link": float(np.median(slow) / np.median(fast))}
 
 
+_C_HARNESS = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "adaptarm_controller.h"
+static int cmp(const void *a, const void *b) { double d = *(const double *)a - *(const double *)b; return (d > 0) - (d < 0); }
+int main(int argc, char **argv)
+{
+    long steps = argc > 1 ? atol(argv[1]) : 100000, i;
+    double *us = malloc(sizeof(double) * (size_t)steps), q[ADAPTARM_N], qd[ADAPTARM_N], xd[ADAPTARM_M], vd[ADAPTARM_M],
+           ad[ADAPTARM_M], tau[ADAPTARM_N], x0[ADAPTARM_M], J[ADAPTARM_M * ADAPTARM_N], w = 2 * 3.141592653589793 * 0.5,
+           sink = 0.0;
+    adaptarm_state s;
+    int j;
+    adaptarm_init(&s);
+    for (j = 0; j < ADAPTARM_N; ++j) q[j] = 0.7;
+    adaptarm_kinematics(q, x0, J);
+    for (i = -200; i < steps; ++i) {  /* a 0.5 Hz sway of every joint and a circle: every call new */
+        struct timespec a, b;
+        double t = (i + 200) * 1e-3;
+        for (j = 0; j < ADAPTARM_N; ++j) {
+            q[j] = 0.7 + 0.3 * sin(w * t + j);
+            qd[j] = 0.3 * w * cos(w * t + j);
+        }
+        for (j = 0; j < ADAPTARM_M; ++j) { xd[j] = x0[j]; vd[j] = 0.0; ad[j] = 0.0; }
+        xd[0] += 0.04 * cos(w * t); xd[1] += 0.04 * sin(w * t);
+        vd[0] = -0.04 * w * sin(w * t); vd[1] = 0.04 * w * cos(w * t);
+        ad[0] = -0.04 * w * w * cos(w * t); ad[1] = -0.04 * w * w * sin(w * t);
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        adaptarm_step(&s, q, qd, xd, vd, ad, tau);
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        sink += tau[0];
+        if (i >= 0) us[i] = (b.tv_sec - a.tv_sec) * 1e6 + (b.tv_nsec - a.tv_nsec) * 1e-3;
+    }
+    qsort(us, (size_t)steps, sizeof(double), cmp);
+    printf("%.6g %.6g %.3g\n", us[steps / 2], us[(long)(0.99 * (steps - 1))], sink);
+    free(us);
+    return 0;
+}
+"""
+
+
+def _exported_c(steps: int) -> dict:
+    """The C99 export of the paper's controller (2-link, 100/200/100 nodes): its ``adaptarm_step``
+    timed in C along a moving trajectory (``cc -O2``), median and p99 — no Python in the loop."""
+    import shutil
+    import subprocess
+    import tempfile
+
+    from .controllers.export_c import export_c
+    from .experiments import build_scenario, ge1997_config
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        return {"exported_c_step_us_median_2link": None, "exported_c_step_us_median_2link_note": "no C compiler on the PATH"}
+    ctl = build_scenario(ge1997_config(2)).controller
+    with tempfile.TemporaryDirectory() as tmp:
+        _, c = export_c(ctl, tmp, 1e-3)
+        main = Path(tmp) / "bench.c"
+        main.write_text(_C_HARNESS)
+        exe = Path(tmp) / "bench"
+        subprocess.run([cc, "-std=c99", "-O2", "-I", tmp, str(main), str(c), "-lm", "-o", str(exe)], check=True,
+                       capture_output=True)
+        med, p99, _ = subprocess.run([str(exe), str(steps)], check=True, capture_output=True, text=True).stdout.split()
+    return {"exported_c_step_us_median_2link": float(med), "exported_c_step_us_p99_2link": float(p99)}
+
+
 def _ur5_controller():
     from .controllers import RBFTaskSpaceController
     from .rbf import make_network
@@ -345,6 +414,8 @@ def _table(res: dict) -> str:
                ("lhs_case2_speedup", "(over numpy, same run)", lambda v: True),
                ("lhs_case2_max_abs_diff", "≤ 1e-9", lambda v: v <= 1e-9),
                ("step_us_median_2link", "≤ 10 µs", lambda v: v <= 10), ("step_us_p99_2link", "≤ 30 µs", lambda v: v <= 30),
+               ("exported_c_step_us_median_2link", "(reported: the C export's step, timed in C)", lambda v: True),
+               ("exported_c_step_us_p99_2link", "(reported)", lambda v: True),
                ("step_us_median_ur5", "≤ 6 µs (moving q)", lambda v: v <= 6),
                ("step_us_p99_ur5", "≤ 25 µs (moving q)", lambda v: v <= 25),
                ("step_us_median_panda", "≤ 8 µs (moving q)", lambda v: v <= 8)]
@@ -428,6 +499,8 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
          lambda: _lhs_case2(c2, n2)),
         (f"real-time step, 2-link: {20_000 if quick else 200_000:,} steps per path",
          lambda: _latency(20_000 if quick else 200_000)),
+        (f"the C99 export's step, 2-link, timed in C: {20_000 if quick else 200_000:,} steps",
+         lambda: _exported_c(20_000 if quick else 200_000)),
         (f"real-time step along a moving trajectory, UR5 and Panda (compiled spatial chain): {5_000 if quick else 50_000:,} steps per path",
          lambda: _latency_ur5(5_000 if quick else 50_000)),
         (f"ur5_circle in MuJoCo and on the own plant, compiled and numpy, ×{ra}", lambda: _real_arms(ra)),

@@ -4,8 +4,9 @@ mutmut 3 does not mutate decorated functions, and every kernel is ``@njit``, so 
 for the kernels what mutmut does elsewhere: it applies one source mutation at a time — each a
 change that a wrong port of an equation would make (a flipped sign, a dropped term, a swapped
 index, an off-by-one) — runs the tests that pin the compiled path to the numpy reference, and
-reports which mutants the suite kills. Each mutant compiles into its own numba cache, so the
-project's cache is never polluted, and the file is restored afterwards whatever happens.
+reports which mutants the suite kills. The mutants are applied to a copy of the repository in a
+temporary folder (its ``src`` first on ``PYTHONPATH``), never to the working tree, and each compiles
+into its own numba cache, so neither the sources nor the project's cache can be left mutated.
 
     python tools/mutate_kernels.py            # all mutants, prints a table, exit 1 if any survives
     python tools/mutate_kernels.py --list     # the mutants only
@@ -74,28 +75,39 @@ def home(text: str):
     return next(iter(found)) if len(found) == 1 and sum(found.values()) == 1 else None
 
 
+def _copy_of_the_repository(dest: Path) -> Path:
+    """The sources, tests, configs and examples copied to ``dest``: mutants are applied there, so
+    the working tree is never changed (a killed run leaves nothing behind to be committed)."""
+    import shutil
+
+    for part in ("src", "tests", "configs", "examples", "tools"):
+        shutil.copytree(ROOT / part, dest / part, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for name in ("pyproject.toml", "README.md", "mkdocs.yml"):
+        if (ROOT / name).exists():
+            shutil.copy2(ROOT / name, dest / name)
+    return dest
+
+
 def run(selected: list[tuple[str, str, str]]) -> int:
-    originals = {f: f.read_text() for f in KERNEL_FILES}
     for name, old, _ in selected:
         if home(old) is None:
             print(f"mutant {name!r}: its text occurs {sum(occurrences(old).values())} times in the kernels; fix the list")
             return 2
     rows = []
-    try:
+    with tempfile.TemporaryDirectory() as work:
+        copy = _copy_of_the_repository(Path(work) / "repo")
+        originals = {f: f.read_text() for f in KERNEL_FILES}
         for i, (name, old, new) in enumerate(selected, 1):
             f = home(old)
-            for g, text in originals.items():
-                g.write_text(text.replace(old, new) if g == f else text)
+            for g, text in originals.items():  # the copy's module: one mutant at a time
+                (copy / g.relative_to(ROOT)).write_text(text.replace(old, new) if g == f else text)
             with tempfile.TemporaryDirectory() as cache:
-                env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+                env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(copy / "src")}
                 r = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *TESTS],
-                                   cwd=ROOT, env=env, capture_output=True, text=True)
+                                   cwd=copy, env=env, capture_output=True, text=True)
             killed = r.returncode != 0
             rows.append((name, killed))
             print(f"[{i}/{len(selected)}] {'killed  ' if killed else 'SURVIVED'}  {name}", flush=True)
-    finally:
-        for g, text in originals.items():
-            g.write_text(text)
     survived = [n for n, k in rows if not k]
     print(f"\n{len(rows) - len(survived)} killed, {len(survived)} survived of {len(rows)} kernel mutants")
     return 1 if survived else 0

@@ -171,7 +171,7 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
                 v = ri / phi_bl
                 s += ks * (1.0 if v > 1.0 else (-1.0 if v < -1.0 else v))
             else:
-                s -= ks * math.tanh(ri / phi_bl)
+                s += ks * math.tanh(ri / phi_bl)
         sig[SIG_F, i] = s  # (5.4)
     for jj in range(n):
         s = 0.0

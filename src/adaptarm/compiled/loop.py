@@ -356,7 +356,7 @@ def consistent_inverse(J, D, pm):
     Lam = pm[M_CX, :m, :m]
     if not inverse(A, Lam, pm[M_COND, :m, :m]):
         return False
-    matmul(Y, A, pm[M_JI, :n, :m], False)
+    matmul(Y, Lam, pm[M_JI, :n, :m], False)
     return True
 
 

@@ -15,8 +15,9 @@ of a chosen frame:
   the orientation rows of :math:`J` are ``Jlog3 · J_local,angular``. The coordinates are regular
   for :math:`\|\phi\| < \pi`.
 
-:math:`\dot J` is the central difference of :math:`J` along :math:`\dot q` (step 1e-6 rad: error ~1e-9;
-it is used only for the analysis quantities :math:`D_x, C_x`).
+:math:`\dot J`: its position rows analytic (Pinocchio's frame Jacobian time variation), a pose's
+orientation rows the central difference of :math:`J` along :math:`\dot q` (step 1e-6 rad: error
+~1e-9); it is used only for the analysis quantities :math:`D_x, C_x`.
 
 The paper's controller needs a square Jacobian. A redundant arm (Panda: 7 joints and 2 fingers)
 is made square by locking joints at given values (``lock = {"panda_joint7": 0.0, …}``): the URDF
@@ -248,9 +249,22 @@ class PinocchioRobot(RobotModel):
         return self._kinematics_at(q)[1].copy()
 
     def jacobian_dot(self, q, qd, h: float = 1e-6):
+        """:math:`\\dot J`: the position rows analytic (``getFrameJacobianTimeVariation``, the time
+        derivative of the LOCAL_WORLD_ALIGNED linear rows); a pose task's orientation rows, which
+        hold J_log, by a central difference along q̇ (step ``h``)."""
+        pin = self._pin
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        data = self.data
+        pin.computeJointJacobiansTimeVariation(self.model, data, q, qd)
+        pin.updateFramePlacements(self.model, data)
+        dJ = pin.getFrameJacobianTimeVariation(self.model, data, self.fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        if self.task == "planar":
+            return dJ[:2].copy()
+        if self.task == "position":
+            return dJ[:3].copy()
         # the two nearby configurations are not kept: they would evict q itself from the cache
-        return (self._kinematics_at(q + h * qd, keep=False)[1] - self._kinematics_at(q - h * qd, keep=False)[1]) / (2 * h)
+        rows = (self._kinematics_at(q + h * qd, keep=False)[1][3:] - self._kinematics_at(q - h * qd, keep=False)[1][3:]) / (2 * h)
+        return np.vstack([dJ[:3], rows])
 
     @property
     def position_dims(self) -> int:

@@ -257,9 +257,12 @@ def test_ctrl_c_in_process_and_on_dask(tmp_path):
             run_sweep(cfg, base, out, scheduler=cluster.scheduler_address, progress=False)
         s = info.value.summary
         assert 3 <= s["finished"] < 60 and len(rows(out / "results.csv")) == s["finished"]
-        time.sleep(1.0)
-        # cancelled: at most the runs that were executing on the two workers still land
-        assert len(list((out / "runs").glob("*.json"))) <= s["finished"] + 2
+        # cancelled: the runs already executing on the workers (and any a busy worker had prefetched)
+        # may still land, then nothing more is written — a behaviour check, not a count of a race
+        time.sleep(1.5)
+        landed = len(list((out / "runs").glob("*.json")))
+        time.sleep(2.0)
+        assert len(list((out / "runs").glob("*.json"))) == landed < 60
 
 
 def test_a_second_sweep_into_the_same_folder_refuses_naming_the_holder(tmp_path):

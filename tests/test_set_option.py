@@ -41,8 +41,10 @@ def test_sweep_set_changes_every_point(tmp_path):
 def test_tune_set(tmp_path):
     pytest.importorskip("optuna")
     out = tmp_path / "t"
+    # one parameter in a narrow range: both trials complete whatever the sampler draws
     assert main(["tune", str(ROOT / "configs" / "ge1997_case2.toml"), "--trials", "2", "--out", str(out), "--quiet",
-                 "--set", "solver.t_final=0.5", "--set", "events=[]", "--set", "tune.window=[0.2, 0.5]"]) == 0
+                 "--set", "solver.t_final=0.5", "--set", "events=[]", "--set", "tune.window=[0.2, 0.5]",
+                 "--set", 'tune.parameters=["K_position"]', "--set", "tune.ranges={K_position = [8.0, 12.0]}"]) == 0
     best = (out / "best.toml").read_text()
     assert "t_final = 0.5" in best
 

@@ -563,7 +563,7 @@ class TuneConfig(StrictModel):
     window_weight: NonNegativeFloat = 1.0
     """Weight of the rms error over the objective window."""
     settle_time: NonNegativeFloat = 1.0
-    """[s] The run part of the objective starts here."""
+    """[s] The run part of the objective starts here (or at the window's start, if that is earlier)."""
     seed: int = 0
     """Seed of the TPE sampler."""
 

@@ -6,7 +6,8 @@ The search runs the scenario again and again with sampled gains and minimises
           + w_o\\,\\mathrm{rms}_W\\|e_o\\|\\big) + w_s\\,f_{sat} + w_\\tau\\,\\max|\\tau|,
 
 the rms task-position error (m) and, for a pose task, the rms orientation error (rad) over the
-whole run after the settling time (``run``: from ``settle_time``, 1 s by default, to the end —
+whole run after the settling time (``run``: from ``settle_time``, 1 s by default, or from the
+window's start if that is earlier, to the end —
 so the transient counts and ``best.toml`` is good everywhere, not only after the payload) and
 over the objective window (``window``: default from the last event, or from the middle of the run
 when there is none, to the end), weighted by ``run_weight`` and ``window_weight`` (1 and 1;
@@ -228,7 +229,9 @@ class _Runner:
         self.w_rot = float(options.get("orientation_weight", 0.1))
         self.w_run = float(options.get("run_weight", 1.0))
         self.w_win = float(options.get("window_weight", 1.0))
-        self.settle = float(options.get("settle_time", 1.0))
+        # the run part starts at the settling time, or at the window's start if that is earlier (a
+        # short run has samples after it)
+        self.settle = min(float(options.get("settle_time", 1.0)), float(window[0]))
 
     def __call__(self, trial):
         optuna = _optuna()

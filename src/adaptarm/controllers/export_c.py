@@ -43,17 +43,12 @@ __all__ = ["export_c", "export_obstacle"]
 
 
 def export_obstacle(ctl) -> str:
-    """Why ``ctl`` cannot be exported to C ("" when it can)."""
+    """Why ``ctl`` cannot be exported to C ("" when it can): the export carries what the packed form
+    carries (:meth:`RBFTaskSpaceController.form_obstacle`)."""
     if type(ctl) is not RBFTaskSpaceController:
         return f"only the paper's controller (controller.type = \"ge1997\") is exported, not {type(ctl).__name__}"
-    if any(g.kind != "diagonal" for g in (ctl.Gamma, ctl.Q, ctl.N)):
-        return "controller.Gamma/Q/N: full-block adaptation gains are not exported yet (diagonal gains are)"
-    if ctl.null_space is not None and ctl.null_space.constant_weight_inverse is None:
-        return ("controller.null_space.inertia: a projector with the model's inertia D̂(q) is not exported (use"
-                " projector = \"kinematic\" or a constant inertia)")
-    if ctl.m < ctl.n and ctl.saturation == "augmented":
-        return "controller.saturation: 'augmented' on a redundant arm is not exported"
-    return ""
+    found = ctl.form_obstacle()
+    return f"{found[0]}: {found[1]}: the C export does not carry it yet" if found else ""
 
 
 def _num(v: float) -> str:

@@ -250,17 +250,23 @@ class RBFTaskSpaceController:
         self._G_row = G_net.layout.row_of
 
     # ------------------------------------------------------------------ compiled form
+    def form_obstacle(self) -> tuple[str, str] | None:
+        """What the packed form (the compiled kernels and the C export share it) cannot carry yet:
+        ``(config field, what)``, or None."""
+        if any(g.kind != "diagonal" for g in (self.Gamma, self.Q, self.N)):
+            return "controller.Gamma/Q/N", "full-block adaptation gains"
+        if self.null_space is not None and self.null_space.constant_weight_inverse is None:
+            return "controller.null_space.inertia", "a null-space projector with the model's inertia D̂(q)"
+        if self.m < self.n and self.saturation == "augmented":
+            return "controller.saturation", "saturation = 'augmented' on a redundant arm"
+        return None
+
     def compiled_obstacle(self) -> str:
         """Why this controller has no compiled form ("" when it has one: :meth:`compiled_form`)."""
         if type(self) is not RBFTaskSpaceController:
             return f"controller {type(self).__name__} has no compiled form"
-        if any(g.kind != "diagonal" for g in (self.Gamma, self.Q, self.N)):
-            return "full-block adaptation gains run on the numpy path"
-        if self.null_space is not None and self.null_space.constant_weight_inverse is None:
-            return "a null-space projector with the model's inertia D̂(q) runs on the numpy path"
-        if self.m < self.n and self.saturation == "augmented":
-            return "saturation = 'augmented' on a redundant arm runs on the numpy path"
-        return ""
+        found = self.form_obstacle()
+        return f"{found[1]}: the compiled form does not carry it yet" if found else ""
 
     def compiled_form(self):
         """The controller packed for the compiled kernels (:func:`adaptarm.controllers.packed.pack_controller`)."""

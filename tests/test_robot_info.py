@@ -125,3 +125,17 @@ def test_registry_defects():
         urdf_kinematics("<foo/>" + "x" * 10000)
     with pytest.raises(ConfigError, match="robot.path"):
         urdf_kinematics("y" * 300)  # a name too long for the file system: one line, no OSError
+
+
+def test_robot_command_with_locked_joints(capsys):
+    """--lock holds joints as robot.lock does: the Panda with its fingers locked has 7 joints, and a
+    6-D pose is then redundant by one; a bad --lock is one line."""
+    assert main(["robot", "panda", "--lock", "panda_finger_joint1=0", "--lock", "panda_finger_joint2=0",
+                 "--q", "0,-0.785,0,-2.356,0,1.571,0.785"]) == 0
+    out = capsys.readouterr().out
+    assert "7 moving joints" in out and re.search(r"pose\s+6-D, redundant \(1 null-space dimension\)", out)
+    for bad, field in (("panda_finger_joint1", "--lock"), ("panda_finger_joint1=x", "--lock"),
+                       ("nosuch=0", "robot.lock.nosuch")):
+        assert main(["robot", "panda", "--lock", bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"adaptarm: error: {field}"), err

@@ -368,7 +368,16 @@ def cmd_robot(args) -> int:
             q = [float(v) for v in args.q.split(",")]
         except ValueError:
             raise ConfigError("--q", f"expected comma-separated numbers, got {args.q!r}") from None
-    info = robot_info(args.robot, frame=args.frame, control_dt=args.control_dt, q=q)
+    lock = {}
+    for item in args.lock:
+        name, sep, text = item.partition("=")
+        try:
+            lock[name.strip()] = float(text)
+        except ValueError:
+            raise ConfigError("--lock", f"expected JOINT=VALUE with a number, got {item!r}") from None
+        if not sep or not name.strip():
+            raise ConfigError("--lock", f"expected JOINT=VALUE, got {item!r}")
+    info = robot_info(args.robot, frame=args.frame, control_dt=args.control_dt, q=q, lock=lock or None)
     print(json.dumps(info, indent=2) if args.json else format_robot_info(info))
     return 0
 
@@ -497,6 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="control period for the largest passing K (default 0.001 s)")
     ro.add_argument("--q", default=None, metavar="Q1,Q2,…",
                     help="the configuration the gains are computed near (default: neutral, inside the limits)")
+    ro.add_argument("--lock", action="append", default=[], metavar="JOINT=VALUE",
+                    help="hold a joint fixed at VALUE (rad or m) as robot.lock does (repeatable), e.g. the fingers")
     ro.add_argument("--json", action="store_true", help="print the report as JSON")
     ro.set_defaults(func=cmd_robot)
 

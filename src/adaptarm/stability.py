@@ -113,6 +113,35 @@ def _p_rows(ctl, q, qd, xr_dot, xr_ddot) -> np.ndarray:
     return p
 
 
+def _worst_k(samples, K) -> tuple[float, float, int]:
+    """``(max_t λmax(D_x⁻¹K), its t, the task row of its eigenvector)`` over ``(t, D_x⁻¹)`` samples."""
+    worst, at, row = 0.0, 0.0, 0
+    with np.errstate(all="ignore"):
+        for t, Dx_inv in samples:
+            if np.all(np.isfinite(Dx_inv)):
+                lam, vec = np.linalg.eig(Dx_inv @ K)
+                lk = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
+            else:
+                lam, vec, lk = None, None, np.inf
+            if lk > worst:
+                worst, at = lk, float(t)
+                if vec is not None and np.isfinite(lk):
+                    row = int(np.argmax(np.abs(vec[:, int(np.argmax(lam.real))])))
+    return worst, at, row
+
+
+def _worst_damping(samples, damping) -> tuple[float, float]:
+    """``(max_t λmax(D⁻¹B₀), its t)`` over ``(t, D)`` samples: the posture loop's fastest rate."""
+    worst, at = 0.0, 0.0
+    with np.errstate(all="ignore"):
+        for t, D in samples:
+            lam = np.linalg.eigvals(np.linalg.solve(D, np.diag(damping)))
+            v = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
+            if v > worst:
+                worst, at = v, float(t)
+    return worst, at
+
+
 def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: float, *,
                     armature=None, samples: int = 50) -> list[Margin]:
     """The margins of the module docstring for the paper's controller at control period ``h``."""
@@ -125,24 +154,19 @@ def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: fl
     ts, qs = follow_reference(plant, reference, q0, t_final, samples)
     K, Lam = ctl.K, ctl.Lambda
     k_min = float(np.min(np.linalg.eigvalsh(0.5 * (K + K.T))))
-    worst_k, at_k, row_k = 0.0, 0.0, 0
+    along = [(float(t), q, J, Dx_inv) for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs, armature))]
+    worst_k, at_k, row_k = _worst_k(((t, Dx_inv) for t, _, _, Dx_inv in along), K)
     worst_p, at_p, row_p = 0.0, 0.0, 0
-    with np.errstate(all="ignore"):
-        for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs, armature)):
-            lam, vec = np.linalg.eig(Dx_inv @ K) if np.all(np.isfinite(Dx_inv)) else (np.array([np.inf]), None)
-            lk = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
-            if lk > worst_k:
-                worst_k, at_k = lk, float(t)
-                if vec is not None and np.isfinite(lk):
-                    row_k = int(np.argmax(np.abs(vec[:, int(np.argmax(lam.real))])))
-            if ctl.adapt:
-                x_d, v_d, a_d = reference.evaluate(float(t))
+    if ctl.adapt:
+        with np.errstate(all="ignore"):
+            for t, q, J, _ in along:
+                x_d, v_d, a_d = reference.evaluate(t)
                 qd = np.linalg.lstsq(J, v_d, rcond=None)[0]
                 p = _p_rows(ctl, q, qd, np.asarray(v_d, float), np.asarray(a_d, float))
                 k = int(np.argmax(p / np.diag(K)))
                 v = float(p[k] / (K[k, k] if np.allclose(K, np.diag(np.diag(K))) else k_min))
                 if v > worst_p:
-                    worst_p, at_p, row_p = v, float(t), k
+                    worst_p, at_p, row_p = v, t, k
     out = [
         Margin("controller.K", "h·λmax(D_x⁻¹K)", h * worst_k, 2.0, f"t = {at_k:.3g} s of the reference, task row"
                f" {row_k + 1}", extra={"row": row_k}, hint=_k_hint(K, h * worst_k, 2.0, row_k)),
@@ -151,15 +175,8 @@ def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: fl
     ns = getattr(ctl, "null_space", None)
     if ns is not None and np.any(ns.damping > 0):
         # the posture loop's damping held over a period: q̇_{k+1} ≈ (I − h D⁻¹B₀) q̇_k (its null-space part)
-        worst_b, at_b = 0.0, 0.0
-        for t, q in zip(ts, qs):
-            D = plant.mass_matrix(q) + (0.0 if armature is None else np.diag(
-                np.broadcast_to(np.asarray(armature, float), (plant.n_joints,))))
-            with np.errstate(all="ignore"):
-                lam = np.linalg.eigvals(np.linalg.solve(D, np.diag(ns.damping)))
-            v = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
-            if v > worst_b:
-                worst_b, at_b = v, float(t)
+        arm = 0.0 if armature is None else np.diag(np.broadcast_to(np.asarray(armature, float), (plant.n_joints,)))
+        worst_b, at_b = _worst_damping(((t, plant.mass_matrix(q) + arm) for t, q in zip(ts, qs)), ns.damping)
         out.append(Margin("controller.null_space.damping", "h·λmax(D⁻¹B₀)", h * worst_b, 2.0,
                           f"t = {at_b:.3g} s of the reference"))
     if ctl.adapt:
@@ -192,23 +209,20 @@ def _k_hint(K, factor: float, limit: float, row: int) -> str:
             f" {scale * K[row, row]:.4g})")
 
 
-def largest_passing_gains(plant, reference, q0, t_final: float, h: float, *, m: int, armature=None,
-                          samples: int = 50, limit: float = 2.0) -> dict:
-    """The gains the K margin allows at period ``h`` along the reference: ``"scalar"``, the largest
-    K = k·I with h·λmax(D_x⁻¹)·k below ``limit``, and ``"rows"``, per task row the largest diagonal
-    K_kk with h·max_t (D_x⁻¹)_kk·K_kk below it (exact for a row that is decoupled from the others;
-    with couplings the scalar bound is the safe one)."""
-    from .reach import follow_reference
-
-    _, qs = follow_reference(plant, reference, q0, t_final, samples)
-    lam_max, diag = 0.0, np.zeros(m)
-    for _, Dx_inv in inverse_task_inertias(plant, qs, armature):
+def largest_passing_gains(Dx_invs, h: float, *, limit: float = 2.0) -> dict:
+    """The gains the K margin allows at period ``h`` over configurations whose ``D_x⁻¹`` are given:
+    ``"scalar"``, the largest K = k·I with h·λmax(D_x⁻¹)·k below ``limit``, and ``"rows"``, per task
+    row the largest diagonal K_kk with h·max (D_x⁻¹)_kk·K_kk below it (exact for a row that is
+    decoupled from the others; with couplings the scalar bound is the safe one)."""
+    lam_max, diag = 0.0, None
+    for Dx_inv in Dx_invs:
+        diag = np.zeros(Dx_inv.shape[0]) if diag is None else diag
         if np.all(np.isfinite(Dx_inv)):
             lam_max = max(lam_max, float(np.max(np.linalg.eigvalsh(0.5 * (Dx_inv + Dx_inv.T)))))
             diag = np.maximum(diag, np.diag(Dx_inv))
-    with np.errstate(divide="ignore"):
-        return {"scalar": limit / (h * lam_max) if lam_max > 0 else np.inf,
-                "rows": [float(limit / (h * d)) if d > 0 else np.inf for d in diag]}
+    diag = np.zeros(0) if diag is None else diag
+    return {"scalar": limit / (h * lam_max) if lam_max > 0 else float("inf"),
+            "rows": [float(limit / (h * d)) if d > 0 else float("inf") for d in diag]}
 
 
 #: RK4's stability interval on the negative real axis: |R(z)| ≤ 1 for z ∈ [−2.785, 0]
@@ -240,25 +254,10 @@ def continuous_margins(plant, controller, reference, q0, qd0, t_final: float, dt
         return []
     rows = reference_inertias(plant, reference, q0, t_final) if inertias is None else inertias
     K = controller.K
-    worst_k, at_k, row_k = 0.0, 0.0, 0
-    worst_b, at_b = 0.0, 0.0
     ns = controller.null_space
-    with np.errstate(all="ignore"):
-        for t, _q, _J, Dx_inv, D in rows:
-            if np.all(np.isfinite(Dx_inv)):
-                lam, vec = np.linalg.eig(Dx_inv @ K)
-                lk = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
-            else:
-                lam, vec, lk = None, None, np.inf
-            if lk > worst_k:
-                worst_k, at_k = lk, t
-                if vec is not None:
-                    row_k = int(np.argmax(np.abs(vec[:, int(np.argmax(lam.real))])))
-            if ns is not None and np.any(ns.damping > 0):
-                lb = np.linalg.eigvals(np.linalg.solve(D, np.diag(ns.damping)))
-                vb = float(np.max(lb.real)) if np.all(np.isfinite(lb)) else np.inf
-                if vb > worst_b:
-                    worst_b, at_b = vb, t
+    worst_k, at_k, row_k = _worst_k(((t, Dx_inv) for t, _q, _J, Dx_inv, _D in rows), K)
+    if ns is not None and np.any(ns.damping > 0):
+        worst_b, at_b = _worst_damping(((t, D) for t, _q, _J, _Dx, D in rows), ns.damping)
     out = [Margin("controller.K", "dt·λmax(D_x⁻¹K)", dt * worst_k, RK4_LIMIT,
                   f"t = {at_k:.3g} s of the reference, task row {row_k + 1}", extra={"row": row_k},
                   hint=_k_hint(K, dt * worst_k, RK4_LIMIT, row_k)),

@@ -54,17 +54,11 @@ def _near(arm, q0, count: int, rng) -> list[np.ndarray]:
 
 
 def _gains(arm, qs, h: float) -> dict:
-    from ..stability import inverse_task_inertias
+    from ..stability import inverse_task_inertias, largest_passing_gains
 
-    lam, diag, conds = 0.0, np.zeros(arm.task_dim), []
-    for J, Dx_inv in inverse_task_inertias(arm, qs):
-        conds.append(float(np.linalg.cond(J)))
-        if np.all(np.isfinite(Dx_inv)):
-            lam = max(lam, float(np.max(np.linalg.eigvalsh(0.5 * (Dx_inv + Dx_inv.T)))))
-            diag = np.maximum(diag, np.diag(Dx_inv))
-    scalar = 2.0 / (h * lam) if lam > 0 else float("inf")
-    return {"K_scalar": scalar, "K_rows": [float(2.0 / (h * d)) if d > 0 else float("inf") for d in diag],
-            "cond_J": max(conds)}
+    pairs = list(inverse_task_inertias(arm, qs))
+    g = largest_passing_gains([Dx_inv for _, Dx_inv in pairs], h)
+    return {"K_scalar": g["scalar"], "K_rows": g["rows"], "cond_J": max(float(np.linalg.cond(J)) for J, _ in pairs)}
 
 
 def robot_info(spec: str, *, frame: str | None = None, control_dt: float = 1e-3, q=None, lock: dict | None = None,

@@ -342,13 +342,10 @@ _INERTIAS: dict = {}  # the inertias along a reference, per (robot, start, refer
 
 def _reference_inertias_once(scn: Scenario):
     """:func:`adaptarm.stability.reference_inertias`, remembered as the reachability verdict is."""
-    import json
-
     from ..stability import reference_inertias
 
     cfg = scn.config
-    key = json.dumps([cfg.robot.model_dump(mode="json"), cfg.initial.model_dump(mode="json"),
-                      cfg.reference.model_dump(mode="json"), cfg.solver.t_final], sort_keys=True)
+    key = _reference_key(cfg)
     if key not in _INERTIAS:
         if len(_INERTIAS) >= 64:
             _INERTIAS.clear()
@@ -371,15 +368,21 @@ def _check_inertia(plant, q0) -> None:
                           " without mass or inertia; lock those joints (robot.lock) or give the links inertias")
 
 
-def _check_reach_once(cfg: ScenarioConfig, plant, reference, q0) -> None:
-    """:func:`adaptarm.reach.check_reachable`, remembered per (robot, initial state, reference,
-    horizon): the verdict depends on nothing else, so sweep points that vary gains check once."""
+def _reference_key(cfg: ScenarioConfig) -> str:
+    """What the robot's path along the reference depends on — robot, initial state, reference,
+    horizon — as a key: sweep points that vary gains share it."""
     import json
 
+    return json.dumps([cfg.robot.model_dump(mode="json"), cfg.initial.model_dump(mode="json"),
+                       cfg.reference.model_dump(mode="json"), cfg.solver.t_final], sort_keys=True)
+
+
+def _check_reach_once(cfg: ScenarioConfig, plant, reference, q0) -> None:
+    """:func:`adaptarm.reach.check_reachable`, remembered per :func:`_reference_key`: the verdict
+    depends on nothing else, so sweep points that vary gains check once."""
     from ..reach import check_reachable
 
-    key = json.dumps([cfg.robot.model_dump(mode="json"), cfg.initial.model_dump(mode="json"),
-                      cfg.reference.model_dump(mode="json"), cfg.solver.t_final], sort_keys=True)
+    key = _reference_key(cfg)
     if key in _REACHED:
         if _REACHED[key] is not None:
             raise _REACHED[key]

@@ -121,16 +121,20 @@ def _leaves(link: str, children: dict) -> list[str]:
     return out
 
 
+def _long_branches(end: str, children: dict) -> list[str]:
+    """The subtrees below the branch link ``end`` with at least two moving joints."""
+    return [c for _, kind, c in children.get(end, []) if (kind in _MOVING) + _moving_below(c, children) >= 2]
+
+
+def _branch_leaves(long_branches: list[str], children: dict) -> list[str]:
+    return sorted({leaf for c in long_branches for leaf in _leaves(c, children)})
+
+
 def branch_frames(urdf_text: str) -> list[str]:
     """The end links of the several chains a branching robot splits into (the candidates for
     ``robot.frame`` that :func:`default_frame` names); empty for a single chain."""
     end, branched, _, children = _walk(urdf_text)
-    if not branched:
-        return []
-    long_branches = [c for _, kind, c in children.get(end, []) if (kind in _MOVING) + _moving_below(c, children) >= 2]
-    if not long_branches:
-        return []
-    return sorted({leaf for c in long_branches for leaf in _leaves(c, children)})
+    return _branch_leaves(_long_branches(end, children), children) if branched else []
 
 
 def default_frame(urdf_text: str) -> str:
@@ -142,12 +146,11 @@ def default_frame(urdf_text: str) -> str:
     """
     end, branched, n, children = _walk(urdf_text)
     if branched:
-        long_branches = [c for _, kind, c in children.get(end, [])
-                         if (kind in _MOVING) + _moving_below(c, children) >= 2]
+        long_branches = _long_branches(end, children)
         if len(long_branches) >= 2 or (n == 0 and long_branches):
             # several multi-joint chains, or a fixed base (no joint above the branch: a mobile base
             # with wheels and an arm) whose own frame would not move at all
-            leaves = sorted({leaf for c in long_branches for leaf in _leaves(c, children)})
+            leaves = _branch_leaves(long_branches, children)
             raise ConfigError("robot.frame", f"this robot branches into several chains at {end!r}; name the"
                               f" end-effector frame (for example one of {', '.join(leaves[:8])})")
         return end

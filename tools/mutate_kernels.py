@@ -29,7 +29,7 @@ COMPILED = ROOT / "src" / "adaptarm" / "compiled"
 #: the modules that hold kernels (kernels.py only re-exports them)
 KERNEL_FILES = [COMPILED / f"{m}.py" for m in ("chain_planar", "law", "linalg", "loop")]
 TESTS = ["tests/test_compiled.py", "tests/test_reference_run.py", "tests/test_study.py", "tests/test_realtime.py",
-         "tests/test_redundant.py"]
+         "tests/test_redundant.py", "tests/test_arena.py"]
 
 # (name, text in the kernel modules, replacement): each text must occur exactly once among them all
 MUTANTS = [
@@ -47,9 +47,13 @@ MUTANTS = [
      "dw[ud + lo + t] = -gain[0, lo + t] * (at * f)"),
     ("adaptation of collapsed nodes sign", "dw[ud + lo + t] = gain[0, lo + t] * bf",
      "dw[ud + lo + t] = -gain[0, lo + t] * bf"),
-    ("D row uses ẋ_r instead of ẍ_r", "vrow = SIG_XRDD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)",
-     "vrow = SIG_XRD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)"),
+    ("D row uses ẋ_r instead of ẍ_r", "return SIG_XRDD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)",
+     "return SIG_XRD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)"),
     ("Gaussian width doubled", "a[u] *= -isig[u]", "a[u] *= -2.0 * isig[u]"),
+    ("fused real-time update: σ/e-modification with the wrong sign", "c1 = 1.0 - leak * g if adapt else 1.0",
+     "c1 = 1.0 + leak * g if adapt else 1.0"),
+    ("fused real-time update: every call taken as in place", "inplace = w_in.ctypes.data == w_out.ctypes.data",
+     "inplace = True"),
     ("bias node dropped", "            s += w[uw + lo + ng]\n", "            s += 0.0 * w[uw + lo + ng]\n"),
     ("forward Euler step halved", "        w_out[i] = w_in[i] + dt * dw[i]", "        w_out[i] = w_in[i] + 0.5 * dt * dw[i]"),
     ("RK4 weights 1-2-2-1 → 1-1-1-1",

@@ -526,7 +526,7 @@ def spatial_coriolis_matrix(ch, q, qd, cw, dD, C):
                     dJ[i, j] = 0.0
                 if not ch.anc[j, k]:
                     continue
-                beyond = ch.anc[m, j] and m != j  # m moves joint j itself
+                beyond = ch.anc[m, j] != 0 and m != j  # m moves joint j itself
                 wj = V[V_W, j + 1]
                 if ch.jtype[j] == 0:
                     if rev_m and beyond:

@@ -11,16 +11,18 @@ import math
 from numba import uint64
 
 from .chain_planar import chain_fk_jac
-from .chain_spatial import ChainSpatial, ChainSpatialWork, spatial_forward, spatial_task
+from .arena import unpack_chain, unpack_chain_work, unpack_controller, unpack_work
+from .chain_spatial import spatial_forward, spatial_task
 from .jit import kernel
 from .linalg import spd_solve, vexp
-from .spec import (BLK_BASE, BLK_BIAS, BLK_J, BLK_K, BLK_KIND, BLK_LO, BLK_MULT, BLK_NG, BLK_STRIDE, Controller,
-                   ControllerWork, FP_AUG, FP_DEAD_ZONE, FP_KS, FP_LENGTHS, FP_NU, FP_PHI, FP_RADIUS, FP_SIGMA,
-                   H_NSA, H_NSL, IP_ADAPT, IP_KPOSE, IP_M, IP_N, IP_NULL, IP_SATURATION, IP_SWITCHING, IP_UC0, IP_UC1,
+from .spec import (BLK_BASE, BLK_BIAS, BLK_J, BLK_K, BLK_KIND, BLK_LO, BLK_MULT, BLK_NG, BLK_STRIDE, FP_AUG,
+                   FP_DEAD_ZONE, FP_KS, FP_LENGTHS, FP_NU, FP_PHI, FP_RADIUS, FP_SIGMA, H_NSA, H_NSL, IP_ADAPT,
+                   IP_BLOCK_GAIN, IP_KPOSE, IP_M, IP_N, IP_NULL, IP_SATURATION, IP_SWITCHING, IP_UC0, IP_UC1,
                    MAT_K, MAT_KINV, MAT_LAMBDA, SIG_DEL, SIG_DF, SIG_E, SIG_F, SIG_NSB, SIG_NSC, SIG_NSY, SIG_ONE, SIG_R,
                    SIG_RL, SIG_T0, SIG_TAU, SIG_X, SIG_XDOT, SIG_XRD, SIG_XRDD, SIG_Z)
 
-__all__ = ["gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "null_space_torque", "realtime_step_xj", "realtime_step", "realtime_step_spatial", "VEXP_MIN_NODES"]
+__all__ = ["gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "null_space_torque",
+           "realtime_step_xj", "realtime_step", "realtime_step_spatial", "realtime_core", "gl_euler", "ARENA_CONTROLLER", "ARENA_WORK", "ARENA_CHAIN", "ARENA_CHAIN_WORK", "VEXP_MIN_NODES"]
 
 
 #: from this many distinct nodes on, the Gaussians go through :func:`~adaptarm.compiled.linalg.vexp` (below,
@@ -56,6 +58,13 @@ def gaussians(cent, isig, z, n, uC0, uC1, a):
             a[u] = math.exp(a[u])
 
 
+@kernel(inline="always")
+def signal_row(kind):
+    """The ``sig`` row of the signal v each network's products and laws multiply: ẍ_r for D̂_x (4.14,
+    5.6), ẋ_r for Ĉ_x (4.15, 5.7), 1 for Ĝ_x (4.16, 5.8)."""
+    return SIG_XRDD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)
+
+
 @kernel(fastmath=True)
 def gl_fused(ctl, cw, w, wbase, adapt, dw, dbase):
     """One pass over all weights: ``H[kind] = [{W}ᵀ•{B}]`` (eq. 2.5, 4.14–4.16) and, if ``adapt``,
@@ -78,7 +87,7 @@ def gl_fused(ctl, cw, w, wbase, adapt, dw, dbase):
         k = blk[e, BLK_K]
         j = blk[e, BLK_J]
         mult = float(blk[e, BLK_MULT])
-        vrow = SIG_XRDD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)
+        vrow = signal_row(kind)
         f = sig[vrow, j] * sig[SIG_RL, k] if adapt else 0.0
         s = 0.0
         if stride == 1:
@@ -118,14 +127,28 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
     """The law given the task position ``cw.sig[SIG_X]`` and Jacobian ``cw.J`` already filled in:
     joint state ``q``, ``qd``, reference ``xd``, ``vd``, ``ad``; the weights are ``w[wbase:]`` and
     their derivative goes to ``dw[dbase:]``."""
-    cent, isig, blk, gain, mats, ipar, fpar = ctl
-    sig, J, H, a = cw.sig, cw.J, cw.H, cw.a
-    adapt = ipar[IP_ADAPT] != 0
-    switching = ipar[IP_SWITCHING]
+    law_signals(q, qd, xd, vd, ad, w, wbase, ctl, cw)
+    gl_fused(ctl, cw, w, wbase, ctl.ipar[IP_ADAPT] != 0, dw, dbase)
+    law_output(q, qd, ctl, cw)
+    adaptation_post(w, wbase, ctl, cw, dw, dbase)
+
+
+@kernel(inline="always")
+def stored_weights(ctl):
+    """How many weights the controller stores (the augmented error's ε comes after them)."""
+    blk = ctl.blk
+    e = blk.shape[0] - 1
+    return uint64(blk[e, BLK_LO] + blk[e, BLK_NG] + blk[e, BLK_BIAS])
+
+
+@kernel(inline="always")
+def law_signals(q, qd, xd, vd, ad, w, wbase, ctl, cw):
+    """Everything the law needs before the weights: ẋ = J q̇, e (5.1), ẋ_r, ẍ_r (5.2), r (5.3), the
+    laws' error (r, or r − ε with the augmented error) and the Gaussians (3.2) at z = [q; q̇]."""
+    cent, isig, mats, ipar = ctl.cent, ctl.isig, ctl.mats, ctl.ipar
+    sig, J, a = cw.sig, cw.J, cw.a
     n = ipar[IP_N]
     m = ipar[IP_M]
-    ks = fpar[FP_KS]
-    phi_bl = fpar[FP_PHI]
     for i in range(m):
         s = 0.0
         for jj in range(n):
@@ -142,12 +165,8 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
         sig[SIG_XRD, i] = s1  # (5.2)
         sig[SIG_XRDD, i] = s2
         sig[SIG_R, i] = s1 - sig[SIG_XDOT, i]  # (5.3)
-    sat_mode = ipar[IP_SATURATION]
-    nw = uint64(blk[blk.shape[0] - 1, BLK_LO] + blk[blk.shape[0] - 1, BLK_NG] + blk[blk.shape[0] - 1, BLK_BIAS])
-    ud = uint64(dbase)
-    uw = uint64(wbase)
-    if sat_mode == 2 and adapt:  # the laws' error: the augmented r − ε (ε after the weights)
-        ue = uw + nw
+    if ipar[IP_SATURATION] == 2 and ipar[IP_ADAPT] != 0:  # the laws' error: the augmented r − ε (ε after the weights)
+        ue = uint64(wbase) + stored_weights(ctl)
         for i in range(m):
             sig[SIG_RL, i] = sig[SIG_R, i] - w[ue + uint64(i)]
     else:  # the laws' error: r
@@ -158,7 +177,19 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
         sig[SIG_Z, n + i] = qd[i]
     # distinct Gaussians: D and G nodes take q, C nodes take z = [q; q̇] (eq. 3.2)
     gaussians(cent, isig, sig[SIG_Z], n, ipar[IP_UC0], ipar[IP_UC1], a)
-    gl_fused(ctl, cw, w, wbase, adapt, dw, dbase)
+
+
+@kernel(inline="always")
+def law_output(q, qd, ctl, cw):
+    """The control law (5.4) from the products in ``H``: F_x = D̂_x ẍ_r + Ĉ_x ẋ_r + Ĝ_x + K r + k_s·s(r),
+    τ = Jᵀ F_x, plus a redundant arm's null-space term."""
+    mats, ipar, fpar = ctl.mats, ctl.ipar, ctl.fpar
+    sig, J, H = cw.sig, cw.J, cw.H
+    switching = ipar[IP_SWITCHING]
+    n = ipar[IP_N]
+    m = ipar[IP_M]
+    ks = fpar[FP_KS]
+    phi_bl = fpar[FP_PHI]
     for i in range(m):
         s = H[2, i, 0]
         for jj in range(m):
@@ -180,17 +211,33 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
         sig[SIG_TAU, jj] = s  # τ = Jᵀ F_x
     if ipar[IP_NULL] != 0:
         null_space_torque(q, qd, ctl, cw)
-    if not adapt:
+
+
+@kernel(inline="always")
+def r_norm(ctl, cw):
+    """‖r‖ (the dead zone's and the e-modification's argument)."""
+    sig = cw.sig
+    rn = 0.0
+    for i in range(ctl.ipar[IP_M]):
+        rn += sig[SIG_R, i] * sig[SIG_R, i]
+    return math.sqrt(rn)
+
+
+@kernel(inline="always")
+def adaptation_post(w, wbase, ctl, cw, dw, dbase):
+    """What the adaptation law (5.6)–(5.8) adds after the products: zero without adaptation, the
+    saturation-aware laws, the dead zone, σ- and e-modification, the projection (see controllers.ge1997)."""
+    gain, ipar, fpar = ctl.gain, ctl.ipar, ctl.fpar
+    nw = stored_weights(ctl)
+    ud = uint64(dbase)
+    uw = uint64(wbase)
+    if ipar[IP_ADAPT] == 0:
         for i in range(uint64(0), nw):
             dw[ud + i] = 0.0
         return
-    if sat_mode != 0:
+    if ipar[IP_SATURATION] != 0:
         saturation_aware(ctl, cw, w, uw, nw, dw, ud)
-    # robust modifications of the adaptation law (see controllers.ge1997)
-    rn = 0.0
-    for i in range(m):
-        rn += sig[SIG_R, i] * sig[SIG_R, i]
-    rn = math.sqrt(rn)
+    rn = r_norm(ctl, cw)
     if fpar[FP_DEAD_ZONE] > 0.0 and rn < fpar[FP_DEAD_ZONE]:  # dead zone on ‖r‖
         for i in range(uint64(0), nw):
             dw[ud + i] = 0.0
@@ -214,6 +261,76 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
             c = wd / wgw
             for i in range(uint64(0), nw):
                 dw[ud + i] -= c * gain[0, i] * w[uw + i]
+
+
+@kernel(fastmath=True)
+def gl_euler(ctl, cw, w_in, w_out, dt, adapt, leak):
+    """:func:`gl_fused` and the forward-Euler update in one pass, for a controller with one gain per block
+    (``IP_BLOCK_GAIN``) and no law that needs τ or all the weights first (no saturation-aware law, no
+    projection): ``H[kind] = [{W}ᵀ•{B}]`` and ``w_out = w_in + dt·γ_e (b v_j r_k − (σ + ν‖r‖) w_in)``
+    (5.6)–(5.8) — each weight read once and written once, where the two-pass form reads a weight,
+    its gain and its derivative twice. ``leak`` is σ + ν‖r‖; ``adapt`` false (off, or inside the
+    dead zone) copies the weights. ``w_out`` may be ``w_in``: the update is then in place, in a
+    loop of its own (with two names for one array LLVM's overlap check fails and the loop would not
+    vectorise)."""
+    blk, gain, a, sig, H = ctl.blk, ctl.gain, cw.a, cw.sig, cw.H
+    inplace = w_in.ctypes.data == w_out.ctypes.data
+    for e in range(blk.shape[0]):
+        lo = uint64(blk[e, BLK_LO])
+        base = uint64(blk[e, BLK_BASE])
+        stride = blk[e, BLK_STRIDE]
+        ng = uint64(blk[e, BLK_NG])
+        kind = blk[e, BLK_KIND]
+        k = blk[e, BLK_K]
+        j = blk[e, BLK_J]
+        mult = float(blk[e, BLK_MULT])
+        vrow = signal_row(kind)
+        g = gain[0, lo] * dt
+        f = sig[vrow, j] * sig[SIG_RL, k] * g if adapt else 0.0
+        c1 = 1.0 - leak * g if adapt else 1.0
+        s = 0.0
+        if stride == 1 and inplace:
+            for t in range(uint64(0), ng):
+                at = a[base + t]
+                wt = w_out[lo + t]
+                s += wt * at
+                w_out[lo + t] = wt * c1 + at * f
+        elif stride == 1:
+            for t in range(uint64(0), ng):
+                at = a[base + t]
+                wt = w_in[lo + t]
+                s += wt * at
+                w_out[lo + t] = wt * c1 + at * f
+        else:
+            b = a[base] if ng > 0 else 0.0
+            acc = 0.0
+            bf = b * f
+            for t in range(uint64(0), ng):
+                wt = w_in[lo + t]
+                acc += wt
+                w_out[lo + t] = wt * c1 + bf
+            s = acc * b * mult  # mult identical weights stored once (exact: they stay identical)
+        if blk[e, BLK_BIAS]:
+            wt = w_in[lo + ng]
+            s += wt
+            w_out[lo + ng] = wt * c1 + f
+        H[kind, k, j] = s
+
+
+@kernel(inline="always")
+def realtime_core(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
+    """One sample given x and J in ``cw``: τ in ``cw.sig[SIG_TAU]`` and ``w_out = w_in + dt·ẇ``; in one pass
+    over the weights (:func:`gl_euler`) where the controller allows it, else the law then the update."""
+    ipar, fpar = ctl.ipar, ctl.fpar
+    if ipar[IP_BLOCK_GAIN] != 0 and ipar[IP_SATURATION] == 0 and not fpar[FP_RADIUS] > 0.0:
+        law_signals(q, qd, xd, vd, ad, w_in, 0, ctl, cw)
+        rn = r_norm(ctl, cw)
+        adapt = ipar[IP_ADAPT] != 0 and not (fpar[FP_DEAD_ZONE] > 0.0 and rn < fpar[FP_DEAD_ZONE])
+        gl_euler(ctl, cw, w_in, w_out, dt, adapt, fpar[FP_SIGMA] + fpar[FP_NU] * rn)
+        law_output(q, qd, ctl, cw)
+    else:
+        controller_core(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
+        euler_step(w_in, w_out, dt, cw.dw)
 
 
 @kernel()
@@ -335,38 +452,43 @@ def euler_step(w_in, w_out, dt, dw):
         w_out[i] = w_in[i] + dt * dw[i]
 
 
+#: rows of the real-time step's arena layout (:mod:`adaptarm.compiled.arena`): the controller, its work, and for a
+#: spatial chain the chain and its work
+ARENA_CONTROLLER, ARENA_WORK, ARENA_CHAIN, ARENA_CHAIN_WORK = 0, 7, 12, 26
+
+
 @kernel()
-def realtime_step_xj(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
+def realtime_step_xj(q, qd, xd, vd, ad, w_in, w_out, dt, af, ai, lay):
     """As :func:`realtime_step`, with ``cw.sig[SIG_X]`` and ``cw.J`` filled in by the caller (e.g. Pinocchio)."""
-    ctl = Controller(*ctl)
-    cw = ControllerWork(*cw)
-    controller_core(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
-    euler_step(w_in, w_out, dt, cw.dw)
+    ctl = unpack_controller(af, ai, lay, ARENA_CONTROLLER)
+    cw = unpack_work(af, ai, lay, ARENA_WORK)
+    realtime_core(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw)
 
 
 @kernel()
-def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
-    """One sample of the controller: τ (in ``cw.sig[SIG_TAU]``) and ``w_out = w_in + dt·ẇ`` (forward Euler).
+def realtime_step(q, qd, xd, vd, ad, w_in, w_out, dt, af, ai, lay):
+    """One sample of the controller: τ (in the work's ``sig[SIG_TAU]``) and ``w_out = w_in + dt·ẇ`` (forward
+    Euler), x and J from the planar chain.
 
-    ``ctl`` and ``cw`` are the fields of a :class:`Controller` and a :class:`ControllerWork` as
-    plain tuples: numba reads a plain tuple's type in C, a namedtuple's in Python (about 1 µs per
-    call, a tenth of a UR5 step); the names are put back here.
+    The controller and its work arrive packed in an arena (:mod:`adaptarm.compiled.arena`: one float and
+    one integer buffer and a layout table): numba's handling of each array argument costs 40–80 ns a
+    call, and the structures hold 12 to 34 arrays — for the UR5 as much as its whole kinematics.
     """
-    ctl = Controller(*ctl)
-    cw = ControllerWork(*cw)
-    controller_eval(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
-    euler_step(w_in, w_out, dt, cw.dw)
+    ctl = unpack_controller(af, ai, lay, ARENA_CONTROLLER)
+    cw = unpack_work(af, ai, lay, ARENA_WORK)
+    n = ctl.ipar[IP_N]
+    chain_fk_jac(ctl.fpar[FP_LENGTHS : FP_LENGTHS + n], ctl.ipar[IP_KPOSE] != 0, q, cw.sig[SIG_X, : ctl.ipar[IP_M]], cw.J)
+    realtime_core(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw)
 
 
 @kernel()
-def realtime_step_spatial(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw, ch, chw):
-    """As :func:`realtime_step`, x and J from the compiled spatial chain ``ch`` (work ``chw``): a URDF
-    arm's controller step with no Python kinematics (:mod:`adaptarm.compiled.chain_spatial`)."""
-    ctl = Controller(*ctl)
-    cw = ControllerWork(*cw)
-    ch = ChainSpatial(*ch)
-    chw = ChainSpatialWork(*chw)
+def realtime_step_spatial(q, qd, xd, vd, ad, w_in, w_out, dt, af, ai, lay):
+    """As :func:`realtime_step`, x and J from the compiled spatial chain in the arena: a URDF arm's
+    controller step with no Python kinematics (:mod:`adaptarm.compiled.chain_spatial`)."""
+    ctl = unpack_controller(af, ai, lay, ARENA_CONTROLLER)
+    cw = unpack_work(af, ai, lay, ARENA_WORK)
+    ch = unpack_chain(af, ai, lay, ARENA_CHAIN)
+    chw = unpack_chain_work(af, ai, lay, ARENA_CHAIN_WORK)
     spatial_forward(ch, q, qd, chw)
     spatial_task(ch, q, chw, cw.sig[SIG_X, : ctl.ipar[IP_M]], cw.J)
-    controller_core(q, qd, xd, vd, ad, w_in, 0, ctl, cw, cw.dw, 0)
-    euler_step(w_in, w_out, dt, cw.dw)
+    realtime_core(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw)

@@ -68,10 +68,13 @@ H_D, H_C, H_G, H_SCRATCH, H_NSA, H_NSL = range(6)
 
 #: ``Controller.ipar``: adapting?, pose kinematics?, switching function, joints, task rows, node
 #: ranges of the D, C, G networks, saturation mode (0 none, 1 conditional, 2 augmented), weights stored,
-#: a null-space posture term (0 none, 1 with the W⁻¹ in ``fpar``)
-IPAR = ("adapt", "kpose", "switching", "n", "m", "uD0", "uD1", "uC0", "uC1", "uG0", "uG1", "saturation", "nw", "null")
+#: a null-space posture term (0 none, 1 with the W⁻¹ in ``fpar``), one gain per block (every weight of a
+#: block, its bias included, has the same adaptation gain: the real-time step then fuses the law's
+#: products with the forward-Euler update, :func:`adaptarm.compiled.law.gl_euler`)
+IPAR = ("adapt", "kpose", "switching", "n", "m", "uD0", "uD1", "uC0", "uC1", "uG0", "uG1", "saturation", "nw", "null",
+        "block_gain")
 (IP_ADAPT, IP_KPOSE, IP_SWITCHING, IP_N, IP_M, IP_UD0, IP_UD1, IP_UC0, IP_UC1, IP_UG0, IP_UG1, IP_SATURATION,
- IP_NW, IP_NULL) = range(14)
+ IP_NW, IP_NULL, IP_BLOCK_GAIN) = range(15)
 
 #: ``Controller.fpar`` scalars: k_s, boundary layer φ, σ- and ν (e-) modification, projection radius
 #: (0: off), dead zone δ, augmentation bandwidth λ_a; the link lengths follow, then the torque limits

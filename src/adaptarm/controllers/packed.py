@@ -48,16 +48,29 @@ def pack_controller(ctl: RBFTaskSpaceController):
     ipar = spec.pack_ipar(adapt=int(ctl.adapt), kpose=int(bool(kin["pose"])), switching=SWITCHING.index(ctl.switching),
                           n=n, m=m, uD0=uD0, uD1=uD1, uC0=uC0, uC1=uC1, uG0=uG0, uG1=uG1,
                           saturation=SATURATION.index(ctl.saturation), nw=ctl.n_weights,
-                          null=int(ctl.null_space is not None))
+                          null=int(ctl.null_space is not None), block_gain=0)
     ns = ctl.null_space
     null = None if ns is None else (ns.posture, ns.stiffness, ns.damping, ns.constant_weight_inverse)
     limits = ctl.tau_limits if ctl.tau_limits is not None else np.full(n, np.inf)
     fpar = spec.pack_fpar(kin["lengths"], limits, null, ks=ctl.ks, phi=ctl.boundary_layer or 1.0, sigma=ctl.sigma_mod,
                           nu=ctl.e_mod, radius=ctl.projection_radius or 0.0, dead_zone=ctl.dead_zone,
                           aug_bandwidth=ctl.augmentation_bandwidth)
+    blk = np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 9))
+    ipar[spec.IP_BLOCK_GAIN] = int(block_gain_uniform(blk, gain[0]))
     # centres transposed, one row per input coordinate: the distance loops then run over nodes (vectorised)
     return Controller(np.ascontiguousarray(np.concatenate(cents).T), np.ascontiguousarray(np.concatenate(sigs)),
-                      np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 9)), gain, mats, ipar, fpar)
+                      blk, gain, mats, ipar, fpar)
+
+
+def block_gain_uniform(blk, g) -> bool:
+    """Whether every block's weights (its bias included) share one adaptation gain (``Controller.ipar``'s
+    ``block_gain``): true for scalar Γ, Q, N, the paper's and the usual case."""
+    for row in blk:
+        lo, ng, bias = int(row[spec.BLK_LO]), int(row[spec.BLK_NG]), int(row[spec.BLK_BIAS])
+        seg = g[lo : lo + ng + bias]
+        if seg.size and not np.all(seg == seg[0]):
+            return False
+    return True
 
 
 def collapse_weights(ctl, w0):
@@ -98,8 +111,10 @@ def collapse_weights(ctl, w0):
             pos += 1
     ipar = ipar.copy()
     ipar[spec.IP_NW] = pos
-    ctl = ctl._replace(blk=np.ascontiguousarray(np.array(new_blk, dtype=np.int64).reshape(-1, 9)),
-                       gain=np.ascontiguousarray(np.stack([np.array(new_g), np.array(new_m)])), ipar=ipar)
+    blk = np.ascontiguousarray(np.array(new_blk, dtype=np.int64).reshape(-1, 9))
+    gain = np.ascontiguousarray(np.stack([np.array(new_g), np.array(new_m)]))
+    ipar[spec.IP_BLOCK_GAIN] = int(block_gain_uniform(blk, gain[0]))
+    ctl = ctl._replace(blk=blk, gain=gain, ipar=ipar)
     return ctl, np.array(new_w), expand
 
 

@@ -58,7 +58,12 @@ class StepOutput:
         self.Fx, self.r, self.Dx_hat, self.Cx_hat, self.Gx_hat = Fx, r, Dx_hat, Cx_hat, Gx_hat
 
 
+_F64 = np.dtype(np.float64)
+
+
 def _vec(name: str, v, size: int) -> np.ndarray:
+    if type(v) is np.ndarray and v.dtype is _F64 and v.shape == (size,):  # the usual case, at no cost
+        return v
     a = np.asarray(v, dtype=np.float64)
     if a.shape != (size,):
         raise ShapeError(f"{name}: expected {size} numbers, got shape {a.shape}")
@@ -83,30 +88,34 @@ class RealtimeStepper:
         self.backend = "numpy"
         self.fallback_reason = ""
         self._last = None
+        self._chain = False  # True: the compiled kernel computes x and J itself
         choice = enforce(backend, choose_backend(backend, controller), field="solver.backend")
         self.fallback_reason = choice.reason
         if choice.backend == "numba":
             from ..compiled import kernels, note_compile
 
-            from ..compiled import chain_spatial
+            from ..compiled import arena, chain_spatial
 
             self._k = kernels
             kin = controller.kinematics
             self._chain = hasattr(kin, "chain_parameters") and kin.chain_parameters() is not None
             spatial, _ = (None, "") if self._chain else chain_spatial.from_pinocchio(kin)
-            self._packed = controller.compiled_form()
-            self._work = controller_work(controller)
-            # plain tuples across the call: see kernels.realtime_step
-            self._args = (tuple(self._packed), tuple(self._work))
+            parts = [controller.compiled_form(), controller_work(controller)]
             if self._chain:  # a planar chain: the kernel computes x and J
                 self._kernel = kernels.realtime_step
             elif spatial is not None and spatial.fpar[1] == {2: 0, 3: 1, 6: 2}.get(self.m, -1):
                 # a Pinocchio arm: x and J from the compiled spatial chain, no Python kinematics per step
                 self._kernel = kernels.realtime_step_spatial
-                self._args += (tuple(spatial), tuple(chain_spatial.work_arrays(self.n)))
+                parts += [spatial, chain_spatial.work_arrays(self.n)]
                 self._chain = True
             else:  # any other kinematics: x and J from Python, the law compiled
                 self._kernel = kernels.realtime_step_xj
+            # the structures in one float and one integer buffer: three arrays across the call, not 12–34
+            # (see kernels.realtime_step); the work's views are where Python reads what the kernel wrote
+            af, ai, lay, views = arena.pack(*parts)
+            self._args = (af, ai, lay)
+            self._packed, self._work = views[0], views[1]
+            self._tau = self._work.sig[kernels.SIG_TAU, : self.n]
             note_compile(self._kernel)
             self.backend = "numba"
             # compile (or load from cache) now, not in the first control period
@@ -114,7 +123,6 @@ class RealtimeStepper:
             zn, zm = np.zeros(self.n), np.zeros(self.m)
             self._advance(zn, zn, (zm, zm, zm), w, w.copy())
         self._w = controller.init_state()
-        self._w_next = self._w.copy()
 
     # ------------------------------------------------------------ state
     def init_state(self) -> np.ndarray:
@@ -129,7 +137,6 @@ class RealtimeStepper:
     def reset(self, weights=None) -> None:
         """Start :meth:`step` again from the initial weights (or from ``weights``)."""
         self._w = self.init_state() if weights is None else _vec("weights", weights, self.n_state).copy()
-        self._w_next = self._w.copy()
 
     # ------------------------------------------------------------ stepping
     def step(self, q, qd, ref, *legacy) -> np.ndarray:
@@ -148,9 +155,17 @@ class RealtimeStepper:
                           DeprecationWarning, stacklevel=2)
             xdd_d, state, out = legacy[1], legacy[2], legacy[3]
             return self.advance(q, qd, (ref, legacy[0], xdd_d), state, out)
-        tau = self.advance(q, qd, ref, self._w, self._w_next)
-        self._w, self._w_next = self._w_next, self._w
-        return tau
+        n, m = self.n, self.m
+        if len(ref) != 3:
+            raise ShapeError("ref: expected (x_d, ẋ_d, ẍ_d)")
+        # the stepper's own weights need no checks (updated in place); the inputs are checked as in advance
+        args = (_vec("q", q, n), _vec("qd", qd, n), _vec("x_d", ref[0], m), _vec("xd_d", ref[1], m),
+                _vec("xdd_d", ref[2], m), self._w, self._w)
+        if self._chain:  # x and J inside the kernel: one call, nothing else
+            self._kernel(*args, self.dt, *self._args)
+            self._last = None
+            return self._tau.copy()
+        return self._advance(*args[:2], args[2:5], *args[5:])
 
     def advance(self, q, qd, ref, state, out) -> np.ndarray:
         """τ for this sample; the next weights are written into ``out`` (may be ``state``)."""

@@ -10,7 +10,7 @@ from adaptarm import signals
 from adaptarm.compiled import spec
 
 GROUPS = {"SIG": "SIG_", "IPAR": "IP_", "FPAR": "FP_", "PPAR": "PP_", "BLK": "BLK_", "PW": "W_", "PM": "M_",
-          "CUR": "CUR_", "REC": "REC_"}
+          "CUR": "CUR_", "REC": "REC_", "SCUR": "SC_"}
 
 
 @pytest.mark.parametrize("names,prefix", GROUPS.items())

@@ -27,7 +27,8 @@ from .spec import (FP_LENGTHS, IP_KPOSE, SIG_X, W_SPARE, SpatialPlant, CUR_PENDI
                    REC_XD, REC_XDOT, REC_XDOTD, SIG_F, SIG_R, SIG_TAU, W_COS, W_G, W_H, W_Q, W_QD, W_QDD, W_QDM, W_QM,
                    W_RHS, W_SIN, W_X)
 
-__all__ = ["ref_eval", "measure", "saturate", "sense_and_control", "closed_loop_rhs", "record_sample", "record_core", "closed_loop_rk4", "task_space_analysis", "spatial_analysis"]
+__all__ = ["ref_eval", "measure", "saturate", "sense_and_control", "closed_loop_rhs", "record_sample", "record_core",
+           "write_row", "closed_loop_rk4", "task_space_analysis", "spatial_analysis"]
 
 
 @kernel(inline="always")
@@ -243,15 +244,33 @@ def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
     C = pm[M_C, :n, :n]
     plant_kinematics(ep, plant, q, qd, x, Jp, Jd, C, lw, analysis)
     col = lw.col  # each signal's first column in rec (from the signal table)
+    gx0 = col[REC_GX]
+    tau = pw[W_SPARE, :n]
+    for i in range(n):
+        tau[i] = saturate(sig[SIG_TAU, i], ppar[PP_LENGTHS + n + i])
+    cond, nD, nC, nG, vr = task_space_analysis(Jp, Jd, D, C, pw[W_G, :n], sig[SIG_R, :m], pm, max_cond, analysis,
+                                               rec[s, gx0: gx0 + m])
+    ww = weighted_square_sum(gain[1], y, 2 * n, ipar[IP_NW])  # the weights, not ε; each as often as it stands for
+    write_row(s, t, q, qd, tau, x, Jp, R3, sig, H, cond, nD, nC, nG, vr, math.sqrt(ww), payload[ep], rec, col)
+
+
+@kernel(inline="always")
+def write_row(s, t, q, qd, tau, x, J, R3, sig, H, cond, nD, nC, nG, vr, wn, payload, rec, col):
+    """One recorded sample into row ``s`` of ``rec`` at the columns ``col`` gives (both compiled loops):
+    the true q, q̇, the applied τ, x and ẋ = J q̇ of the plant, the reference (``R3``), the controller's
+    F_x, r, e, Ĝ_x and the norms of D̂_x, Ĉ_x, Ĝ_x (``sig``, ``H``), the plant's analysis (cond J, ‖D_x‖,
+    ‖C_x‖, ‖G_x‖, V_r; G_x itself is written by the analysis), ‖ŵ‖ and the payload."""
+    n = q.size
+    m = x.size
     rec[s, col[REC_T]] = t
     for i in range(n):
         rec[s, col[REC_Q] + i] = q[i]
         rec[s, col[REC_QD] + i] = qd[i]
-        rec[s, col[REC_TAU] + i] = saturate(sig[SIG_TAU, i], ppar[PP_LENGTHS + n + i])
+        rec[s, col[REC_TAU] + i] = tau[i]
     for i in range(m):
         xdot = 0.0
         for jj in range(n):
-            xdot += Jp[i, jj] * qd[jj]
+            xdot += J[i, jj] * qd[jj]
         rec[s, col[REC_X] + i] = x[i]
         rec[s, col[REC_XDOT] + i] = xdot
         rec[s, col[REC_XD] + i] = R3[0, i]
@@ -260,7 +279,6 @@ def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
         rec[s, col[REC_R] + i] = sig[SIG_R, i]
         rec[s, col[REC_E] + i] = R3[0, i] - x[i]
         rec[s, col[REC_GXH] + i] = H[2, i, 0]
-    gx0 = col[REC_GX]
     nDh = 0.0
     nCh = 0.0
     nGh = 0.0
@@ -269,9 +287,6 @@ def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
         for jj in range(m):
             nDh += H[0, i, jj] ** 2
             nCh += H[1, i, jj] ** 2
-    cond, nD, nC, nG, vr = task_space_analysis(Jp, Jd, D, C, pw[W_G, :n], sig[SIG_R, :m], pm, max_cond, analysis,
-                                               rec[s, gx0: gx0 + m])
-    ww = weighted_square_sum(gain[1], y, 2 * n, ipar[IP_NW])  # the weights, not ε; each as often as it stands for
     rec[s, col[REC_DXN]] = nD
     rec[s, col[REC_DXHN]] = math.sqrt(nDh)
     rec[s, col[REC_CXN]] = nC
@@ -279,8 +294,8 @@ def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
     rec[s, col[REC_GXN]] = nG
     rec[s, col[REC_GXHN]] = math.sqrt(nGh)
     rec[s, col[REC_VR]] = vr
-    rec[s, col[REC_WN]] = math.sqrt(ww)
-    rec[s, col[REC_PAYLOAD]] = payload[ep]
+    rec[s, col[REC_WN]] = wn
+    rec[s, col[REC_PAYLOAD]] = payload
     rec[s, col[REC_COND]] = cond
 
 

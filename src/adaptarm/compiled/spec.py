@@ -109,6 +109,11 @@ M_D, M_L, M_J, M_JD, M_C, M_COND, M_JI, M_T1, M_DX, M_T2, M_T3, M_CX = range(12)
 CUR = ("segment", "step", "samples", "steps", "pending")
 CUR_SEGMENT, CUR_STEP, CUR_SAMPLES, CUR_STEPS, CUR_PENDING = range(5)
 
+#: the compiled sampled loop's cursor (:mod:`adaptarm.compiled.loop_sampled`): the next sample, the weight buffer
+#: holding the current weights, rows recorded in this call's matrix, samples whose torque the actuators changed
+SCUR = ("sample", "parity", "rows", "saturated")
+SC_SAMPLE, SC_PARITY, SC_ROWS, SC_SATURATED = range(4)
+
 #: the recorded signals the compiled recorder writes (``LoopWork.col`` holds their columns)
 REC = ("t", "q", "qd", "tau", "x", "xdot", "x_d", "xdot_d", "Fx", "r", "e", "Gx_hat", "Gx", "Dx_norm", "Dx_hat_norm",
        "Cx_norm", "Cx_hat_norm", "Gx_norm", "Gx_hat_norm", "V_r", "weight_norm", "payload", "cond_J")

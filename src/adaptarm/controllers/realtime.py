@@ -115,6 +115,7 @@ class RealtimeStepper:
             af, ai, lay, views = arena.pack(*parts)
             self._args = (af, ai, lay)
             self._packed, self._work = views[0], views[1]
+            self._views = tuple(views) if self._kernel is kernels.realtime_step_spatial else None
             self._tau = self._work.sig[kernels.SIG_TAU, : self.n]
             note_compile(self._kernel)
             self.backend = "numba"
@@ -123,6 +124,13 @@ class RealtimeStepper:
             zn, zm = np.zeros(self.n), np.zeros(self.m)
             self._advance(zn, zn, (zm, zm, zm), w, w.copy())
         self._w = controller.init_state()
+
+    @property
+    def compiled_parts(self):
+        """``(Controller, ControllerWork, ChainSpatial, ChainSpatialWork)`` of the compiled step when it runs
+        the spatial chain of a URDF arm (views of its arena), else ``None``: for a compiled loop that
+        embeds this step (:mod:`adaptarm.compiled.loop_sampled`)."""
+        return getattr(self, "_views", None)
 
     # ------------------------------------------------------------ state
     def init_state(self) -> np.ndarray:

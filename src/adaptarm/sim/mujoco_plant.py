@@ -50,6 +50,28 @@ def _mj():
     return mujoco
 
 
+_LOADED: list = []
+
+
+def load_symbols(mujoco) -> None:
+    """Put ``libmujoco``'s symbols in the process's table for compiled code (LLVM's
+    ``load_library_permanently``: the library the bindings already loaded, now visible to the
+    kernels that call ``mj_step`` by name). Once per process."""
+    if _LOADED:
+        return
+    import glob
+
+    from llvmlite import binding
+
+    here = os.path.dirname(mujoco.__file__)
+    libs = sorted(glob.glob(os.path.join(here, "libmujoco.so*")) + glob.glob(os.path.join(here, "libmujoco*.dylib"))
+                  + glob.glob(os.path.join(here, "mujoco*.dll")))
+    if not libs:
+        raise RuntimeError(f"no libmujoco next to the mujoco package ({here})")
+    binding.load_library_permanently(libs[0])
+    _LOADED.append(libs[0])
+
+
 def ge1997_mjcf(P=(1.66, 0.42, 0.63, 3.75, 1.25), l1: float = 1.0, l2: float = 1.0, g: float = 9.8):
     """``(MJCF, extra weights)`` of the paper's lumped 2-link arm (see the module docstring)."""
     p1, p2, p3, p4, p5 = P
@@ -339,6 +361,28 @@ class MujocoPlant:
     def step(self, tau, n_steps: int):
         """Hold ``tau`` for ``n_steps`` MuJoCo steps (as :meth:`advance`)."""
         self.advance(tau, n_steps * self.physics_dt)
+
+    def compiled_io(self, control_dt: float):
+        """What the compiled sampled loop drives this plant with (:class:`~adaptarm.compiled.loop_sampled.MujocoIO`):
+        the model's and data's addresses, views of ``qpos``, ``qvel``, ``qfrc_applied``, ``ctrl`` and
+        ``actuator_force``, the arm's addresses and actuators, as :meth:`advance` uses them. Makes
+        ``mj_step`` callable from compiled code (:func:`load_symbols`)."""
+        from ..compiled.loop_sampled import MujocoIO
+
+        n_sub = int(round(control_dt / self.physics_dt))
+        if n_sub < 1 or abs(n_sub * self.physics_dt - control_dt) > 1e-9 * control_dt:
+            raise ConfigError("solver.control_dt", f"must be a multiple of the MuJoCo timestep {self.physics_dt:g} s")
+        load_symbols(self._mj)
+        m, d, n = self.model, self.data, self.n_joints
+        idx = np.full((3, n), -1, dtype=np.int64)
+        idx[0], idx[1] = self.qadr, self.dadr
+        act = np.ones((4, n))
+        if self.act_ids is not None:
+            idx[2] = self.act_ids
+            act[0], act[1], act[2] = self.gear, self.ctrl_range[:, 0], self.ctrl_range[:, 1]
+            act[3] = m.actuator_gear[self.act_ids, 0]
+        return MujocoIO(np.array([m._address, d._address], dtype=np.int64), d.qpos, d.qvel, d.qfrc_applied, d.ctrl,
+                        d.actuator_force, idx, act, n_sub)
 
     # ------------------------------------------------------------ the plant's own kinematics
     def find_frame(self, names) -> tuple[str, int, str] | None:

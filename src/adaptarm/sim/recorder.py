@@ -89,6 +89,17 @@ class Recorder:
         S["payload"][i] = payload
         self.i = i + 1
 
+    def extend(self, block, cols: dict) -> None:
+        """Append the rows of a compiled recording matrix (``cols`` from :func:`adaptarm.signals.columns` with
+        ``compiled=True``; the signals it leaves out stay NaN)."""
+        k, i = block.shape[0], self.i
+        self.t[i: i + k] = block[:, 0]
+        for name, (c, w) in cols.items():
+            target = self.sig.get(name)
+            if target is not None:
+                target[i: i + k] = block[:, c: c + w] if name in signals.VECTORS else block[:, c]
+        self.i = i + k
+
     @property
     def last_t(self) -> float:
         return float(self.t[self.i - 1]) if self.i else 0.0

@@ -21,16 +21,38 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from dataclasses import dataclass
+
+from .. import signals
 from ..compiled.select import LoopNeeds
 from ..errors import ConfigError, ShapeError
 from .integrators import rk4_step, step_count
 from .loop import Stop
 from .plant import Plant, is_robot_model
-from ..status import Status
+from ..status import Status, status_message
 
 __all__ = ["CoSimRK4", "ZOH", "SOLVERS"]
 
 SOLVERS = ("rk4", "RK45", "DOP853", "LSODA", "Radau", "BDF")
+
+
+@dataclass
+class _Lean:
+    """The compiled sampled loop's arrays for one run (:meth:`ZOH._lean_loop`)."""
+
+    io: object
+    parts: tuple
+    ref: object
+    nz: np.ndarray
+    lw: object
+    cols: dict
+    budget: int
+    W2: np.ndarray
+    rec: np.ndarray
+    stats: np.ndarray
+    aw: object
+    max_cond: float
+    parity: int = 0
 
 
 def _payload_of(*objs) -> float:
@@ -232,6 +254,8 @@ class ZOH:
     dt_field = "solver.control_dt"
     compiled_loop = False
     reports_last_sample = True
+    #: samples per call of the compiled sampled loop (None: a tenth of the run, at least 200)
+    lean_budget: int | None = None
 
     def __init__(self, control_dt: float | None = None, analysis_model=None):
         self.control_dt = control_dt
@@ -307,6 +331,7 @@ class ZOH:
         for e in now:
             self.apply_event(None, e)
         self.saturated = 0
+        self.lean = None
 
     def start(self, ctx, q0, qd0) -> None:
         self.n = ctx.n
@@ -315,6 +340,75 @@ class ZOH:
         self.p.plant.reset(q0, qd0)
         self.report_every = max(1, self.steps // 100)
         self._applied = hasattr(self.p.plant, "applied_torque")
+        self.lean = self._lean_loop(ctx) if self.stepper is not None else None
+
+    def _lean_loop(self, ctx):
+        """The compiled sampled loop (:mod:`adaptarm.compiled.loop_sampled`: a whole control period in one
+        kernel, ``mj_step`` included) when the plant offers ``compiled_io`` (MuJoCo), the controller's and
+        the analysis model's kinematics are spatial chains and the reference has a compiled form, and no
+        ideal weights are recorded (V); else ``None`` and the periods run in Python."""
+        from ..compiled import chain_spatial, kernels, note_compile, spec
+        from ..compiled.loop_sampled import sampled_mujoco
+        from ..taskspace import DEFAULT_MAX_COND
+
+        p, parts = self.p, self.stepper.compiled_parts
+        io = getattr(p.plant, "compiled_io", None)
+        if io is None or parts is None or self.model is None or p.ideal_weights is not None:
+            return None
+        ach, _ = chain_spatial.from_pinocchio(self.model)
+        if ach is None or ach.fpar[1] != parts[2].fpar[1]:
+            return None
+        try:
+            ref = kernels.Reference(*p.reference.compiled_form())
+        except AttributeError:  # a reference without a compiled form
+            return None
+        n, m = ctx.n, self.stepper.m
+        M = max(n, m)
+        cols = signals.columns(n, m, compiled=True)
+        lw = kernels.LoopWork(pw=np.zeros((len(spec.PW), M)), pm=np.zeros((len(spec.PM), M, M)), dD=np.zeros((n, n, n)),
+                              K6=np.zeros((1, 1)), R3=np.zeros((3, m)), col=spec.record_columns(cols))
+        faults = p.faults
+        if faults.has_noise:
+            tab = faults.noise_table(n, p.t_final)
+            nz = np.zeros((tab.shape[0] + 1, 2 * n))
+            nz[0, :2] = (faults.noise_dt, 1.0)
+            nz[1:] = tab
+        else:
+            nz = np.zeros((2, max(2, 2 * n)))
+        budget = self.lean_budget or max(200, self.steps // 10)  # samples per call: Ctrl-C and progress between calls
+        try:
+            mj = io(self.dt)
+        except (OSError, RuntimeError):  # libmujoco's symbols cannot be loaded: the periods run in Python
+            return None
+        note_compile(sampled_mujoco)
+        return _Lean(io=mj, parts=parts, ref=ref, nz=nz, lw=lw, cols=cols, budget=budget,
+                     W2=np.stack([self.w, self.w]), rec=np.zeros((budget // int(p.record_every) + 2, cols["_width"][0])),
+                     stats=np.zeros(5), aw=chain_spatial.work_arrays(n), max_cond=float(DEFAULT_MAX_COND))
+
+    def _segment_lean(self, ctx, k0: int, k1: int) -> None:
+        from ..compiled import chain_spatial, spec
+        from ..compiled.loop_sampled import sampled_mujoco
+
+        p, L = self.p, self.lean
+        ach, _ = chain_spatial.from_pinocchio(self.model)  # this epoch's inertias (events change the model)
+        payload = _payload_of(p.plant, self.model)
+        cur = np.array([k0, L.parity, 0, 0], dtype=np.int64)
+        ctl, cw, kin, kw = L.parts
+        while True:
+            status, t = sampled_mujoco(k0, k1, self.dt, int(p.record_every), bool(p.record_analysis), L.io,
+                                       self.tau_max, ctx.state_bound, L.max_cond, payload, L.nz, L.ref, ctl, cw, kin,
+                                       kw, ach, L.aw, L.lw, L.W2, L.rec, L.stats, cur, L.budget)
+            ctx.recorder.extend(L.rec[: cur[spec.SC_ROWS]], L.cols)
+            cur[spec.SC_ROWS] = 0
+            if status != Status.PAUSED:
+                break
+            ctx.tick(float(t), force=True)
+        L.parity = int(cur[spec.SC_PARITY])
+        self.saturated += int(cur[spec.SC_SATURATED])
+        self.w[:] = L.W2[L.parity]
+        if status != Status.SUCCESS:
+            status = Status(int(status))
+            raise Stop(status, status_message(status, float(t), state_bound=ctx.state_bound))
 
     def record_start(self, ctx) -> None:
         pass  # the first sample is the first period's
@@ -347,6 +441,9 @@ class ZOH:
     def segment(self, ctx, t0: float, t1: float, last: bool) -> None:
         p = self.p
         k0, k1 = int(round(t0 / self.dt)), int(round(t1 / self.dt))
+        if self.lean is not None:
+            self._segment_lean(ctx, k0, k1)
+            return
         for k in range(k0, k1):
             t, q, qd, ref, tau_cmd, tau, out = self._sample(ctx, k)
             try:
@@ -387,7 +484,7 @@ class ZOH:
         plant, model = self.p.plant, self.model
         kin = self.p.controller.kinematics
         out = {"method": "sampled", "mode": "sampled", "control_dt": float(self.dt), "plant": type(plant).__name__,
-               "saturated_samples": int(self.saturated),
+               "saturated_samples": int(self.saturated), "loop": "compiled" if self.lean is not None else "python",
                "position_dims": int(getattr(model if model is not None else kin, "position_dims",
                                             self.p.reference.dim))}
         if self.stepper is not None and self.stepper.fallback_reason:

@@ -39,7 +39,7 @@ from collections import namedtuple
 import numpy as np
 
 from .jit import kernel
-from .linalg import christoffel, spd_solve
+from .linalg import spd_solve
 
 __all__ = ["from_pinocchio", "work_arrays", "ChainSpatial", "ChainSpatialWork", "spatial_forward", "spatial_task", "spatial_jdot",
            "spatial_mass_matrix", "spatial_bias", "spatial_coriolis_matrix", "spatial_forward_dynamics", "log3", "jlog3",
@@ -498,29 +498,61 @@ def _body_jacobians(ch, cw):
 @kernel()
 def spatial_coriolis_matrix(ch, q, qd, cw, dD, C):
     """The Christoffel ``C(q, q̇)``, ``C_kj = Σ_i ½(∂D_kj/∂q_i + ∂D_ki/∂q_j − ∂D_ij/∂q_k) q̇_i`` (the
-    matrix Pinocchio's ``computeCoriolisMatrix`` gives), with ``∂D/∂q_m`` (into ``dD[m]``) exact: a
-    revolute joint m turns everything beyond it about its axis (``dv = w_m × v`` for a direction,
-    ``w_m × (x − p_m)`` for a point, ``[w_m]× I − I [w_m]×`` for an inertia), a prismatic one moves
-    the points beyond it along ``w_m``. After :func:`spatial_forward`. For recording only."""
+    matrix Pinocchio's ``computeCoriolisMatrix`` gives), computed as ``C = ½(Ḋ + M − Mᵀ)`` with
+    ``Ḋ = Σ_i ∂D/∂q_i q̇_i`` and ``M = ∂(D q̇)/∂q`` (q̇ held): D being symmetric, the second term of
+    the sum is ``M_kj`` and the third ``M_jk`` — the same matrix.
+
+    For each body k and each joint m that moves it, the derivative ``dJ`` of the body's
+    centre-of-mass Jacobian along q_m is exact (a revolute joint m turns everything beyond it about
+    its axis: ``dv = w_m × v`` for a direction, ``w_m × (x − p_m)`` for a point, ``[w_m]× I − I [w_m]×``
+    for an inertia; a prismatic one moves the points beyond it along ``w_m``); it gives the body's
+    part of column m of M, ``m_k (dJ_vᵀ v_k + J_vᵀ dJ_v q̇) + dJ_ωᵀ I ω_k + J_ωᵀ (I dJ_ω q̇ + dI ω_k)``, and
+    its ``J̇ = Σ_m q̇_m dJ``, from which the body's part of Ḋ follows (İ = [ω_k]× I − I [ω_k]×): O(n³)
+    in all, where forming every ∂D/∂q_m was O(n⁴). Work: ``dD[0]`` (Ḋ), ``dD[1]`` (M, n > 1), the
+    chain work's ``T[1]`` (a body's J̇), ``dJ`` and small vectors in ``M3``. After :func:`spatial_forward`.
+    For recording only."""
     P, V, S = cw.P, cw.V, cw.M3
     n = q.size
     _body_jacobians(ch, cw)
     dJ = cw.dJ
+    Jdk = cw.T[1]
     u = S[M_S3, 0]
     d = S[M_S3, 1]
     e = S[M_S3, 2]
-    dI = S[M_S2]
-    for m in range(n):
-        for a in range(n):
-            for b in range(n):
-                dD[m, a, b] = 0.0
-        wm = V[V_W, m + 1]
-        rev_m = ch.jtype[m] == 0
-        for k in range(n):
+    vk = S[M_DJLOG, 0]
+    wk = S[M_DJLOG, 1]
+    Iwk = S[M_DJLOG, 2]
+    dv = S[M_JLOG, 0]
+    dw = S[M_JLOG, 1]
+    t3 = S[M_JLOG, 2]
+    Dd = dD[0]
+    M = dD[1 if n > 1 else 0]
+    for a in range(n):
+        for b in range(n):
+            Dd[a, b] = 0.0
+            if n > 1:
+                M[a, b] = 0.0
+    for k in range(n):
+        Jk = cw.Jb[k]
+        Ik = cw.Iw[k]
+        mk = ch.mass[k]
+        for i in range(3):
+            s1 = 0.0
+            s2 = 0.0
+            for j in range(n):
+                s1 += Jk[i, j] * qd[j]
+                s2 += Jk[3 + i, j] * qd[j]
+            vk[i] = s1  # the centre of mass's velocity
+            wk[i] = s2  # the body's angular velocity
+        _mv3(Ik, wk, Iwk)
+        for i in range(6):
+            for j in range(n):
+                Jdk[i, j] = 0.0
+        for m in range(n):
             if not ch.anc[m, k]:
                 continue
-            Jk = cw.Jb[k]
-            Ik = cw.Iw[k]
+            wm = V[V_W, m + 1]
+            rev_m = ch.jtype[m] == 0
             for j in range(n):
                 for i in range(6):
                     dJ[i, j] = 0.0
@@ -550,36 +582,54 @@ def spatial_coriolis_matrix(ch, q, qd, cw, dD, C):
                     _cross(wm, wj, u)
                     for i in range(3):
                         dJ[i, j] = u[i]
-            if rev_m:  # dI = [w_m]× I − I [w_m]×
-                Kw = S[M_S0]
-                _skew(wm, Kw)
-                _mm3(Kw, Ik, dI)
-                _mm3(Ik, Kw, S[M_S1])
+            qdm = qd[m]
+            for i in range(3):
+                dv[i] = 0.0
+                dw[i] = 0.0
+            for j in range(n):
+                for i in range(6):
+                    Jdk[i, j] += qdm * dJ[i, j]
                 for i in range(3):
-                    for jj in range(3):
-                        dI[i, jj] -= S[M_S1, i, jj]
-            mk = ch.mass[k]
+                    dv[i] += dJ[i, j] * qd[j]
+                    dw[i] += dJ[3 + i, j] * qd[j]
+            if n == 1:
+                continue
+            _mv3(Ik, dw, t3)  # I dJ_ω q̇ + dI ω_k, dI ω = w_m × (I ω) − I (w_m × ω)
+            if rev_m:
+                _cross(wm, Iwk, u)
+                _cross(wm, wk, d)
+                _mv3(Ik, d, e)
+                for i in range(3):
+                    t3[i] += u[i] - e[i]
             for a in range(n):
                 if not ch.anc[a, k]:
                     continue
-                # (I Jw_a), (I dJw_a), (dI Jw_a)
-                _mv3(Ik, Jk[3:6, a], u)
-                _mv3(Ik, dJ[3:6, a], d)
-                if rev_m:
-                    _mv3(dI, Jk[3:6, a], e)
-                else:
-                    e[0] = 0.0
-                    e[1] = 0.0
-                    e[2] = 0.0
-                for b in range(n):
-                    if not ch.anc[b, k]:
-                        continue
-                    s_ = 0.0
-                    for i in range(3):
-                        s_ += mk * (dJ[i, a] * Jk[i, b] + Jk[i, a] * dJ[i, b])
-                        s_ += d[i] * Jk[3 + i, b] + u[i] * dJ[3 + i, b] + e[i] * Jk[3 + i, b]
-                    dD[m, a, b] += s_
-    christoffel(dD, qd, C)
+                s_ = 0.0
+                for i in range(3):
+                    s_ += mk * (dJ[i, a] * vk[i] + Jk[i, a] * dv[i]) + dJ[3 + i, a] * Iwk[i] + Jk[3 + i, a] * t3[i]
+                M[a, m] += s_
+        # the body's part of Ḋ: m (J̇_vᵀJ_v + J_vᵀJ̇_v) + J̇_ωᵀ I J_ω + J_ωᵀ I J̇_ω + J_ωᵀ İ J_ω
+        for a in range(n):
+            if not ch.anc[a, k]:
+                continue
+            _mv3(Ik, Jk[3:6, a], u)  # I J_ω,a
+            _mv3(Ik, Jdk[3:6, a], d)  # I J̇_ω,a
+            _cross(wk, u, e)  # İ J_ω,a = ω × (I J_ω,a) − I (ω × J_ω,a)
+            _cross(wk, Jk[3:6, a], t3)
+            _mv3(Ik, t3, dv)
+            for i in range(3):
+                e[i] -= dv[i]
+            for b in range(n):
+                if not ch.anc[b, k]:
+                    continue
+                s_ = 0.0
+                for i in range(3):
+                    s_ += mk * (Jdk[i, a] * Jk[i, b] + Jk[i, a] * Jdk[i, b])
+                    s_ += (d[i] + e[i]) * Jk[3 + i, b] + u[i] * Jdk[3 + i, b]
+                Dd[a, b] += s_
+    for a in range(n):
+        for b in range(n):
+            C[a, b] = 0.5 * (Dd[a, b] + M[a, b] - M[b, a]) if n > 1 else 0.5 * Dd[a, b]
 
 
 @kernel()

@@ -73,11 +73,14 @@ def gl_fused(ctl, cw, w, wbase, adapt, dw, dbase):
 
     The filtered signals v (ẍ_r, ẋ_r or 1) and r do not depend on the weights, so both products
     share one read of weights and bases. Indices are unsigned (no negative-index handling) so
-    the block loops vectorise; ``fastmath`` lets the block sums be reordered (round-off only).
+    the block loops vectorise; ``fastmath`` lets the block sums be reordered (round-off only). With
+    one gain per block (``IP_BLOCK_GAIN``) the gain is read once a block, not once a weight (the same
+    numbers: a third less memory read in the pass).
     """
     blk, gain, a, sig, H = ctl.blk, ctl.gain, cw.a, cw.sig, cw.H
     uw = uint64(wbase)
     ud = uint64(dbase)
+    one_gain = ctl.ipar[IP_BLOCK_GAIN] != 0
     for e in range(blk.shape[0]):
         lo = uint64(blk[e, BLK_LO])
         base = uint64(blk[e, BLK_BASE])
@@ -90,7 +93,13 @@ def gl_fused(ctl, cw, w, wbase, adapt, dw, dbase):
         vrow = signal_row(kind)
         f = sig[vrow, j] * sig[SIG_RL, k] if adapt else 0.0
         s = 0.0
-        if stride == 1:
+        if stride == 1 and one_gain:
+            g = gain[0, lo]
+            for t in range(uint64(0), ng):
+                at = a[base + t]
+                s += w[uw + lo + t] * at
+                dw[ud + lo + t] = g * (at * f)
+        elif stride == 1:
             for t in range(uint64(0), ng):
                 at = a[base + t]
                 s += w[uw + lo + t] * at

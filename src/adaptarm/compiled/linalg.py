@@ -116,55 +116,64 @@ def inverse(A, Ainv, W):
 @kernel()
 def cond2(J, A):
     """2-norm condition number of ``J`` (m×n, m ≤ n) as σ_max/σ_min, the singular values by one-sided
-    (Hestenes) Jacobi rotations of the columns of J (square) or of Jᵀ (a redundant arm's m×n J) in the
-    work matrix ``A``.
+    (Hestenes) Jacobi rotations of the columns of J (square) or of Jᵀ (a redundant arm's m×n J), held
+    as the rows of the work matrix ``A`` (at least m×n) so that every rotation runs over contiguous memory.
 
-    Rotating the columns themselves, never forming JᵀJ, keeps the small singular values to
+    Rotating the vectors themselves, never forming JᵀJ, keeps the small singular values to
     full relative accuracy, so the result agrees with ``numpy.linalg.cond`` (LAPACK SVD) to
-    round-off up to and beyond the singularity cut-off of 1e8 (tested at the boundary).
+    round-off up to and beyond the singularity cut-off of 1e8 (tested at the boundary). The squared
+    norms are computed afresh each sweep and updated exactly by each rotation within it
+    (α' = α − tγ), so a pair costs two dot products, not three. A pair counts as orthogonal at
+    |γ| ≤ 1e-15·√(αβ) (about 4.5 ulp): a threshold below round-off (it was 1e-16) can keep rotating
+    forever — seen on one UR5 Jacobian in 200, which ran the 80-sweep cap — and the singular values
+    keep their relative accuracy (1e-13 against LAPACK on those 200).
     """
     m, n = J.shape
-    rows = n  # the columns rotated: J's own (m = n), or Jᵀ's m columns of length n
-    cols = m
+    rows = m  # the vectors rotated: J's columns (m = n), or Jᵀ's m columns (J's rows) of length n
+    size = n
     if m == n:
         for i in range(n):
             for j in range(n):
-                A[i, j] = J[i, j]
+                A[j, i] = J[i, j]
     else:
-        for i in range(n):
-            for j in range(m):
-                A[i, j] = J[j, i]
+        for i in range(m):
+            for j in range(n):
+                A[i, j] = J[i, j]
     for sweep in range(80):
         rotated = False
-        for p in range(cols):
-            for q in range(p + 1, cols):
-                alpha = 0.0
+        for p in range(rows):
+            ap = A[p, :size]
+            alpha = 0.0
+            for k in range(size):
+                alpha += ap[k] * ap[k]
+            for q in range(p + 1, rows):
+                aq = A[q, :size]
                 beta = 0.0
                 gamma = 0.0
-                for k in range(rows):
-                    alpha += A[k, p] * A[k, p]
-                    beta += A[k, q] * A[k, q]
-                    gamma += A[k, p] * A[k, q]
-                if gamma == 0.0 or abs(gamma) <= 1e-16 * math.sqrt(alpha * beta):
+                for k in range(size):
+                    beta += aq[k] * aq[k]
+                    gamma += ap[k] * aq[k]
+                if gamma == 0.0 or abs(gamma) <= 1e-15 * math.sqrt(alpha * beta):
                     continue
                 rotated = True
                 zeta = (beta - alpha) / (2.0 * gamma)
                 t = (1.0 if zeta >= 0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
                 c = 1.0 / math.sqrt(1.0 + t * t)
                 s = c * t
-                for k in range(rows):
-                    akp = A[k, p]
-                    akq = A[k, q]
-                    A[k, p] = c * akp - s * akq
-                    A[k, q] = s * akp + c * akq
+                for k in range(size):
+                    akp = ap[k]
+                    akq = aq[k]
+                    ap[k] = c * akp - s * akq
+                    aq[k] = s * akp + c * akq
+                alpha -= t * gamma  # p's squared norm after the rotation
         if not rotated:
             break
     lo = np.inf
     hi = 0.0
-    for j in range(cols):
+    for j in range(rows):
         v = 0.0
-        for k in range(rows):
-            v += A[k, j] * A[k, j]
+        for k in range(size):
+            v += A[j, k] * A[j, k]
         v = math.sqrt(v)
         lo = min(lo, v)
         hi = max(hi, v)

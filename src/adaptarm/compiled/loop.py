@@ -117,7 +117,8 @@ def plant_dynamics(ep, plant, q, qd, lw):
 
 
 def plant_kinematics(ep, plant, q, qd, x, Jp, Jd, C, lw, analysis):
-    """For the recorder: the plant's task x and J, and with ``analysis`` its J̇, C and G (``pw[W_G]``)."""
+    """For the recorder: the plant's task x and J, and with ``analysis`` its J̇, C and G (``pw[W_G]``); after
+    :func:`plant_dynamics` at the same state (a spatial chain takes G from its ``C q̇ + G`` there)."""
 
 
 @overload(controller_kinematics, inline="always")
@@ -163,17 +164,16 @@ def _plant_kinematics(ep, plant, q, qd, x, Jp, Jd, C, lw, analysis):
             pw = lw.pw
             n = q.size
             ch = spatial_epoch(plant, ep)
-            if analysis:  # G alone (q̇ = 0), then C and J̇ at the state's velocity
-                zero = pw[W_SPARE, :n]
-                for i in range(n):
-                    zero[i] = 0.0
-                spatial_forward(ch, q, zero, plant.work)
-                spatial_bias(ch, q, zero, plant.work, pw[W_G, :n], True)
             spatial_forward(ch, q, qd, plant.work)
             spatial_task(ch, q, plant.work, x, Jp)
-            if analysis:
+            if analysis:  # J̇, C at the state's velocity, and G = (C q̇ + G) − C q̇ from plant_dynamics' pw[W_H]
                 spatial_jdot(ch, q, qd, plant.work, Jp, Jd)
                 spatial_coriolis_matrix(ch, q, qd, plant.work, lw.dD, C)
+                for i in range(n):
+                    g = pw[W_H, i]
+                    for jj in range(n):
+                        g -= C[i, jj] * qd[jj]
+                    pw[W_G, i] = g
         return impl
 
     def impl(ep, plant, q, qd, x, Jp, Jd, C, lw, analysis):
@@ -307,7 +307,7 @@ def task_space_analysis(Jp, Jd, D, C, G, r, pm, max_cond, analysis, gx):
     m, n = Jp.shape
     cond = np.inf
     ok = False
-    cond = cond2(Jp, pm[M_COND, :n, :m])
+    cond = cond2(Jp, pm[M_COND, :m, :n])
     if analysis and math.isfinite(cond) and cond <= max_cond:
         if m == n:
             ok = inverse(Jp, pm[M_JI, :m, :m], pm[M_T1, :m, :m])

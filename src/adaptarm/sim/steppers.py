@@ -304,7 +304,7 @@ class ZOH:
             return None
         from ..compiled.kernels import cond2  # the compiled 2-norm condition number, pinned to numpy's
 
-        work = np.empty((n, m))
+        work = np.empty((m, n))
         return lambda J: float(cond2(np.ascontiguousarray(J, dtype=float), work))
 
     def compiled_analysis(self, n: int, m: int):

@@ -27,9 +27,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 COMPILED = ROOT / "src" / "adaptarm" / "compiled"
 #: the modules that hold kernels (kernels.py only re-exports them)
-KERNEL_FILES = [COMPILED / f"{m}.py" for m in ("chain_planar", "law", "linalg", "loop")]
+KERNEL_FILES = [COMPILED / f"{m}.py" for m in ("chain_planar", "chain_spatial", "law", "linalg", "loop", "loop_sampled")]
 TESTS = ["tests/test_compiled.py", "tests/test_reference_run.py", "tests/test_study.py", "tests/test_realtime.py",
-         "tests/test_redundant.py", "tests/test_arena.py"]
+         "tests/test_redundant.py", "tests/test_arena.py", "tests/test_lean_mujoco.py", "tests/test_chain_spatial.py"]
 
 # (name, text in the kernel modules, replacement): each text must occur exactly once among them all
 MUTANTS = [
@@ -52,6 +52,11 @@ MUTANTS = [
     ("Gaussian width doubled", "a[u] *= -isig[u]", "a[u] *= -2.0 * isig[u]"),
     ("fused real-time update: σ/e-modification with the wrong sign", "c1 = 1.0 - leak * g if adapt else 1.0",
      "c1 = 1.0 + leak * g if adapt else 1.0"),
+    ("compiled MuJoCo loop: applied torque without the actuator's gear", "tau[i] = mj.afrc[idx[2, i]] * act[3, i]",
+     "tau[i] = mj.afrc[idx[2, i]]"),
+    ("compiled MuJoCo loop: the weights never advance", "cur[SC_PARITY] = 1 - p", "cur[SC_PARITY] = p"),
+    ("Coriolis matrix: M + Mᵀ for M − Mᵀ", "C[a, b] = 0.5 * (Dd[a, b] + M[a, b] - M[b, a])",
+     "C[a, b] = 0.5 * (Dd[a, b] + M[a, b] + M[b, a])"),
     ("fused real-time update: every call taken as in place", "inplace = w_in.ctypes.data == w_out.ctypes.data",
      "inplace = True"),
     ("bias node dropped", "            s += w[uw + lo + ng]\n", "            s += 0.0 * w[uw + lo + ng]\n"),

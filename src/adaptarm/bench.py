@@ -419,7 +419,9 @@ def _table(res: dict) -> str:
                ("step_us_median_ur5", "≤ 6 µs (moving q)", lambda v: v <= 6),
                ("step_us_p99_ur5", "≤ 25 µs (moving q)", lambda v: v <= 25),
                ("step_us_median_panda", "≤ 8 µs (moving q)", lambda v: v <= 8)]
-    targets += [("ur5_circle_mujoco_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
+    targets += [("ur5_circle_mujoco_s", "≤ 0.4 s (10 s at 1 kHz, analysis recorded)", lambda v: v <= 0.4),
+                ("ur5_circle_mujoco_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
+                ("ur5_circle_mujoco_no_analysis_s", "≤ 0.25 s (analysis off)", lambda v: v <= 0.25),
                 ("ur5_circle_mujoco_no_analysis_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
                 ("ur5_circle_mujoco_max_rel_diff", "≤ 1e-9 (but ‖C_x‖, cond J)", lambda v: v <= 1e-9),
                 ("ur5_own_plant_continuous_s", "≤ 0.2 s (continuous, analysis recorded)", lambda v: v <= 0.2),

@@ -164,16 +164,29 @@ class RealtimeStepper:
             xdd_d, state, out = legacy[1], legacy[2], legacy[3]
             return self.advance(q, qd, (ref, legacy[0], xdd_d), state, out)
         n, m = self.n, self.m
-        if len(ref) != 3:
-            raise ShapeError("ref: expected (x_d, ẋ_d, ẍ_d)")
-        # the stepper's own weights need no checks (updated in place); the inputs are checked as in advance
-        args = (_vec("q", q, n), _vec("qd", qd, n), _vec("x_d", ref[0], m), _vec("xd_d", ref[1], m),
-                _vec("xdd_d", ref[2], m), self._w, self._w)
-        if self._chain:  # x and J inside the kernel: one call, nothing else
-            self._kernel(*args, self.dt, *self._args)
+        try:
+            xd, vd, ad = ref
+        except (TypeError, ValueError):
+            raise ShapeError("ref: expected (x_d, ẋ_d, ẍ_d)") from None
+        # the usual inputs (float64 vectors of the right length) pass these checks without a call; anything
+        # else is converted or refused by _vec, as in advance. The stepper's own weights need no check.
+        sn, sm, nd, f8 = (n,), (m,), np.ndarray, _F64
+        if not (type(q) is nd and q.dtype is f8 and q.shape == sn):
+            q = _vec("q", q, n)
+        if not (type(qd) is nd and qd.dtype is f8 and qd.shape == sn):
+            qd = _vec("qd", qd, n)
+        if not (type(xd) is nd and xd.dtype is f8 and xd.shape == sm):
+            xd = _vec("x_d", xd, m)
+        if not (type(vd) is nd and vd.dtype is f8 and vd.shape == sm):
+            vd = _vec("xd_d", vd, m)
+        if not (type(ad) is nd and ad.dtype is f8 and ad.shape == sm):
+            ad = _vec("xdd_d", ad, m)
+        w = self._w
+        if self._chain:  # x and J inside the kernel: one call, nothing else (the weights updated in place)
+            self._kernel(q, qd, xd, vd, ad, w, w, self.dt, *self._args)
             self._last = None
             return self._tau.copy()
-        return self._advance(*args[:2], args[2:5], *args[5:])
+        return self._advance(q, qd, (xd, vd, ad), w, w)
 
     def advance(self, q, qd, ref, state, out) -> np.ndarray:
         """τ for this sample; the next weights are written into ``out`` (may be ``state``)."""

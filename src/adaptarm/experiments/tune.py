@@ -336,7 +336,9 @@ def _not_optuna_sqlite(path: Path) -> str:
 
 
 def _storage(optuna, url: str):
-    return optuna.storages.RDBStorage(url, heartbeat_interval=5, grace_period=20)
+    with warnings.catch_warnings():  # the heartbeat is experimental in Optuna: said once here, not per process
+        warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+        return optuna.storages.RDBStorage(url, heartbeat_interval=5, grace_period=20)
 
 
 def _worker(args):

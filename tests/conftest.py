@@ -1,3 +1,7 @@
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless GL for the renderer's tests, before anything imports mujoco
+
 import numpy as np
 import pytest
 

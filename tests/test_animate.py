@@ -121,3 +121,78 @@ def test_3d_animation_of_an_mjcf_arm_and_the_cli(tmp_path):
                         str(tmp_path / "cli.gif"), "--fps", "5", "--dpi", "30", "--quiet"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert Image.open(tmp_path / "cli.gif").n_frames == 2
+
+
+def _gl():
+    pytest.importorskip("mujoco")
+    from adaptarm.animate import gl_backend_problem
+
+    problem = gl_backend_problem()
+    if problem:
+        pytest.skip(f"no GL backend for MuJoCo's renderer here: {problem}")
+
+
+@pytest.mark.parametrize("config,changes", [("ur5_circle.toml", {}),  # 6-D pose, MuJoCo plant
+                                            ("panda_circle.toml", {"solver.plant": "internal"})])  # 7 joints, redundant
+def test_mujoco_render_of_a_urdf_arm(tmp_path, config, changes):
+    """MuJoCo's offscreen renderer: the task frame of the render model (its own kinematics, from the URDF)
+    is the recorded task position at every frame (1e-9 m); every frame shows the arm (pixels off the
+    sky's two colours), and the arm moves between the first frame and the last."""
+    _gl()
+    from adaptarm.animate import animate_mujoco
+    from adaptarm.experiments import parse_config
+    from adaptarm.experiments.scenario import build_robot
+
+    res = _spatial_run(config, **changes)
+    cfg = parse_config(res.config)
+    robot = build_robot(cfg.robot, cfg.solver)
+    seen = []
+    path, tips = animate_mujoco(res, tmp_path / "r.gif", robot, fps=10, speed=0.1, dpi=30,
+                                progress=lambda i, n: seen.append((i, n)))
+    nf = int(np.floor((res.t[-1] - res.t[0]) / 0.1 * 10)) + 1
+    idx = np.minimum(np.searchsorted(res.t, res.t[0] + np.arange(nf) * 0.01 - 1e-12), res.t.size - 1)
+    assert tips.shape[0] == nf and seen[-1] == (nf, nf)
+    np.testing.assert_allclose(tips, res.x[idx, :3], atol=1e-9)
+    gif = Image.open(path)
+    assert gif.n_frames == nf
+    frames = []
+    for k in (0, nf - 1):
+        gif.seek(k)
+        frames.append(np.asarray(gif.convert("RGB"), dtype=float))
+    for f in frames:
+        sky = np.median(f[-3:, :, :].reshape(-1, 3), axis=0)  # the bottom rows: sky only
+        drawn = np.abs(f - sky).sum(axis=2) > 60
+        assert drawn.mean() > 0.01, drawn.mean()
+    assert np.abs(frames[0] - frames[1]).sum(axis=2).max() > 60
+
+
+def test_mujoco_render_of_an_mjcf_arm_through_the_cli_and_the_fallback(tmp_path):
+    """``--renderer mujoco`` on an MJCF arm without geoms (capsules added); with no GL backend the CLI
+    says so in one line and draws the skeleton (exit 0)."""
+    _gl()
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    cfg = {"name": "arm3", "robot": {"model": "mjcf", "path": str(root / "tests" / "data" / "arm3.xml"), "frame": "tip",
+                                      "joints": ["yaw", "shoulder", "elbow"], "hold": {"wrist": 0.3}},
+           "initial": {"q": [0.2, -0.6, 1.2]},
+           "reference": {"type": "circle", "center": "start", "radius": 0.04, "omega": 3.14159},
+           "controller": {"K": 100.0, "networks": {"D": {"nodes": 2}, "C": {"nodes": 2}, "G": {"nodes": 2}}},
+           "solver": {"plant": "mujoco", "t_final": 0.3}}
+    from adaptarm.experiments import parse_config
+
+    res = run_scenario(build_scenario(parse_config(cfg)))
+    res.save(tmp_path / "m.npz")
+    import os
+
+    base = [sys.executable, "-m", "adaptarm", "animate", str(tmp_path / "m.npz"), "--fps", "5", "--dpi", "30", "--quiet"]
+    r = subprocess.run(base + ["--out", str(tmp_path / "mj.gif"), "--renderer", "mujoco"], capture_output=True, text=True,
+                       env={**os.environ, "MUJOCO_GL": "egl"})
+    assert r.returncode == 0 and "note" not in r.stderr, r.stderr
+    assert Image.open(tmp_path / "mj.gif").n_frames == 2
+    r = subprocess.run(base + ["--out", str(tmp_path / "fb.gif")], capture_output=True, text=True,
+                       env={**os.environ, "MUJOCO_GL": "glx", "DISPLAY": ""})
+    assert r.returncode == 0, r.stderr
+    note = [line for line in r.stderr.splitlines() if line.startswith("note:")]
+    assert len(note) == 1 and "drawing the skeleton" in note[0]
+    assert Image.open(tmp_path / "fb.gif").n_frames == 2

@@ -15,6 +15,8 @@ Both take an optional ``progress(done, total)`` called as frames are rendered.
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +24,8 @@ import numpy as np
 from .errors import AdaptarmError
 from .results import SimulationResult
 
-__all__ = ["link_lengths", "joint_positions", "animate", "animate_3d", "is_planar"]
+__all__ = ["link_lengths", "joint_positions", "animate", "animate_3d", "animate_mujoco", "render_model",
+           "gl_backend_problem", "prefer_headless_gl", "is_planar"]
 
 
 def is_planar(result: SimulationResult) -> bool:
@@ -208,3 +211,197 @@ def animate(result: SimulationResult, path, *, fps: float = 20.0, speed: float =
         return trace, links, target, text
 
     return _save(fig, draw, n_frames, path, fps, dpi, progress)
+
+
+# ------------------------------------------------------------------ MuJoCo's offscreen renderer
+
+
+def gl_backend_problem() -> str:
+    """Why MuJoCo's offscreen renderer cannot run here ("" when it can): it needs a GL backend
+    (``MUJOCO_GL``: EGL or OSMesa without a display), chosen when mujoco is first imported —
+    :func:`prefer_headless_gl` sets EGL if nothing was chosen before."""
+    try:
+        import mujoco
+    except ImportError:
+        return "mujoco is not installed (extra 'mujoco')"
+    except RuntimeError as exc:  # e.g. MUJOCO_GL set to a backend this platform has not
+        return str(exc).splitlines()[0][:160]
+    try:
+        m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>")
+        r = mujoco.Renderer(m, 8, 8)
+        r.close()
+    except Exception as exc:  # no display, no EGL/OSMesa library, a GL error: the skeleton instead
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return f"no OpenGL context (MUJOCO_GL={os.environ.get('MUJOCO_GL', '') or 'unset'}: {first[:160]})"
+    return ""
+
+
+def prefer_headless_gl() -> None:
+    """Ask for EGL (headless GL) unless ``MUJOCO_GL`` is set or mujoco is already imported (its backend is
+    chosen at import)."""
+    if "mujoco" not in sys.modules:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def render_model(robot):
+    """``(model, joint qpos addresses, hold qpos, tip)``, ``tip(data)`` the task frame's origin: a MuJoCo model of
+    ``robot`` to draw — a
+    URDF arm's (its simulated joints; meshes are not read, so every link is a capsule from its parent's
+    origin to its own), or an MJCF arm's own file (capsules added only if its arm has no geoms)."""
+    import mujoco
+
+    if hasattr(robot, "model_urdf"):  # a PinocchioRobot
+        from .robots.urdf import strip_meshes
+
+        spec = mujoco.MjSpec.from_string(strip_meshes(robot.model_urdf))
+        spec.compiler.fusestatic = False  # keep fixed links (the tool frame) as bodies
+        spec.compiler.discardvisual = False  # a URDF's default: drop geoms that collide with nothing
+        names, hold, frame, site = robot.joint_names, None, str(robot.frame), -1
+        capsules = True
+    elif hasattr(robot, "base_model") and hasattr(robot, "hold_qpos"):  # a MujocoArm
+        spec = mujoco.MjSpec.from_file(str(robot.path)) if getattr(robot, "path", None) else None
+        if spec is None:
+            raise AdaptarmError("animate: this MJCF arm has no file to render from")
+        names, hold, frame = robot.joint_names, robot.hold_qpos, None
+        site, fbody = robot.frame_site
+        capsules = robot.base_model.ngeom == 0
+    else:
+        raise AdaptarmError(f"animate: MuJoCo cannot draw a {type(robot).__name__}")
+    reach = float(np.max(np.linalg.norm(np.diff(robot.skeleton(robot.neutral() if hasattr(robot, "neutral")
+                                                                   else np.zeros(robot.n_joints)), axis=0), axis=1)))
+    radius = max(0.01, 0.04 * reach)
+    if capsules:
+        def add(body):
+            for child in body.bodies:
+                p = np.asarray(child.pos, dtype=float)
+                if np.linalg.norm(p) > 1e-6:
+                    body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *p], size=[radius, 0, 0],
+                                  rgba=[0.55, 0.6, 0.7, 1], contype=0, conaffinity=0)
+                child.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[1.25 * radius, 0, 0], rgba=[0.85, 0.35, 0.2, 1],
+                               contype=0, conaffinity=0)
+                add(child)
+
+        add(spec.worldbody)
+    spec.worldbody.add_light(pos=[0, 0, 3], dir=[0, 0, -1], diffuse=[0.7, 0.7, 0.7])
+    spec.add_texture(name="adaptarm_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.95, 0.96, 0.98], rgb2=[0.75, 0.8, 0.88], width=64, height=64)
+    try:
+        model = spec.compile()
+    except Exception as exc:
+        raise AdaptarmError(f"animate: MuJoCo cannot build the arm to render ({str(exc).splitlines()[0]})") from None
+    qadr = []
+    for name in names:
+        j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if j < 0:
+            raise AdaptarmError(f"animate: the render model has no joint {name!r}")
+        qadr.append(int(model.jnt_qposadr[j]))
+    if hold is not None and hold.size != model.nq:
+        hold = None
+    if frame is not None:
+        fbody = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, frame)
+        if fbody < 0:  # the task frame is not a link of its own: its origin from the robot's kinematics
+            return model, np.array(qadr), hold, None
+    return model, np.array(qadr), hold, (lambda d: d.site_xpos[site]) if site >= 0 else (lambda d: d.xpos[fbody])
+
+
+def animate_mujoco(result: SimulationResult, path, robot, *, fps: float = 20.0, speed: float = 1.0, dpi: int = 80,
+                   max_frames: int = 2000, title: str | None = None, progress=None) -> tuple[Path, np.ndarray]:
+    """Write an animation of a spatial arm rendered by MuJoCo offscreen (:func:`render_model`): the arm,
+    the reference path, the tip's trace so far and the target, with the time, the error and the payload
+    events written on each frame. Returns the path and the tip drawn at every frame — the task frame's
+    origin in the render model (tested against the recorded x). Needs a GL backend
+    (:func:`gl_backend_problem`)."""
+    import mujoco
+    from PIL import Image, ImageDraw
+
+    path, n_frames, idx = _frames(result, path, fps, speed, dpi, max_frames)
+    problem = gl_backend_problem()
+    if problem:
+        raise AdaptarmError(f"animate: MuJoCo's renderer is not available: {problem}")
+    model, qadr, hold, tip = render_model(robot)
+    data = mujoco.MjData(model)
+    size = int(5 * dpi)
+    t = result.t
+    k = int(result.info.get("position_dims", result.signals["x"].shape[1]))
+    xd = np.zeros((t.size, 3))
+    xd[:, : min(k, 3)] = result.x_d[:, : min(k, 3)]
+    err = result.error_norm
+    skel = np.array([np.asarray(robot.skeleton(result.q[i]), dtype=float) for i in idx])
+    tips = np.empty((n_frames, 3))
+    frames = []
+    pts = np.concatenate([skel.reshape(-1, 3), xd])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = (lo + hi) / 2
+    cam.distance = 2.0 * float(np.max(hi - lo)) + 0.2
+    cam.azimuth, cam.elevation = 135.0, -25.0
+    events = list(result.events)
+    ref_pts = xd[:: max(1, t.size // 200)]
+    width = max(0.002, 0.004 * float(np.max(hi - lo)))
+    name = result.config.get("name", "") if isinstance(result.config, dict) else ""
+    renderer = mujoco.Renderer(model, size, size)
+    try:
+        for f in range(n_frames):
+            i = int(idx[f])
+            if hold is not None:
+                data.qpos[:] = hold
+            data.qpos[qadr] = result.q[i]
+            mujoco.mj_kinematics(model, data)
+            tips[f] = tip(data) if tip is not None else skel[f, -1]
+            renderer.update_scene(data, camera=cam)
+            scn = renderer.scene
+            _add_path(mujoco, scn, ref_pts, width, (0.1, 0.1, 0.1, 0.8))
+            _add_path(mujoco, scn, tips[max(0, f - 400): f + 1], 1.5 * width, (0.1, 0.35, 0.9, 1.0))
+            _add_sphere(mujoco, scn, xd[i], 3 * width, (0.1, 0.7, 0.2, 1.0))
+            img = Image.fromarray(renderer.render())
+            ImageDraw.Draw(img).multiline_text((6, 4), "\n".join(
+                [str(name)[:60] if title is None else title, f"t = {t[i]:5.2f} s", f"|x_d - x| = {err[i] * 1000:7.2f} mm",
+                 *_event_lines(events, t[i])]), fill=(20, 20, 20))
+            frames.append(img)
+            if progress is not None:
+                progress(f + 1, n_frames)
+    finally:
+        renderer.close()
+    _write_frames(frames, path, fps)
+    return path, tips
+
+
+def _add_path(mujoco, scn, pts, width, rgba):
+    for a, b in zip(pts[:-1], pts[1:]):
+        if scn.ngeom >= scn.maxgeom or np.linalg.norm(b - a) < 1e-9:
+            continue
+        g = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                            np.asarray(rgba, dtype=np.float32))
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, width, np.asarray(a, float), np.asarray(b, float))
+        scn.ngeom += 1
+
+
+def _add_sphere(mujoco, scn, p, radius, rgba):
+    if scn.ngeom < scn.maxgeom:
+        mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0, 0]),
+                            np.asarray(p, float), np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))
+        scn.ngeom += 1
+
+
+def _write_frames(frames, path: Path, fps: float) -> None:
+    """Rendered frames as a GIF (Pillow) or an MP4 (an ``ffmpeg`` binary), written atomically."""
+    import shutil
+    import subprocess
+
+    from ._io import atomic_path
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path, suffix=path.suffix) as tmp:
+        if path.suffix.lower() == ".gif":
+            frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=max(1, int(round(1000 / fps))),
+                           loop=0)
+            return
+        ffmpeg = shutil.which("ffmpeg")
+        if ffmpeg is None:
+            raise AdaptarmError(f"--out: {path.name}: MP4 needs an ffmpeg binary on the PATH; write a .gif instead")
+        w, h = frames[0].size
+        raw = b"".join(f.convert("RGB").tobytes() for f in frames)
+        subprocess.run([ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
+                        "-r", f"{fps:g}", "-i", "-", "-pix_fmt", "yuv420p", "-f", "mp4", str(tmp)], input=raw, check=True)

@@ -166,9 +166,11 @@ def cmd_plot(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    from .animate import animate, animate_3d, is_planar
+    from .animate import animate, animate_3d, animate_mujoco, gl_backend_problem, is_planar, prefer_headless_gl
     from .results import load_result
 
+    if args.renderer != "skeleton":
+        prefer_headless_gl()  # before anything imports mujoco: its GL backend is chosen then
     res = load_result(args.result)
     out = Path(args.out)
     prepare_output_dir(out.parent if str(out.parent) else ".", "--out")
@@ -185,6 +187,9 @@ def cmd_animate(args) -> int:
     kw = dict(fps=args.fps, speed=args.speed, dpi=args.dpi, progress=None if args.quiet else progress)
     try:
         if is_planar(res):
+            if args.renderer == "mujoco":
+                print("note: planar arms are drawn in their plane (--renderer mujoco is for URDF and MJCF arms)",
+                      file=sys.stderr)
             path = animate(res, out, **kw)
         else:  # any other arm in 3-D, its links from the robot model rebuilt from the result's config
             from .experiments import parse_config
@@ -196,7 +201,13 @@ def cmd_animate(args) -> int:
             robot = build_robot(cfg.robot, cfg.solver)
             if not hasattr(robot, "skeleton"):
                 raise AdaptarmError(f"animate: cannot draw a {type(robot).__name__}")
-            path, _ = animate_3d(res, out, robot.skeleton, **kw)
+            problem = gl_backend_problem() if args.renderer != "skeleton" else ""
+            if problem:
+                print(f"note: MuJoCo's renderer is not available ({problem}): drawing the skeleton", file=sys.stderr)
+            if args.renderer != "skeleton" and not problem:
+                path, _ = animate_mujoco(res, out, robot, **kw)
+            else:
+                path, _ = animate_3d(res, out, robot.skeleton, **kw)
     finally:
         if bar is not None:
             bar.close()
@@ -434,6 +445,9 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--fps", type=float, default=20.0, help="frames per second of video (default 20)")
     an.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of video (default 1)")
     an.add_argument("--dpi", type=int, default=80, help="resolution (default 80: 400 × 400 pixels)")
+    an.add_argument("--renderer", choices=("auto", "mujoco", "skeleton"), default="auto",
+                    help="URDF and MJCF arms: MuJoCo's offscreen renderer (needs a GL backend: EGL or OSMesa, set by"
+                         " MUJOCO_GL) or a 3-D skeleton; auto (default): MuJoCo where it can render, else the skeleton")
     an.add_argument("--quiet", action="store_true", help="no progress bar")
     an.set_defaults(func=cmd_animate)
 

@@ -165,6 +165,7 @@ class MujocoArm(RobotModel):
             else self.base_model
         self._local = threading.local()
         self.note = ""
+        self.path = None  # the MJCF file, when made from one (an animation renders it)
         self.R0 = np.eye(3) if orientation_reference is None else np.asarray(orientation_reference, dtype=float)
         if orientation_reference is None and task == "pose":
             self.R0 = self._rotation(self.neutral())
@@ -186,7 +187,9 @@ class MujocoArm(RobotModel):
         except Exception as exc:
             raise ConfigError("robot.path", f"MuJoCo cannot load this model ({str(exc).splitlines()[0]})") from None
         kw.setdefault("name", p.stem)
-        return cls(model, frame, **kw)
+        arm = cls(model, frame, **kw)
+        arm.path = p
+        return arm
 
     def _resolve_frame(self, frame):
         mj, model = self._mj, self.base_model
@@ -204,6 +207,11 @@ class MujocoArm(RobotModel):
                               f"{', '.join(s for s in sites if s) or 'none'}; bodies: {', '.join(b for b in bodies if b)}")
         self._site, self._body = -1, bid
         return frame
+
+    @property
+    def frame_site(self) -> tuple[int, int]:
+        """``(site id or −1, body id)`` of the task frame in the model."""
+        return self._site, self._body
 
     @property
     def frame_point(self) -> tuple[int, np.ndarray]:
@@ -226,6 +234,7 @@ class MujocoArm(RobotModel):
         out = MujocoArm(self.base_model, frame, _base=self.base_model, **kw)
         out.hold_qpos = self.hold_qpos.copy()
         out.note = self.note
+        out.path = self.path
         return out
 
     def with_payload(self, mass: float) -> "MujocoArm":

@@ -39,15 +39,16 @@ def _arr(a):
     return a, a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
 
 
-def _pin(scn, tmp_path, steps=2000, planar=True):
-    """Drive the C step and the Python step (numpy path) with the same recorded states and references."""
+def _pin(scn, tmp_path, steps=2000, planar=True, backend="numpy"):
+    """Drive the C step and the Python step (the numpy path, or ``backend``) with the same recorded states
+    and references."""
     ctl = scn.controller
     lib = _library(ctl, tmp_path)
     ns = ctl.init_state().size
     state = (ctypes.c_double * ns)()
     lib.adaptarm_init(state)
     np.testing.assert_array_equal(np.array(state[:]), ctl.init_state())
-    py = RealtimeStepper(ctl, dt=1e-3, backend="numpy")
+    py = RealtimeStepper(ctl, dt=1e-3, backend=backend)
     res = run_scenario(build_scenario(replace_fields(scn.config, {"solver.t_final": steps * 1e-3})))
     tau_c = np.zeros(ctl.n)
     _, tp = _arr(tau_c)
@@ -98,6 +99,51 @@ def test_ur5_and_redundant_panda_with_caller_kinematics_pinned(tmp_path):
         scn = build_scenario(replace_fields(load_config(ROOT / "configs" / f"{name}.toml"),
                                             {"solver.plant": "internal", "solver.mode": "sampled"}))
         _pin(scn, tmp_path / name, steps=300, planar=False)
+
+
+@pytest.mark.parametrize("robot,task,lock", [("ur5", "pose", None), ("ur5", "position", None),
+                                             ("panda", "pose", {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02}),
+                                             ("ur10", "position", {"wrist_3_joint": 0.3})])
+def test_urdf_serial_chain_kinematics_in_c(tmp_path, robot, task, lock):
+    """A URDF arm's x and J in C (``adaptarm_kinematics``: poses, axes, the task frame, log3/Jlog3 for a
+    pose task) equal the robot model's (Pinocchio) at 200 random q, to 1e-12 — UR5 pose and position,
+    the 7-joint Panda (fingers locked), a UR10 with a locked wrist (position). Within 0.15 rad of a half turn the
+    orientation error's log is ill-conditioned (its derivative grows like 1/(π − θ)) and two correct
+    implementations part by up to ~1e-11 there: 1e-10 for those samples."""
+    pytest.importorskip("pinocchio")
+    from adaptarm.controllers import RBFTaskSpaceController
+    from adaptarm.rbf import make_network
+    from adaptarm.robots.pinocchio_robot import PinocchioRobot
+
+    arm = PinocchioRobot.from_example(robot, task=task, lock=lock)
+    n, m = arm.n_joints, arm.task_dim
+    rng = np.random.default_rng(1)
+    if task == "pose":
+        arm = arm.with_orientation_reference(arm._rotation(rng.uniform(-1, 1, n)))
+    nets = (make_network(m, m, n, nodes=2), make_network(m, m, 2 * n, nodes=2), make_network(m, 1, n, nodes=2))
+    lib = _library(RBFTaskSpaceController(arm, *nets), tmp_path)
+    x, xp = _arr(np.zeros(m))
+    J, Jp = _arr(np.zeros((m, n)))
+    for _ in range(200):
+        q = rng.uniform(-2.5, 2.5, n)
+        qa, qp = _arr(q)
+        lib.adaptarm_kinematics(qp, xp, Jp)
+        ref = arm.forward_kinematics(q)
+        tol = 1e-10 if m == 6 and np.linalg.norm(ref[3:]) > np.pi - 0.15 else 1e-12
+        np.testing.assert_allclose(x, ref, rtol=0, atol=tol)
+        np.testing.assert_allclose(J, arm.jacobian(q), rtol=0, atol=tol)
+
+
+def test_ur5_whole_sample_in_c_pinned(tmp_path):
+    """``adaptarm_step`` of the UR5 pose controller, kinematics inside the C code, against the compiled
+    Python real-time step (its spatial chain) along a recorded run, to 1e-12. (Against the numpy path the
+    torques part by ~1e-10: Pinocchio's Jlog3 leaves out its second-order term at small angles — 1.3e-9
+    in J at θ = 1.2e-4 rad, where the series I + ½[r]× + (1/12 + θ²/720)[r]×² of the compiled chain and
+    the C code is exact to round-off.)"""
+    pytest.importorskip("pinocchio")
+    scn = build_scenario(replace_fields(load_config(ROOT / "configs" / "ur5_circle.toml"),
+                                        {"solver.plant": "internal", "solver.mode": "sampled"}))
+    _pin(scn, tmp_path, steps=300, planar=True, backend="numba")
 
 
 def test_case2_entirely_in_c(tmp_path):

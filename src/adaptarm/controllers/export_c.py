@@ -23,9 +23,13 @@ caller's own integrator (``examples/c/ge1997_case2.c`` runs the paper's Case 2 w
 
 What the export cannot carry yet is refused in one line (:class:`~adaptarm.errors.ConfigError`):
 full-block adaptation gains, a null-space projector with the model's inertia D̂(q), a controller
-other than the paper's. A URDF arm's controller is exported with ``step_xj`` and ``eval`` (its
-kinematics from the caller's own library, e.g. Pinocchio or KDL in a ros2_control loop); the
-compiled spatial chain is not exported yet.
+other than the paper's. A URDF arm (through Pinocchio: revolute and prismatic joints in a tree,
+locked joints folded in) gets its task kinematics exported too — ``adaptarm_kinematics`` and
+``adaptarm_step`` as for a planar chain, the twin of :func:`adaptarm.compiled.chain_spatial.spatial_task`
+(joint placements, axes, the task frame and, for a pose task, the orientation error log(R₀ᵀR_f) with
+its Jacobian through Jlog3) — so the whole sample runs in C; ``step_xj`` stays for kinematics from
+the caller's own library (e.g. KDL in a ros2_control loop). An MJCF arm's controller is exported
+with ``step_xj`` and ``eval`` only.
 """
 
 from __future__ import annotations
@@ -89,6 +93,7 @@ def export_c(ctl, out_dir, dt: float, *, name: str = "adaptarm_controller") -> t
     ns = ctl.init_state().size
     chain = getattr(ctl.kinematics, "chain_parameters", None)
     planar = chain is not None and chain() is not None
+    spatial = None if planar else _spatial_chain(ctl.kinematics, m)
     M = max(m, 2 * n)
     # fpar after the scalars: lengths (n), torque limits (n), then the null-space term
     lim = np.asarray(p.fpar[spec.FP_LENGTHS + n: spec.FP_LENGTHS + 2 * n])
@@ -101,6 +106,15 @@ def export_c(ctl, out_dir, dt: float, *, name: str = "adaptarm_controller") -> t
         parts.append(_array("KINV", "double", p.mats[spec.MAT_KINV]))
     if planar:
         parts.append(_array("LENGTHS", "double", p.fpar[spec.FP_LENGTHS: spec.FP_LENGTHS + n]))
+    if spatial is not None:
+        fj = int(spatial.fpar[0])
+        parts += [_array("JTYPE", "long", spatial.jtype), _array("PARENT", "long", spatial.parent),
+                  _array("MOVES", "long", spatial.anc[:, fj].astype(np.int64)),
+                  _array("AXIS", "double", spatial.axis.ravel()), _array("RP", "double", spatial.Rp.ravel()),
+                  _array("PP", "double", spatial.pp.ravel()), _array("RF", "double", spatial.Rf.ravel()),
+                  _array("PF", "double", spatial.pf)]
+        if int(spatial.fpar[1]) == 2:  # the pose task's orientation reference
+            parts.append(_array("R0", "double", spatial.R0.ravel()))
     if sat:
         parts.append(_array("TAU_LIMIT", "double", lim))
     if null:
@@ -114,7 +128,10 @@ def export_c(ctl, out_dir, dt: float, *, name: str = "adaptarm_controller") -> t
         "ADAPT": int(p.ipar[spec.IP_ADAPT]), "KPOSE": int(p.ipar[spec.IP_KPOSE]),
         "SWITCHING": int(p.ipar[spec.IP_SWITCHING]), "UC0": int(p.ipar[spec.IP_UC0]), "UC1": int(p.ipar[spec.IP_UC1]),
         "SATURATION": int(p.ipar[spec.IP_SATURATION]), "NULLTERM": int(null), "PLANAR": int(planar),
+        "SPATIAL": int(spatial is not None),
     }
+    if spatial is not None:
+        defines.update(FRAME_JOINT=int(spatial.fpar[0]), TASK=int(spatial.fpar[1]))
     fdef = {"KS": f[spec.FP_KS], "PHI": f[spec.FP_PHI], "SIGMA": f[spec.FP_SIGMA], "NU": f[spec.FP_NU],
             "RADIUS": f[spec.FP_RADIUS], "DEAD_ZONE": f[spec.FP_DEAD_ZONE], "AUG": f[spec.FP_AUG], "DT": dt}
     up = name.upper()
@@ -129,6 +146,8 @@ def export_c(ctl, out_dir, dt: float, *, name: str = "adaptarm_controller") -> t
 #define ADAPTARM_NS {ns}
 #define ADAPTARM_DT {_num(dt)}
 #define ADAPTARM_PLANAR {int(planar)}
+#define ADAPTARM_SPATIAL {int(spatial is not None)}
+#define ADAPTARM_KINEMATICS (ADAPTARM_PLANAR || ADAPTARM_SPATIAL)
 
 /* The controller's state: the weights [theta | alpha | beta] (then the augmentation filter). Caller-owned. */
 typedef struct {{ double w[ADAPTARM_NS]; }} adaptarm_state;
@@ -147,10 +166,10 @@ void adaptarm_step_xj(adaptarm_state *s, const double q[ADAPTARM_N], const doubl
                       const double x[ADAPTARM_M], const double J[ADAPTARM_M * ADAPTARM_N],
                       const double xd[ADAPTARM_M], const double vd[ADAPTARM_M], const double ad[ADAPTARM_M],
                       double tau[ADAPTARM_N]);
-#if ADAPTARM_PLANAR
-/* The planar chain's task position and Jacobian (row-major m x n). */
+#if ADAPTARM_KINEMATICS
+/* The arm's task position and Jacobian (row-major m x n): the planar chain's, or the URDF arm's serial chain. */
 void adaptarm_kinematics(const double q[ADAPTARM_N], double x[ADAPTARM_M], double J[ADAPTARM_M * ADAPTARM_N]);
-/* One sample with the planar chain's own kinematics. */
+/* One sample with the arm's own kinematics. */
 void adaptarm_step(adaptarm_state *s, const double q[ADAPTARM_N], const double qd[ADAPTARM_N],
                    const double xd[ADAPTARM_M], const double vd[ADAPTARM_M], const double ad[ADAPTARM_M],
                    double tau[ADAPTARM_N]);
@@ -170,6 +189,19 @@ void adaptarm_step(adaptarm_state *s, const double q[ADAPTARM_N], const double q
     return h, c
 
 
+def _spatial_chain(kin, m: int):
+    """The compiled spatial chain of a Pinocchio arm whose task has ``m`` rows, or None (an MJCF arm,
+    any other kinematics: exported with ``step_xj`` only)."""
+    if not hasattr(kin, "model_urdf"):
+        return None
+    from ..compiled.chain_spatial import from_pinocchio
+
+    ch, _ = from_pinocchio(kin)
+    if ch is None or {0: 2, 1: 3, 2: 6}[int(ch.fpar[1])] != m:
+        return None
+    return ch
+
+
 def _version() -> str:
     from .._version import __version__
 
@@ -177,7 +209,8 @@ def _version() -> str:
 
 
 # The law, mirroring adaptarm.compiled.law (controller_core, gaussians, gl_fused, saturation_aware,
-# null_space_torque) and adaptarm.compiled.chain_planar.chain_fk_jac in the same order of operations.
+# null_space_torque), adaptarm.compiled.chain_planar.chain_fk_jac and adaptarm.compiled.chain_spatial
+# (spatial_forward's poses, spatial_task, log3, jlog3) in the same order of operations.
 _LAW = r"""
 enum { S_X, S_XDOT, S_E, S_R, S_XRD, S_XRDD, S_F, S_TAU, S_RL, S_DEL, S_DF, S_T0, S_NSY, S_NSB, S_NSC, S_ROWS };
 
@@ -460,6 +493,132 @@ void adaptarm_eval(const adaptarm_state *st, const double q[N], const double qd[
     }
 }
 
+#if SPATIAL
+static void mm3(const double A[9], const double B[9], double C[9])
+{
+    int i, j;
+    for (i = 0; i < 3; ++i)
+        for (j = 0; j < 3; ++j)
+            C[3 * i + j] = A[3 * i + 0] * B[0 + j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+}
+
+static void mv3(const double A[9], const double x[3], double y[3])
+{
+    int i;
+    for (i = 0; i < 3; ++i) y[i] = A[3 * i + 0] * x[0] + A[3 * i + 1] * x[1] + A[3 * i + 2] * x[2];
+}
+
+static void rot_axis(const double a[3], double q, double R[9])
+{
+    double c = cos(q), s = sin(q), v = 1.0 - c, x = a[0], y = a[1], z = a[2];
+    R[0] = c + x * x * v; R[1] = x * y * v - z * s; R[2] = x * z * v + y * s;
+    R[3] = y * x * v + z * s; R[4] = c + y * y * v; R[5] = y * z * v - x * s;
+    R[6] = z * x * v - y * s; R[7] = z * y * v + x * s; R[8] = c + z * z * v;
+}
+
+#if TASK == 2
+static double log3_(const double R[9], double r[3])
+{
+    double tr = R[0] + R[4] + R[8], vx = 0.5 * (R[7] - R[5]), vy = 0.5 * (R[2] - R[6]), vz = 0.5 * (R[3] - R[1]);
+    double s = sqrt(vx * vx + vy * vy + vz * vz), c = 0.5 * (tr - 1.0), th = atan2(s, c), k, ax, ay, az, nrm;
+    if (s > 1e-3 || c > 0.0) {
+        double f = s > 1e-12 ? th / s : 1.0 + th * th / 6.0;
+        r[0] = f * vx; r[1] = f * vy; r[2] = f * vz;
+        return th;
+    }
+    k = 1.0 / (1.0 - c);
+    if (R[0] >= R[4] && R[0] >= R[8]) {
+        ax = sqrt(fmax(0.0, (R[0] - c) * k)); ay = 0.5 * (R[1] + R[3]) * k / ax; az = 0.5 * (R[2] + R[6]) * k / ax;
+    } else if (R[4] >= R[8]) {
+        ay = sqrt(fmax(0.0, (R[4] - c) * k)); ax = 0.5 * (R[1] + R[3]) * k / ay; az = 0.5 * (R[5] + R[7]) * k / ay;
+    } else {
+        az = sqrt(fmax(0.0, (R[8] - c) * k)); ax = 0.5 * (R[2] + R[6]) * k / az; ay = 0.5 * (R[5] + R[7]) * k / az;
+    }
+    if (ax * vx + ay * vy + az * vz < 0.0) { ax = -ax; ay = -ay; az = -az; }
+    nrm = sqrt(ax * ax + ay * ay + az * az);
+    r[0] = th * ax / nrm; r[1] = th * ay / nrm; r[2] = th * az / nrm;
+    return th;
+}
+
+static void jlog3_(const double r[3], double th, double out[9])
+{
+    double a, K[9], K2[9];
+    int i, j;
+    if (th < 1e-3) {
+        a = 1.0 / 12.0 + th * th / 720.0;
+    } else {
+        double s = sin(th), c = cos(th), half_cot = (1.0 + c) / s;
+        a = 1.0 / (th * th) - half_cot / (2.0 * th);
+    }
+    K[0] = 0.0; K[1] = -r[2]; K[2] = r[1];
+    K[3] = r[2]; K[4] = 0.0; K[5] = -r[0];
+    K[6] = -r[1]; K[7] = r[0]; K[8] = 0.0;
+    mm3(K, K, K2);
+    for (i = 0; i < 3; ++i)
+        for (j = 0; j < 3; ++j) out[3 * i + j] = (i == j ? 1.0 : 0.0) + 0.5 * K[3 * i + j] + a * K2[3 * i + j];
+}
+#endif
+
+void adaptarm_kinematics(const double q[N], double x[M], double J[M * N])
+{
+    /* every joint frame's pose from its parent's (row 0 the base), the world axes, then the task frame */
+    double R[(N + 1) * 9], P[(N + 1) * 3], W[(N + 1) * 3], Rpre[9], Rq[9], Rf[9], pfw[3], T[6 * N];
+    int i, j, k, fj = FRAME_JOINT + 1;
+    for (i = 0; i < 9; ++i) R[i] = (i % 4 == 0) ? 1.0 : 0.0;
+    for (i = 0; i < 3; ++i) P[i] = 0.0;
+    for (k = 0; k < N; ++k) {
+        int pk = (int)PARENT[k] + 1;
+        mm3(R + 9 * pk, RP + 9 * k, Rpre);
+        mv3(R + 9 * pk, PP + 3 * k, P + 3 * (k + 1));
+        mv3(Rpre, AXIS + 3 * k, W + 3 * (k + 1));
+        for (i = 0; i < 3; ++i) P[3 * (k + 1) + i] += P[3 * pk + i];
+        if (JTYPE[k] == 0) {
+            rot_axis(AXIS + 3 * k, q[k], Rq);
+            mm3(Rpre, Rq, R + 9 * (k + 1));
+        } else {
+            for (i = 0; i < 9; ++i) R[9 * (k + 1) + i] = Rpre[i];
+            for (i = 0; i < 3; ++i) P[3 * (k + 1) + i] += W[3 * (k + 1) + i] * q[k];
+        }
+    }
+    mm3(R + 9 * fj, RF, Rf);
+    mv3(R + 9 * fj, PF, pfw);
+    for (i = 0; i < 3; ++i) pfw[i] += P[3 * fj + i];
+    for (j = 0; j < N; ++j) { /* the frame's world Jacobian, linear rows first */
+        const double *w = W + 3 * (j + 1), *pj = P + 3 * (j + 1);
+        if (!MOVES[j]) {
+            for (i = 0; i < 6; ++i) T[i * N + j] = 0.0;
+        } else if (JTYPE[j] == 0) {
+            double d0 = pfw[0] - pj[0], d1 = pfw[1] - pj[1], d2 = pfw[2] - pj[2];
+            T[0 * N + j] = w[1] * d2 - w[2] * d1;
+            T[1 * N + j] = w[2] * d0 - w[0] * d2;
+            T[2 * N + j] = w[0] * d1 - w[1] * d0;
+            for (i = 0; i < 3; ++i) T[(3 + i) * N + j] = w[i];
+        } else {
+            for (i = 0; i < 3; ++i) { T[i * N + j] = w[i]; T[(3 + i) * N + j] = 0.0; }
+        }
+    }
+    for (i = 0; i < (TASK == 0 ? 2 : 3); ++i) {
+        x[i] = pfw[i];
+        for (j = 0; j < N; ++j) J[i * N + j] = T[i * N + j];
+    }
+#if TASK == 2
+    {
+        double Rrel[9], r[3], Jl[9], c[3], th;
+        for (i = 0; i < 3; ++i)
+            for (j = 0; j < 3; ++j) Rrel[3 * i + j] = R0[0 + i] * Rf[0 + j] + R0[3 + i] * Rf[3 + j] + R0[6 + i] * Rf[6 + j];
+        th = log3_(Rrel, r);
+        for (i = 0; i < 3; ++i) x[3 + i] = r[i];
+        jlog3_(r, th, Jl);
+        for (j = 0; j < N; ++j) {
+            for (i = 0; i < 3; ++i)
+                c[i] = Rf[0 + i] * T[3 * N + j] + Rf[3 + i] * T[4 * N + j] + Rf[6 + i] * T[5 * N + j];
+            for (i = 0; i < 3; ++i) J[(3 + i) * N + j] = Jl[3 * i + 0] * c[0] + Jl[3 * i + 1] * c[1] + Jl[3 * i + 2] * c[2];
+        }
+    }
+#endif
+}
+#endif
+
 void adaptarm_step_xj(adaptarm_state *s, const double q[N], const double qd[N], const double x[M],
                       const double J[M * N], const double xd[M], const double vd[M], const double ad[M],
                       double tau[N])
@@ -470,7 +629,7 @@ void adaptarm_step_xj(adaptarm_state *s, const double q[N], const double qd[N], 
     for (i = 0; i < NS; ++i) s->w[i] = s->w[i] + DT * dw[i];
 }
 
-#if PLANAR
+#if PLANAR || SPATIAL
 void adaptarm_step(adaptarm_state *s, const double q[N], const double qd[N], const double xd[M],
                    const double vd[M], const double ad[M], double tau[N])
 {

@@ -345,7 +345,8 @@ def realtime_core(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
 @kernel()
 def null_space_torque(q, qd, ctl, cw):
     """Adds the posture term of a redundant arm to ``sig[SIG_TAU]`` (:mod:`adaptarm.controllers.null_space`):
-    τ₀ = −K₀(q − q₀) − B₀q̇ and Nᵀτ₀ = τ₀ − Jᵀ(J W⁻¹ Jᵀ)⁻¹ J W⁻¹ τ₀, with W⁻¹ from ``fpar``."""
+    τ₀ = −K₀(q − q₀) − B₀q̇ and Nᵀτ₀ = τ₀ − Jᵀ(J W⁻¹ Jᵀ)⁻¹ J W⁻¹ τ₀, with W⁻¹ from ``fpar`` (``IP_NULL`` = 2:
+    the identity, its products skipped — exact, as multiplying by 1 and adding 0 are)."""
     ipar, fpar = ctl.ipar, ctl.fpar
     sig, J, H = cw.sig, cw.J, cw.H
     n = ipar[IP_N]
@@ -354,11 +355,15 @@ def null_space_torque(q, qd, ctl, cw):
     bw = b0 + 3 * n
     for i in range(n):
         sig[SIG_T0, i] = -fpar[b0 + n + i] * (q[i] - fpar[b0 + i]) - fpar[b0 + 2 * n + i] * qd[i]
-    for i in range(n):
-        s = 0.0
-        for jj in range(n):
-            s += fpar[bw + i * n + jj] * sig[SIG_T0, jj]
-        sig[SIG_NSY, i] = s  # W⁻¹τ₀
+    if ipar[IP_NULL] == 2:  # W⁻¹ = I (the kinematic projector): J W⁻¹ τ₀ = J τ₀, J W⁻¹ Jᵀ = J Jᵀ
+        for i in range(n):
+            sig[SIG_NSY, i] = sig[SIG_T0, i]
+    else:
+        for i in range(n):
+            s = 0.0
+            for jj in range(n):
+                s += fpar[bw + i * n + jj] * sig[SIG_T0, jj]
+            sig[SIG_NSY, i] = s  # W⁻¹τ₀
     A = H[H_NSA]
     for i in range(m):
         s = 0.0
@@ -367,11 +372,15 @@ def null_space_torque(q, qd, ctl, cw):
         sig[SIG_NSB, i] = s  # J W⁻¹ τ₀
         for k in range(i + 1):
             a = 0.0
-            for jj in range(n):
-                wj = 0.0
-                for l in range(n):
-                    wj += fpar[bw + jj * n + l] * J[k, l]
-                a += J[i, jj] * wj
+            if ipar[IP_NULL] == 2:
+                for jj in range(n):
+                    a += J[i, jj] * J[k, jj]
+            else:
+                for jj in range(n):
+                    wj = 0.0
+                    for l in range(n):
+                        wj += fpar[bw + jj * n + l] * J[k, l]
+                    a += J[i, jj] * wj
             A[i, k] = a
             A[k, i] = a  # J W⁻¹ Jᵀ (symmetric)
     ok = spd_solve(A, sig[SIG_NSB, :m], H[H_NSL], sig[SIG_NSC, :m])

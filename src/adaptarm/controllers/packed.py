@@ -48,7 +48,7 @@ def pack_controller(ctl: RBFTaskSpaceController):
     ipar = spec.pack_ipar(adapt=int(ctl.adapt), kpose=int(bool(kin["pose"])), switching=SWITCHING.index(ctl.switching),
                           n=n, m=m, uD0=uD0, uD1=uD1, uC0=uC0, uC1=uC1, uG0=uG0, uG1=uG1,
                           saturation=SATURATION.index(ctl.saturation), nw=ctl.n_weights,
-                          null=int(ctl.null_space is not None), block_gain=0)
+                          null=_null_code(ctl.null_space), block_gain=0)
     ns = ctl.null_space
     null = None if ns is None else (ns.posture, ns.stiffness, ns.damping, ns.constant_weight_inverse)
     limits = ctl.tau_limits if ctl.tau_limits is not None else np.full(n, np.inf)
@@ -60,6 +60,15 @@ def pack_controller(ctl: RBFTaskSpaceController):
     # centres transposed, one row per input coordinate: the distance loops then run over nodes (vectorised)
     return Controller(np.ascontiguousarray(np.concatenate(cents).T), np.ascontiguousarray(np.concatenate(sigs)),
                       blk, gain, mats, ipar, fpar)
+
+
+def _null_code(ns) -> int:
+    """``Controller.ipar``'s ``null``: 0 no posture term, 1 with a weight W⁻¹, 2 with W⁻¹ = I (the kinematic
+    projector: the kernel skips the products with the identity, the same numbers)."""
+    if ns is None:
+        return 0
+    w = np.asarray(ns.constant_weight_inverse, dtype=float)
+    return 2 if np.array_equal(w, np.eye(w.shape[0])) else 1
 
 
 def block_gain_uniform(blk, g) -> bool:

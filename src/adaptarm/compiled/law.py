@@ -59,6 +59,14 @@ def gaussians(cent, isig, z, n, uC0, uC1, a):
 
 
 @kernel(inline="always")
+def block_fields(blk, e):
+    """Element block ``e``'s columns (``BLK``): its first weight, first node, stride, nodes, the kind of its
+    network, its row k and column j, the multiplicity of its stored weight (indices unsigned)."""
+    return (uint64(blk[e, BLK_LO]), uint64(blk[e, BLK_BASE]), blk[e, BLK_STRIDE], uint64(blk[e, BLK_NG]),
+            blk[e, BLK_KIND], blk[e, BLK_K], blk[e, BLK_J], float(blk[e, BLK_MULT]))
+
+
+@kernel(inline="always")
 def signal_row(kind):
     """The ``sig`` row of the signal v each network's products and laws multiply: ẍ_r for D̂_x (4.14,
     5.6), ẋ_r for Ĉ_x (4.15, 5.7), 1 for Ĝ_x (4.16, 5.8)."""
@@ -82,14 +90,7 @@ def gl_fused(ctl, cw, w, wbase, adapt, dw, dbase):
     ud = uint64(dbase)
     one_gain = ctl.ipar[IP_BLOCK_GAIN] != 0
     for e in range(blk.shape[0]):
-        lo = uint64(blk[e, BLK_LO])
-        base = uint64(blk[e, BLK_BASE])
-        stride = blk[e, BLK_STRIDE]
-        ng = uint64(blk[e, BLK_NG])
-        kind = blk[e, BLK_KIND]
-        k = blk[e, BLK_K]
-        j = blk[e, BLK_J]
-        mult = float(blk[e, BLK_MULT])
+        lo, base, stride, ng, kind, k, j, mult = block_fields(blk, e)
         vrow = signal_row(kind)
         f = sig[vrow, j] * sig[SIG_RL, k] if adapt else 0.0
         s = 0.0
@@ -285,14 +286,7 @@ def gl_euler(ctl, cw, w_in, w_out, dt, adapt, leak):
     blk, gain, a, sig, H = ctl.blk, ctl.gain, cw.a, cw.sig, cw.H
     inplace = w_in.ctypes.data == w_out.ctypes.data
     for e in range(blk.shape[0]):
-        lo = uint64(blk[e, BLK_LO])
-        base = uint64(blk[e, BLK_BASE])
-        stride = blk[e, BLK_STRIDE]
-        ng = uint64(blk[e, BLK_NG])
-        kind = blk[e, BLK_KIND]
-        k = blk[e, BLK_K]
-        j = blk[e, BLK_J]
-        mult = float(blk[e, BLK_MULT])
+        lo, base, stride, ng, kind, k, j, mult = block_fields(blk, e)
         vrow = signal_row(kind)
         g = gain[0, lo] * dt
         f = sig[vrow, j] * sig[SIG_RL, k] * g if adapt else 0.0

@@ -45,6 +45,8 @@ MUTANTS = [
      "sig[SIG_R, i] = sig[SIG_XDOT, i] - s1  # (5.3)"),
     ("adaptation law sign (5.6–5.8)", "dw[ud + lo + t] = gain[0, lo + t] * (at * f)",
      "dw[ud + lo + t] = -gain[0, lo + t] * (at * f)"),
+    ("adaptation law sign, one gain per block (5.6–5.8)", "dw[ud + lo + t] = g * (at * f)",
+     "dw[ud + lo + t] = -g * (at * f)"),
     ("adaptation of collapsed nodes sign", "dw[ud + lo + t] = gain[0, lo + t] * bf",
      "dw[ud + lo + t] = -gain[0, lo + t] * bf"),
     ("D row uses ẋ_r instead of ẍ_r", "return SIG_XRDD if kind == 0 else (SIG_XRD if kind == 1 else SIG_ONE)",

@@ -24,7 +24,7 @@ from ..taskspace import DEFAULT_MAX_COND
 from .faults import Faults
 from .integrators import step_count
 
-__all__ = ["run_closed_loop", "CHUNK_STEPS"]
+__all__ = ["run_closed_loop", "loop_work", "CHUNK_STEPS"]
 
 
 #: Steps per call into the compiled loop: between calls Python sees Ctrl-C and reports progress.
@@ -51,13 +51,7 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
         plants.append(ev.apply(plants[-1]))
     faults = faults if faults is not None else Faults()
     loop_plant = _loop_plant(plants, controller.kinematics, faults.saturation(n), state_bound)
-    if faults.has_noise:
-        tab = faults.noise_table(n, t_final)
-        nz = np.zeros((tab.shape[0] + 1, 2 * n))
-        nz[0, :2] = (faults.noise_dt, 1.0)
-        nz[1:] = tab
-    else:
-        nz = np.zeros((2, max(2, 2 * n)))
+    nz = faults.compiled_noise(n, t_final)
     ref = kernels.Reference(*reference.compiled_form())
     cw = controller_work(controller)
     # identical weights (the paper's μ = 0 nodes) are integrated once, with their multiplicity
@@ -65,12 +59,9 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
     nw = controller.n_weights
     ctl, w_stored, expand = collapse_weights(pack_controller(controller), y0[2 * n: 2 * n + nw])
     y0 = np.concatenate([y0[: 2 * n], w_stored, y0[2 * n + nw:]])
-    M = max(m, n)
     y = np.array(y0, dtype=float)
     cols = signals.columns(n, m, compiled=True)
-    lw = kernels.LoopWork(pw=np.zeros((len(spec.PW), M)), pm=np.zeros((len(spec.PM), M, M)), dD=np.zeros((n, n, n)),
-                          K6=np.zeros((6, y.size)), col=spec.record_columns(cols),
-                          R3=np.zeros((3, m)))
+    lw = loop_work(n, m, cols, (6, y.size))
     S = 1 + int(seg[:, 2].sum()) // record_every + len(seg)
     rec = np.zeros((S, cols["_width"][0]))
     note_compile(kernels.closed_loop_rk4)
@@ -112,6 +103,15 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
         info={"method": "rk4", "mode": "continuous", "dt": dt, "rhs_evaluations": 4 * int(steps), "steps": int(steps), "wall_s": wall,
               "backend": "numba", "faults": faults.describe()},
     )
+
+
+def loop_work(n: int, m: int, cols: dict, stages: tuple) -> "spec.LoopWork":
+    """A compiled loop's :class:`~adaptarm.compiled.spec.LoopWork` for ``n`` joints and ``m`` task rows, recording at
+    the columns ``cols`` (:func:`adaptarm.signals.columns` with ``compiled=True``); ``stages`` the shape of the
+    RK4 stages (``(1, 1)`` where there are none)."""
+    M = max(m, n)
+    return spec.LoopWork(pw=np.zeros((len(spec.PW), M)), pm=np.zeros((len(spec.PM), M, M)), dD=np.zeros((n, n, n)),
+                         K6=np.zeros(stages), R3=np.zeros((3, m)), col=spec.record_columns(cols))
 
 
 def _loop_plant(plants, kinematics, tau_max, state_bound):

@@ -90,6 +90,17 @@ class Faults:
             self._noise[key] = tab
         return self._noise[key]
 
+    def compiled_noise(self, n: int, t_final: float) -> np.ndarray:
+        """The noise as the compiled loops read it (``nz`` of :mod:`adaptarm.compiled.spec`): row 0
+        ``[noise_dt, on]``, then :meth:`noise_table`'s rows; a two-row "off" table without noise."""
+        if not self.has_noise:
+            return np.zeros((2, max(2, 2 * n)))
+        tab = self.noise_table(n, t_final)
+        nz = np.zeros((tab.shape[0] + 1, 2 * n))
+        nz[0, :2] = (self.noise_dt, 1.0)
+        nz[1:] = tab
+        return nz
+
     def noise_at(self, t: float, n: int, t_final: float) -> np.ndarray:
         tab = self.noise_table(n, t_final)
         return tab[min(int(t / self.noise_dt), tab.shape[0] - 1)]

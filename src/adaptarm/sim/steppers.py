@@ -347,9 +347,10 @@ class ZOH:
         kernel, ``mj_step`` included) when the plant offers ``compiled_io`` (MuJoCo), the controller's and
         the analysis model's kinematics are spatial chains and the reference has a compiled form, and no
         ideal weights are recorded (V); else ``None`` and the periods run in Python."""
-        from ..compiled import chain_spatial, kernels, note_compile, spec
+        from ..compiled import chain_spatial, kernels, note_compile
         from ..compiled.loop_sampled import sampled_mujoco
         from ..taskspace import DEFAULT_MAX_COND
+        from .compiled_loop import loop_work
 
         p, parts = self.p, self.stepper.compiled_parts
         io = getattr(p.plant, "compiled_io", None)
@@ -363,18 +364,9 @@ class ZOH:
         except AttributeError:  # a reference without a compiled form
             return None
         n, m = ctx.n, self.stepper.m
-        M = max(n, m)
         cols = signals.columns(n, m, compiled=True)
-        lw = kernels.LoopWork(pw=np.zeros((len(spec.PW), M)), pm=np.zeros((len(spec.PM), M, M)), dD=np.zeros((n, n, n)),
-                              K6=np.zeros((1, 1)), R3=np.zeros((3, m)), col=spec.record_columns(cols))
-        faults = p.faults
-        if faults.has_noise:
-            tab = faults.noise_table(n, p.t_final)
-            nz = np.zeros((tab.shape[0] + 1, 2 * n))
-            nz[0, :2] = (faults.noise_dt, 1.0)
-            nz[1:] = tab
-        else:
-            nz = np.zeros((2, max(2, 2 * n)))
+        lw = loop_work(n, m, cols, (1, 1))
+        nz = p.faults.compiled_noise(n, p.t_final)
         budget = self.lean_budget or max(200, self.steps // 10)  # samples per call: Ctrl-C and progress between calls
         try:
             mj = io(self.dt)

@@ -310,3 +310,52 @@ def test_workers_get_the_storage_url_by_a_channel_that_does_not_print_it(tmp_pat
     finally:
         tune._storage = old
     assert calls["url"] == sq  # the worker opened the real URL
+
+
+# ------------------------------------------------------------------ found by mutation testing
+# URDF trees and output folders: each check below was loose enough that a mutant of
+# robots/registry.py or _io.py (docs/mutation.md) passed the suite.
+
+
+@pytest.mark.parametrize("text,message", [
+    ("<robot", "not a valid URDF (XML error:"),
+    (urdf(["a", "b", "c"], [("j1", "a", "b"), ("j2", "a", "c"), ("j3", "b", "c")]),
+     "not a valid URDF: link 'c' is the child of two joints ('j2' and 'j3'); the joints must form a tree"),
+    (urdf(["a", "b"], [("j1", "a", "b"), ("j2", "b", "a")]),
+     "not a valid URDF: its joints form a cycle (every link has a parent)"),
+    # a cycle apart from the root, no link with two parents
+    (urdf(["base", "a", "b"], [("j1", "a", "b"), ("j2", "b", "a")]),
+     "not a valid URDF: its joints form a cycle through link 'b'"),
+])
+def test_each_urdf_tree_defect_is_a_robot_path_error(text, message):
+    with pytest.raises(ConfigError) as info:
+        urdf_tree(text)
+    assert info.value.field == "robot.path" and info.value.message.startswith(message), info.value.message
+
+
+def test_urdf_tree_reads_every_joint_and_skips_incomplete_ones():
+    """A joint without a <child> (or <parent>) element is skipped, not the end of the list."""
+    text = urdf(["a", "b", "c"], [("j1", "a", "b"), ("j2", "b", "c")]).replace(
+        "<joint name=\"j1\"", '<joint name="broken" type="fixed"><parent link="a"/></joint><joint name="j1"', 1)
+    root, children = urdf_tree(text)
+    assert root == "a" and children == {"a": [("j1", "revolute", "b")], "b": [("j2", "revolute", "c")]}
+    assert urdf_tree("<robot name='empty'/>") == ("", {})
+
+
+def test_output_folder_errors_name_the_option_and_the_path(tmp_path):
+    from adaptarm._io import OutputError, os_error_message, prepare_output_dir
+
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(OutputError) as info:
+        prepare_output_dir(tmp_path / "afile", "--out")
+    assert str(info.value) == f"--out: {tmp_path / 'afile'} exists and is not a directory"
+    with pytest.raises(OutputError) as info:
+        prepare_output_dir(tmp_path / "afile" / "sub" / "deeper", "--export")
+    assert str(info.value) == (f"--export: cannot create {tmp_path / 'afile' / 'sub' / 'deeper'}: "
+                               f"{tmp_path / 'afile'} is a file, not a directory")
+    # parents are made, and the probe leaves nothing behind
+    out = prepare_output_dir(tmp_path / "a" / "b" / "c")
+    assert out.is_dir() and list(out.iterdir()) == []
+    assert os_error_message(FileNotFoundError(2, "No such file or directory", "/x/y")) == "/x/y: No such file or directory"
+    assert os_error_message(OSError("disk on fire"), "out.png") == "out.png: disk on fire"
+    assert os_error_message(OSError()) == "OSError"

@@ -212,7 +212,7 @@ def test_sigkill_of_the_sweep_ends_its_workers(tmp_path):
     assert len(kids) >= 2
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    end = time.time() + 5
+    end = time.time() + 60  # a generous wait for the kernel to reap them, not a timing claim
     while time.time() < end and any(_alive(k) for k in kids):
         time.sleep(0.05)
     assert not any(_alive(k) for k in kids), [k for k in kids if _alive(k)]
@@ -320,10 +320,10 @@ def test_workers_are_capped_by_the_number_of_runs(tmp_path, monkeypatch):
 def test_output_folder_problems_are_one_line_before_any_work(tmp_path):
     (tmp_path / "afile").write_text("x")
     cfg = ROOT / "configs" / "ge1997_case2.toml"
-    t0 = time.time()
-    r = run_cli("simulate", str(cfg), "--out", str(tmp_path / "afile" / "sub"))
+    # refused before the 10 s study runs: nothing but the blocking file in the folder afterwards
+    r = run_cli("simulate", str(cfg), "--out", str(tmp_path / "afile" / "sub"), timeout=120)
     line = one_line_error(r, "afile")
-    assert "is a file" in line and time.time() - t0 < 30  # refused before a 10 s study ran
+    assert "is a file" in line and sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
     one_line_error(run_cli("reproduce", "ge1997", "--out", str(tmp_path / "afile")), "not a directory")
     one_line_error(run_cli("sweep", str(write_sweep(tmp_path, K_GRID)), "--out", str(tmp_path / "afile" / "x")), "afile")
 
@@ -338,8 +338,19 @@ def test_unwritable_output_folder_is_refused(tmp_path, monkeypatch):
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(os, "write", full)
-    with pytest.raises(AdaptarmError, match="No space left"):
+    with pytest.raises(AdaptarmError) as info:
         prepare_output_dir(tmp_path / "o")
+    assert str(info.value) == f"--out: cannot write in {tmp_path / 'o'}: No space left on device"
+    assert list((tmp_path / "o").iterdir()) == []  # the probe is removed when its write fails
+
+    def read_only(self, *a, **k):
+        raise OSError(errno.EROFS, "Read-only file system")
+
+    monkeypatch.setattr(Path, "mkdir", read_only)
+    with pytest.raises(AdaptarmError) as info:
+        prepare_output_dir(tmp_path / "ro", "--export")
+    assert str(info.value) == f"--export: cannot create {tmp_path / 'ro'}: Read-only file system"
+    monkeypatch.undo()
     monkeypatch.setattr(os, "write", real_write)
     assert prepare_output_dir(tmp_path / "o").is_dir()
 
@@ -391,9 +402,9 @@ def test_oversized_runs_are_refused_at_once_with_the_estimate(tmp_path, replace,
     text = (ROOT / "configs" / "ge1997_case2.toml").read_text()
     assert replace[0] in text
     (tmp_path / "c.toml").write_text(text.replace(replace[0], replace[1], 1))
-    t0 = time.time()
-    one_line_error(run_cli("simulate", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o")), needle)
-    assert time.time() - t0 < 30
+    # refused at once: the run would take hours, and the time-out is generous; no result is written
+    one_line_error(run_cli("simulate", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"), timeout=120), needle)
+    assert not [p for p in tmp_path.rglob("*") if p.suffix in (".npz", ".json", ".png")]
 
 
 def test_reproduce_with_a_tiny_step_is_refused():
@@ -410,9 +421,8 @@ def test_recording_too_much_is_refused_and_sparse_recording_runs():
     scn = build_scenario(ge1997_config(2, t_final=0.2))
     from adaptarm.sim import simulate
 
-    t0 = time.time()
     res = simulate(scn.plant, scn.controller, scn.reference, q0=scn.q0, t_final=0.2, record_every=10**9)
-    assert res.ok and res.t.tolist() == [0.0, 0.2] and time.time() - t0 < 60
+    assert res.ok and res.t.tolist() == [0.0, 0.2]  # the first and the last sample only
 
 
 @pytest.mark.parametrize("body,field", [
@@ -459,9 +469,8 @@ def test_long_or_escaped_names_are_refused(tmp_path, name, needle):
     line = next(ln for ln in text.splitlines() if ln.startswith("name"))
     escaped = json.dumps(name)  # a TOML basic string (\u001b for the escape)
     (tmp_path / "n.toml").write_text(text.replace(line, f"name = {escaped}"))
-    t0 = time.time()
-    err = one_line_error(run_cli("simulate", str(tmp_path / "n.toml"), "--out", str(tmp_path / "o"), timeout=60), needle)
-    assert "\x1b" not in err and len(err) < 400 and time.time() - t0 < 30
+    err = one_line_error(run_cli("simulate", str(tmp_path / "n.toml"), "--out", str(tmp_path / "o"), timeout=120), needle)
+    assert "\x1b" not in err and len(err) < 400
 
 
 def test_names_through_the_api_are_checked_too():

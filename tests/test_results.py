@@ -54,3 +54,131 @@ def test_truncated_and_foreign_files_are_refused(tmp_path):
         load_result(tmp_path / "text.npz")
     with pytest.raises(ResultFileError, match="no such"):
         load_result(tmp_path / "missing.npz")
+
+
+# ------------------------------------------------------------------ found by mutation testing
+# Each check below was absent or loose enough that a mutant of results.py (docs/mutation.md)
+# passed the suite: the messages name the file and the entry, sizes are summed over entries, the
+# loader reads every header version, and what was saved is what comes back.
+
+import io  # noqa: E402
+import json  # noqa: E402
+import zipfile  # noqa: E402
+
+from adaptarm.results import MAX_META_BYTES, MAX_RESULT_BYTES  # noqa: E402
+
+
+def complete(n=21):
+    """A result with every signal of the table (2 joints, a 2-D task), as a run would save it."""
+    from adaptarm.signals import SIGNALS, VECTORS
+
+    t = np.linspace(0.0, 2.0, n)
+    sig = {k: (np.full((n, 2), 0.1) if k in VECTORS else np.ones(n)) for k in SIGNALS}
+    return SimulationResult(t=t, signals=sig, final_state=np.arange(3.0), config={"name": "complete"})
+
+
+def _npy(array=None, shape=None, descr="<f8", version=(1, 0)) -> bytes:
+    """An .npy entry: a real array, or only a header declaring ``shape`` (no data)."""
+    buf = io.BytesIO()
+    if array is not None:
+        np.lib.format.write_array(buf, np.asarray(array), version=version)
+    else:
+        header = {"descr": descr, "fortran_order": False, "shape": shape}
+        (np.lib.format.write_array_header_1_0 if version == (1, 0) else np.lib.format.write_array_header_2_0)(
+            buf, header)
+    return buf.getvalue()
+
+
+def _rewrite(src, dst, meta=None, replace=None, extra=None):
+    """A copy of the result ``src`` with its metadata changed by ``meta(dict)``, entries replaced
+    (name → bytes) and entries added before the others."""
+    replace = dict(replace or {})
+    with zipfile.ZipFile(src) as zs, zipfile.ZipFile(dst, "w") as zd:
+        for name, data in (extra or {}).items():
+            zd.writestr(name, data)
+        for info in zs.infolist():
+            data = zs.read(info)
+            if info.filename == "__meta__.npy" and meta is not None:
+                m = json.loads(str(np.load(io.BytesIO(data))))
+                data = _npy(np.array(json.dumps(meta(m))))
+            zd.writestr(info.filename, replace.pop(info.filename, data))
+    return dst
+
+
+def test_declared_sizes_are_summed_over_entries_and_named(tmp_path):
+    """Two entries each under the cap but together over it are refused; so is one entry over it
+    counted in bytes (shape × item size), an oversized metadata entry, and a non-.npy entry."""
+    good = complete().save(tmp_path / "good.npz")
+    half = (MAX_RESULT_BYTES // 8) // 2 + 1  # float64 elements: each entry just over half the cap
+    two = _rewrite(good, tmp_path / "two.npz", extra={"a.npy": _npy(shape=(half,)), "b.npy": _npy(shape=(half,))})
+    with pytest.raises(ResultFileError, match=rf"^{tmp_path / 'two.npz'}: arrays would take more than"):
+        load_result(two)
+    one = _rewrite(good, tmp_path / "one.npz", extra={"a.npy": _npy(shape=(MAX_RESULT_BYTES // 8 + 1,))})
+    with pytest.raises(ResultFileError, match="refused before reading"):
+        load_result(one)
+    # the same count of one-byte items is under the cap: sizes are in bytes, not elements
+    small = _rewrite(good, tmp_path / "small.npz", extra={"a.npy": _npy(shape=(MAX_RESULT_BYTES // 8 + 1,), descr="|u1")})
+    assert load_result(small).ok  # passes the size check; an entry no signal lists is never read
+    meta = _rewrite(good, tmp_path / "meta.npz", extra={"__meta__.npy": _npy(shape=(MAX_META_BYTES + 1,), descr="|u1")})
+    with pytest.raises(ResultFileError, match=rf"^{tmp_path / 'meta.npz'}: metadata entry of {MAX_META_BYTES + 1} bytes"):
+        load_result(meta)
+    foreign = _rewrite(good, tmp_path / "foreign.npz", extra={"notes.txt": b"hello"})
+    with pytest.raises(ResultFileError, match=r"not an adaptarm results file \(entry 'notes.txt'\)"):
+        load_result(foreign)
+
+
+def test_every_header_version_and_empty_arrays_load(tmp_path):
+    """An entry written with the version-2.0 header is read, and an array with a zero-length
+    dimension is a valid (empty) array, not a negative shape."""
+    res = complete()
+    res.final_state = np.zeros(0)
+    good = res.save(tmp_path / "good.npz")
+    assert load_result(good).final_state.shape == (0,)
+    v2 = _rewrite(good, tmp_path / "v2.npz", replace={"t.npy": _npy(res.t, version=(2, 0))})
+    np.testing.assert_array_equal(load_result(v2).t, res.t)
+
+
+def test_what_is_saved_comes_back(tmp_path):
+    res = complete()
+    res.status, res.message = "diverged", "state bound at t = 1 s"
+    res.events = [{"t": 2.0, "kind": "payload", "mass": 0.5}]
+    res.info = {"position_dims": 2, "loop": "compiled"}
+    back = load_result(res.save(tmp_path / "r.npz"))
+    assert (back.status, back.message, back.events, back.info, back.config) == (
+        res.status, res.message, res.events, res.info, res.config)
+    np.testing.assert_array_equal(back.final_state, res.final_state)
+    # a file without the optional 'info' field loads with an empty one
+    no_info = _rewrite(tmp_path / "r.npz", tmp_path / "noinfo.npz", meta=lambda m: {k: v for k, v in m.items() if k != "info"})
+    assert load_result(no_info).info == {}
+
+
+@pytest.mark.parametrize("change,message", [
+    (lambda m: [1, 2], "metadata is a list, not a mapping"),
+    (lambda m: {**m, "format": "other"}, "not an adaptarm results file"),
+    (lambda m: {**m, "version": 7}, "results format version 7 is not supported"),
+    (lambda m: {**m, "info": [1]}, "metadata field 'info' is missing or not a dict"),
+    (lambda m: {k: v for k, v in m.items() if k != "events"}, "metadata field 'events' is missing or not a list"),
+    (lambda m: {**m, "signals": [*m["signals"], 3]}, "metadata field 'signals' must list signal names"),
+    (lambda m: {**m, "signals": [s for s in m["signals"] if s not in ("x", "tau")]}, "signal 'tau' is missing"),
+])
+def test_each_metadata_defect_is_named_with_the_file(tmp_path, change, message):
+    good = complete().save(tmp_path / "good.npz")
+    bad = _rewrite(good, tmp_path / "bad.npz", meta=change)
+    with pytest.raises(ResultFileError) as info:
+        load_result(bad)
+    assert str(info.value) == f"{bad}: {message}"
+
+
+@pytest.mark.parametrize("entry,array,message", [
+    ("t.npy", np.array(["a", "b"]), "time base 't' has shape (2,), expected one dimension"),
+    ("final_state.npy", np.zeros((2, 2)), "'final_state' has shape (2, 2), expected one dimension"),
+    ("signal.x.npy", np.zeros(21), "signal 'x' has shape (21,), expected (samples, components)"),
+    ("signal.qd.npy", np.zeros((21, 3)), "signals 'q' and 'qd' have different widths"),
+])
+def test_each_array_defect_is_named_with_the_file(tmp_path, entry, array, message):
+    res = complete()
+    good = res.save(tmp_path / "good.npz")
+    bad = _rewrite(good, tmp_path / "bad.npz", replace={entry: _npy(array)})
+    with pytest.raises(ResultFileError) as info:
+        load_result(bad)
+    assert str(info.value) == f"{bad}: {message}"

@@ -71,12 +71,11 @@ def urdf_tree(urdf_text: str):
     if links and not roots:
         raise ConfigError("robot.path", "not a valid URDF: its joints form a cycle (every link has a parent)")
     root = roots[0] if roots else ""
-    # every link below the root is reached once; a cycle detached from the root is refused too
+    # the links reached from the root (each once: a link reached twice would have two parents,
+    # refused above); whatever is left over is a cycle detached from the root
     seen, stack = {root}, [root]
     while stack:
         for _, _, child in children.get(stack.pop(), []):
-            if child in seen:
-                raise ConfigError("robot.path", f"not a valid URDF: its joints form a cycle through link {child!r}")
             seen.add(child)
             stack.append(child)
     cyclic = [c for c in parent_of if c not in seen]

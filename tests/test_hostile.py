@@ -359,3 +359,55 @@ def test_output_folder_errors_name_the_option_and_the_path(tmp_path):
     assert os_error_message(FileNotFoundError(2, "No such file or directory", "/x/y")) == "/x/y: No such file or directory"
     assert os_error_message(OSError("disk on fire"), "out.png") == "out.png: disk on fire"
     assert os_error_message(OSError()) == "OSError"
+
+
+FIXED = '<joint name="{0}" type="fixed"><parent link="{1}"/><child link="{2}"/></joint>'
+
+
+def tree(moving=(), fixed=()):
+    """A URDF from (joint, parent, child) triples of revolute and of fixed joints."""
+    links = {x for j in (*moving, *fixed) for x in j[1:]}
+    return ("<robot name='r'>" + "".join(LINK.format(x) for x in sorted(links))
+            + "".join(JOINT.format(*j) for j in moving) + "".join(FIXED.format(*j) for j in fixed) + "</robot>")
+
+
+def test_default_frame_follows_the_stated_rule_on_small_trees():
+    """The rule of robots/registry.py's docstring, case by case (each case a mutant had slipped by:
+    Baxter and TIAGo have no joint above their branch, so the two-chain clause was never tested
+    alone)."""
+    from adaptarm.robots.registry import _walk, branch_frames
+
+    chain = [("j1", "base", "l1"), ("j2", "l1", "l2"), ("j3", "l2", "l3")]
+    # a plain chain: its last moving link, or the one rigid chain of fixed links that ends it
+    assert default_frame(tree(chain)) == "l3" and _walk(tree(chain))[1:3] == (False, 3)
+    assert default_frame(tree(chain, [("f1", "l3", "flange_mount"), ("f2", "flange_mount", "tip_x")])) == "tip_x"
+    # several fixed links at the end: the one named like a tool frame
+    assert default_frame(tree(chain, [("f1", "l3", "camera"), ("f2", "l3", "tool0")])) == "tool0"
+    assert default_frame(tree(chain, [("f1", "l3", "camera"), ("f2", "l3", "lamp")])) == "l3"
+    # a gripper: two one-joint fingers below the hand; the frame is the hand
+    hand = chain + [("g1", "l3", "finger_a"), ("g2", "l3", "finger_b")]
+    assert default_frame(tree(hand)) == "l3" and _walk(tree(hand))[1:3] == (True, 3) and branch_frames(tree(hand)) == []
+    # two two-joint arms on a torso that turns (one joint above the branch): ask for the frame
+    arms = [("j0", "base", "torso"), ("a1", "torso", "a_1"), ("a2", "a_1", "a_tip"),
+            ("b1", "torso", "b_1"), ("b2", "b_1", "b_tip")]
+    with pytest.raises(ConfigError, match=r"branches into several chains at 'torso'; name the end-effector frame "
+                                          r"\(for example one of a_tip, b_tip\)") as info:
+        default_frame(tree(arms))
+    assert info.value.field == "robot.frame" and branch_frames(tree(arms)) == ["a_tip", "b_tip"]
+    # ... and with ten tool links the message names eight of them
+    many = tree(arms, [(f"t{i}", "a_tip" if i < 5 else "b_tip", f"tool{i}") for i in range(10)])
+    with pytest.raises(ConfigError) as info:
+        default_frame(many)
+    assert info.value.message.endswith("(for example one of " + ", ".join(sorted(f"tool{i}" for i in range(10))[:8]) + ")")
+    # a fixed base with a one-joint wheel and a two-joint arm (no joint above the branch): its
+    # frame would never move, so ask
+    mobile = [("w", "base", "wheel"), ("a1", "base", "a_1"), ("a2", "a_1", "a_tip")]
+    with pytest.raises(ConfigError, match="branches into several chains at 'base'"):
+        default_frame(tree(mobile))
+    # the same with a fixed joint between a turning link and the branch: one joint above it, so the
+    # branch link is the frame
+    turned = [("j0", "base", "l0"), ("w", "torso", "wheel"), ("a1", "torso", "a_1"), ("a2", "a_1", "a_tip")]
+    assert default_frame(tree(turned, [("f", "l0", "torso")])) == "torso"
+    assert _walk(tree(turned, [("f", "l0", "torso")]))[2] == 1
+    # two one-joint children of a fixed base: no long chain, the base is the branch
+    assert default_frame(tree([("p", "base", "left"), ("q", "base", "right")])) == "base"

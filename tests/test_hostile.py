@@ -411,3 +411,43 @@ def test_default_frame_follows_the_stated_rule_on_small_trees():
     assert _walk(tree(turned, [("f", "l0", "torso")]))[2] == 1
     # two one-joint children of a fixed base: no long chain, the base is the branch
     assert default_frame(tree([("p", "base", "left"), ("q", "base", "right")])) == "base"
+
+
+def test_atomic_writes_keep_bytes_and_figures_keep_their_resolution(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    from adaptarm._io import atomic_write, write_figure
+
+    raw = bytes(range(256))
+    assert atomic_write(tmp_path / "b.bin", raw).read_bytes() == raw
+    assert atomic_write(tmp_path / "t.txt", "Ĝ_x ≈ 0.03\n").read_bytes() == "Ĝ_x ≈ 0.03\n".encode()
+    fig = plt.figure(figsize=(2.0, 1.0))
+    write_figure(fig, tmp_path / "f.png")
+    write_figure(fig, tmp_path / "g.png", dpi=50)
+    plt.close(fig)
+    assert Image.open(tmp_path / "f.png").size == (220, 110)  # the default 110 dpi
+    assert Image.open(tmp_path / "g.png").size == (100, 50)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.bin", "f.png", "g.png", "t.txt"]  # no temporaries
+
+
+def test_the_writability_probe_is_written_in_the_output_folder(tmp_path, monkeypatch):
+    import os as _os
+
+    from adaptarm._io import prepare_output_dir
+
+    where, real = [], _os.write
+
+    def spy(fd, data):
+        where.append(Path(_os.readlink(f"/proc/self/fd/{fd}")).parent)
+        return real(fd, data)
+
+    if not Path("/proc/self/fd").is_dir():
+        pytest.skip("needs /proc to name an open file")
+    monkeypatch.setattr(_os, "write", spy)
+    out = prepare_output_dir(tmp_path / "o")
+    monkeypatch.undo()
+    assert where == [out.resolve()] and list(out.iterdir()) == []

@@ -44,8 +44,9 @@ def test_truncated_and_foreign_files_are_refused(tmp_path):
     p = synthetic().save(tmp_path / "good.npz")
     data = p.read_bytes()
     (tmp_path / "trunc.npz").write_bytes(data[: len(data) // 2])
-    with pytest.raises(ResultFileError, match="truncated"):
+    with pytest.raises(ResultFileError) as info:
         load_result(tmp_path / "trunc.npz")
+    assert str(info.value) == f"{tmp_path / 'trunc.npz'}: unreadable or truncated results file (BadZipFile)"
     np.savez(tmp_path / "foreign.npz", a=np.arange(3))
     with pytest.raises(ResultFileError, match="not an adaptarm"):
         load_result(tmp_path / "foreign.npz")
@@ -136,6 +137,9 @@ def test_every_header_version_and_empty_arrays_load(tmp_path):
     assert load_result(good).final_state.shape == (0,)
     v2 = _rewrite(good, tmp_path / "v2.npz", replace={"t.npy": _npy(res.t, version=(2, 0))})
     np.testing.assert_array_equal(load_result(v2).t, res.t)
+    # a time base of integers is still numbers
+    ints = _rewrite(good, tmp_path / "ints.npz", replace={"t.npy": _npy(np.arange(res.t.size))})
+    assert load_result(ints).t.dtype.kind == "i"
 
 
 def test_what_is_saved_comes_back(tmp_path):
@@ -158,6 +162,9 @@ def test_what_is_saved_comes_back(tmp_path):
     (lambda m: {**m, "version": 7}, "results format version 7 is not supported"),
     (lambda m: {**m, "info": [1]}, "metadata field 'info' is missing or not a dict"),
     (lambda m: {k: v for k, v in m.items() if k != "events"}, "metadata field 'events' is missing or not a list"),
+    # 'info' may be absent, and the fields after it are still checked
+    (lambda m: {**{k: v for k, v in m.items() if k != "info"}, "signals": "q"},
+     "metadata field 'signals' is missing or not a list"),
     (lambda m: {**m, "signals": [*m["signals"], 3]}, "metadata field 'signals' must list signal names"),
     (lambda m: {**m, "signals": [s for s in m["signals"] if s not in ("x", "tau")]}, "signal 'tau' is missing"),
 ])

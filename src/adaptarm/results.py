@@ -107,9 +107,10 @@ MAX_META_BYTES = 64 * 2**20
 
 
 
-def _npz_entries(path: Path) -> dict:
-    """``{name: (shape, dtype)}`` of an ``.npz`` read from each entry's ``.npy`` header only (no data)."""
-    out = {}
+def _npz_entries(path: Path) -> set:
+    """The entry names of an ``.npz``, each entry checked from its ``.npy`` header only (no data):
+    numbers, not objects; no negative dimension; the declared sizes, summed, under the limits."""
+    out = set()
     total = 0
     with zipfile.ZipFile(path) as zf:
         for info in zf.infolist():
@@ -133,7 +134,7 @@ def _npz_entries(path: Path) -> dict:
             if total > MAX_RESULT_BYTES:
                 raise ResultFileError(f"{path}: arrays would take more than {MAX_RESULT_BYTES} bytes decompressed"
                                       " (refused before reading)")
-            out[name] = (tuple(shape), dtype)
+            out.add(name)
     return out
 
 

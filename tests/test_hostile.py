@@ -451,3 +451,44 @@ def test_the_writability_probe_is_written_in_the_output_folder(tmp_path, monkeyp
     out = prepare_output_dir(tmp_path / "o")
     monkeypatch.undo()
     assert where == [out.resolve()] and list(out.iterdir()) == []
+
+
+def test_read_user_file_refusals_are_exact_and_the_limit_is_inclusive(tmp_path, monkeypatch):
+    import os as _os
+
+    from adaptarm import _io
+    from adaptarm._io import read_user_file
+
+    def refusal(path, limit=100, what="config"):
+        with pytest.raises(ConfigError) as info:
+            read_user_file(path, what, limit)
+        assert info.value.field == ""
+        return str(info.value)
+
+    exact = tmp_path / "exact.toml"
+    exact.write_bytes(b"x" * 100)
+    assert read_user_file(exact, "config", 100) == b"x" * 100  # at the limit: read whole
+    assert refusal(exact, 99) == f"{exact}: 100 bytes, more than the 99 allowed for a config file"
+    assert refusal(tmp_path / "none.toml") == f"{tmp_path / 'none.toml'}: no such config file"
+    assert refusal(exact / "x", what="URDF") == f"{exact / 'x'}: cannot read URDF (Not a directory)"
+    assert refusal(tmp_path) == f"{tmp_path}: cannot read config: it is a directory, not a file"
+    fifo = tmp_path / "fifo"
+    _os.mkfifo(fifo)
+    assert refusal(fifo, what="MJCF") == f"{fifo}: not a regular file (a device, pipe or socket); give a MJCF file"
+    # a file whose size the file system does not know (st_size 0) is still read no further than the limit
+    if Path("/proc/self/status").is_file() and _os.stat("/proc/self/status").st_size == 0:
+        assert refusal("/proc/self/status", 10) == "/proc/self/status: more than the 10 bytes allowed for a config file"
+
+    def denied(*a, **k):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(_io, "open", denied, raising=False)
+    assert refusal(exact) == f"{exact}: cannot read config (Permission denied)"
+
+
+def test_a_urdf_that_is_not_xml_is_a_robot_path_error():
+    from adaptarm.robots.urdf import strip_meshes
+
+    with pytest.raises(ConfigError) as info:
+        strip_meshes("<robot><link name='a'>")
+    assert info.value.field == "robot.path" and info.value.message.startswith("not a valid URDF (XML error: ")

@@ -71,8 +71,8 @@ def write_figure(fig, path, dpi: int = 110) -> Path:
     """Save a Matplotlib figure to ``path`` atomically (the format from the suffix): like every
     write here, a symlink at ``path`` is replaced, never written through."""
     path = Path(path)
-    with atomic_path(path, suffix=path.suffix) as tmp:
-        fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or None)
+    with atomic_path(path, suffix=path.suffix) as tmp:  # Matplotlib takes the format from the suffix
+        fig.savefig(tmp, dpi=dpi)
     return path
 
 

@@ -197,9 +197,8 @@ def load_result(path) -> SimulationResult:
             raise ResultFileError(f"{path}: signal {k!r} has shape {v.shape}, expected {t.shape[0]} samples")
         if k in VECTORS and v.ndim != 2:
             raise ResultFileError(f"{path}: signal {k!r} has shape {v.shape}, expected (samples, components)")
-    for k in ("q", "qd"):
-        if k in signals and signals[k].shape[1:] != signals.get("q", signals[k]).shape[1:]:
-            raise ResultFileError(f"{path}: signals 'q' and 'qd' have different widths")
+    if signals["qd"].shape[1:] != signals["q"].shape[1:]:  # both are required signals (_check_meta)
+        raise ResultFileError(f"{path}: signals 'q' and 'qd' have different widths")
     return SimulationResult(
         t=t, signals=signals, final_state=final_state, status=meta["status"], message=meta["message"],
         config=meta["config"], events=meta["events"], info=meta.get("info", {}),

@@ -131,9 +131,10 @@ def _branch_leaves(long_branches: list[str], children: dict) -> list[str]:
 
 def branch_frames(urdf_text: str) -> list[str]:
     """The end links of the several chains a branching robot splits into (the candidates for
-    ``robot.frame`` that :func:`default_frame` names); empty for a single chain."""
-    end, branched, _, children = _walk(urdf_text)
-    return _branch_leaves(_long_branches(end, children), children) if branched else []
+    ``robot.frame`` that :func:`default_frame` names); empty for a single chain (whose end link
+    has no moving subtree, so no long branch)."""
+    end, _, _, children = _walk(urdf_text)
+    return _branch_leaves(_long_branches(end, children), children)
 
 
 def default_frame(urdf_text: str) -> str:

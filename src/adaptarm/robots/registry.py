@@ -71,13 +71,14 @@ def urdf_tree(urdf_text: str):
     if links and not roots:
         raise ConfigError("robot.path", "not a valid URDF: its joints form a cycle (every link has a parent)")
     root = roots[0] if roots else ""
-    # the links reached from the root (each once: a link reached twice would have two parents,
-    # refused above); whatever is left over is a cycle detached from the root
+    # the links reached from the root, each visited once (with one parent per link none is reached
+    # twice, but the walk does not rely on it to end); whatever is left is a cycle apart from the root
     seen, stack = {root}, [root]
     while stack:
         for _, _, child in children.get(stack.pop(), []):
-            seen.add(child)
-            stack.append(child)
+            if child not in seen:
+                seen.add(child)
+                stack.append(child)
     cyclic = [c for c in parent_of if c not in seen]
     if cyclic:
         raise ConfigError("robot.path", f"not a valid URDF: its joints form a cycle through link {cyclic[0]!r}")

@@ -380,6 +380,7 @@ def test_default_frame_follows_the_stated_rule_on_small_trees():
     chain = [("j1", "base", "l1"), ("j2", "l1", "l2"), ("j3", "l2", "l3")]
     # a plain chain: its last moving link, or the one rigid chain of fixed links that ends it
     assert default_frame(tree(chain)) == "l3" and _walk(tree(chain))[1:3] == (False, 3)
+    assert branch_frames(tree(chain)) == [] and branch_frames(tree(chain, [("f1", "l3", "tool0")])) == []
     assert default_frame(tree(chain, [("f1", "l3", "flange_mount"), ("f2", "flange_mount", "tip_x")])) == "tip_x"
     # several fixed links at the end: the one named like a tool frame
     assert default_frame(tree(chain, [("f1", "l3", "camera"), ("f2", "l3", "tool0")])) == "tool0"

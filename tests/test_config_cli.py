@@ -56,7 +56,7 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("base,old,new,field,at_build", BAD, ids=[b[3] + ":" + b[2][:18] for b in BAD])
+@pytest.mark.parametrize("base,old,new,field,at_build", BAD, ids=[f"{i}-{b[3]}" for i, b in enumerate(BAD)])  # plain ids: a node id can be passed back
 def test_bad_config_names_the_field(tmp_path, base, old, new, field, at_build):
     assert old in base
     p = tmp_path / "bad.toml"
@@ -77,7 +77,8 @@ def test_cli_bad_config_is_one_line_exit_2(tmp_path):
     assert len(lines) == 1 and "controller.K" in lines[0] and "positive definite" in lines[0]
 
 
-@pytest.mark.parametrize("content,needle", [(None, "no such config"), ("a = [1,", "not valid TOML"), (b"\xff\xfe\x00", "not valid TOML")])
+@pytest.mark.parametrize("content,needle", [(None, "no such config"), ("a = [1,", "not valid TOML"), (b"\xff\xfe\x00", "not valid TOML")],
+                         ids=["missing", "broken-toml", "binary"])
 def test_cli_unreadable_or_non_toml(tmp_path, content, needle):
     p = tmp_path / "c.toml"
     if isinstance(content, bytes):

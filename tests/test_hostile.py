@@ -146,6 +146,38 @@ def test_the_0_1_0_realtime_step_form_still_works_with_a_deprecation_warning():
         st.step(q, qd, ref)  # the current form warns nothing
 
 
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_the_real_time_step_converts_or_names_every_input(backend):
+    """Found by mutation testing: the fast path's dtype and shape tests could be inverted unseen
+    (every test gave float64 vectors). Integers and lists give the same τ as float64 vectors; a
+    wrong length is refused naming the argument; the 0.1.0 form's errors and warning are exact."""
+    from adaptarm.controllers import RealtimeStepper
+    from adaptarm.errors import ShapeError
+    from adaptarm.experiments import build_scenario
+
+    ctl = build_scenario(ge1997_config(2)).controller
+    q, qd = np.array([0.0, 1.0]), np.array([1.0, -1.0])
+    ref = (np.array([1.0, 1.0]), np.array([0.0, 1.0]), np.array([-2.0, 0.0]))
+    floats = RealtimeStepper(ctl, dt=1e-3, backend=backend)
+    others = RealtimeStepper(ctl, dt=1e-3, backend=backend)
+    for _ in range(3):
+        want = floats.step(q, qd, ref)
+        got = others.step(q.astype(int), qd.tolist(), (ref[0].astype(np.int32), ref[1].tolist(), ref[2].astype(int)))
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(others.weights, floats.weights)
+    good = {"q": q, "qd": qd, "x_d": ref[0], "xd_d": ref[1], "xdd_d": ref[2]}
+    for name in good:
+        args = {**good, name: np.zeros(3)}
+        with pytest.raises(ShapeError, match=f"^{name}: "):
+            floats.step(args["q"], args["qd"], (args["x_d"], args["xd_d"], args["xdd_d"]))
+    with pytest.raises(TypeError, match="but got 5 arguments"):
+        floats.step(q, qd, *ref[:2], ref[2])
+    w = ctl.init_state()
+    with pytest.warns(DeprecationWarning) as caught:
+        floats.step(q, qd, *ref, w, np.empty_like(w))
+    assert caught[0].filename == __file__  # the warning points at the caller's line
+
+
 def test_the_changelog_names_every_break_of_this_version():
     text = (ROOT / "CHANGELOG.md").read_text()
     assert "## [Unreleased]" in text and "### Deprecated" in text

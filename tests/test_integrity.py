@@ -462,7 +462,8 @@ def test_deeply_nested_toml_is_one_line(tmp_path, deep):
 
 
 @pytest.mark.parametrize("name,needle", [("x" * 500_000, "at most 128"), ("x" * 10_000_000, "bytes, more than"),
-                                         ("bad\x1b[31mred", "control character")])
+                                         ("bad\x1b[31mred", "control character")],
+                         ids=["long", "huge", "escape-sequence"])
 def test_long_or_escaped_names_are_refused(tmp_path, name, needle):
     base_config(tmp_path)
     text = (tmp_path / "base.toml").read_text()
@@ -483,7 +484,8 @@ def test_names_through_the_api_are_checked_too():
         assert info.value.field == "name" and len(str(info.value)) < 300
 
 
-@pytest.mark.parametrize("cname", ["../escaped", "sub/dir/pd", ".hidden", "a" * 65, "tab\tname"])
+@pytest.mark.parametrize("cname", ["../escaped", "sub/dir/pd", ".hidden", "a" * 65, "tab\tname"],
+                         ids=["parent", "subfolder", "hidden", "long", "tab"])
 def test_compare_controller_names_cannot_escape_the_folder(tmp_path, cname):
     base_config(tmp_path, horizon=0.05)
     (tmp_path / "cmp.toml").write_text(f'name = "c"\nbase = "base.toml"\n[controllers.{json.dumps(cname)}]\ntype = "pd"\n')

@@ -116,14 +116,17 @@ def test_a_study_of_another_scenario_is_refused(tmp_path):
         run_tune(_config(tmp_path), tmp_path / "junk", 1)
 
 
-@pytest.mark.parametrize("table,field", [
+BAD_TUNE = [
     ('[tune.ranges]\nK_position = [10.0, 1.0]\n', "tune.ranges.K_position"),
     ('[tune.ranges]\nK_position = [0.0, 1.0]\n', "tune.ranges.K_position"),
     ('[tune.ranges]\nGamma_position = [-1.0, 1.0]\n', "tune.ranges.Gamma_position"),
     ('[tune.ranges]\nfoo = [1.0, 2.0]\n', "tune.ranges.foo"),
     ('parameters = ["K_position", "stiffness"]\n', "tune.parameters.1"),
     ('parameters = ["K_orientation"]\n', "tune.parameters.0"),
-])
+]
+
+
+@pytest.mark.parametrize("table,field", BAD_TUNE, ids=[f"{i}-{f}" for i, (_, f) in enumerate(BAD_TUNE)])
 def test_bad_tune_tables_name_the_field(tmp_path, table, field):
     text = SCENARIO.replace("[tune]\nseed = 3\n", "[tune]\nseed = 3\n" + table)
     r = run_cli("tune", str(_config(tmp_path, text)), "--trials", "1", "--out", str(tmp_path / "o"), "--quiet")

@@ -184,7 +184,6 @@ class RealtimeStepper:
         w = self._w
         if self._chain:  # x and J inside the kernel: one call, nothing else (the weights updated in place)
             self._kernel(q, qd, xd, vd, ad, w, w, self.dt, *self._args)
-            self._last = None
             return self._tau.copy()
         return self._advance(q, qd, (xd, vd, ad), w, w)
 
@@ -211,7 +210,6 @@ class RealtimeStepper:
                 sig[0, : self.m] = kin.forward_kinematics(q)
                 J[:, :] = kin.jacobian(q)
             self._kernel(q, qd, ref[0], ref[1], ref[2], state, out, self.dt, *self._args)
-            self._last = None
             return sig[self._k.SIG_TAU, : self.n].copy()
         res = self.controller.evaluate(0.0, q, qd, ref, state)
         np.add(state, self.dt * res.dw, out=out)

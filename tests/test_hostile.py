@@ -525,3 +525,61 @@ def test_a_urdf_that_is_not_xml_is_a_robot_path_error():
     with pytest.raises(ConfigError) as info:
         strip_meshes("<robot><link name='a'>")
     assert info.value.field == "robot.path" and info.value.message.startswith("not a valid URDF (XML error: ")
+
+
+def test_validation_messages_word_for_word():
+    """Found by mutation testing: the unknown-key message was matched by substring (or only through
+    the CLI), so its suggestion, its count of other problems and their plural could change unseen."""
+    import copy
+
+    cfg = ge1997_config(2).model_dump(mode="json")
+
+    def refusal(change):
+        c = copy.deepcopy(cfg)
+        change(c)
+        with pytest.raises(ConfigError) as info:
+            parse_config(c)
+        return info.value.field, info.value.message
+
+    def rename(table, old, new):
+        return lambda c: c[table].__setitem__(new, c[table].pop(old))
+
+    assert refusal(rename("reference", "radius", "raduis")) == (
+        "reference.raduis", "unknown key 'raduis' (did you mean 'radius'?) (and problems in 1 more field)")
+    assert refusal(lambda c: (rename("reference", "radius", "raduis")(c), rename("reference", "center", "centre")(c)))[1] \
+        == "unknown key 'raduis' (did you mean 'radius'?) (and problems in 3 more fields)"
+    assert refusal(lambda c: (rename("reference", "radius", "raduis")(c), c["controller"].__setitem__("K", "ten")))[1] \
+        == "unknown key 'raduis' (did you mean 'radius'?) (and problems in 2 more fields)"
+    assert refusal(lambda c: c.__setitem__("foo", 1)) == ("foo", "unknown key 'foo'")
+    # a key two tables down (an event in a list) is compared with its own siblings
+    field, message = refusal(lambda c: c.__setitem__("events", [{"type": "payload", "tt": 4.0, "payload": 0.5}]))
+    assert field == "events.0.tt" and message.startswith("unknown key 'tt' (did you mean 't'?)")
+
+
+def test_a_field_path_names_something_or_a_new_key_of_a_table():
+    from adaptarm.experiments.config import check_field_path
+
+    base = ge1997_config(2).model_dump(mode="json")
+    base["events"] = [{"type": "payload", "t": 4.0, "payload": 0.5}]
+    for ok in ("controller.K", "events.0.t", "controller.new_key", "controller.networks.G.sigma2"):
+        assert check_field_path(base, ok, "where") is None
+    for bad in ("events.1.t", "controller.K.x", "nothing.here", "events.x"):
+        with pytest.raises(ConfigError) as info:
+            check_field_path(base, bad, "parameters.0.field")
+        assert info.value.field == "parameters.0.field"
+        assert info.value.message == f"{bad!r} does not name a field of the base scenario"
+
+
+def test_storage_urls_are_redacted_in_every_shape():
+    from adaptarm.experiments.tune import _redacted, redact_url
+
+    for url, shown in [("postgresql://alice:S3cret@db.example/studies", "postgresql://alice:***@db.example/studies"),
+                       ("postgresql://:S3cret@db.example/studies", "postgresql://:***@db.example/studies"),
+                       ("postgresql://alice:S3cret@/studies", "postgresql://alice:***@/studies"),
+                       ("mysql://bob:pw@h:3306/s", "mysql://bob:***@h:3306/s"),
+                       ("sqlite:///tmp/tune.db", "sqlite:///tmp/tune.db"),
+                       ("http://[::1", "<unparsable URL>")]:
+        assert redact_url(url) == shown
+    assert _redacted("login S3cret failed for S3cret", "postgresql://a:S3cret@h/d") == "login *** failed for ***"
+    assert _redacted("no password here", "sqlite:///tmp/tune.db") == "no password here"
+    assert _redacted("as typed: http://[::1", "http://[::1") == "as typed: http://[::1"

@@ -583,3 +583,30 @@ def test_storage_urls_are_redacted_in_every_shape():
     assert _redacted("login S3cret failed for S3cret", "postgresql://a:S3cret@h/d") == "login *** failed for ***"
     assert _redacted("no password here", "sqlite:///tmp/tune.db") == "no password here"
     assert _redacted("as typed: http://[::1", "http://[::1") == "as typed: http://[::1"
+
+
+def test_only_another_programs_sqlite_file_is_called_foreign(tmp_path):
+    """Found unmeasured by the mutation run (its tests start Optuna studies, too slow there), so
+    tested in-process: what makes an existing ``tune.db`` somebody else's, word for word."""
+    import pickle
+    import sqlite3
+
+    from adaptarm.experiments.tune import StorageURL, _not_optuna_sqlite
+
+    def db(name, tables):
+        path = tmp_path / name
+        with sqlite3.connect(path) as con:
+            for t in tables:
+                con.execute(f"CREATE TABLE {t} (x)")
+        con.close()
+        return path
+
+    assert _not_optuna_sqlite(db("empty.db", [])) == ""
+    assert _not_optuna_sqlite(db("optuna.db", ["studies", "notes"])) == ""  # one Optuna table marks a study
+    assert _not_optuna_sqlite(db("half.db", ["alembic_version"])) == ""  # a study left half-made by a kill
+    assert _not_optuna_sqlite(db("other.db", ["e", "d", "c", "b", "a"])) == "an SQLite file with other tables (a, b, c, d)"
+    (tmp_path / "junk.db").write_text("not a database at all, long enough to have a header" * 4)
+    assert _not_optuna_sqlite(tmp_path / "junk.db") == ""  # unreadable: Optuna says what is wrong
+    url = "postgresql://alice:S3cret@db.example/studies"
+    back = pickle.loads(pickle.dumps(StorageURL(url)))
+    assert back.reveal() == url and "S3cret" not in repr(back) and str(back) == repr(back)

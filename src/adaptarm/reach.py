@@ -70,20 +70,37 @@ def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_
     """
     q = np.asarray(q0, dtype=float).copy()
     worst_res, worst_cond = 0.0, 0.0
+    wt, wp = reference.waypoints() if hasattr(reference, "waypoints") else (np.zeros(0), None)
+    ts = np.linspace(0.0, float(t_final), int(samples))
+    ts = np.unique(np.concatenate([ts, wt[(wt >= 0) & (wt <= t_final)]]))  # every waypoint is a sample
+
+    def where(t):
+        """``"waypoint i [..] (t = …)"`` or ``"on the way to waypoint i [..] at t = …"``, for refusals."""
+        if not wt.size:
+            return ""
+        i = int(np.searchsorted(wt, t - 1e-12))
+        if i >= wt.size:
+            return ""
+        if abs(wt[i] - t) <= 1e-12:
+            return f" (waypoint {i})"
+        return f", on the way to waypoint {i} {_fmt(wp[i])} at t = {wt[i]:.4g} s"
+
     with np.errstate(all="ignore"):
-        for t in np.linspace(0.0, float(t_final), int(samples)):
+        for t in ts:
             x_d = np.asarray(reference.evaluate(float(t))[0], dtype=float)
             q, res = _solve(kin, x_d, q, tol=tol)
             if not np.isfinite(res) or res > tol:
-                raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)} is outside the arm's workspace (the"
-                                  f" closest pose found is {res:.3g} away); set reference.check_reach = false to run anyway")
+                raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)}{where(t)} is outside the arm's workspace"
+                                  f" (the closest pose found is {res:.3g} away); set reference.check_reach = false to"
+                                  " run anyway")
             J = kin.jacobian(q)
             c = float(np.linalg.cond(J)) if J.shape[0] == J.shape[1] else float(np.linalg.cond(J @ J.T)) ** 0.5
             if not np.isfinite(c) or c > max_cond:
-                raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)} is reached only near a singularity"
-                                  f" (cond(J) = {c:.3g} > {max_cond:g}); set reference.check_reach = false to run anyway")
+                raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)}{where(t)} is reached only near a"
+                                  f" singularity (cond(J) = {c:.3g} > {max_cond:g}); set reference.check_reach = false"
+                                  " to run anyway")
             worst_res, worst_cond = max(worst_res, res), max(worst_cond, c)
-    return {"max_residual": worst_res, "max_cond": worst_cond, "samples": int(samples)}
+    return {"max_residual": worst_res, "max_cond": worst_cond, "samples": int(ts.size)}
 
 
 def follow_reference(kin, reference, q0, t_final: float, samples: int = 50):

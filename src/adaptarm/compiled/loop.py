@@ -27,13 +27,65 @@ from .spec import (FP_LENGTHS, IP_KPOSE, SIG_X, W_SPARE, SpatialPlant, CUR_PENDI
                    REC_XD, REC_XDOT, REC_XDOTD, SIG_F, SIG_R, SIG_TAU, W_COS, W_G, W_H, W_Q, W_QD, W_QDD, W_QDM, W_QM,
                    W_RHS, W_SIN, W_X)
 
-__all__ = ["ref_eval", "measure", "saturate", "sense_and_control", "closed_loop_rhs", "record_sample", "record_core",
+__all__ = ["pp_eval", "ref_eval", "measure", "saturate", "sense_and_control", "closed_loop_rhs", "record_sample", "record_core",
            "write_row", "closed_loop_rk4", "task_space_analysis", "spatial_analysis"]
 
 
 @kernel(inline="always")
-def ref_eval(t, refc, refp, xd, vd, ad):
-    """Circle (radius > 0) or set-point (radius = 0), as :class:`adaptarm.references.Circle`."""
+def pp_eval(t, knots, coef, periodic, xd, vd, ad):
+    """Adds a piecewise polynomial's value and derivatives at ``t`` to ``xd, vd, ad``: the twin of
+    :func:`adaptarm.references.base.pp_evaluate` (same segment rule, same Horner order)."""
+    K = coef.shape[0]
+    order = coef.shape[1]
+    m = coef.shape[2]
+    t0 = knots[0]
+    t1 = knots[K]
+    tt = t
+    held = False
+    if periodic:
+        P = t1 - t0
+        tt = tt - P * math.floor((tt - t0) / P)
+    elif tt >= t1:
+        tt = t1
+        held = True
+    elif tt < t0:
+        tt = t0
+        held = True
+    lo = 0  # the last i with knots[i] <= tt (searchsorted right − 1), in [0, K − 1]
+    hi = K
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if knots[mid] <= tt:
+            lo = mid
+        else:
+            hi = mid
+    s = tt - knots[lo]
+    for j in range(m):
+        x = coef[lo, 0, j]
+        for k in range(1, order):
+            x = x * s + coef[lo, k, j]
+        xd[j] += x
+        if not held:
+            if order > 1:
+                v = (order - 1) * coef[lo, 0, j]
+                for k in range(1, order - 1):
+                    v = v * s + (order - 1 - k) * coef[lo, k, j]
+                vd[j] += v
+            if order > 2:
+                a = (order - 1) * (order - 2) * coef[lo, 0, j]
+                for k in range(1, order - 2):
+                    a = a * s + (order - 1 - k) * (order - 2 - k) * coef[lo, k, j]
+                ad[j] += a
+
+
+@kernel(inline="always")
+def ref_eval(t, ref, xd, vd, ad):
+    """The compiled reference (:class:`adaptarm.references.CompiledReference`): the constant part,
+    a circle (radius > 0, as :class:`~adaptarm.references.Circle`), the sines (as
+    :class:`~adaptarm.references.Sines`) and a piecewise polynomial (splines and files), added in
+    that order."""
+    refc = ref.refc
+    refp = ref.refp
     for i in range(refc.size):
         xd[i] = refc[i]
         vd[i] = 0.0
@@ -52,6 +104,19 @@ def ref_eval(t, refc, refp, xd, vd, ad):
         vd[a1] = radius * omega * c
         ad[a0] = -radius * omega * omega * c
         ad[a1] = -radius * omega * omega * s
+    sn = ref.sines
+    for j in range(sn.shape[0]):
+        i = int(sn[j, 0])
+        amp = sn[j, 1]
+        w = sn[j, 2]
+        th = w * t + sn[j, 3]
+        s = math.sin(th)
+        c = math.cos(th)
+        xd[i] += amp * s
+        vd[i] += amp * w * c
+        ad[i] -= amp * w * w * s
+    if ref.knots.size > 1:
+        pp_eval(t, ref.knots, ref.coef, ref.ppar[0] != 0.0, xd, vd, ad)
 
 
 @kernel(inline="always")
@@ -84,7 +149,7 @@ def sense_and_control(t, y, plant, nz, ref, ctl, cw, lw, dw, dbase):
         pw[W_Q, i] = y[i]
         pw[W_QD, i] = y[n + i]
     measure(t, pw[W_Q, :n], pw[W_QD, :n], nz, pw[W_QM, :n], pw[W_QDM, :n])
-    ref_eval(t, ref.refc, ref.refp, R3[0], R3[1], R3[2])
+    ref_eval(t, ref, R3[0], R3[1], R3[2])
     # the controller's kinematics (a planar chain, or the arm's spatial chain without payload), then the law
     controller_kinematics(plant, pw[W_QM, :n], pw[W_QDM, :n], cw.sig[SIG_X, : ctl.ipar[IP_M]], cw.J, ctl)
     controller_core(pw[W_QM, :n], pw[W_QDM, :n], R3[0], R3[1], R3[2], y, 2 * n, ctl, cw, dw, dbase)

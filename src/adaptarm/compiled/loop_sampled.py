@@ -89,7 +89,7 @@ def sampled_mujoco(k0, k1, dt, record_every, analysis, mj, tau_max, state_bound,
             cur[SC_SAMPLE] = k
             return (2 if math.isfinite(big_q) and math.isfinite(big_qd) else 1), t
         measure(t, q, qd, nz, qm, qdm)
-        ref_eval(t, ref.refc, ref.refp, R3[0], R3[1], R3[2])
+        ref_eval(t, ref, R3[0], R3[1], R3[2])
         p = cur[SC_PARITY]
         w = W2[p]
         spatial_forward(kin, qm, qdm, kw)

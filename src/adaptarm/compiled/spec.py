@@ -36,8 +36,10 @@ loop specializes on the plant's type (``compiled/loop.py``), and both have ``ppa
 K6 (6, N) the RK4 stages; R3 (3, m) the reference now; col the recording matrix's column of each
 ``REC`` signal (from :func:`adaptarm.signals.columns`, so the kernels never hard-code the order).
 
-Sensor noise: nz (R + 1, 2n); row 0 = [noise_dt, on]; row 1 + ⌊t/noise_dt⌋ = [δq, δq̇]. Reference:
-refc (m,) centre, refp [radius, ω, phase, axis0, axis1]. The loop's cursor ``cur`` has ``CUR``.
+Sensor noise: nz (R + 1, 2n); row 0 = [noise_dt, on]; row 1 + ⌊t/noise_dt⌋ = [δq, δq̇]. Reference (the
+layout of :class:`adaptarm.references.CompiledReference`): refc (m,) centre, refp [radius, ω, phase,
+axis0, axis1], sines (S, 4) rows [axis, A, ω, φ], knots (K + 1,) and coef (K, order, m) of a piecewise
+polynomial, ppar [periodic]. The loop's cursor ``cur`` has ``CUR``.
 """
 
 from __future__ import annotations
@@ -46,10 +48,12 @@ from collections import namedtuple
 
 import numpy as np
 
+from ..references.base import CompiledReference
+
 Controller = namedtuple("Controller", ["cent", "isig", "blk", "gain", "mats", "ipar", "fpar"])
 ControllerWork = namedtuple("ControllerWork", ["sig", "J", "H", "a", "dw"])
 ChainPlant = namedtuple("ChainPlant", ["Mc", "Ic", "wv", "ppar", "payload"])
-Reference = namedtuple("Reference", ["refc", "refp"])
+Reference = CompiledReference  # the one layout, defined beside the references that fill it
 LoopWork = namedtuple("LoopWork", ["pw", "pm", "dD", "K6", "R3", "col"])
 #: a URDF arm as the compiled loop's plant: a spatial chain per payload epoch (``mass``, ``com``,
 #: ``Icom`` with a leading epoch axis; the rest of ``ch`` is shared), the controller's kinematics

@@ -249,7 +249,78 @@ class PolylineConfig(_ReferenceBase):
     """[m, rad] One waypoint (all task coordinates) per time."""
 
 
-ReferenceConfig = Annotated[Union[CircleConfig, SetpointConfig, PolylineConfig], Field(discriminator="type")]
+class SineTermConfig(StrictModel):
+    """One term A·sin(ωt + φ) on one task axis."""
+
+    axis: Annotated[int, Field(ge=0)]
+    """The task axis (0-based) the term moves."""
+    amplitude: NonNegativeFloat
+    """[m or rad] Amplitude A."""
+    omega: Annotated[float, Field(ge=0, le=1e4)]
+    """[rad/s] Angular frequency ω."""
+    phase: float = 0.0
+    """[rad] Phase φ."""
+
+
+class SinesConfig(_ReferenceBase):
+    """A sum of sinusoids per task axis about a centre: the persistently exciting reference (adaptarm.references.sines)."""
+
+    type: Literal["sines"]
+    """Selects this reference: x_d = c + Σ A_j sin(ω_j t + φ_j) on each term's axis."""
+    center: Union[Annotated[list[float], Field(min_length=1)], Literal["start"]]
+    """[m, rad] Centre c, all task coordinates; "start": x(q0) + offset."""
+    offset: list[float] | None = None
+    """[m, rad] Added to the start pose when center = "start"."""
+    terms: Annotated[list[SineTermConfig], Field(min_length=1, max_length=256)]
+    """The sinusoids, each on one axis ([[reference.terms]] tables)."""
+
+
+class SplineConfig(_ReferenceBase):
+    """A C² path through waypoints: quintic with zero end velocity and acceleration, holds, time scaling, orientation (adaptarm.references.spline)."""
+
+    type: Literal["spline"]
+    """Selects this reference: the quintic spline through the waypoints (C², at rest at its ends and holds)."""
+    points: Annotated[list[list[float]], Field(min_length=1, max_length=100_000)]
+    """[m, rad] The waypoints, each in task coordinates (a pose task: position, then the rotation vector relative to the start rotation; with quaternions: positions only)."""
+    times: Annotated[list[NonNegativeFloat], Field(min_length=1, max_length=100_001)] | None = None
+    """[s] Arrival time at each waypoint, strictly increasing (periodic: one more, the return to the first); unset: from duration or the limits."""
+    hold: list[NonNegativeFloat] | None = None
+    """[s] Time to stay at each waypoint on arrival (one per waypoint, 0 = pass through)."""
+    periodic: bool = False
+    """Close the path back to its first waypoint and repeat it (C⁴ across the seam)."""
+    origin: Literal["base", "start"] = "base"
+    """"base": waypoints as given; "start": each waypoint is an offset from the start pose x(q0)."""
+    quaternions: list[Annotated[list[float], Field(min_length=4, max_length=4)]] | None = None
+    """Orientation of each waypoint as a unit quaternion [w, x, y, z] in the base frame (pose tasks)."""
+    duration: PositiveFloat | None = None
+    """[s] Total time when times are unset: segments in proportion to their length."""
+    max_velocity: PositiveFloat | None = None
+    """[m/s] Largest ‖ṗ_d‖ of the position rows: times are scaled to meet it (or the given times checked)."""
+    max_acceleration: PositiveFloat | None = None
+    """[m/s²] Largest ‖p̈_d‖ of the position rows."""
+    max_angular_velocity: PositiveFloat | None = None
+    """[rad/s] Largest ‖φ̇_d‖ of the orientation rows (pose tasks)."""
+    max_angular_acceleration: PositiveFloat | None = None
+    """[rad/s²] Largest ‖φ̈_d‖ of the orientation rows (pose tasks)."""
+
+
+class FileReferenceConfig(_ReferenceBase):
+    """A recorded or planned trajectory from a CSV or .npz file (adaptarm.references.file)."""
+
+    type: Literal["file"]
+    """Selects this reference: the trajectory in a file (t, then the coordinates; optional ẋ, ẍ columns)."""
+    path: PathText
+    """The CSV or .npz file, relative to the config file's folder."""
+    space: Literal["task", "joint"] = "task"
+    """"task": the columns are task coordinates; "joint": joint positions, mapped through the forward kinematics."""
+    smoothing: Union[Literal["gcv"], NonNegativeFloat] = "gcv"
+    """Without ẋ, ẍ columns: the smoothing spline's λ ("gcv": chosen by generalized cross-validation; 0: interpolate)."""
+    origin: Literal["file", "start"] = "file"
+    """"file": coordinates as recorded; "start": the path moved so that its first sample is the start pose x(q0)."""
+
+
+ReferenceConfig = Annotated[Union[CircleConfig, SetpointConfig, PolylineConfig, SinesConfig, SplineConfig,
+                                  FileReferenceConfig], Field(discriminator="type")]
 
 
 class EventConfig(StrictModel):

@@ -15,7 +15,7 @@ import numpy as np
 from ..controllers import ComputedTorque, LewisNN, NullSpace, RBFTaskSpaceController, SlotineLi2Link, TaskSpacePD
 from ..errors import ConfigError, ShapeError
 from ..rbf import make_network
-from ..references import Circle, Polyline, Reference, Setpoint
+from ..references import Reference, ReferenceContext, build_reference
 from ..results import SimulationResult, load_result
 from ..robots import Ge1997TwoLink, PlanarArm, RobotModel
 from ..sim import PayloadChange, simulate
@@ -157,37 +157,17 @@ def _initial(cfg: ScenarioConfig, plant: RobotModel):
     return q0, qd0
 
 
-def _anchor(value, offset, x0, m: int, field: str):
-    """A reference point: a list, or ``"start"`` = x(q0) (+ ``offset``)."""
-    if isinstance(value, str):  # "start"
-        point = np.array(x0, dtype=float)
-        if offset is not None:
-            if len(offset) != m:
-                raise ConfigError("reference.offset", f"the task is {m}-D, the offset has {len(offset)} entries")
-            point = point + np.asarray(offset, dtype=float)
-        return tuple(float(v) for v in point)
-    if offset is not None:
-        raise ConfigError("reference.offset", f"an offset needs {field} = \"start\"")
-    if len(value) != m:
-        raise ConfigError(f"reference.{field}", f"the task is {m}-D, the {field} has {len(value)} entries")
-    return tuple(value)
-
-
-def _reference(cfg, m: int, x0=None) -> Reference:
-    r = cfg.reference
-    if r.type == "circle":
-        center = _anchor(r.center, r.offset, x0, m, "center")
-        if not all(0 <= a < m for a in r.axes) or r.axes[0] == r.axes[1]:
-            raise ConfigError("reference.axes", f"need two distinct task axes below {m}")
-        return Circle(center=center, radius=r.radius, omega=r.omega, phase=r.phase, axes=tuple(r.axes))
-    if r.type == "polyline":
-        if any(len(p) != m for p in r.points):
-            raise ConfigError("reference.points", f"every waypoint needs {m} coordinates")
-        try:
-            return Polyline(tuple(r.times), tuple(tuple(p) for p in r.points))
-        except ShapeError as exc:
-            raise ConfigError("reference", str(exc)) from None
-    return Setpoint(_anchor(r.target, r.offset, x0, m, "target"))
+def _reference(cfg, plant, q0) -> Reference:
+    """The scenario's reference, built by its kind's builder (:mod:`adaptarm.references`)."""
+    ctx = ReferenceContext(task_dim=plant.task_dim, x0=np.asarray(plant.forward_kinematics(q0), dtype=float),
+                           position_dims=int(getattr(plant, "position_dims", plant.task_dim)),
+                           kinematics=plant.with_payload(0.0), q0=np.asarray(q0, dtype=float),
+                           horizon=cfg.solver.t_final)
+    try:
+        return build_reference(cfg.reference, ctx)
+    except ShapeError as exc:
+        field, _, msg = str(exc).partition(": ")
+        raise ConfigError(f"reference.{field}" if msg else "reference", msg or field) from None
 
 
 def _kinematics(cfg, plant):
@@ -345,7 +325,7 @@ def _reference_inertias_once(scn: Scenario):
     from ..stability import reference_inertias
 
     cfg = scn.config
-    key = _reference_key(cfg)
+    key = _reference_key(cfg, scn.reference)
     if key not in _INERTIAS:
         if len(_INERTIAS) >= 64:
             _INERTIAS.clear()
@@ -368,13 +348,23 @@ def _check_inertia(plant, q0) -> None:
                           " without mass or inertia; lock those joints (robot.lock) or give the links inertias")
 
 
-def _reference_key(cfg: ScenarioConfig) -> str:
-    """What the robot's path along the reference depends on — robot, initial state, reference,
-    horizon — as a key: sweep points that vary gains share it."""
+def _reference_key(cfg: ScenarioConfig, reference) -> str:
+    """What the robot's path along the reference depends on — robot, initial state, the reference's
+    *content* (its compiled table, so a trajectory file edited between two runs is a new key) and the
+    horizon — as a digest: sweep points that vary gains share it."""
+    import hashlib
     import json
 
-    return json.dumps([cfg.robot.model_dump(mode="json"), cfg.initial.model_dump(mode="json"),
-                       cfg.reference.model_dump(mode="json"), cfg.solver.t_final], sort_keys=True)
+    h = hashlib.sha256(json.dumps([cfg.robot.model_dump(mode="json"), cfg.initial.model_dump(mode="json"),
+                                   cfg.solver.t_final], sort_keys=True).encode())
+    form = reference.compiled_form() if hasattr(reference, "compiled_form") else None
+    if form is not None:
+        for a in form:
+            h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+            h.update(str(np.shape(a)).encode())
+    else:
+        h.update(json.dumps(reference.describe(), sort_keys=True, default=str).encode())
+    return h.hexdigest()
 
 
 def _check_reach_once(cfg: ScenarioConfig, plant, reference, q0) -> None:
@@ -382,7 +372,7 @@ def _check_reach_once(cfg: ScenarioConfig, plant, reference, q0) -> None:
     depends on nothing else, so sweep points that vary gains check once."""
     from ..reach import check_reachable
 
-    key = _reference_key(cfg)
+    key = _reference_key(cfg, reference)
     if key in _REACHED:
         if _REACHED[key] is not None:
             raise _REACHED[key]
@@ -407,7 +397,7 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
         # orientation coordinates relative to the initial rotation: φ(q0) = 0, far from |φ| = π
         plant = plant.with_orientation_reference(plant._rotation(q0))
     controller = build_controller(cfg, plant, q0)
-    reference = _reference(cfg, m, plant.forward_kinematics(q0))
+    reference = _reference(cfg, plant, q0)
     if cfg.reference.check_reach and getattr(reference, "smoothness", 2) >= 2:
         _check_reach_once(cfg, plant, reference, q0)
     events = tuple(PayloadChange(e.t, e.payload) for e in cfg.events)

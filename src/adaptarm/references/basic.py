@@ -1,7 +1,6 @@
-r"""Task-space reference trajectories :math:`x_d(t)` with their first two derivatives.
+r"""The paper's kinds of reference: a circle, a set-point, and straight segments (refused by the controllers).
 
-The controller (eq. 5.1–5.4) needs :math:`x_d`, :math:`\dot x_d` and :math:`\ddot x_d`;
-every reference here gives all three analytically through ``evaluate(t)``.
+Each is registered by its config tag (``reference.type``) with its builder beside it.
 """
 
 from __future__ import annotations
@@ -10,27 +9,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import finite_array
-from .errors import ShapeError
+from .._checks import finite_array
+from ..errors import ConfigError, ShapeError
+from .base import Reference, ReferenceContext, anchor, compiled_reference, reference_kind
 
-__all__ = ["Reference", "Circle", "Setpoint", "Polyline", "Ge1997Circle"]
-
-
-class Reference:
-    """Base class: ``evaluate(t) -> (x_d, ẋ_d, ẍ_d)``, each of length :attr:`dim`.
-
-    ``smoothness`` is how many times the path is continuously differentiable; the controllers
-    need ẍ_d, so the simulator refuses references with ``smoothness < 2``.
-    """
-
-    dim: int
-    smoothness: int = 2
-
-    def evaluate(self, t: float):  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def describe(self) -> dict:
-        return {"type": type(self).__name__}
+__all__ = ["Circle", "Setpoint", "Polyline", "Ge1997Circle"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,9 +63,9 @@ class Circle(Reference):
         return x, xd, xdd
 
     def compiled_form(self):
-        """``(centre, [ρ, ω, φ, a₀, a₁])``: the arrays the compiled reference reads."""
-        return (np.asarray(self.center, float),
-                np.array([self.radius, self.omega, self.phase, self.axes[0], self.axes[1]], float))
+        """The centre and ``[ρ, ω, φ, a₀, a₁]`` of the compiled reference's circle part."""
+        return compiled_reference(self.dim, center=self.center,
+                                  circle=[self.radius, self.omega, self.phase, self.axes[0], self.axes[1]])
 
     def describe(self):
         return {"type": "circle", "center": list(self.center), "radius": self.radius, "omega": self.omega,
@@ -108,8 +91,9 @@ class Setpoint(Reference):
         return self._x.copy(), np.zeros(self.dim), np.zeros(self.dim)
 
     def compiled_form(self):
-        """``(target, [0, 0, 0, 0, a₁])``: a circle of radius zero for the compiled reference."""
-        return np.asarray(self.target, float), np.array([0.0, 0.0, 0.0, 0.0, 1.0 if self.dim > 1 else 0.0])
+        """The constant part alone (a circle of radius zero)."""
+        return compiled_reference(self.dim, center=self.target,
+                                  circle=[0.0, 0.0, 0.0, 0.0, 1.0 if self.dim > 1 else 0.0])
 
     def describe(self):
         return {"type": "setpoint", "target": list(self.target)}
@@ -144,6 +128,9 @@ class Polyline(Reference):
         v = (self._p[i + 1] - self._p[i]) / (self._t[i + 1] - self._t[i])
         return self._p[i] + u * (self._p[i + 1] - self._p[i]), v, np.zeros(self.dim)
 
+    def waypoints(self):
+        return self._t.copy(), self._p.copy()
+
     def describe(self):
         return {"type": "polyline", "times": self._t.tolist(), "points": self._p.tolist()}
 
@@ -151,3 +138,28 @@ class Polyline(Reference):
 def Ge1997Circle() -> Circle:
     """The paper's reference: radius 0.2 m about (1, 1) m, ω = π rad/s (Section VI)."""
     return Circle(center=(1.0, 1.0), radius=0.2, omega=np.pi)
+
+
+@reference_kind("circle")
+def build_circle(r, ctx: ReferenceContext) -> Circle:
+    m = ctx.task_dim
+    center = anchor(r.center, r.offset, ctx.x0, m, "center")
+    if not all(0 <= a < m for a in r.axes) or r.axes[0] == r.axes[1]:
+        raise ConfigError("reference.axes", f"need two distinct task axes below {m}")
+    return Circle(center=center, radius=r.radius, omega=r.omega, phase=r.phase, axes=tuple(r.axes))
+
+
+@reference_kind("setpoint")
+def build_setpoint(r, ctx: ReferenceContext) -> Setpoint:
+    return Setpoint(anchor(r.target, r.offset, ctx.x0, ctx.task_dim, "target"))
+
+
+@reference_kind("polyline")
+def build_polyline(r, ctx: ReferenceContext) -> Polyline:
+    m = ctx.task_dim
+    if any(len(p) != m for p in r.points):
+        raise ConfigError("reference.points", f"every waypoint needs {m} coordinates")
+    try:
+        return Polyline(tuple(r.times), tuple(tuple(p) for p in r.points))
+    except ShapeError as exc:
+        raise ConfigError("reference", str(exc)) from None

@@ -33,6 +33,7 @@ nav:
       - Configuration: config.md
       - Python API: api.md
       - Robots: robots.md
+      - Trajectories: trajectories.md
       - Controllers: controllers.md
       - Tuning and margins: tuning.md
       - Robustness: robustness.md
@@ -45,6 +46,7 @@ nav:
       - Controllers: reference/controllers.md
       - Networks: reference/networks.md
       - Robots: reference/robots.md
+      - References: reference/references.md
       - Simulation: reference/simulation.md
       - Analysis: reference/analysis.md
       - Experiments: reference/experiments.md

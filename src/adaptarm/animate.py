@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import AdaptarmError
-from .results import SimulationResult
+from .results import SimulationResult, reference_waypoints
 
 __all__ = ["link_lengths", "joint_positions", "animate", "animate_3d", "animate_mujoco", "render_model",
            "gl_backend_problem", "prefer_headless_gl", "is_planar"]
@@ -137,6 +137,11 @@ def animate_3d(result: SimulationResult, path, skeleton, *, fps: float = 20.0, s
     name = result.config.get("name", "") if isinstance(result.config, dict) else ""
     ax.set_title(title if title is not None else str(name)[:128], fontsize=10)
     ax.plot(xd[:, 0], xd[:, 1], xd[:, 2], "k--", lw=0.8, label="reference $x_d$")
+    wp = reference_waypoints(result, min(k, 3))
+    if wp is not None:
+        w3 = np.zeros((wp.shape[0], 3))
+        w3[:, : wp.shape[1]] = wp
+        ax.plot(w3[:, 0], w3[:, 1], w3[:, 2], "s", color="k", mfc="none", ms=5, label="waypoints")
     (trace,) = ax.plot([], [], [], "C0", lw=1.0, label="tip $x$")
     (links,) = ax.plot([], [], [], "o-", color="C3", lw=2.5, ms=3, label="links")
     ax.legend(loc="upper right", fontsize=7)
@@ -190,6 +195,9 @@ def animate(result: SimulationResult, path, *, fps: float = 20.0, speed: float =
     name = result.config.get("name", "") if isinstance(result.config, dict) else ""
     ax.set_title(title if title is not None else str(name)[:128])
     ax.plot(xd[:, 0], xd[:, 1], "k--", lw=0.8, label="reference $x_d$")
+    wp = reference_waypoints(result, 2)
+    if wp is not None:
+        ax.plot(wp[:, 0], wp[:, 1], "s", color="k", mfc="none", ms=6, label="waypoints")
     (trace,) = ax.plot([], [], "C0", lw=1.0, label="tip $x$")
     (links,) = ax.plot([], [], "o-", color="C3", lw=3, ms=5, label="links")
     (target,) = ax.plot([], [], "kx", ms=8)

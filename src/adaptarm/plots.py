@@ -11,7 +11,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ._io import write_figure
-from .results import SimulationResult
+from .results import SimulationResult, reference_waypoints
 
 __all__ = [
     "path_figure",
@@ -193,6 +193,9 @@ def path_figure(result: SimulationResult, title: str = "Path") -> Figure:
         ax.plot(*result.x_d[:, :3].T, "k--", lw=0.9, label="reference $x_d$")
         ax.plot(*result.x[:, :3].T, "C0", lw=1.0, label="tip $x$")
         ax.plot(*result.x[:1, :3].T, "o", color="C0", ms=4, label="start")
+        wp = reference_waypoints(result, 3)
+        if wp is not None:
+            ax.plot(*wp.T, "s", color="k", mfc="none", ms=6, label="waypoints")
         ax.set_xlabel("$x_1$ (m)")
         ax.set_ylabel("$x_2$ (m)")
         ax.set_zlabel("$x_3$ (m)")
@@ -202,6 +205,9 @@ def path_figure(result: SimulationResult, title: str = "Path") -> Figure:
         ax.plot(result.x_d[:, 0], result.x_d[:, 1], "k--", lw=0.9, label="reference $x_d$")
         ax.plot(result.x[:, 0], result.x[:, 1], "C0", lw=1.0, label="tip $x$")
         ax.plot(result.x[:1, 0], result.x[:1, 1], "o", color="C0", ms=4, label="start")
+        wp = reference_waypoints(result, 2)
+        if wp is not None:
+            ax.plot(wp[:, 0], wp[:, 1], "s", color="k", mfc="none", ms=6, label="waypoints")
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("$x_1$ (m)")
         ax.set_ylabel("$x_2$ (m)")

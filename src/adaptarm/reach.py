@@ -13,6 +13,10 @@ blow up. Either is a one-line :class:`~adaptarm.errors.ConfigError` naming ``ref
 time and point; ``reference.check_reach = false`` turns the check off for studies that leave the
 workspace on purpose.
 
+Where the robot file gives joint velocity limits (``velocity_limits()``), the least-norm joint rates
+:math:`\dot q = J^+\dot x_d` along the path are checked against them in the same walk — for a
+square arm the only rates that track the path, for a redundant one the smallest in norm.
+
 This is a numerical check, not a proof: a point the local solver cannot reach from the previous
 sample (across a workspace hole) is reported as unreachable — which, for a tracking controller
 that starts at q0 and follows the path continuously, is the right answer.
@@ -85,9 +89,12 @@ def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_
             return f" (waypoint {i})"
         return f", on the way to waypoint {i} {_fmt(wp[i])} at t = {wt[i]:.4g} s"
 
+    vlim = np.asarray(kin.velocity_limits(), dtype=float) if hasattr(kin, "velocity_limits") else None
+    names = getattr(kin, "joint_names", None)
+    worst_rate = 0.0
     with np.errstate(all="ignore"):
         for t in ts:
-            x_d = np.asarray(reference.evaluate(float(t))[0], dtype=float)
+            x_d, v_d, _ = (np.asarray(a, dtype=float) for a in reference.evaluate(float(t)))
             q, res = _solve(kin, x_d, q, tol=tol)
             if not np.isfinite(res) or res > tol:
                 raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)}{where(t)} is outside the arm's workspace"
@@ -100,7 +107,19 @@ def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_
                                   f" singularity (cond(J) = {c:.3g} > {max_cond:g}); set reference.check_reach = false"
                                   " to run anyway")
             worst_res, worst_cond = max(worst_res, res), max(worst_cond, c)
-    return {"max_residual": worst_res, "max_cond": worst_cond, "samples": int(ts.size)}
+            if vlim is not None and np.any(np.isfinite(vlim)):
+                # the least-norm joint rates that give ẋ_d (a square arm's only ones)
+                qd = np.linalg.lstsq(J, v_d, rcond=None)[0]
+                ratio = np.abs(qd) / vlim
+                j = int(np.argmax(ratio))
+                worst_rate = max(worst_rate, float(ratio[j]))
+                if ratio[j] > 1.0:
+                    name = names[j] if names is not None else f"joint {j + 1}"
+                    raise ConfigError("reference", f"x_d(t={t:.3g} s){where(t)} needs {name} to move at"
+                                      f" {abs(qd[j]):.3g} rad/s, above its velocity limit {vlim[j]:.3g} rad/s (the"
+                                      " robot file's): slow the path, or set reference.check_reach = false")
+    return {"max_residual": worst_res, "max_cond": worst_cond, "samples": int(ts.size),
+            "max_velocity_ratio": worst_rate}
 
 
 def follow_reference(kin, reference, q0, t_final: float, samples: int = 50):

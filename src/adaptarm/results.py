@@ -29,7 +29,8 @@ from .errors import ResultFileError
 from .signals import SIGNALS, VECTORS
 from .status import Status
 
-__all__ = ["SimulationResult", "SIGNALS", "tracking_metrics", "load_result", "write_json", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["SimulationResult", "SIGNALS", "tracking_metrics", "load_result", "write_json", "FORMAT", "FORMAT_VERSION",
+           "reference_waypoints"]
 
 FORMAT = "adaptarm-result"
 FORMAT_VERSION = 1
@@ -300,3 +301,20 @@ def write_json(path, obj) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     return atomic_write(path, json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n")
+
+
+def reference_waypoints(result: SimulationResult, k: int):
+    """The first ``k`` coordinates of the waypoints the run's reference named, as recorded in
+    ``info["reference"]["waypoints"]`` (a spline's), or None (none, or a malformed entry: drawn as
+    nothing rather than refused, since the figures are a courtesy)."""
+    ref = result.info.get("reference")
+    pts = ref.get("waypoints") if isinstance(ref, dict) else None
+    if pts is None:
+        return None
+    try:
+        arr = np.asarray(pts, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if arr.ndim != 2 or arr.shape[0] == 0 or arr.shape[1] < k or not np.all(np.isfinite(arr)):
+        return None
+    return arr[:, :k]

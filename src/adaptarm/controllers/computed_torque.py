@@ -27,7 +27,7 @@ from .._checks import gain_matrix
 from ..errors import SingularityError
 from ..taskspace import DEFAULT_MAX_COND
 from .common import check_null_space, nan_matrix, task_shape
-from .ge1997 import ControlOutput
+from ..protocols import ControlOutput
 
 __all__ = ["ComputedTorque"]
 

@@ -76,15 +76,14 @@ of ``(t, q, q̇, reference, weights)``.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 
 from .._checks import finite_array, gain_matrix
 from ..errors import ConfigError, ShapeError
 from ..gl import flat_gl_product
+from ..protocols import ControlOutput
 from ..rbf import ElementwiseRBF
-from .common import check_null_space, task_shape
+from .common import check_null_space, task_shape, tracking_signals
 from .gains import as_row_gains
 
 __all__ = ["RBFTaskSpaceController", "ControlOutput", "SWITCHING", "SATURATION"]
@@ -99,23 +98,6 @@ def _task_deficit(J, delta):
     if J.shape[0] == J.shape[1]:
         return np.linalg.solve(J.T, delta)
     return np.linalg.solve(J @ J.T, J @ delta)
-
-
-class ControlOutput(NamedTuple):
-    """Everything one evaluation of the controller computes."""
-
-    tau: np.ndarray  # joint torques J^T F_x
-    Fx: np.ndarray  # task-space force (5.4)
-    dw: np.ndarray  # weight derivative (5.6)–(5.8), zero when adaptation is off
-    x: np.ndarray  # task position from the controller's kinematics
-    xdot: np.ndarray  # J q̇
-    e: np.ndarray  # (5.1)
-    r: np.ndarray  # (5.3)
-    xr_dot: np.ndarray  # (5.2)
-    xr_ddot: np.ndarray
-    Dx_hat: np.ndarray
-    Cx_hat: np.ndarray
-    Gx_hat: np.ndarray
 
 
 class RBFTaskSpaceController:
@@ -307,15 +289,8 @@ class RBFTaskSpaceController:
 
         ``ref`` is ``(x_d, ẋ_d, ẍ_d)``; ``w`` the weight vector. Returns a :class:`ControlOutput`.
         """
-        x_d, v_d, a_d = ref
-        x = self.kinematics.forward_kinematics(q)
-        J = self.kinematics.jacobian(q)
-        xdot = J @ qd
-        e = x_d - x  # (5.1)
-        edot = v_d - xdot
-        xr_dot = v_d + self.Lambda @ e  # (5.2)
-        r = xr_dot - xdot  # (5.3)
-        xr_ddot = a_d + self.Lambda @ edot
+        # (5.1)–(5.3): e = x_d − x, ẋ_r = ẋ_d + Λe, r = ẋ_r − ẋ, and ẍ_r = ẍ_d + Λė
+        x, J, xdot, e, xr_dot, r, xr_ddot = tracking_signals(self.kinematics, self.Lambda, q, qd, ref)
 
         theta, alpha, beta = self.split_weights(w)
         xi = self.D_net.evaluate(q)

@@ -24,7 +24,7 @@ from ..errors import ConfigError
 from ..limits import MAX_NODES
 from ..rbf import GaussianRBF, lhs_centres
 from .common import check_null_space, gains, nan_matrix, null_torque, task_shape, tracking_signals
-from .ge1997 import ControlOutput
+from ..protocols import ControlOutput
 
 __all__ = ["LewisNN"]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .common import check_null_space, gains, nan_matrix, null_torque, task_shape, tracking_signals
-from .ge1997 import ControlOutput
+from ..protocols import ControlOutput
 
 __all__ = ["TaskSpacePD"]
 

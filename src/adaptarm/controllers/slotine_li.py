@@ -30,7 +30,7 @@ from .._checks import finite_array, gain_matrix
 from ..errors import ConfigError, SingularityError
 from ..taskspace import DEFAULT_MAX_COND
 from .common import gains, nan_matrix, tracking_signals
-from .ge1997 import ControlOutput
+from ..protocols import ControlOutput
 
 __all__ = ["SlotineLi2Link", "regressor_2link"]
 

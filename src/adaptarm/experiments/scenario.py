@@ -588,6 +588,14 @@ def check_consistency(scn: Scenario, mj, *, count: int = 6, seed: int = 0) -> di
 
 
 def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
+    """:func:`_run` with the reference's description (kind, waypoints, …) in ``info["reference"]``,
+    so a saved result redraws what it tracked without the files it came from."""
+    res = _run(scn, progress)
+    res.info["reference"] = scn.reference.describe()
+    return res
+
+
+def _run(scn: Scenario, progress=None) -> SimulationResult:
     """Simulate a built scenario with its solver settings; the config is embedded in the result.
 
     ``solver.mode`` picks the paper's continuous co-simulation or the sampled-data loop

@@ -320,6 +320,12 @@ class PinocchioRobot(RobotModel):
         lo[big], hi[big] = -np.inf, np.inf
         return lo, hi
 
+    def velocity_limits(self) -> np.ndarray:
+        """Joint speed limits from the URDF's ``<limit velocity>`` (inf where a joint gives none or 0)."""
+        v = np.abs(np.asarray(self.model.velocityLimit, dtype=float)).copy()
+        v[~np.isfinite(v) | (v <= 0) | (v > 1e300)] = np.inf
+        return v
+
     def inverse_kinematics(self, x, q_guess, iters: int = 200, tol: float = 1e-10) -> np.ndarray:
         """Damped least-squares IK for the task coordinates ``x`` from ``q_guess``."""
         q = np.asarray(q_guess, dtype=float).copy()

@@ -4,7 +4,7 @@ A *plant* is anything that can be reset to a joint state, advanced by one contro
 held torque, and asked for its joint state — the project's own robot models
 (:class:`ModelPlant`), MuJoCo (:class:`~adaptarm.sim.mujoco_plant.MujocoPlant`), a Gymnasium
 environment (:class:`~adaptarm.sim.gym_plant.GymPlant`) or a user's own class. The protocol is
-:class:`Plant`; nothing else is required. Optional members:
+:class:`adaptarm.protocols.Plant` (re-exported here); nothing else is required. Optional members:
 
 * ``set_payload(mass, inertia=0.0)`` — for payload events;
 * ``applied_torque`` — the torque the actuators really applied in the last period (after their
@@ -19,12 +19,11 @@ with ``forward_dynamics`` and ``mass_matrix``, :func:`is_robot_model`) is wrappe
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
-
 import numpy as np
 
 from .._checks import finite_array
 from ..errors import ConfigError
+from ..protocols import Plant
 from .integrators import rk4_step
 
 __all__ = ["Plant", "ModelPlant", "is_robot_model"]
@@ -33,22 +32,6 @@ __all__ = ["Plant", "ModelPlant", "is_robot_model"]
 def is_robot_model(obj) -> bool:
     """Whether ``obj`` is a robot model the continuous co-simulation can integrate."""
     return hasattr(obj, "forward_dynamics") and hasattr(obj, "mass_matrix")
-
-
-@runtime_checkable
-class Plant(Protocol):
-    """What :func:`simulate_sampled` needs from a plant (see the module docstring)."""
-
-    n_joints: int
-
-    def reset(self, q0: np.ndarray, qd0: np.ndarray) -> None:
-        """Put the plant at rest at ``q0`` moving with ``qd0``."""
-
-    def advance(self, tau: np.ndarray, dt: float) -> None:
-        """Apply the joint torque ``tau``, held constant, for ``dt`` seconds."""
-
-    def state(self) -> tuple[np.ndarray, np.ndarray]:
-        """The joint positions and velocities now (copies)."""
 
 
 class ModelPlant:

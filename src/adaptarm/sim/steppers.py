@@ -262,6 +262,11 @@ class ZOH:
         self.analysis_model = analysis_model
         self.dt = control_dt if control_dt is not None else 1e-3
 
+    def run_compiled(self, p, q0, qd0, later):
+        """None: there is no whole-run kernel (``compiled_loop = False``); whole periods run compiled
+        inside :meth:`segment` (``compiled/loop_sampled.py``)."""
+        raise NotImplementedError("ZOH has no whole-run kernel: its periods run compiled in segment()")
+
     # ------------------------------------------------------------ checks
     def check(self, p, n: int, m: int) -> None:
         plant = p.plant

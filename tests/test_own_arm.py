@@ -127,7 +127,7 @@ def test_locked_urdf_equals_pinocchios_reduced_model(locked_panda, rng):
 
 def test_locked_panda_in_mujoco_equals_the_reduced_model(locked_panda, rng):
     pytest.importorskip("mujoco")
-    from adaptarm.experiments.scenario import _frame_body, _urdf_joints
+    from adaptarm.sim.mujoco_plant import frame_body as _frame_body, urdf_joints as _urdf_joints
     from adaptarm.sim.mujoco_plant import MujocoPlant
 
     link, offset = _frame_body(locked_panda)

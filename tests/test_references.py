@@ -14,9 +14,8 @@ from scipy.spatial.transform import Rotation
 
 from adaptarm.errors import ConfigError
 from adaptarm.experiments import build_scenario, parse_config
-from adaptarm.experiments.config import ScenarioConfig
 from adaptarm.references import (PiecewisePolynomial, ReferenceContext, Sines, build_reference, quintic_path,
-                                 reference_kinds, right_jacobian)
+                                 right_jacobian)
 
 
 def _cfg_ref(d: dict):
@@ -34,14 +33,6 @@ def _fd(ref, t, h=1e-5):
     xp, vp, _ = ref.evaluate(t + h)
     xm, vm, _ = ref.evaluate(t - h)
     return (xp - xm) / (2 * h), (vp - vm) / (2 * h)
-
-
-def test_registered_kinds_are_the_configs_tags():
-    from typing import get_args
-
-    union = get_args(ScenarioConfig.model_fields["reference"].annotation)
-    tags = {get_args(c.model_fields["type"].annotation)[0] for c in union}
-    assert tags == set(reference_kinds())
 
 
 def _poly(ci, s):

@@ -24,6 +24,7 @@ from .._io import read_user_file
 from ..errors import ConfigError
 from ..limits import MAX_CONFIG_BYTES, MAX_NAME_CHARS, MAX_TOML_DEPTH
 from ..rbf import LAYOUTS
+from ..sim.kinds import plant_kind
 
 __all__ = ["ScenarioConfig", "load_config", "parse_config", "replace_fields", "format_validation_error", "SafeName",
            "PathText", "FilePath", "resolve_paths"]
@@ -680,8 +681,10 @@ class ScenarioConfig(StrictModel):
             raise FieldRule("controller.boundary_layer", f"must be > 0 with switching = {c.switching!r}")
         if f.delay and f.delay < sv.dt:
             raise FieldRule("faults.delay", f"must be 0 or at least solver.dt = {sv.dt}")
-        if sv.plant in ("mujoco", "gym") and sv.mode == "continuous":
-            raise FieldRule("solver.mode", "MuJoCo runs in sampled-data mode only (the controller every control_dt)")
+        kind = plant_kind(sv.plant)
+        if kind.sampled_only and sv.mode == "continuous":
+            raise FieldRule("solver.mode", f"the {sv.plant} plant runs in sampled-data mode only (the controller every"
+                            " control_dt)")
         if sv.plant == "gym" and sv.env is None:
             raise FieldRule("solver.env", "solver.plant = \"gym\" needs the environment id (e.g. \"Pusher-v5\")")
         if sv.plant != "gym" and (sv.env is not None or sv.env_kwargs):

@@ -20,6 +20,7 @@ from ..results import SimulationResult, load_result
 from ..robots import Ge1997TwoLink, PlanarArm, RobotModel
 from ..sim import PayloadChange, simulate
 from ..sim.faults import Faults
+from ..sim.kinds import check_step, plant_kind
 from .config import NetworkConfig, ScenarioConfig
 
 __all__ = ["Scenario", "build_scenario", "build_controller", "run_scenario", "build_robot"]
@@ -79,7 +80,9 @@ def build_robot(cfg, solver=None) -> RobotModel:
                 finally:
                     env.close()
                 return MujocoArm(model, cfg.frame, name=solver.env, **kw)
-            _check_mjcf_files(Path(cfg.path), read_user_file, field="robot.path")
+            from ..sim.mujoco_plant import check_mjcf_files
+
+            check_mjcf_files(Path(cfg.path), read_user_file, field="robot.path")
             return MujocoArm.from_file(cfg.path, cfg.frame, **kw)
         except ShapeError as exc:
             raise ConfigError("robot", str(exc)) from None
@@ -191,13 +194,12 @@ def torque_limits(cfg: ScenarioConfig, plant: RobotModel):
         lim, field = c.tau_limits, "controller.tau_limits"
     elif cfg.faults.tau_max is not None:
         lim, field = cfg.faults.tau_max, "faults.tau_max"
-    elif cfg.solver.plant == "mujoco":
-        from types import SimpleNamespace
-
-        lim, field = mujoco_plant(SimpleNamespace(config=cfg, plant=plant)).torque_limits, "controller.tau_limits"
+    elif plant_kind(cfg.solver.plant).actuator_limits:
+        lim = plant_kind(cfg.solver.plant).build(cfg.solver, plant, cfg.robot.path).torque_limits
+        field = "controller.tau_limits"
         if lim is None or not np.all(np.isfinite(lim)):
-            raise ConfigError("controller.tau_limits", f"saturation = {c.saturation!r}: the MuJoCo model's arm has no"
-                              " limited motor actuators; give controller.tau_limits or faults.tau_max")
+            raise ConfigError("controller.tau_limits", f"saturation = {c.saturation!r}: the {cfg.solver.plant} plant's"
+                              " arm has no limited motor actuators; give controller.tau_limits or faults.tau_max")
         lim = [float(v) for v in lim]
     else:
         raise ConfigError("controller.tau_limits", f"saturation = {c.saturation!r} needs the actuators' torque limits:"
@@ -249,8 +251,7 @@ def build_null_space(cfg: ScenarioConfig, plant: RobotModel, kin, q0):
         d = np.diag(D).copy()
         # coupled light joints (a finger on a hand) can make D⁻¹·diag(B₀) much faster than B₀/D_ii:
         # scaled down where its fastest rate would use more than a quarter of the step's margin
-        sv = cfg.solver
-        h = sv.control_dt if (sv.mode == "sampled" or sv.plant in ("mujoco", "gym")) else sv.dt
+        h = check_step(cfg.solver)
         with np.errstate(all="ignore"):
             rate = float(np.max(np.linalg.eigvals(np.linalg.solve(D, np.diag(10.0 * d))).real))
         s_ = max(1.0, rate * h / 0.5) if np.isfinite(rate) else 1.0
@@ -417,137 +418,17 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
 
 
 def mujoco_plant(scn: Scenario):
-    """MuJoCo model of the scenario's arm: ``solver.mjcf`` if given, else the paper's arm as MJCF or
-    the robot's URDF (locked joints fixed) with a payload body at the end-effector."""
-    from ..robots.pinocchio_robot import PinocchioRobot
-    from ..robots.urdf import planar_urdf
-    from ..sim.mujoco_plant import MujocoPlant, ge1997_mjcf
+    """The MuJoCo plant of a built scenario (:func:`adaptarm.sim.mujoco_plant.build_mujoco_plant`)."""
+    from ..sim.mujoco_plant import build_mujoco_plant
 
-    s = scn.config.solver
-    plant = scn.plant
-    shape = dict(armature=s.armature, damping=s.damping)
-    from ..robots.mjcf import MujocoArm
-
-    if isinstance(plant, MujocoArm):
-        if s.mjcf is not None or s.joints is not None:
-            raise ConfigError("solver.mjcf" if s.mjcf is not None else "solver.joints",
-                              "an MJCF robot (robot.model = \"mjcf\") is its own plant: its file and robot.joints say it")
-        return MujocoPlant.for_arm(plant, scn.config.robot.path, physics_dt=s.physics_dt, **shape)
-    if s.mjcf is not None:
-        return _user_mjcf(scn, shape)
-    if s.joints is not None:
-        raise ConfigError("solver.joints", "a joint map is for a user MJCF (solver.mjcf); the generated model has"
-                          " exactly the robot's joints")
-    dt = s.physics_dt if s.physics_dt is not None else 1e-3
-    if isinstance(plant, Ge1997TwoLink):
-        xml, extra = ge1997_mjcf(plant.P, plant.l1, plant.l2, plant.g)
-        return MujocoPlant(xml, physics_dt=dt, integrator="RK4", payload=plant.payload, extra_weight=extra, **shape)
-    if isinstance(plant, PlanarArm):
-        mj = MujocoPlant.from_urdf(planar_urdf(plant), f"link{plant.n_joints}", (plant.lengths[-1], 0.0, 0.0),
-                                   physics_dt=dt, payload=plant.payload, payload_inertia=plant.payload_inertia, **shape)
-        mj.model.opt.gravity[:] = (0.0, -plant.g, 0.0)
-        return mj
-    if isinstance(plant, PinocchioRobot):
-        link, offset = _frame_body(plant)
-        mj = MujocoPlant.from_urdf(plant.model_urdf, link, offset, physics_dt=dt, payload=plant.payload,
-                                   payload_inertia=plant.payload_inertia, joints=_urdf_joints(plant), **shape)
-        mj.model.opt.gravity[:] = plant.gravity_vector
-        return mj
-    raise ConfigError("solver.plant", f"no MuJoCo model for {type(plant).__name__}")
+    return build_mujoco_plant(scn.config.solver, scn.plant, robot_path=scn.config.robot.path)
 
 
 def gym_plant(scn: Scenario):
-    """``solver.plant = "gym"``: the environment ``solver.env`` as the plant, driving the robot's joints."""
-    from ..sim.gym_plant import GymPlant, make_env
+    """The Gymnasium plant of a built scenario (:func:`adaptarm.sim.gym_plant.build_gym_plant`)."""
+    from ..sim.gym_plant import build_gym_plant
 
-    s = scn.config.solver
-    env = make_env(s.env, s.env_kwargs, s.t_final)
-    joints = getattr(scn.plant, "joint_names", None)
-    try:
-        return GymPlant(env, joints=joints, seed=0)
-    except ConfigError as exc:
-        env.close()
-        field = "robot.joints" if exc.field == "joints" else ("solver.env" if exc.field == "env" else exc.field)
-        raise ConfigError(field, exc.message) from None
-
-
-def _urdf_joints(plant) -> list[str]:
-    """The robot's moving joints in its own (Pinocchio) order."""
-    return [plant.model.names[j] for j in range(1, plant.model.njoints)]
-
-
-def _frame_body(plant):
-    """The URDF link (a MuJoCo body) carrying the end-effector frame, and the frame's offset in it."""
-    model = plant.model
-    f = model.frames[plant.fid]
-    jid = f.parentJoint if hasattr(f, "parentJoint") else f.parent
-    body = model.names[jid]
-    link = next((fr.name for fr in model.frames if fr.name != model.names[jid] and
-                 (fr.parentJoint if hasattr(fr, "parentJoint") else fr.parent) == jid and str(fr.type) == "BODY"), body)
-    placement = model.frames[plant.fid].placement
-    link_frame = model.frames[model.getFrameId(link)].placement
-    return link, (link_frame.inverse() * placement).translation
-
-
-#: the most an MJCF and every file it includes may hold together
-MAX_MJCF_BYTES = 64 * 2**20
-
-
-def _check_mjcf_files(path: Path, read_user_file, field: str = "solver.mjcf") -> None:
-    """The size cap (and a text check) on the MJCF and on every file it ``<include>``s, recursively
-    (relative to the main file's folder, as MuJoCo resolves them), before MuJoCo reads any."""
-    import xml.etree.ElementTree as ET
-
-    folder, total, seen, todo = path.parent, 0, set(), [path]
-    while todo:
-        f = todo.pop()
-        if f.resolve() in seen:
-            continue  # MuJoCo refuses a repeated include itself, in one line
-        seen.add(f.resolve())
-        try:
-            raw = read_user_file(f, "MJCF", MAX_MJCF_BYTES - total)
-            text = raw.decode("utf-8")
-            root = ET.fromstring(text)
-        except ConfigError as exc:
-            raise ConfigError(field, exc.message + (f" (included by {path.name})" if f != path else "")) from None
-        except UnicodeDecodeError:
-            raise ConfigError(field, f"{f}: not an MJCF file (not UTF-8 text)") from None
-        except ET.ParseError as exc:
-            raise ConfigError(field, f"{f}: not valid XML ({exc})") from None
-        total += len(raw)
-        todo.extend(folder / inc.get("file") for inc in root.iter("include") if inc.get("file"))
-
-
-def _user_mjcf(scn: Scenario, shape: dict):
-    """``solver.mjcf``: the user's MuJoCo model; its arm joints (``solver.joints`` or the robot's
-    joint names) must match the robot's, in number and order."""
-    from .._io import read_user_file
-    from ..sim.mujoco_plant import MujocoPlant
-
-    s = scn.config.solver
-    _check_mjcf_files(Path(s.mjcf), read_user_file)
-    plant = scn.plant
-    n = plant.n_joints
-    if s.joints is not None:
-        joints = s.joints
-        if len(joints) != n:
-            raise ConfigError("solver.joints", f"names {len(joints)} joints, the robot has {n}")
-    elif hasattr(plant, "model") and hasattr(plant.model, "names"):
-        joints = _urdf_joints(plant)
-    else:
-        joints = None
-    try:
-        # loaded from its path: MJCF includes and assets resolve relative to the file
-        mj = MujocoPlant(Path(s.mjcf), physics_dt=s.physics_dt, payload=getattr(plant, "payload", 0.0), joints=joints,
-                         **shape)
-    except ConfigError as exc:
-        if exc.field == "solver.joints" and s.joints is None:
-            raise ConfigError("solver.mjcf", f"the MJCF's joints do not match the robot's: {exc.message}") from None
-        raise
-    if mj.n_joints != n:
-        raise ConfigError("solver.mjcf", f"the MJCF's arm has {mj.n_joints} joints, the robot has {n}; name them in"
-                          " solver.joints")
-    return mj
+    return build_gym_plant(scn.config.solver, scn.plant)
 
 
 def check_consistency(scn: Scenario, mj, *, count: int = 6, seed: int = 0) -> dict:
@@ -595,62 +476,60 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
     return res
 
 
-def _run(scn: Scenario, progress=None) -> SimulationResult:
-    """Simulate a built scenario with its solver settings; the config is embedded in the result.
-
-    ``solver.mode`` picks the paper's continuous co-simulation or the sampled-data loop
-    (:func:`adaptarm.sim.simulate_sampled`); MuJoCo always runs sampled.
-    """
-    from ..sim import ModelPlant, simulate_sampled
+def _pre_run_checks(scn: Scenario, plant, mode: str, h: float) -> dict:
+    """The checks a run makes once, before its first step, from what the plant kind declares: the
+    sampled-data margins at the control period (with the plant's armature where it has one) or
+    the RK4 step-size margins, and the robot model against a plant with its own task frame."""
+    from ..sim.kinds import plant_kind
 
     s = scn.config.solver
-    mode = s.mode or ("sampled" if s.plant in ("mujoco", "gym") else "continuous")
-    config = scn.config.model_dump(mode="json")
-    margins, consistency, plant = [], None, None
-    h = s.control_dt
-    if s.plant == "mujoco":
-        plant = mujoco_plant(scn)
-    elif s.plant == "gym":
-        plant = gym_plant(scn)
-        h = plant.control_dt  # the environment's own rate
+    kind = plant_kind(s.plant)
+    info = {}
+    if mode == "sampled" and s.stability_check != "off":
+        from ..stability import check_margins, sampled_margins
+
+        found = sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, h,
+                                armature=s.armature if kind.armature else None)
+        check_margins(found, h, s.stability_check)
+        if found:
+            info["stability"] = [m.describe() for m in found]
+    elif mode == "continuous" and s.method == "rk4" and s.stability_check != "off":
+        from ..stability import check_margins, continuous_margins
+
+        found = continuous_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, s.dt,
+                                   inertias=_reference_inertias_once(scn))
+        check_margins(found, s.dt, s.stability_check, step="dt", kind="RK4 step-size margin")
+    if kind.compares_model and s.consistency_check == "on":
+        info["consistency"] = check_consistency(scn, plant)
+    return info
+
+
+def _run(scn: Scenario, progress=None) -> SimulationResult:
+    """Build the plant its kind declares, check once, simulate (:func:`adaptarm.sim.simulate`).
+
+    ``solver.mode`` picks the paper's continuous co-simulation or the sampled-data loop; a plant
+    kind that advances itself (MuJoCo, Gymnasium) runs sampled only (:func:`adaptarm.sim.kinds.run_mode`).
+    """
+    from ..sim.kinds import close_plant, control_period, plant_kind, run_mode
+
+    s = scn.config.solver
+    mode = run_mode(s)
+    plant = plant_kind(s.plant).build(s, scn.plant, scn.config.robot.path) if mode == "sampled" else scn.plant
     try:
-        if mode == "sampled" and s.stability_check != "off":
-            from ..stability import check_margins, sampled_margins
-
-            found = sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, h,
-                                    armature=s.armature if s.plant == "mujoco" else None)
-            check_margins(found, h, s.stability_check)
-            margins = [m.describe() for m in found]
-        elif mode == "continuous" and s.method == "rk4" and s.stability_check != "off":
-            from ..stability import check_margins, continuous_margins
-
-            found = continuous_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, s.dt,
-                                       inertias=_reference_inertias_once(scn))
-            check_margins(found, s.dt, s.stability_check, step="dt", kind="RK4 step-size margin")
-        if plant is not None and s.consistency_check == "on":
-            consistency = check_consistency(scn, plant)
-        if mode == "sampled":
-            if plant is None:
-                plant = ModelPlant(scn.plant, physics_dt=s.physics_dt if s.physics_dt is not None else min(s.dt, h))
-            res = simulate_sampled(
-                plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, control_dt=h,
-                analysis_model=scn.plant, events=scn.events, faults=scn.faults, state_bound=s.state_bound,
-                config=config, progress=progress, backend=s.backend, record_every=s.record_every,
-                record_analysis=s.record_analysis,
-            )
-            if margins:
-                res.info["stability"] = margins
-            if consistency is not None:
-                res.info["consistency"] = consistency
-            if s.plant == "gym":
-                res.info["held_joints"] = list(plant.held_joints)
-            return res
+        h = control_period(s, plant)
+        info = _pre_run_checks(scn, plant, mode, h)
+        res = simulate(
+            plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, dt=s.dt,
+            method=s.method, mode=mode, control_dt=h, analysis_model=scn.plant, events=scn.events,
+            record_every=s.record_every, rtol=s.rtol, atol=s.atol, state_bound=s.state_bound, progress=progress,
+            config=scn.config.model_dump(mode="json"), faults=scn.faults, backend=s.backend,
+            record_analysis=s.record_analysis,
+        )
+        res.info.update(info)
+        held = getattr(plant, "held_joints", None)
+        if held is not None:
+            res.info["held_joints"] = list(held)
+        return res
     finally:
-        if s.plant == "gym" and plant is not None:
-            plant.env.close()
-    return simulate(
-        scn.plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, dt=s.dt,
-        method=s.method, events=scn.events, record_every=s.record_every, rtol=s.rtol, atol=s.atol,
-        state_bound=s.state_bound, progress=progress, config=config, faults=scn.faults, backend=s.backend,
-        record_analysis=s.record_analysis,
-    )
+        if plant is not scn.plant:
+            close_plant(plant)

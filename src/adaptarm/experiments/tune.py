@@ -49,6 +49,7 @@ import numpy as np
 
 from .._io import atomic_path, atomic_write
 from ..errors import ConfigError, MissingExtraError
+from ..sim.kinds import plant_kind, run_mode
 from .config import parse_config
 
 __all__ = ["PARAMETERS", "DEFAULT_RANGES", "tune_space", "run_tune", "objective_value"]
@@ -140,13 +141,12 @@ def default_K_ranges(scn, k: int) -> dict:
     from ..stability import inverse_task_inertias
 
     s = scn.config.solver
-    mode = s.mode or ("sampled" if s.plant == "mujoco" else "continuous")
-    if mode != "sampled":
+    if run_mode(s) != "sampled":
         return {}
     plant, m = scn.plant, scn.plant.task_dim
     _, qs = follow_reference(plant, scn.reference, scn.q0, s.t_final, 50)
     worst = {"position": 0.0, "orientation": 0.0}
-    for _, A in inverse_task_inertias(plant, qs, s.armature if s.plant == "mujoco" else None):
+    for _, A in inverse_task_inertias(plant, qs, s.armature if plant_kind(s.plant).armature else None):
         for g, sl in (("position", slice(0, k)), ("orientation", slice(k, m))):
             if sl.stop > sl.start:
                 worst[g] = max(worst[g], float(np.max(np.linalg.eigvalsh(A[sl, sl]))))
@@ -404,7 +404,8 @@ def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: s
     if not (len(window) == 2 and 0 <= window[0] < window[1] <= tf):
         raise ConfigError("tune.window", f"expected [start, end] inside [0, {tf:g}] s, got {list(window)}")
     try:
-        limits = torque_limits(cfg, scn.plant) if (cfg.faults.tau_max is not None or cfg.solver.plant == "mujoco") else None
+        limits = torque_limits(cfg, scn.plant) if (cfg.faults.tau_max is not None
+                                                    or plant_kind(cfg.solver.plant).actuator_limits) else None
         limits = None if limits is None else np.broadcast_to(np.asarray(limits, float), (scn.plant.n_joints,))
     except ConfigError:
         limits = None

@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError, MissingExtraError
+from .kinds import PlantKind, register_plant_kind
 from .mujoco_plant import joint_map, motor_actuators
 
 __all__ = ["GymPlant", "EnvTerminated", "make_env"]
@@ -133,6 +134,10 @@ class GymPlant:
 
     hold_qpos = None  # the kinematics below take the other joints at the model's qpos0
 
+    def close(self) -> None:
+        """Close the environment (its renderer and MuJoCo data)."""
+        self.env.close()
+
     def find_frame(self, names):
         """As :meth:`adaptarm.sim.mujoco_plant.MujocoPlant.find_frame`, on the environment's model."""
         from .mujoco_plant import MujocoPlant
@@ -187,3 +192,21 @@ class GymPlant:
         self.applied_torque = self.data.actuator_force[self.act_ids] * self.model.actuator_gear[self.act_ids, 0]
         if terminated:
             raise EnvTerminated(f"the environment terminated the episode after {self.steps} steps")
+
+
+def build_gym_plant(solver, model) -> GymPlant:
+    """``solver.plant = "gym"``: the environment ``solver.env`` (with ``env_kwargs``, an episode long
+    enough for ``t_final``) as the plant, driving the robot's joints."""
+    env = make_env(solver.env, solver.env_kwargs, solver.t_final)
+    joints = getattr(model, "joint_names", None)
+    try:
+        return GymPlant(env, joints=joints, seed=0)
+    except ConfigError as exc:
+        env.close()
+        field = "robot.joints" if exc.field == "joints" else ("solver.env" if exc.field == "env" else exc.field)
+        raise ConfigError(field, exc.message) from None
+
+
+register_plant_kind(PlantKind(
+    "gym", "a Gymnasium MuJoCo environment (solver.env) at its own control rate",
+    sampled_only=True, own_rate=True, compares_model=True, build=build_gym_plant, extra="gym"))

@@ -38,6 +38,7 @@ import numpy as np
 
 from ..errors import ConfigError, MissingExtraError
 from ..robots.mjcf import joint_map
+from .kinds import PlantKind, register_plant_kind
 
 __all__ = ["MujocoPlant", "ge1997_mjcf", "joint_map", "motor_actuators"]
 
@@ -439,3 +440,132 @@ class MujocoPlant:
             if np.any(self._xfrc[b]):
                 mj.mj_applyFT(self.model, d, self._xfrc[b, :3], self._xfrc[b, 3:], d.xipos[b], b, extra)
         return (d.qfrc_bias.copy() - extra)[self.dadr]
+
+
+# ------------------------------------------------------------------ the plant kind: its builder
+
+
+def urdf_joints(model) -> list[str]:
+    """A URDF robot's moving joints in its own (Pinocchio) order."""
+    return [model.model.names[j] for j in range(1, model.model.njoints)]
+
+
+def frame_body(model):
+    """The URDF link (a MuJoCo body) carrying a Pinocchio robot's end-effector frame, and the frame's
+    offset in it."""
+    pm = model.model
+    f = pm.frames[model.fid]
+    jid = f.parentJoint if hasattr(f, "parentJoint") else f.parent
+    body = pm.names[jid]
+    link = next((fr.name for fr in pm.frames if fr.name != pm.names[jid] and
+                 (fr.parentJoint if hasattr(fr, "parentJoint") else fr.parent) == jid and str(fr.type) == "BODY"), body)
+    placement = pm.frames[model.fid].placement
+    link_frame = pm.frames[pm.getFrameId(link)].placement
+    return link, (link_frame.inverse() * placement).translation
+
+
+#: the most an MJCF and every file it includes may hold together
+MAX_MJCF_BYTES = 64 * 2**20
+
+
+def check_mjcf_files(path, read_user_file=None, field: str = "solver.mjcf") -> None:
+    """The size cap (and a text check) on the MJCF and on every file it ``<include>``s, recursively
+    (relative to the main file's folder, as MuJoCo resolves them), before MuJoCo reads any."""
+    import xml.etree.ElementTree as ET
+    from pathlib import Path
+
+    if read_user_file is None:
+        from .._io import read_user_file
+    path = Path(path)
+    folder, total, seen, todo = path.parent, 0, set(), [path]
+    while todo:
+        f = todo.pop()
+        if f.resolve() in seen:
+            continue  # MuJoCo refuses a repeated include itself, in one line
+        seen.add(f.resolve())
+        try:
+            raw = read_user_file(f, "MJCF", MAX_MJCF_BYTES - total)
+            text = raw.decode("utf-8")
+            root = ET.fromstring(text)
+        except ConfigError as exc:
+            raise ConfigError(field, exc.message + (f" (included by {path.name})" if f != path else "")) from None
+        except UnicodeDecodeError:
+            raise ConfigError(field, f"{f}: not an MJCF file (not UTF-8 text)") from None
+        except ET.ParseError as exc:
+            raise ConfigError(field, f"{f}: not valid XML ({exc})") from None
+        total += len(raw)
+        todo.extend(folder / inc.get("file") for inc in root.iter("include") if inc.get("file"))
+
+
+def _user_mjcf(solver, model, shape: dict):
+    """``solver.mjcf``: the user's MuJoCo model; its arm joints (``solver.joints`` or the robot's
+    joint names) must match the robot's, in number and order."""
+    from pathlib import Path
+
+    s = solver
+    check_mjcf_files(Path(s.mjcf))
+    n = model.n_joints
+    if s.joints is not None:
+        joints = s.joints
+        if len(joints) != n:
+            raise ConfigError("solver.joints", f"names {len(joints)} joints, the robot has {n}")
+    elif hasattr(model, "model") and hasattr(model.model, "names"):
+        joints = urdf_joints(model)
+    else:
+        joints = None
+    try:
+        # loaded from its path: MJCF includes and assets resolve relative to the file
+        mj = MujocoPlant(Path(s.mjcf), physics_dt=s.physics_dt, payload=getattr(model, "payload", 0.0), joints=joints,
+                         **shape)
+    except ConfigError as exc:
+        if exc.field == "solver.joints" and s.joints is None:
+            raise ConfigError("solver.mjcf", f"the MJCF's joints do not match the robot's: {exc.message}") from None
+        raise
+    if mj.n_joints != n:
+        raise ConfigError("solver.mjcf", f"the MJCF's arm has {mj.n_joints} joints, the robot has {n}; name them in"
+                          " solver.joints")
+    return mj
+
+
+def build_mujoco_plant(solver, model, robot_path=None) -> MujocoPlant:
+    """The MuJoCo plant of an arm: ``solver.mjcf`` if given, an MJCF arm's own file, else the paper's
+    arm as MJCF or the robot's URDF (locked joints fixed) with a payload body at the end-effector;
+    ``solver.armature``, ``damping`` and ``physics_dt`` applied."""
+    from ..robots import Ge1997TwoLink, PlanarArm
+    from ..robots.mjcf import MujocoArm
+    from ..robots.urdf import planar_urdf
+
+    s = solver
+    shape = dict(armature=s.armature, damping=s.damping)
+    if isinstance(model, MujocoArm):
+        if s.mjcf is not None or s.joints is not None:
+            raise ConfigError("solver.mjcf" if s.mjcf is not None else "solver.joints",
+                              "an MJCF robot (robot.model = \"mjcf\") is its own plant: its file and robot.joints say it")
+        return MujocoPlant.for_arm(model, robot_path, physics_dt=s.physics_dt, **shape)
+    if s.mjcf is not None:
+        return _user_mjcf(s, model, shape)
+    if s.joints is not None:
+        raise ConfigError("solver.joints", "a joint map is for a user MJCF (solver.mjcf); the generated model has"
+                          " exactly the robot's joints")
+    dt = s.physics_dt if s.physics_dt is not None else 1e-3
+    if isinstance(model, Ge1997TwoLink):
+        xml, extra = ge1997_mjcf(model.P, model.l1, model.l2, model.g)
+        return MujocoPlant(xml, physics_dt=dt, integrator="RK4", payload=model.payload, extra_weight=extra, **shape)
+    if isinstance(model, PlanarArm):
+        mj = MujocoPlant.from_urdf(planar_urdf(model), f"link{model.n_joints}", (model.lengths[-1], 0.0, 0.0),
+                                   physics_dt=dt, payload=model.payload, payload_inertia=model.payload_inertia, **shape)
+        mj.model.opt.gravity[:] = (0.0, -model.g, 0.0)
+        return mj
+    if hasattr(model, "model_urdf") and hasattr(model, "fid"):  # a URDF arm through Pinocchio
+        link, offset = frame_body(model)
+        mj = MujocoPlant.from_urdf(model.model_urdf, link, offset, physics_dt=dt, payload=model.payload,
+                                   payload_inertia=model.payload_inertia, joints=urdf_joints(model), **shape)
+        mj.model.opt.gravity[:] = model.gravity_vector
+        return mj
+    raise ConfigError("solver.plant", f"no MuJoCo model for {type(model).__name__}")
+
+
+register_plant_kind(PlantKind(
+    "mujoco", "MuJoCo physics: the arm's URDF (or MJCF, or solver.mjcf) as an MjModel, stepped under a held torque",
+    sampled_only=True, armature=True, compares_model=True, actuator_limits=True, build=build_mujoco_plant,
+    extra="mujoco"))

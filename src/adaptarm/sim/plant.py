@@ -25,8 +25,9 @@ from .._checks import finite_array
 from ..errors import ConfigError
 from ..protocols import Plant
 from .integrators import rk4_step
+from .kinds import PlantKind, register_plant_kind
 
-__all__ = ["Plant", "ModelPlant", "is_robot_model"]
+__all__ = ["Plant", "ModelPlant", "is_robot_model", "model_physics_dt", "build_model_plant"]
 
 
 def is_robot_model(obj) -> bool:
@@ -78,6 +79,24 @@ class ModelPlant:
         for _ in range(steps):
             y = rk4_step(f, 0.0, y, h)
         self._y = y
+
+
+def model_physics_dt(dt: float, control_dt: float | None, physics_dt: float | None = None) -> float:
+    """The RK4 sub-step of a :class:`ModelPlant`: ``physics_dt`` if given, else the smaller of the
+    solver's step and the control period (so a period shorter than dt is not one coarse step)."""
+    if physics_dt is not None:
+        return float(physics_dt)
+    return float(min(dt, control_dt)) if control_dt is not None else float(dt)
+
+
+def build_model_plant(solver, model, robot_path=None) -> ModelPlant:
+    """The robot model as its own sampled plant (RK4 sub-steps, :func:`model_physics_dt`)."""
+    return ModelPlant(model, physics_dt=model_physics_dt(solver.dt, solver.control_dt, solver.physics_dt))
+
+
+register_plant_kind(PlantKind(
+    "internal", "the robot model itself: co-simulated with the controller, or RK4 sub-steps under a held torque",
+    build=build_model_plant))
 
 
 def __getattr__(name):  # the old home of simulate_sampled (0.2.0.dev0), one minor version more

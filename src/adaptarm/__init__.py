@@ -9,7 +9,7 @@ from .errors import AdaptarmError, ConfigError, MissingExtraError, ResultFileErr
 from .experiments import build_scenario, ge1997_config, load_config, parse_config, replace_fields, reproduce, run_scenario
 from .gl import GLLayout, GLMatrix, gl_product, gl_row_product
 from .rbf import ElementwiseRBF, GaussianRBF, make_network
-from .references import Circle, Ge1997Circle, Setpoint
+from .references import Circle, Ge1997Circle, PiecewisePolynomial, Setpoint, Sines, spline_reference
 from .results import SimulationResult, load_result, tracking_metrics, tracking_verdict
 from .robots import CartesianPointMass, Ge1997TwoLink, Kinematics, PlanarArm, PlanarKinematics, RobotModel
 from .sim import ModelPlant, PayloadChange, Plant, simulate, simulate_sampled
@@ -23,7 +23,7 @@ __all__ = [
     "GaussianRBF", "ElementwiseRBF", "make_network",
     "RobotModel", "Ge1997TwoLink", "PlanarArm", "CartesianPointMass", "Kinematics", "PlanarKinematics",
     "task_space_dynamics", "task_force", "TaskSpaceDynamics",
-    "Circle", "Setpoint", "Ge1997Circle",
+    "Circle", "Setpoint", "Ge1997Circle", "Sines", "PiecewisePolynomial", "spline_reference",
     "simulate", "simulate_sampled", "Plant", "ModelPlant", "PayloadChange",
     "SimulationResult", "load_result", "tracking_metrics", "tracking_verdict",
     "load_config", "parse_config", "replace_fields", "build_scenario", "run_scenario", "ge1997_config", "reproduce",

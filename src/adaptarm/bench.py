@@ -279,9 +279,11 @@ def _real_arms(repeats: int) -> dict:
     except Exception as exc:  # the robots / mujoco extras are optional, and so are the shipped configs
         return {"ur5_circle_mujoco_s": None, "ur5_circle_mujoco_s_note": f"{type(exc).__name__}: {exc}"}
 
-    def timed(**solver):
+    def timed(reference=None, **solver):
         d = json.loads(json.dumps(base))
         d["solver"].update(solver)
+        if reference is not None:
+            d["reference"] = reference
         scn = build_scenario(parse_config(d))
         best, res = None, None
         for _ in range(repeats):
@@ -302,6 +304,16 @@ def _real_arms(repeats: int) -> dict:
                    for k in a.signals if k not in ("Cx_norm", "cond_J") and np.any(np.isfinite(a.signals[k])))
         out.update(ur5_circle_mujoco_s=fast, ur5_circle_mujoco_numpy_s=slow, ur5_circle_mujoco_speedup=slow / fast,
                    ur5_circle_mujoco_max_rel_diff=diff)
+        # the same circle as a 1,000-waypoint quintic spline: the compiled piecewise-polynomial reference
+        c, rho, w = np.asarray(base["reference"]["center"], float), base["reference"]["radius"], base["reference"]["omega"]
+        tk = np.linspace(0.0, base["solver"]["t_final"], 1000)
+        pts = np.tile(c, (tk.size, 1))
+        pts[:, 0] += rho * np.cos(w * tk)
+        pts[:, 1] += rho * np.sin(w * tk)
+        spline = {"type": "spline", "points": pts.tolist(), "times": tk.tolist()}
+        timed(reference=spline, backend="numba")  # build once (the quintic's solve), as every row
+        spl, _ = timed(reference=spline, backend="numba")
+        out.update(ur5_spline1000_mujoco_s=spl, ur5_spline1000_over_circle=spl / fast)
         fast_na, _ = timed(backend="numba", record_analysis=False)
         slow_na, _ = timed(backend="numpy", record_analysis=False)
         out.update(ur5_circle_mujoco_no_analysis_s=fast_na, ur5_circle_mujoco_no_analysis_numpy_s=slow_na,
@@ -422,6 +434,7 @@ def _table(res: dict) -> str:
     targets += [("ur5_circle_mujoco_s", "≤ 0.4 s (10 s at 1 kHz, analysis recorded)", lambda v: v <= 0.4),
                 ("ur5_circle_mujoco_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
                 ("ur5_circle_mujoco_no_analysis_s", "≤ 0.25 s (analysis off)", lambda v: v <= 0.25),
+                ("ur5_spline1000_over_circle", "≤ 1.2 (a 1,000-knot spline against the circle)", lambda v: v <= 1.2),
                 ("ur5_circle_mujoco_no_analysis_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
                 ("ur5_circle_mujoco_max_rel_diff", "≤ 1e-9 (but ‖C_x‖, cond J)", lambda v: v <= 1e-9),
                 ("ur5_own_plant_continuous_s", "≤ 0.2 s (continuous, analysis recorded)", lambda v: v <= 0.2),

@@ -18,8 +18,8 @@ from .basic import Circle, Ge1997Circle, Polyline, Setpoint
 from .piecewise import PiecewisePolynomial, right_jacobian
 from .sines import Sines
 from . import file as _file, spline as _spline  # noqa: F401  (register their kinds)
-from .spline import quintic_path
+from .spline import quintic_path, spline_reference
 
 __all__ = ["Reference", "Circle", "Setpoint", "Polyline", "Ge1997Circle", "Sines", "PiecewisePolynomial",
            "CompiledReference", "compiled_reference", "ReferenceContext", "reference_kind", "reference_kinds",
-           "build_reference", "right_jacobian", "quintic_path"]
+           "build_reference", "right_jacobian", "quintic_path", "spline_reference"]

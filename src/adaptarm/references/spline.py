@@ -30,11 +30,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, ShapeError
 from .base import ReferenceContext, reference_kind
 from .piecewise import PiecewisePolynomial, bspline_table
 
-__all__ = ["quintic_path", "build_spline", "orientation_coordinates"]
+__all__ = ["quintic_path", "spline_reference", "build_spline", "orientation_coordinates"]
 
 #: the largest rotation (rad) a pose waypoint may be from the start: log coordinates are singular at π
 MAX_ROTATION = np.pi - np.deg2rad(3.0)
@@ -86,6 +86,17 @@ def quintic_path(times, points, hold=None, periodic: bool = False):
     knots = np.concatenate([parts[0][0]] + [k[1:] for k, _ in parts[1:]])
     coef = np.concatenate([c for _, c in parts])
     return knots, coef
+
+
+def spline_reference(times, points, hold=None, periodic: bool = False) -> PiecewisePolynomial:
+    """The module's quintic through ``points`` (N, m) at ``times`` (N,), as a reference: holds (N,)
+    in seconds, ``periodic`` to close the path (its last point must repeat the first)."""
+    t = np.asarray(times, dtype=float)
+    p = np.asarray(points, dtype=float)
+    if t.ndim != 1 or p.ndim != 2 or p.shape[0] != t.size or t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ShapeError("times, points: need N ≥ 2 strictly increasing times and an (N, m) array of points")
+    knots, coef = quintic_path(t, p, hold, periodic)
+    return PiecewisePolynomial(knots, coef, periodic=periodic, waypoint_times=t, waypoint_points=p, kind="spline")
 
 
 def _unit_quaternion(qv, i):

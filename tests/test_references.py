@@ -337,3 +337,65 @@ def test_compiled_run_equals_numpy_run(reference, mode):
     for name in ("x_d", "q", "qd", "tau"):
         a, b = getattr(fast, name), getattr(slow, name)
         assert np.max(np.abs(a - b)) <= 1e-12 * max(1.0, np.max(np.abs(b))), name
+
+
+_CLI_BASE = '''name = "r"
+[robot]
+model = "ge1997_two_link"
+[initial]
+x = [1.0, 1.0]
+[controller.networks.D]
+nodes = 3
+[controller.networks.C]
+nodes = 3
+[controller.networks.G]
+nodes = 3
+[solver]
+t_final = 0.5
+'''
+
+
+@pytest.mark.parametrize("reference,files,needle", [
+    ('type = "spline"\npoints = [[1.0, 1.0], [1.1, 1.0], [1.0, 1.0]]\ntimes = [0.0, 0.2, 0.1]',
+     {}, "reference.times: times must be strictly increasing: waypoint 2 at 0.1 s follows waypoint 1 at 0.2 s"),
+    ('type = "file"\npath = "rec.csv"', {"rec.csv": "t,x,y\n0,1,1\n0.1,1,oops\n"},
+     "reference.path: rec.csv line 3, column 3: 'oops' is not a number"),
+    ('type = "file"\npath = "rec.csv"', {"rec.csv": "0,1,1,1\n" * 6},
+     "3 columns after t, the task is 2-D"),
+    ('type = "file"\npath = "missing.csv"', {}, "no such trajectory file"),
+], ids=["times", "csv-text", "csv-columns", "missing"])
+def test_cli_bad_reference_is_one_line_exit_2(tmp_path, reference, files, needle):
+    import subprocess
+    import sys
+
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(_CLI_BASE + "[reference]\n" + reference + "\n")
+    r = subprocess.run([sys.executable, "-m", "adaptarm", "simulate", str(cfg), "--out", str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=600)
+    lines = [l for l in r.stderr.splitlines() if l.strip()]
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+
+
+def test_a_result_keeps_what_a_file_reference_tracked(tmp_path):
+    """The recorded x_d is the file's path, and the saved result carries the reference's description:
+    deleting the file does not stop the figures being redrawn from the result."""
+    from adaptarm.experiments import run_scenario
+    from adaptarm.plots import path_figure
+    from adaptarm.results import load_result
+
+    t = np.linspace(0, 0.5, 30)
+    f = tmp_path / "rec.csv"
+    np.savetxt(f, np.column_stack([t, 1.0 + 0.05 * t, 1.0 + 0.02 * np.sin(t)]), delimiter=",")
+    cfg = _two_link({"type": "file", "path": str(f), "smoothing": 0.0})
+    scn = build_scenario(cfg)
+    res = run_scenario(scn)
+    res.save(tmp_path / "r.npz")
+    f.unlink()
+    back = load_result(tmp_path / "r.npz")
+    want = np.array([scn.reference.evaluate(float(s))[0] for s in back.t])
+    assert np.max(np.abs(back.x_d - want)) < 1e-12
+    assert back.info["reference"]["type"] == "file" and back.info["reference"]["samples"] == 30
+    path_figure(back)  # draws without the file

@@ -16,7 +16,6 @@ Both take an optional ``progress(done, total)`` called as frames are rendered.
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +24,7 @@ from .errors import AdaptarmError
 from .results import SimulationResult, reference_waypoints
 
 __all__ = ["link_lengths", "joint_positions", "animate", "animate_3d", "animate_mujoco", "render_model",
-           "gl_backend_problem", "prefer_headless_gl", "is_planar"]
+           "gl_backend_problem", "is_planar"]
 
 
 def is_planar(result: SimulationResult) -> bool:
@@ -227,7 +226,7 @@ def animate(result: SimulationResult, path, *, fps: float = 20.0, speed: float =
 def gl_backend_problem() -> str:
     """Why MuJoCo's offscreen renderer cannot run here ("" when it can): it needs a GL backend
     (``MUJOCO_GL``: EGL or OSMesa without a display), chosen when mujoco is first imported —
-    :func:`prefer_headless_gl` sets EGL if nothing was chosen before."""
+    the command line asks for EGL if nothing was chosen before (the library never writes the process's environment)."""
     try:
         import mujoco
     except ImportError:
@@ -242,13 +241,6 @@ def gl_backend_problem() -> str:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         return f"no OpenGL context (MUJOCO_GL={os.environ.get('MUJOCO_GL', '') or 'unset'}: {first[:160]})"
     return ""
-
-
-def prefer_headless_gl() -> None:
-    """Ask for EGL (headless GL) unless ``MUJOCO_GL`` is set or mujoco is already imported (its backend is
-    chosen at import)."""
-    if "mujoco" not in sys.modules:
-        os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def render_model(robot):

@@ -226,7 +226,7 @@ def _ur5_controller():
 
     ur = PinocchioRobot.from_example("ur5", task="pose")
     q0 = np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])
-    ur = ur.with_orientation_reference(ur._rotation(q0))
+    ur = ur.with_orientation_reference(ur.rotation(q0))
     nets = (make_network(6, 6, 6, layout="lhs", nodes=100, ranges=[[-3, 3]] * 6, seed=0),
             make_network(6, 6, 12, layout="lhs", nodes=200, ranges=[[-3, 3]] * 12, seed=1),
             make_network(6, 1, 6, layout="lhs", nodes=100, ranges=[[-3, 3]] * 6, seed=2))
@@ -243,7 +243,7 @@ def _panda_controller():
     lock = {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02}
     pa = PinocchioRobot.from_example("panda", task="pose", lock=lock)
     q0 = np.array([0.0, -0.6, 0.0, -2.2, 0.0, 1.6, 0.8])
-    pa = pa.with_orientation_reference(pa._rotation(q0))
+    pa = pa.with_orientation_reference(pa.rotation(q0))
     nets = (make_network(6, 6, 7, layout="lhs", nodes=100, ranges=[[-3, 3]] * 7, seed=0),
             make_network(6, 6, 14, layout="lhs", nodes=200, ranges=[[-3, 3]] * 14, seed=1),
             make_network(6, 1, 7, layout="lhs", nodes=100, ranges=[[-3, 3]] * 7, seed=2))

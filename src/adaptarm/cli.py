@@ -21,6 +21,15 @@ from .status import exit_code
 STUDIES = ("ge1997",)
 
 
+def _prefer_headless_gl() -> None:
+    """Ask for EGL (headless GL) unless ``MUJOCO_GL`` is set or mujoco is already imported (its backend
+    is chosen at import). The command line owns its process's environment; the library never writes it."""
+    import os
+
+    if "mujoco" not in sys.modules:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+
+
 def _progress_factory(enabled: bool):
     if not enabled:
         return None
@@ -166,11 +175,11 @@ def cmd_plot(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    from .animate import animate, animate_3d, animate_mujoco, gl_backend_problem, is_planar, prefer_headless_gl
+    from .animate import animate, animate_3d, animate_mujoco, gl_backend_problem, is_planar
     from .results import load_result
 
     if args.renderer != "skeleton":
-        prefer_headless_gl()  # before anything imports mujoco: its GL backend is chosen then
+        _prefer_headless_gl()  # before anything imports mujoco: its GL backend is chosen then
     res = load_result(args.result)
     out = Path(args.out)
     prepare_output_dir(out.parent if str(out.parent) else ".", "--out")

@@ -82,6 +82,13 @@ class GaussianRBF:
         return self.nodes + int(self.bias)
 
     @property
+    def inv_sigma2(self) -> np.ndarray:
+        """1/σ² of each node (the exponent's factor in eq. 3.2), read-only."""
+        v = self._inv_s2.view()
+        v.setflags(write=False)
+        return v
+
+    @property
     def input_dim(self) -> int:
         return self.centres.shape[1]
 
@@ -216,7 +223,7 @@ class ElementwiseRBF:
                 start = int(self.layout.offsets[i])
                 gauss_idx.append(np.arange(start, start + b.nodes))
                 cents.append(b.centres)
-                inv.append(b._inv_s2)
+                inv.append(b.inv_sigma2)
                 if b.bias:
                     bias_idx.append(start + b.nodes)
             self._gauss_idx = np.concatenate(gauss_idx)
@@ -269,7 +276,7 @@ class ElementwiseRBF:
                     base, stride = where[i]
                     break
             else:
-                c = np.column_stack([b.centres, b._inv_s2]) if b.nodes else np.zeros((0, self.input_dim + 1))
+                c = np.column_stack([b.centres, b.inv_sigma2]) if b.nodes else np.zeros((0, self.input_dim + 1))
                 collapsed = b.nodes > 1 and bool(np.all(c == c[0]))
                 rows = c[:1] if collapsed else c
                 base, stride = offset, (0 if collapsed else 1)

@@ -257,6 +257,11 @@ class RBFTaskSpaceController:
         return pack_controller(self)
 
     # ------------------------------------------------------------------ state
+    @property
+    def K_inv(self) -> np.ndarray:
+        """:math:`K^{-1}`, the augmented saturation law's gain (a copy)."""
+        return self._K_inv.copy()
+
     def init_state(self) -> np.ndarray:
         """Initial state ``[θ̂ | α̂ | β̂]`` (plus ``ε``, zero, with ``saturation = "augmented"``), a fresh copy."""
         return self._w0.copy()

@@ -43,7 +43,7 @@ def pack_controller(ctl: RBFTaskSpaceController):
         w0 += net.size
     g = np.concatenate([ctl.Gamma.diagonal, ctl.Q.diagonal, ctl.N.diagonal])
     gain = np.ascontiguousarray(np.stack([g, np.ones_like(g)]))  # gains; multiplicity 1: every weight stored
-    mats = np.ascontiguousarray(np.stack([ctl.K, ctl.Lambda, ctl._K_inv]))
+    mats = np.ascontiguousarray(np.stack([ctl.K, ctl.Lambda, ctl.K_inv]))
     uD0, uD1, uC0, uC1, uG0, uG1 = ranges
     ipar = spec.pack_ipar(adapt=int(ctl.adapt), kpose=int(bool(kin["pose"])), switching=SWITCHING.index(ctl.switching),
                           n=n, m=m, uD0=uD0, uD1=uD1, uC0=uC0, uC1=uC1, uG0=uG0, uG1=uG1,

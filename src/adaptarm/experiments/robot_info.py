@@ -19,8 +19,7 @@ from ..errors import ConfigError
 
 __all__ = ["robot_info", "format_robot_info"]
 
-#: task rows of each ``robot.task``
-TASK_ROWS = {"planar": 2, "position": 3, "pose": 6}
+from ..robots.base import TASK_ROWS
 _TASKS = tuple(TASK_ROWS)
 
 

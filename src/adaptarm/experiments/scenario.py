@@ -396,7 +396,7 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
     _check_inertia(plant, q0)
     if getattr(plant, "task", None) == "pose" and hasattr(plant, "with_orientation_reference"):
         # orientation coordinates relative to the initial rotation: φ(q0) = 0, far from |φ| = π
-        plant = plant.with_orientation_reference(plant._rotation(q0))
+        plant = plant.with_orientation_reference(plant.rotation(q0))
     controller = build_controller(cfg, plant, q0)
     reference = _reference(cfg, plant, q0)
     if cfg.reference.check_reach and getattr(reference, "smoothness", 2) >= 2:

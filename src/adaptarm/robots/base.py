@@ -18,7 +18,11 @@ import abc
 
 import numpy as np
 
-__all__ = ["RobotModel"]
+__all__ = ["RobotModel", "TASK_ROWS"]
+
+#: task rows of each ``robot.task`` of a spatial arm (URDF or MJCF): planar (x, y), position (x, y, z),
+#: pose (position and rotation vector)
+TASK_ROWS = {"planar": 2, "position": 3, "pose": 6}
 
 
 class RobotModel(abc.ABC):

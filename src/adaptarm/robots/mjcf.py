@@ -33,11 +33,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, MissingExtraError, ShapeError
-from .base import RobotModel
+from .base import TASK_ROWS, RobotModel
 
 __all__ = ["MujocoArm", "joint_map", "merge_point_mass", "log3", "jlog3"]
 
-TASKS = {"planar": 2, "position": 3, "pose": 6}
+TASKS = TASK_ROWS
 
 
 def _mj():
@@ -314,10 +314,13 @@ class MujocoArm(RobotModel):
     def _point(self, d):
         return d.site_xpos[self._site] if self._site >= 0 else d.xpos[self._body]
 
-    def _rotation(self, q):
+    def rotation(self, q) -> np.ndarray:
+        """The task frame's rotation matrix in the world frame at ``q`` (the pose task's R, before R₀)."""
         d = self._set(q)
         self._mj.mj_kinematics(self.model, d)
         return self._frame_pose(d)[1]
+
+    _rotation = rotation
 
     def _task(self, p, R, jp, jr):
         if self.task == "planar":

@@ -38,11 +38,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, MissingExtraError, ShapeError
-from .base import RobotModel
+from .base import TASK_ROWS, RobotModel
 
 __all__ = ["PinocchioRobot", "load_example", "example_urdf"]
 
-TASKS = {"planar": 2, "position": 3, "pose": 6}
+TASKS = TASK_ROWS
 
 
 def _pin():
@@ -207,8 +207,11 @@ class PinocchioRobot(RobotModel):
         pin.framesForwardKinematics(self.model, data, np.asarray(q, dtype=float))
         return data.oMf[self.fid]
 
-    def _rotation(self, q):
+    def rotation(self, q) -> np.ndarray:
+        """The task frame's rotation matrix in the base frame at ``q`` (the pose task's R, before R₀)."""
         return self._placement(q).rotation.copy()
+
+    _rotation = rotation
 
     def _kinematics_at(self, q, keep: bool = True):
         """``(x, J)`` at ``q`` from one pass of ``computeJointJacobians`` (forward kinematics included),

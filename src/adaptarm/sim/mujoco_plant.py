@@ -138,6 +138,22 @@ def motor_actuators(mj, model, joint_ids, names, field: str = "solver.joints"):
     return acts, gear, np.stack([lo, hi], axis=1)
 
 
+def _add_payload_body(spec, frame_body: str, offset) -> None:
+    """The welded ``payload`` body at ``offset`` in ``frame_body``: a near-zero point mass whose centre
+    of mass is the body origin (the task frame), set explicitly; payload events set its mass."""
+    body = spec.body(frame_body)
+    if body is None:
+        raise ConfigError("robot.frame", f"MuJoCo has no body {frame_body!r} for the payload")
+    child = body.add_body()
+    child.name = "payload"
+    child.pos = np.asarray(offset, dtype=float)
+    child.ipos = np.zeros(3)
+    child.iquat = np.array([1.0, 0.0, 0.0, 0.0])
+    child.mass = 1e-12
+    child.inertia = np.full(3, 1e-12)
+    child.explicitinertial = True
+
+
 class MujocoPlant:
     """A MuJoCo model as the plant of the sampled-data loop (see the module docstring)."""
 
@@ -226,17 +242,7 @@ class MujocoPlant:
 
         spec = mujoco.MjSpec.from_string(strip_meshes(urdf))
         spec.compiler.fusestatic = False  # keep the welded payload body (and URDF fixed links) as bodies
-        body = spec.body(frame_body)
-        if body is None:
-            raise ConfigError("robot.frame", f"MuJoCo has no body {frame_body!r} for the payload")
-        child = body.add_body()
-        child.name = "payload"
-        child.pos = np.asarray(offset, dtype=float)
-        child.ipos = np.zeros(3)  # centre of mass at the body origin (the frame), set explicitly
-        child.iquat = np.array([1.0, 0.0, 0.0, 0.0])
-        child.mass = 1e-12
-        child.inertia = np.full(3, 1e-12)
-        child.explicitinertial = True
+        _add_payload_body(spec, frame_body, offset)
         try:
             model = spec.compile()
         except Exception as exc:
@@ -261,15 +267,7 @@ class MujocoPlant:
         spec = mujoco.MjSpec.from_string(urdf)
         spec.compiler.fusestatic = False
         spec.compiler.balanceinertia = True
-        body = spec.body(frame_body)
-        child = body.add_body()
-        child.name = "payload"
-        child.pos = np.asarray(offset, dtype=float)
-        child.ipos = np.zeros(3)
-        child.iquat = np.array([1.0, 0.0, 0.0, 0.0])
-        child.mass = 1e-12
-        child.inertia = np.full(3, 1e-12)
-        child.explicitinertial = True
+        _add_payload_body(spec, frame_body, offset)
         try:
             model = spec.compile()
         except Exception as exc:

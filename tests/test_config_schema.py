@@ -8,8 +8,14 @@ import pytest
 
 from adaptarm.errors import ConfigError
 from adaptarm.experiments import ge1997_config
-from adaptarm.experiments.config import (FilePath, ScenarioConfig, _scenario_tags, parse_config, replace_fields,
-                                         resolve_paths)
+from adaptarm.experiments.config import (
+    FilePath,
+    ScenarioConfig,
+    _scenario_tags,
+    parse_config,
+    replace_fields,
+    resolve_paths,
+)
 from adaptarm.experiments.sweep import SweepConfig
 
 

@@ -6,7 +6,7 @@ import pytest
 from adaptarm.controllers import RBFTaskSpaceController
 from adaptarm.errors import ConfigError
 from adaptarm.gl import GLMatrix, gl_product, gl_row_product
-from adaptarm.rbf import GaussianRBF, ElementwiseRBF, make_network
+from adaptarm.rbf import ElementwiseRBF, GaussianRBF, make_network
 from adaptarm.robots import Ge1997TwoLink, PlanarArm
 
 

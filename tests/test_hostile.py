@@ -266,8 +266,9 @@ def test_outputs_replace_a_symlink_never_write_through_it(tmp_path):
 
 def test_mjcf_includes_are_under_the_size_cap_too(tmp_path):
     """The 64 MiB cap covers the MJCF and everything it includes, checked before MuJoCo reads any."""
-    from adaptarm.sim.mujoco_plant import MAX_MJCF_BYTES, check_mjcf_files as _check_mjcf_files
     from adaptarm._io import read_user_file
+    from adaptarm.sim.mujoco_plant import MAX_MJCF_BYTES
+    from adaptarm.sim.mujoco_plant import check_mjcf_files as _check_mjcf_files
 
     (tmp_path / "arm.xml").write_text('<mujoco><include file="parts.xml"/><worldbody/></mujoco>')
     (tmp_path / "parts.xml").write_text('<mujoco><include file="huge.xml"/></mujoco>')

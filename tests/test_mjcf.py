@@ -16,11 +16,11 @@ from adaptarm.errors import ConfigError
 
 mujoco = pytest.importorskip("mujoco")
 
+from pathlib import Path  # noqa: E402
+
 from adaptarm.experiments import build_scenario, parse_config, run_scenario  # noqa: E402
 from adaptarm.experiments.config import resolve_paths  # noqa: E402
 from adaptarm.robots.mjcf import MujocoArm  # noqa: E402
-
-from pathlib import Path  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

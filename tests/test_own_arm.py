@@ -127,8 +127,9 @@ def test_locked_urdf_equals_pinocchios_reduced_model(locked_panda, rng):
 
 def test_locked_panda_in_mujoco_equals_the_reduced_model(locked_panda, rng):
     pytest.importorskip("mujoco")
-    from adaptarm.sim.mujoco_plant import frame_body as _frame_body, urdf_joints as _urdf_joints
     from adaptarm.sim.mujoco_plant import MujocoPlant
+    from adaptarm.sim.mujoco_plant import frame_body as _frame_body
+    from adaptarm.sim.mujoco_plant import urdf_joints as _urdf_joints
 
     link, offset = _frame_body(locked_panda)
     mj = MujocoPlant.from_urdf(locked_panda.model_urdf, link, offset, joints=_urdf_joints(locked_panda))

@@ -104,8 +104,8 @@ def test_random_urdf_trees_cycles_comments_and_broken_tags(n_links, data, commen
     """Random link graphs (trees, cycles, dangling links), a joint hidden in a comment, a truncated
     text: the registry's tree walk and the Pinocchio loader give a frame or a one-line error."""
     pytest.importorskip("pinocchio")
-    from adaptarm.robots.registry import default_frame
     from adaptarm.robots.kinematics import urdf_kinematics
+    from adaptarm.robots.registry import default_frame
 
     edges = data.draw(st.lists(st.tuples(st.integers(0, n_links - 1), st.integers(0, n_links - 1)), max_size=7))
     types = data.draw(st.lists(st.sampled_from(["revolute", "prismatic", "fixed", "continuous", "floating"]),

@@ -5,7 +5,13 @@ import pytest
 
 from adaptarm.errors import ShapeError
 from adaptarm.rbf import (
-    ElementwiseRBF, GaussianRBF, kmeans_centres, lattice_centres, lhs_centres, make_network, paper_centres,
+    ElementwiseRBF,
+    GaussianRBF,
+    kmeans_centres,
+    lattice_centres,
+    lhs_centres,
+    make_network,
+    paper_centres,
     random_centres,
 )
 

@@ -14,8 +14,14 @@ from scipy.spatial.transform import Rotation
 
 from adaptarm.errors import ConfigError
 from adaptarm.experiments import build_scenario, parse_config
-from adaptarm.references import (PiecewisePolynomial, ReferenceContext, Sines, build_reference, quintic_path,
-                                 right_jacobian)
+from adaptarm.references import (
+    PiecewisePolynomial,
+    ReferenceContext,
+    Sines,
+    build_reference,
+    quintic_path,
+    right_jacobian,
+)
 
 
 def _cfg_ref(d: dict):

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
+from adaptarm.controllers import RBFTaskSpaceController
 from adaptarm.errors import ConfigError
 from adaptarm.experiments import build_scenario, parse_config, run_scenario
 from adaptarm.experiments.stress import WINDUP_LIMITS, _windup
 from adaptarm.rbf import make_network
 from adaptarm.robots import Ge1997TwoLink
-from adaptarm.controllers import RBFTaskSpaceController
 
 compiled = pytest.importorskip("numba")
 

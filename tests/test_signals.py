@@ -8,9 +8,9 @@ import pytest
 import adaptarm as aa
 from adaptarm import signals
 from adaptarm.experiments import build_scenario, ge1997_config
-from adaptarm.sim import PayloadChange, simulate
 from adaptarm.limits import check_run_size
 from adaptarm.results import SIGNALS, SimulationResult, load_result
+from adaptarm.sim import PayloadChange, simulate
 from adaptarm.status import Status, exit_code, status_message
 
 

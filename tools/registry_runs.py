@@ -91,11 +91,9 @@ def _config(name, frame, q0, plant, t_final, K, scale_adapt, physics_dt=None, ax
 
 
 def run_arm(name, t_final):
-    from adaptarm.errors import AdaptarmError
+    from adaptarm.errors import AdaptarmError, ConfigError
     from adaptarm.experiments import build_scenario, parse_config, run_scenario
     from adaptarm.stability import sampled_margins
-
-    from adaptarm.errors import ConfigError
 
     row = {"arm": name}
     first = None

@@ -4,9 +4,18 @@ The reference implementation of Ge, Hang & Woon, "Adaptive Neural Network Contro
 of Robot Manipulators in Task Space", IEEE Trans. Industrial Electronics 44(6), 1997.
 """
 
+from ._version import __version__ as __version__  # the one source of the version
 from .controllers import ControlOutput, NullSpace, RBFTaskSpaceController, RealtimeStepper, RowGains
 from .errors import AdaptarmError, ConfigError, MissingExtraError, ResultFileError, ShapeError, SingularityError
-from .experiments import build_scenario, ge1997_config, load_config, parse_config, replace_fields, reproduce, run_scenario
+from .experiments import (
+    build_scenario,
+    ge1997_config,
+    load_config,
+    parse_config,
+    replace_fields,
+    reproduce,
+    run_scenario,
+)
 from .gl import GLLayout, GLMatrix, gl_product, gl_row_product
 from .rbf import ElementwiseRBF, GaussianRBF, make_network
 from .references import Circle, Ge1997Circle, PiecewisePolynomial, Setpoint, Sines, spline_reference
@@ -14,8 +23,6 @@ from .results import SimulationResult, load_result, tracking_metrics, tracking_v
 from .robots import CartesianPointMass, Ge1997TwoLink, Kinematics, PlanarArm, PlanarKinematics, RobotModel
 from .sim import ModelPlant, PayloadChange, Plant, simulate, simulate_sampled
 from .taskspace import TaskSpaceDynamics, task_force, task_space_dynamics
-
-from ._version import __version__ as __version__  # the one source of the version
 
 __all__ = [
     "RBFTaskSpaceController", "ControlOutput", "RowGains", "RealtimeStepper", "NullSpace",

@@ -335,8 +335,8 @@ def _real_arms(repeats: int) -> dict:
 
 
 def _sweep(runs: int, workers: int) -> dict:
-    from .experiments.sweep import SweepConfig, run_sweep
     from .experiments.ge1997 import ge1997_config
+    from .experiments.sweep import SweepConfig, run_sweep
 
     cfg = SweepConfig.model_validate({
         "name": f"bench_{runs}", "base": "(in memory)", "sampling": {"method": "lhs", "samples": runs, "seed": 1},

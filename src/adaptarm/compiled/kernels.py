@@ -12,16 +12,59 @@ These are the compiled twins of the readable numpy code (:mod:`adaptarm.robots.p
 from __future__ import annotations
 
 from .chain_planar import chain_angles, chain_coriolis_matrix, chain_dynamics, chain_fk_jac, chain_jdot
+from .chain_spatial import (
+    spatial_bias,
+    spatial_forward,
+    spatial_forward_dynamics,
+    spatial_jdot,
+    spatial_mass_matrix,
+    spatial_task,
+)
 from .jit import kernel
-from .chain_spatial import (spatial_bias, spatial_forward, spatial_forward_dynamics, spatial_jdot,
-                            spatial_mass_matrix, spatial_task)
-from .law import (VEXP_MIN_NODES, controller_core, controller_eval, gaussians, gl_fused, realtime_step,
-                  realtime_step_spatial, realtime_step_xj, saturation_aware)
+from .law import (
+    VEXP_MIN_NODES,
+    controller_core,
+    controller_eval,
+    gaussians,
+    gl_fused,
+    realtime_step,
+    realtime_step_spatial,
+    realtime_step_xj,
+    saturation_aware,
+)
 from .linalg import cond2, inverse, matmul, spd_solve, vexp, vexp_array, weighted_square_sum
-from .loop import (closed_loop_rhs, closed_loop_rk4, measure, record_core, record_sample, ref_eval, saturate,
-                   sense_and_control, spatial_analysis, task_space_analysis)
-from .spec import (SIG_DEL, SIG_DF, SIG_E, SIG_F, SIG_ONE, SIG_R, SIG_RL, SIG_TAU, SIG_X, SIG_XDOT, SIG_XRD, SIG_XRDD,
-                   SIG_Z, ChainPlant, Controller, ControllerWork, LoopWork, Reference)
+from .loop import (
+    closed_loop_rhs,
+    closed_loop_rk4,
+    measure,
+    record_core,
+    record_sample,
+    ref_eval,
+    saturate,
+    sense_and_control,
+    spatial_analysis,
+    task_space_analysis,
+)
+from .spec import (
+    SIG_DEL,
+    SIG_DF,
+    SIG_E,
+    SIG_F,
+    SIG_ONE,
+    SIG_R,
+    SIG_RL,
+    SIG_TAU,
+    SIG_X,
+    SIG_XDOT,
+    SIG_XRD,
+    SIG_XRDD,
+    SIG_Z,
+    ChainPlant,
+    Controller,
+    ControllerWork,
+    LoopWork,
+    Reference,
+)
 
 __all__ = [
     "kernel", "Controller", "ControllerWork", "ChainPlant", "Reference", "LoopWork",

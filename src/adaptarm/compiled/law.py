@@ -10,16 +10,62 @@ import math
 
 from numba import uint64
 
-from .chain_planar import chain_fk_jac
 from .arena import unpack_chain, unpack_chain_work, unpack_controller, unpack_work
+from .chain_planar import chain_fk_jac
 from .chain_spatial import spatial_forward, spatial_task
 from .jit import kernel
 from .linalg import spd_solve, vexp
-from .spec import (BLK_BASE, BLK_BIAS, BLK_J, BLK_K, BLK_KIND, BLK_LO, BLK_MULT, BLK_NG, BLK_STRIDE, FP_AUG,
-                   FP_DEAD_ZONE, FP_KS, FP_LENGTHS, FP_NU, FP_PHI, FP_RADIUS, FP_SIGMA, H_NSA, H_NSL, IP_ADAPT,
-                   IP_BLOCK_GAIN, IP_KPOSE, IP_M, IP_N, IP_NULL, IP_SATURATION, IP_SWITCHING, IP_UC0, IP_UC1,
-                   MAT_K, MAT_KINV, MAT_LAMBDA, SIG_DEL, SIG_DF, SIG_E, SIG_F, SIG_NSB, SIG_NSC, SIG_NSY, SIG_ONE, SIG_R,
-                   SIG_RL, SIG_T0, SIG_TAU, SIG_X, SIG_XDOT, SIG_XRD, SIG_XRDD, SIG_Z)
+from .spec import (
+    BLK_BASE,
+    BLK_BIAS,
+    BLK_J,
+    BLK_K,
+    BLK_KIND,
+    BLK_LO,
+    BLK_MULT,
+    BLK_NG,
+    BLK_STRIDE,
+    FP_AUG,
+    FP_DEAD_ZONE,
+    FP_KS,
+    FP_LENGTHS,
+    FP_NU,
+    FP_PHI,
+    FP_RADIUS,
+    FP_SIGMA,
+    H_NSA,
+    H_NSL,
+    IP_ADAPT,
+    IP_BLOCK_GAIN,
+    IP_KPOSE,
+    IP_M,
+    IP_N,
+    IP_NULL,
+    IP_SATURATION,
+    IP_SWITCHING,
+    IP_UC0,
+    IP_UC1,
+    MAT_K,
+    MAT_KINV,
+    MAT_LAMBDA,
+    SIG_DEL,
+    SIG_DF,
+    SIG_E,
+    SIG_F,
+    SIG_NSB,
+    SIG_NSC,
+    SIG_NSY,
+    SIG_ONE,
+    SIG_R,
+    SIG_RL,
+    SIG_T0,
+    SIG_TAU,
+    SIG_X,
+    SIG_XDOT,
+    SIG_XRD,
+    SIG_XRDD,
+    SIG_Z,
+)
 
 __all__ = ["gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "null_space_torque",
            "realtime_step_xj", "realtime_step", "realtime_step_spatial", "realtime_core", "gl_euler", "ARENA_CONTROLLER", "ARENA_WORK", "ARENA_CHAIN", "ARENA_CHAIN_WORK", "VEXP_MIN_NODES"]

@@ -11,21 +11,90 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from .chain_planar import chain_coriolis_matrix, chain_dynamics, chain_fk_jac, chain_jdot
-from .chain_spatial import (ChainSpatial, spatial_bias, spatial_coriolis_matrix, spatial_forward, spatial_jdot,
-                            spatial_mass_matrix, spatial_task)
 from numba.extending import overload
 
+from .chain_planar import chain_coriolis_matrix, chain_dynamics, chain_fk_jac, chain_jdot
+from .chain_spatial import (
+    ChainSpatial,
+    spatial_bias,
+    spatial_coriolis_matrix,
+    spatial_forward,
+    spatial_jdot,
+    spatial_mass_matrix,
+    spatial_task,
+)
 from .jit import kernel
 from .law import controller_core
 from .linalg import cond2, inverse, matmul, spd_solve, weighted_square_sum
-from .spec import (FP_LENGTHS, IP_KPOSE, SIG_X, W_SPARE, SpatialPlant, CUR_PENDING, CUR_SAMPLES, CUR_SEGMENT, CUR_STEP, CUR_STEPS, IP_M, IP_N, IP_NW, M_C, M_COND, M_CX,
-                   M_D, M_DX, M_J, M_JD, M_JI, M_L, M_T1, M_T2, M_T3, PP_G, PP_LENGTHS, PP_MAX_COND, PP_POSE,
-                   PP_STATE_BOUND, REC_COND, REC_CXHN, REC_CXN, REC_DXHN, REC_DXN, REC_E, REC_FX, REC_GX, REC_GXH,
-                   REC_GXHN, REC_GXN, REC_PAYLOAD, REC_Q, REC_QD, REC_R, REC_T, REC_TAU, REC_VR, REC_WN, REC_X,
-                   REC_XD, REC_XDOT, REC_XDOTD, SIG_F, SIG_R, SIG_TAU, W_COS, W_G, W_H, W_Q, W_QD, W_QDD, W_QDM, W_QM,
-                   W_RHS, W_SIN, W_X)
+from .spec import (
+    CUR_PENDING,
+    CUR_SAMPLES,
+    CUR_SEGMENT,
+    CUR_STEP,
+    CUR_STEPS,
+    FP_LENGTHS,
+    IP_KPOSE,
+    IP_M,
+    IP_N,
+    IP_NW,
+    M_C,
+    M_COND,
+    M_CX,
+    M_D,
+    M_DX,
+    M_J,
+    M_JD,
+    M_JI,
+    M_L,
+    M_T1,
+    M_T2,
+    M_T3,
+    PP_G,
+    PP_LENGTHS,
+    PP_MAX_COND,
+    PP_POSE,
+    PP_STATE_BOUND,
+    REC_COND,
+    REC_CXHN,
+    REC_CXN,
+    REC_DXHN,
+    REC_DXN,
+    REC_E,
+    REC_FX,
+    REC_GX,
+    REC_GXH,
+    REC_GXHN,
+    REC_GXN,
+    REC_PAYLOAD,
+    REC_Q,
+    REC_QD,
+    REC_R,
+    REC_T,
+    REC_TAU,
+    REC_VR,
+    REC_WN,
+    REC_X,
+    REC_XD,
+    REC_XDOT,
+    REC_XDOTD,
+    SIG_F,
+    SIG_R,
+    SIG_TAU,
+    SIG_X,
+    W_COS,
+    W_G,
+    W_H,
+    W_Q,
+    W_QD,
+    W_QDD,
+    W_QDM,
+    W_QM,
+    W_RHS,
+    W_SIN,
+    W_SPARE,
+    W_X,
+    SpatialPlant,
+)
 
 __all__ = ["pp_eval", "ref_eval", "measure", "saturate", "sense_and_control", "closed_loop_rhs", "record_sample", "record_core",
            "write_row", "closed_loop_rk4", "task_space_analysis", "spatial_analysis"]

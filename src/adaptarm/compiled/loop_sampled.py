@@ -31,8 +31,26 @@ from .jit import kernel
 from .law import realtime_core
 from .linalg import weighted_square_sum
 from .loop import measure, ref_eval, saturate, spatial_analysis, write_row
-from .spec import (IP_M, IP_N, IP_NW, M_J, REC_GX, SC_PARITY, SC_ROWS, SC_SAMPLE, SC_SATURATED, SIG_R, SIG_TAU, SIG_X,
-                   W_Q, W_QD, W_QDM, W_QM, W_RHS, W_X)
+from .spec import (
+    IP_M,
+    IP_N,
+    IP_NW,
+    M_J,
+    REC_GX,
+    SC_PARITY,
+    SC_ROWS,
+    SC_SAMPLE,
+    SC_SATURATED,
+    SIG_R,
+    SIG_TAU,
+    SIG_X,
+    W_Q,
+    W_QD,
+    W_QDM,
+    W_QM,
+    W_RHS,
+    W_X,
+)
 
 __all__ = ["MujocoIO", "sampled_mujoco", "MJ_STEP"]
 

@@ -25,9 +25,9 @@ import numpy as np
 
 from .._checks import gain_matrix
 from ..errors import SingularityError
+from ..protocols import ControlOutput
 from ..taskspace import DEFAULT_MAX_COND
 from .common import check_null_space, nan_matrix, task_shape
-from ..protocols import ControlOutput
 
 __all__ = ["ComputedTorque"]
 

@@ -22,9 +22,9 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..limits import MAX_NODES
+from ..protocols import ControlOutput
 from ..rbf import GaussianRBF, lhs_centres
 from .common import check_null_space, gains, nan_matrix, null_torque, task_shape, tracking_signals
-from ..protocols import ControlOutput
 
 __all__ = ["LewisNN"]
 

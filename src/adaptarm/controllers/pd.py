@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import check_null_space, gains, nan_matrix, null_torque, task_shape, tracking_signals
 from ..protocols import ControlOutput
+from .common import check_null_space, gains, nan_matrix, null_torque, task_shape, tracking_signals
 
 __all__ = ["TaskSpacePD"]
 

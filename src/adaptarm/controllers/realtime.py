@@ -92,9 +92,7 @@ class RealtimeStepper:
         choice = enforce(backend, choose_backend(backend, controller), field="solver.backend")
         self.fallback_reason = choice.reason
         if choice.backend == "numba":
-            from ..compiled import kernels, note_compile
-
-            from ..compiled import arena, chain_spatial
+            from ..compiled import arena, chain_spatial, kernels, note_compile
 
             self._k = kernels
             kin = controller.kinematics

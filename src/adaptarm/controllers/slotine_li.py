@@ -28,9 +28,9 @@ import numpy as np
 
 from .._checks import finite_array, gain_matrix
 from ..errors import ConfigError, SingularityError
+from ..protocols import ControlOutput
 from ..taskspace import DEFAULT_MAX_COND
 from .common import gains, nan_matrix, tracking_signals
-from ..protocols import ControlOutput
 
 __all__ = ["SlotineLi2Link", "regressor_2link"]
 

@@ -29,8 +29,18 @@ from pydantic import AfterValidator, Field, TypeAdapter, ValidationError
 from .._io import atomic_path, write_figure
 from ..errors import ConfigError
 from ..results import SimulationResult, tracking_metrics, write_json
-from .config import (AnyController, PathText, SafeName, StrictModel, format_validation_error, load_config,
-                     parse_config, read_toml, resolve_paths, validate)
+from .config import (
+    AnyController,
+    PathText,
+    SafeName,
+    StrictModel,
+    format_validation_error,
+    load_config,
+    parse_config,
+    read_toml,
+    resolve_paths,
+    validate,
+)
 from .scenario import build_scenario, run_scenario
 
 __all__ = ["load_comparison", "run_comparison", "comparison_row"]

@@ -20,6 +20,7 @@ from ..errors import ConfigError
 __all__ = ["robot_info", "format_robot_info"]
 
 from ..robots.base import TASK_ROWS
+
 _TASKS = tuple(TASK_ROWS)
 
 

@@ -65,8 +65,18 @@ from .._version import __version__
 from ..errors import ConfigError
 from ..limits import MAX_RUNS
 from .cluster import dask_client
-from .config import (PathText, SafeName, StrictModel, check_field_path, load_config, parse_config, read_toml,
-                     resolve_paths, set_field, validate)
+from .config import (
+    PathText,
+    SafeName,
+    StrictModel,
+    check_field_path,
+    load_config,
+    parse_config,
+    read_toml,
+    resolve_paths,
+    set_field,
+    validate,
+)
 
 __all__ = ["SweepConfig", "load_sweep", "sweep_points", "run_sweep", "run_identity", "SweepInterrupted", "MAX_RUNS"]
 

@@ -35,7 +35,6 @@ parts, parameters, wall time) and ``DIR/history.png`` (Optuna's optimisation his
 from __future__ import annotations
 
 import contextlib
-
 import copy
 import csv
 import hashlib
@@ -363,6 +362,36 @@ def run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: st
                          progress=progress, overrides=overrides)
 
 
+def _with_overrides(raw: dict, overrides: dict | None):
+    """The config of ``raw`` with ``--set`` overrides: ``tune.*`` keys go into the raw file's search
+    table (read from it), the others into the validated config."""
+    from .config import replace_fields, set_field
+
+    if not overrides:
+        return parse_config(raw)
+    for key, value in overrides.items():
+        if key.startswith("tune."):
+            if not isinstance(raw.setdefault("tune", {}), dict):
+                raise ConfigError("tune", "must be a table")
+            set_field(raw, key, value)
+    cfg = parse_config(raw)
+    rest = {k: v for k, v in overrides.items() if not k.startswith("tune.")}
+    return replace_fields(cfg, rest) if rest else cfg
+
+
+def _known_torque_limits(cfg, scn):
+    """The torque limits the objective's saturation term uses, per joint, or None where none are
+    known (the config's, or the plant kind's actuators')."""
+    from .scenario import torque_limits
+
+    try:
+        limits = torque_limits(cfg, scn.plant) if (cfg.faults.tau_max is not None
+                                                    or plant_kind(cfg.solver.plant).actuator_limits) else None
+    except ConfigError:
+        return None
+    return None if limits is None else np.broadcast_to(np.asarray(limits, float), (scn.plant.n_joints,))
+
+
 def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: str | None = None,
               scheduler: str | None = None, progress=None, overrides: dict | None = None) -> dict:
     """Add ``trials`` trials to the study in ``out_dir`` (created or continued); write the outputs.
@@ -373,24 +402,12 @@ def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: s
     ``storage``, e.g. a PostgreSQL URL).
     """
     from .config import read_toml, resolve_paths
-    from .scenario import build_scenario, torque_limits
+    from .scenario import build_scenario
 
     optuna = _optuna()
     path = Path(config_path)
     raw = resolve_paths(read_toml(path, "config"), path.parent.resolve())
-    cfg = parse_config(raw)
-    if overrides:
-        from .config import replace_fields, set_field
-
-        for key, value in overrides.items():  # the search table is read from the raw file
-            if key.startswith("tune."):
-                if not isinstance(raw.setdefault("tune", {}), dict):
-                    raise ConfigError("tune", "must be a table")
-                set_field(raw, key, value)
-        cfg = parse_config(raw)
-        rest = {k: v for k, v in overrides.items() if not k.startswith("tune.")}
-        if rest:
-            cfg = replace_fields(cfg, rest)
+    cfg = _with_overrides(raw, overrides)
     if cfg.controller.type != "ge1997":
         raise ConfigError("controller.type", "adaptarm tune tunes the paper's controller (type = \"ge1997\")")
     base = cfg.model_dump(mode="json")
@@ -403,12 +420,7 @@ def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: s
     window = tuple(options.get("window") or ((max(events), tf) if events else (tf / 2, tf)))
     if not (len(window) == 2 and 0 <= window[0] < window[1] <= tf):
         raise ConfigError("tune.window", f"expected [start, end] inside [0, {tf:g}] s, got {list(window)}")
-    try:
-        limits = torque_limits(cfg, scn.plant) if (cfg.faults.tau_max is not None
-                                                    or plant_kind(cfg.solver.plant).actuator_limits) else None
-        limits = None if limits is None else np.broadcast_to(np.asarray(limits, float), (scn.plant.n_joints,))
-    except ConfigError:
-        limits = None
+    limits = _known_torque_limits(cfg, scn)
     out = Path(out_dir)
     url = storage or f"sqlite:///{(out / STUDY_FILE).resolve()}"
     # the objective's definition is part of the study: trials scored another way are not mixed in
@@ -450,10 +462,8 @@ def _run_tune(config_path, out_dir, trials: int, *, workers: int = 1, storage: s
         callbacks = [lambda st, tr: progress(len(st.trials) - before, trials)] if progress else []
         study.optimize(_Runner(base, space, options, m, k, window, job[6]), n_trials=trials, callbacks=callbacks)
     else:
-        from concurrent.futures import ProcessPoolExecutor
         import multiprocessing as mp
-
-        from concurrent.futures import FIRST_EXCEPTION, wait
+        from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
             futures = [pool.submit(_worker, j) for j in _jobs(job, trials, workers, seed + before)]

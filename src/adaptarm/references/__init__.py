@@ -12,12 +12,19 @@ under its config tag:
 * :mod:`~adaptarm.references.file` — ``file``, a recorded trajectory from CSV or ``.npz``.
 """
 
-from .base import (CompiledReference, Reference, ReferenceContext, build_reference, compiled_reference,
-                   reference_kind, reference_kinds)
+from . import file as _file  # noqa: F401  (register their kinds)
+from .base import (
+    CompiledReference,
+    Reference,
+    ReferenceContext,
+    build_reference,
+    compiled_reference,
+    reference_kind,
+    reference_kinds,
+)
 from .basic import Circle, Ge1997Circle, Polyline, Setpoint
 from .piecewise import PiecewisePolynomial, right_jacobian
 from .sines import Sines
-from . import file as _file, spline as _spline  # noqa: F401  (register their kinds)
 from .spline import quintic_path, spline_reference
 
 __all__ = ["Reference", "Circle", "Setpoint", "Polyline", "Ge1997Circle", "Sines", "PiecewisePolynomial",

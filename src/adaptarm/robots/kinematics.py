@@ -104,9 +104,8 @@ def urdf_kinematics(urdf, frame: str | None = None, *, task: str = "position", l
     a path. Masses and inertias are not needed (links without ``<inertial>`` are fine)."""
     from pathlib import Path
 
-    from .pinocchio_robot import PinocchioRobot
-
     from ..errors import ConfigError
+    from .pinocchio_robot import PinocchioRobot
 
     text = str(urdf)
     if "<" in text:  # URDF text (a path has no '<'): parsed as such, so a missing <robot> is named

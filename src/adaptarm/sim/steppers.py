@@ -18,18 +18,18 @@ whole loop would need (``loop_needs``), and advances one event-free segment at a
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.integrate import solve_ivp
-
-from dataclasses import dataclass
 
 from .. import signals
 from ..compiled.select import LoopNeeds
 from ..errors import ConfigError, ShapeError
+from ..status import Status, status_message
 from .integrators import rk4_step, step_count
 from .loop import Stop
 from .plant import Plant, is_robot_model
-from ..status import Status, status_message
 
 __all__ = ["CoSimRK4", "ZOH", "SOLVERS"]
 

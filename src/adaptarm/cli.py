@@ -408,14 +408,7 @@ EXIT_CODES = ("exit codes: 0 success; 1 a run ended early (diverged, non-finite,
               " tracking tolerance or its start drew a warning; 130 interrupted (Ctrl-C)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from ._version import __version__
-
-    p = argparse.ArgumentParser(prog="adaptarm", description="Adaptive neural-network control of robot manipulators in task space.",
-                                epilog=EXIT_CODES)
-    p.add_argument("--version", action="version", version=f"adaptarm {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
-
+def _parser_reproduce(sub) -> None:
     r = sub.add_parser("reproduce", help="reproduce a paper's study (figures and metrics)",
                        description="Reproduce a paper's simulation study into a results folder.")
     r.add_argument("study", choices=STUDIES, help="which study: ge1997 = Ge, Hang & Woon (1997), Figs. 2–10")
@@ -428,6 +421,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-figures", action="store_true", help="skip the figures (metrics and results only)")
     r.set_defaults(func=cmd_reproduce)
 
+
+def _parser_simulate(sub) -> None:
     s = sub.add_parser("simulate", help="run a scenario from a TOML config",
                        description="Run a scenario from a TOML file; writes result.npz, metrics.json and figures.")
     s.add_argument("config", help="scenario TOML file (see configs/)")
@@ -440,12 +435,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="exit 3 when the run ends but misses metrics.tolerance, or its start drew a warning")
     s.set_defaults(func=cmd_simulate)
 
+
+def _parser_plot(sub) -> None:
     pl = sub.add_parser("plot", help="the figures of a saved result (RESULT.npz) again",
                         description="Re-draw the figures that simulate makes from a saved result file.")
     pl.add_argument("result", help="a result file written by simulate, reproduce, compare or stress (.npz)")
     pl.add_argument("--out", required=True, help="output directory for the figures")
     pl.set_defaults(func=cmd_plot)
 
+
+def _parser_animate(sub) -> None:
     an = sub.add_parser("animate", help="an animation of an arm tracking its reference (GIF or MP4; 3-D for spatial arms)",
                         description="Animate a saved result: links, reference path, tip trace (planar arms in their"
                                     " plane, URDF and MJCF arms in 3-D).")
@@ -460,6 +459,8 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--quiet", action="store_true", help="no progress bar")
     an.set_defaults(func=cmd_animate)
 
+
+def _parser_schema(sub) -> None:
     sc = sub.add_parser("schema", help="the JSON Schema of a config file (for editors and validators)",
                         description="Print the JSON Schema of a scenario, sweep or comparison file.")
     sc.add_argument("kind", nargs="?", choices=("scenario", "sweep", "comparison"), default="scenario",
@@ -468,6 +469,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="print the reference of every file kind as Markdown instead (docs/config.md)")
     sc.set_defaults(func=cmd_schema)
 
+
+def _parser_sweep(sub) -> None:
     w = sub.add_parser("sweep", help="sweep config fields (grid, random, Latin hypercube); resumable",
                        description="Run a parameter sweep; killed and restarted with the same command, it resumes.")
     w.add_argument("sweep", help="sweep TOML file (see configs/sweep_ge1997_gains.toml)")
@@ -480,6 +483,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="change one field of the base scenario, validated like the file (repeatable)")
     w.set_defaults(func=cmd_sweep)
 
+
+def _parser_compare(sub) -> None:
     c = sub.add_parser("compare", help="run several controllers on one scenario (comparison.csv + figures)",
                        description="Run every controller of a comparison file on its base scenario.")
     c.add_argument("config", help="comparison TOML file (see configs/compare_ge1997.toml)")
@@ -489,12 +494,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="change one field of the base scenario, validated like the file (repeatable)")
     c.set_defaults(func=cmd_compare)
 
+
+def _parser_stress(sub) -> None:
     st = sub.add_parser("stress", help="fixed seeded stress suite (noise, saturation, disturbances, singularity…)",
                         description="Run the stress suite; writes stress.json and one result file per case.")
     st.add_argument("--out", required=True, help="output directory")
     st.add_argument("--quiet", action="store_true", help="no progress bars")
     st.set_defaults(func=cmd_stress)
 
+
+def _parser_tune(sub) -> None:
     tu = sub.add_parser("tune", help="find the paper's controller's gains for a scenario (Optuna; extra 'tune')",
                         description="Search K, Λ, Γ, Q, N (per row group) for a scenario; the study persists in OUT.")
     tu.add_argument("config", help="scenario TOML file (an optional [tune] table sets the search)")
@@ -511,6 +520,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="change one field of the scenario (or of its [tune] table), validated like the file (repeatable)")
     tu.set_defaults(func=cmd_tune)
 
+
+def _parser_export(sub) -> None:
     ex = sub.add_parser("export", help="the configured controller as C99 source (header + .c, libm only)",
                         description="Write the scenario's controller as self-contained, allocation-free C99.")
     ex.add_argument("config", help="scenario TOML file whose controller is exported")
@@ -521,6 +532,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="change one field of the config first, validated like the file (repeatable)")
     ex.set_defaults(func=cmd_export)
 
+
+def _parser_robot(sub) -> None:
     ro = sub.add_parser("robot", help="what an arm is: joints, limits, frames, mass, possible tasks, gains that pass",
                         description="Describe an arm (a registry name, a URDF or an MJCF file) before writing a config.")
     ro.add_argument("robot", metavar="NAME|FILE", help="an example-robot-data arm (ur5, panda, …) or a .urdf/.xml file")
@@ -534,6 +547,8 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--json", action="store_true", help="print the report as JSON")
     ro.set_defaults(func=cmd_robot)
 
+
+def _parser_bench(sub) -> None:
     b = sub.add_parser("bench", help="speed benchmarks against the numpy reference path (table + bench.json)",
                        description="Measure the compiled paths against the plain-numpy reference in the same run.")
     b.add_argument("--out", required=True, help="output directory (bench.json, bench.md, scaling.png)")
@@ -542,6 +557,22 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--workers", type=int, default=None, help="worker processes for the sweep (default: one per core)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=cmd_bench)
+
+
+#: the subcommands, in the order `adaptarm --help` lists them: each builds its own parser
+SUBCOMMANDS = (_parser_reproduce, _parser_simulate, _parser_plot, _parser_animate, _parser_schema, _parser_sweep,
+               _parser_compare, _parser_stress, _parser_tune, _parser_export, _parser_robot, _parser_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from ._version import __version__
+
+    p = argparse.ArgumentParser(prog="adaptarm", description="Adaptive neural-network control of robot manipulators in task space.",
+                                epilog=EXIT_CODES)
+    p.add_argument("--version", action="version", version=f"adaptarm {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for add in SUBCOMMANDS:
+        add(sub)
     return p
 
 

@@ -31,3 +31,22 @@ def planar3_pose_run():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+def assert_same_signals(a, b, loose=None):
+    """Every signal of two runs of one scenario on two code paths: NaN exactly where the other is NaN,
+    else within 1e-9 of the signal's own scale (x and J equal to 1e-15; over thousands of closed-loop
+    samples the paths' round-off grows to ~4e-11 of τ). ``loose`` (default: ‖C_x‖ 1e-5, cond J 1e-8)
+    for the two signals the paths compute differently: the numpy path's J̇ of a URDF arm (or a pose
+    task's rotation rows) is a central difference (~1e-6 relative in ‖C_x‖), the compiled cond J a
+    Jacobi SVD against LAPACK's (~1e-9)."""
+    loose = {"Cx_norm": 1e-5, "cond_J": 1e-8} if loose is None else loose
+    assert a.t.shape == b.t.shape
+    np.testing.assert_array_equal(a.t, b.t)
+    for k in a.signals:
+        x, y = a.signals[k], b.signals[k]
+        assert np.array_equal(np.isnan(x), np.isnan(y)), k
+        if np.any(np.isfinite(x)):
+            scale = max(1.0, float(np.nanmax(np.abs(x))))
+            tol = loose.get(k, 1e-9) * scale
+            assert np.nanmax(np.abs(x - y)) < tol, (k, np.nanmax(np.abs(x - y)))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_same_signals
 
 from adaptarm import compiled
 from adaptarm.experiments import build_scenario, parse_config, run_scenario
@@ -29,18 +30,8 @@ def ur5(**solver):
 
 
 def assert_same(a, b):
-    """Every signal of two runs: NaN where the other is NaN, else within 1e-9 of the signal's scale
-    (‖C_x‖: the Python loop's J̇ of a pose task's rotation rows is a central difference, ~1e-6; cond J
-    from LAPACK against the compiled Jacobi SVD, ~1e-9)."""
-    assert a.t.shape == b.t.shape
-    np.testing.assert_array_equal(a.t, b.t)
-    for k in a.signals:
-        x, y = a.signals[k], b.signals[k]
-        assert np.array_equal(np.isnan(x), np.isnan(y)), k
-        if np.any(np.isfinite(x)):
-            scale = max(1.0, float(np.nanmax(np.abs(x))))
-            tol = {"Cx_norm": 1e-5, "cond_J": 1e-8}.get(k, 1e-9) * scale
-            assert np.nanmax(np.abs(x - y)) < tol, (k, np.nanmax(np.abs(x - y)))
+    """Every signal of the two loops (tests/conftest.py: assert_same_signals, with its tolerances)."""
+    assert_same_signals(a, b)
 
 
 def both(d):

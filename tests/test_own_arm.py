@@ -23,6 +23,8 @@ from adaptarm.sim import ModelPlant, Plant, simulate_sampled
 
 ROOT = Path(__file__).resolve().parents[1]
 pin = pytest.importorskip("pinocchio")
+from conftest import assert_same_signals
+
 from adaptarm.robots.pinocchio_robot import PinocchioRobot  # noqa: E402
 from adaptarm.robots.registry import arm_names, example_robots  # noqa: E402
 from adaptarm.robots.urdf import lock_joints, planar_urdf, strip_meshes  # noqa: E402
@@ -243,18 +245,9 @@ def test_sampled_loop_is_the_same_on_both_code_paths(robot, analysis):
         runs[backend] = run_scenario(build_scenario(parse_config(d)))
         assert runs[backend].ok and runs[backend].info["backend"] == backend
     a, b = runs["numpy"], runs["numba"]
-    for k in a.signals:
-        x, y = a.signals[k], b.signals[k]
-        assert np.array_equal(np.isnan(x), np.isnan(y)), k
-        if np.any(np.isfinite(x)):
-            # the numpy path's C_x of a URDF arm takes J̇ from a central difference (h = 1e-6), the
-            # compiled path's J̇ is analytic (the compiled spatial chain): ~1e-6 relative in ‖C_x‖; the
-            # compiled Jacobi SVD's cond J ~1e-9 relative; every other signal is pinned at 1e-9 of its
-            # own scale (x and J equal Pinocchio's to 1e-15; over 2,000 closed-loop samples the paths'
-            # round-off grows to ~4e-11 of τ)
-            scale = max(1.0, float(np.nanmax(np.abs(x))))
-            tol = {"Cx_norm": 1e-5, "cond_J": 1e-8}.get(k, 1e-9) * scale
-            assert np.nanmax(np.abs(x - y)) < tol, (k, np.nanmax(np.abs(x - y)))
+    # the compiled spatial chain's J̇ is analytic, the numpy path's a central difference (tolerances:
+    # tests/conftest.py, assert_same_signals)
+    assert_same_signals(a, b)
     if not analysis:
         assert np.all(np.isnan(b.signals["Dx_norm"][:-1])) and np.isfinite(b.signals["Dx_norm"][-1])
         assert np.all(np.isfinite(b.signals["cond_J"]))

@@ -44,16 +44,17 @@ class ControlOutput(NamedTuple):
 
 @runtime_checkable
 class Kinematics(Protocol):
-    """An arm's task kinematics: ``n_joints`` joints, ``task_dim`` task coordinates."""
+    """The controller's view of an arm: ``n_joints``, ``task_dim``, ``x(q)`` and ``J(q)`` (also
+    ``adaptarm.Kinematics``)."""
 
     n_joints: int
     task_dim: int
 
     def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
-        """x(q), shape (task_dim,)."""
+        """Task coordinates :math:`x(q)`, shape ``(task_dim,)``."""
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
-        """J(q) = ∂x/∂q, shape (task_dim, n_joints)."""
+        """:math:`J(q) = \\partial x/\\partial q`, shape ``(task_dim, n_joints)``."""
 
 
 @runtime_checkable

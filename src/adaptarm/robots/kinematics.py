@@ -16,28 +16,14 @@ Kinematics-only constructors, for users who have no dynamic parameters:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from .._checks import finite_array
 from ..errors import ShapeError
+from ..protocols import Kinematics
 
 __all__ = ["Kinematics", "PlanarKinematics", "urdf_kinematics"]
-
-
-@runtime_checkable
-class Kinematics(Protocol):
-    """The controller's view of an arm: ``n_joints``, ``task_dim``, ``x(q)`` and ``J(q)``."""
-
-    n_joints: int
-    task_dim: int
-
-    def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
-        """Task coordinates :math:`x(q)`, shape ``(task_dim,)``."""
-
-    def jacobian(self, q: np.ndarray) -> np.ndarray:
-        """:math:`J(q) = \\partial x/\\partial q`, shape ``(task_dim, n_joints)``."""
 
 
 @dataclass(frozen=True, eq=False)

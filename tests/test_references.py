@@ -405,3 +405,19 @@ def test_a_result_keeps_what_a_file_reference_tracked(tmp_path):
     assert np.max(np.abs(back.x_d - want)) < 1e-12
     assert back.info["reference"]["type"] == "file" and back.info["reference"]["samples"] == 30
     path_figure(back)  # draws without the file
+
+
+def test_a_path_faster_than_the_robot_files_joint_speeds_is_refused_naming_the_joint():
+    pytest.importorskip("pinocchio")
+    base = {"name": "fast", "robot": {"model": "urdf", "name": "ur5", "frame": "tool0"},
+            "initial": {"q": [0.0, -1.2, 1.6, -1.97, -1.57, 0.0]},
+            "controller": {"networks": {"D": {"nodes": 2}, "C": {"nodes": 2}, "G": {"nodes": 2}}},
+            "solver": {"t_final": 1.0}}
+    slow = {"type": "spline", "origin": "start", "points": [[0, 0, 0], [0.1, 0.05, 0.0], [0, 0, 0]],
+            "times": [0.0, 0.5, 1.0]}
+    build_scenario(parse_config({**base, "reference": slow}))  # 0.2 m/s: well inside the UR5's 3.15 rad/s
+    fast = {**slow, "points": [[0, 0, 0], [0.6, 0.3, 0.0], [0, 0, 0]], "times": [0.0, 0.15, 0.3]}
+    with pytest.raises(ConfigError) as exc:
+        build_scenario(parse_config({**base, "reference": fast}))
+    msg = exc.value.message
+    assert exc.value.field == "reference" and "above its velocity limit 3.15 rad/s" in msg and "joint" in msg, msg

@@ -52,7 +52,8 @@ import numpy as np
 from .errors import ConfigError
 
 __all__ = ["Margin", "sampled_margins", "check_margins", "inverse_task_inertias", "largest_passing_gains",
-           "continuous_margins", "reference_inertias", "RK4_LIMIT", "StabilityWarning", "WARN_FRACTION"]
+           "continuous_margins", "reference_inertias", "RK4_LIMIT", "StabilityWarning", "WARN_FRACTION",
+           "ReferenceWalk", "reference_walk", "pre_run_margins"]
 
 #: A factor at or above this fraction of its limit is reported as a warning.
 WARN_FRACTION = 0.8
@@ -143,15 +144,16 @@ def _worst_damping(samples, damping) -> tuple[float, float]:
 
 
 def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: float, *,
-                    armature=None, samples: int = 50) -> list[Margin]:
-    """The margins of the module docstring for the paper's controller at control period ``h``."""
+                    armature=None, samples: int = 50, path=None) -> list[Margin]:
+    """The margins of the module docstring for the paper's controller at control period ``h``.
+    ``path``: ``(t, q)`` of the arm along the reference if already walked (:func:`adaptarm.reach.follow_reference`)."""
     from .controllers.ge1997 import RBFTaskSpaceController
     from .reach import follow_reference
 
     if not isinstance(controller, RBFTaskSpaceController):
         return []
     ctl = controller
-    ts, qs = follow_reference(plant, reference, q0, t_final, samples)
+    ts, qs = follow_reference(plant, reference, q0, t_final, samples) if path is None else path
     K, Lam = ctl.K, ctl.Lambda
     k_min = float(np.min(np.linalg.eigvalsh(0.5 * (K + K.T))))
     along = [(float(t), q, J, Dx_inv) for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs, armature))]
@@ -229,13 +231,14 @@ def largest_passing_gains(Dx_invs, h: float, *, limit: float = 2.0) -> dict:
 RK4_LIMIT = 2.785
 
 
-def reference_inertias(plant, reference, q0, t_final: float, samples: int = 50) -> list:
+def reference_inertias(plant, reference, q0, t_final: float, samples: int = 50, path=None) -> list:
     """``(t, q, J, D_x⁻¹, D)`` along the reference (joint positions by damped least squares): what the
     margins of K, Λ and the posture damping read. It depends on the robot, the start and the
-    reference only, so a sweep that varies gains computes it once (:func:`continuous_margins`)."""
+    reference only, so a sweep that varies gains computes it once (:func:`continuous_margins`).
+    ``path``: ``(t, q)`` along the reference if already walked."""
     from .reach import follow_reference
 
-    ts, qs = follow_reference(plant, reference, q0, t_final, samples)
+    ts, qs = follow_reference(plant, reference, q0, t_final, samples) if path is None else path
     out = []
     for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs)):
         out.append((float(t), q, J, Dx_inv, plant.mass_matrix(q)))
@@ -291,3 +294,62 @@ def check_margins(margins: list[Margin], h: float, policy: str = "refuse", *, st
     for note in notes:
         warnings.warn(note, StabilityWarning, stacklevel=2)
     return notes
+
+
+class ReferenceWalk:
+    """The one walk of the arm along a reference that the pre-run checks and the tuner share: ``path``
+    = (t, q) at ``samples`` points by damped least squares (:func:`adaptarm.reach.follow_reference`),
+    ``inertias`` = (t, q, J, D_x⁻¹, D) along it (:func:`reference_inertias`); each computed when first
+    asked, then kept."""
+
+    def __init__(self, plant, reference, q0, t_final: float, samples: int = 50):
+        self.plant, self.reference, self.q0, self.t_final, self.samples = plant, reference, q0, t_final, samples
+        self._path = self._inertias = None
+
+    @property
+    def path(self):
+        if self._path is None:
+            from .reach import follow_reference
+
+            self._path = follow_reference(self.plant, self.reference, self.q0, self.t_final, self.samples)
+        return self._path
+
+    @property
+    def inertias(self) -> list:
+        if self._inertias is None:
+            self._inertias = reference_inertias(self.plant, self.reference, self.q0, self.t_final, path=self.path)
+        return self._inertias
+
+
+_WALKS: dict = {}  # walks per content key (robot, start, reference content, horizon): a sweep's points share them
+
+
+def reference_walk(key: str, plant, reference, q0, t_final: float) -> ReferenceWalk:
+    """The :class:`ReferenceWalk` for ``key`` — a digest of everything the path depends on, made by the
+    caller (the scenario's :func:`~adaptarm.experiments.scenario.reference_key`) — made once per process."""
+    walk = _WALKS.get(key)
+    if walk is None:
+        if len(_WALKS) >= 64:
+            _WALKS.clear()
+        walk = _WALKS[key] = ReferenceWalk(plant, reference, q0, t_final)
+    return walk
+
+
+def pre_run_margins(plant, controller, reference, q0, qd0, t_final: float, *, mode: str, step: float,
+                    method: str = "rk4", armature=None, policy: str = "refuse", walk: ReferenceWalk | None = None) -> list:
+    """The margins a run checks before its first step, by ``policy`` (``"refuse"``, ``"warn"``, ``"off"``):
+    the sampled-data margins at the control period ``step`` in sampled mode, the RK4 step-size margins
+    at ``dt = step`` in continuous mode (``method = "rk4"``). Returns the sampled margins' descriptions
+    (recorded in the result's info)."""
+    if policy == "off":
+        return []
+    walk = walk if walk is not None else ReferenceWalk(plant, reference, q0, t_final)
+    if mode == "sampled":
+        found = sampled_margins(plant, controller, reference, q0, qd0, t_final, step, armature=armature,
+                                path=walk.path)
+        check_margins(found, step, policy)
+        return [m.describe() for m in found]
+    if method == "rk4":
+        found = continuous_margins(plant, controller, reference, q0, qd0, t_final, step, inertias=walk.inertias)
+        check_margins(found, step, policy, step="dt", kind="RK4 step-size margin")
+    return []

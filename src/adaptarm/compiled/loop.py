@@ -100,10 +100,12 @@ __all__ = ["pp_eval", "ref_eval", "measure", "saturate", "sense_and_control", "c
            "write_row", "closed_loop_rk4", "task_space_analysis", "spatial_analysis"]
 
 
-@kernel(inline="always")
+@kernel
 def pp_eval(t, knots, coef, periodic, xd, vd, ad):
     """Adds a piecewise polynomial's value and derivatives at ``t`` to ``xd, vd, ad``: the twin of
-    :func:`adaptarm.references.base.pp_evaluate` (same segment rule, same Horner order)."""
+    :func:`adaptarm.references.base.pp_evaluate` (same segment rule, same Horner order). Called, not
+    inlined: the reference is evaluated once per RK4 stage, and inlining it into every loop's stages
+    only lengthened the first compilation."""
     K = coef.shape[0]
     order = coef.shape[1]
     m = coef.shape[2]

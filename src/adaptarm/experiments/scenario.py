@@ -318,20 +318,12 @@ def _faults(cfg) -> Faults:
 _REACHED: dict = {}  # reachability verdicts already found in this process (a sweep's points share them)
 
 
-_INERTIAS: dict = {}  # the inertias along a reference, per (robot, start, reference, horizon): sweeps share them
+def scenario_walk(scn: Scenario):
+    """The scenario's :class:`~adaptarm.stability.ReferenceWalk` (keyed by :func:`reference_key`)."""
+    from ..stability import reference_walk
 
-
-def _reference_inertias_once(scn: Scenario):
-    """:func:`adaptarm.stability.reference_inertias`, remembered as the reachability verdict is."""
-    from ..stability import reference_inertias
-
-    cfg = scn.config
-    key = _reference_key(cfg, scn.reference)
-    if key not in _INERTIAS:
-        if len(_INERTIAS) >= 64:
-            _INERTIAS.clear()
-        _INERTIAS[key] = reference_inertias(scn.plant, scn.reference, scn.q0, cfg.solver.t_final)
-    return _INERTIAS[key]
+    return reference_walk(reference_key(scn.config, scn.reference), scn.plant, scn.reference, scn.q0,
+                          scn.config.solver.t_final)
 
 
 def _check_inertia(plant, q0) -> None:
@@ -349,7 +341,7 @@ def _check_inertia(plant, q0) -> None:
                           " without mass or inertia; lock those joints (robot.lock) or give the links inertias")
 
 
-def _reference_key(cfg: ScenarioConfig, reference) -> str:
+def reference_key(cfg: ScenarioConfig, reference) -> str:
     """What the robot's path along the reference depends on — robot, initial state, the reference's
     *content* (its compiled table, so a trajectory file edited between two runs is a new key) and the
     horizon — as a digest: sweep points that vary gains share it."""
@@ -369,11 +361,11 @@ def _reference_key(cfg: ScenarioConfig, reference) -> str:
 
 
 def _check_reach_once(cfg: ScenarioConfig, plant, reference, q0) -> None:
-    """:func:`adaptarm.reach.check_reachable`, remembered per :func:`_reference_key`: the verdict
+    """:func:`adaptarm.reach.check_reachable`, remembered per :func:`reference_key`: the verdict
     depends on nothing else, so sweep points that vary gains check once."""
     from ..reach import check_reachable
 
-    key = _reference_key(cfg, reference)
+    key = reference_key(cfg, reference)
     if key in _REACHED:
         if _REACHED[key] is not None:
             raise _REACHED[key]
@@ -431,41 +423,13 @@ def gym_plant(scn: Scenario):
     return build_gym_plant(scn.config.solver, scn.plant)
 
 
-def check_consistency(scn: Scenario, mj, *, count: int = 6, seed: int = 0) -> dict:
-    """The robot model against the MuJoCo plant before a run: at the start and ``count − 1``
-    configurations near it (±0.3 rad, inside the limits), the displacement of the task frame from the
-    start and the position rows of J, model against plant. A gap above ``solver.consistency_tolerance``
-    is a one-line :class:`ConfigError` naming the worst configuration and the gap; returns the gaps."""
-    s, model = scn.config.solver, scn.plant
-    frame = mj.find_frame([s.frame, getattr(model, "frame", None), "payload", "tip", "fingertip", "ee",
-                           "end_effector"])
-    if frame is None:
-        raise ConfigError("solver.frame", "the MuJoCo model has no site or body named like the robot's task frame:"
-                          " name it in solver.frame (or set solver.consistency_check = \"off\")")
-    pd = model.position_dims
-    rows = min(pd, 3)
-    lo, hi = joint_limits(model)
-    rng = np.random.default_rng(seed)
-    q0 = np.asarray(scn.q0, dtype=float)
-    qs = [q0] + [np.clip(q0 + rng.uniform(-0.3, 0.3, q0.size), lo, hi) for _ in range(count - 1)]
-    x0m = model.forward_kinematics(q0)[:rows]
-    x0p = mj.frame_kinematics(q0, frame)[0][:rows]
-    worst = (0.0, 0.0, q0)
-    for q in qs:
-        xm, Jm = model.forward_kinematics(q)[:rows], model.jacobian(q)[:rows]
-        xp, Jp = mj.frame_kinematics(q, frame)
-        gx = float(np.max(np.abs((xm - x0m) - (xp[:rows] - x0p))))
-        gj = float(np.max(np.abs(Jm - Jp[:rows])))
-        if max(gx, gj) > max(worst[0], worst[1]):
-            worst = (gx, gj, q)
-    gx, gj, q = worst
-    if max(gx, gj) > s.consistency_tolerance:
-        raise ConfigError("solver.consistency_check", f"the robot model and the MuJoCo plant disagree: at q ="
-                          f" {np.round(q, 3).tolist()} the task frame's displacement differs by {gx:.3g} m and J by"
-                          f" {gj:.3g} m/rad (plant frame {frame[2]!r}; tolerance {s.consistency_tolerance:g}): fix the"
-                          " robot model, name the plant's frame in solver.frame, or set solver.consistency_check ="
-                          " \"off\"")
-    return {"frame": frame[2], "gap_x": gx, "gap_J": gj, "configurations": len(qs)}
+def check_consistency(scn: Scenario, plant, *, count: int = 6, seed: int = 0) -> dict:
+    """The robot model against a plant with its own task frame (:func:`adaptarm.sim.kinds.compare_model`)."""
+    from ..sim.kinds import compare_model
+
+    s = scn.config.solver
+    return compare_model(scn.plant, plant, scn.q0, frame=s.frame, tolerance=s.consistency_tolerance, count=count,
+                         seed=seed)
 
 
 def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
@@ -476,48 +440,35 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
     return res
 
 
-def _pre_run_checks(scn: Scenario, plant, mode: str, h: float) -> dict:
-    """The checks a run makes once, before its first step, from what the plant kind declares: the
-    sampled-data margins at the control period (with the plant's armature where it has one) or
-    the RK4 step-size margins, and the robot model against a plant with its own task frame."""
-    from ..sim.kinds import plant_kind
-
-    s = scn.config.solver
-    kind = plant_kind(s.plant)
-    info = {}
-    if mode == "sampled" and s.stability_check != "off":
-        from ..stability import check_margins, sampled_margins
-
-        found = sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, h,
-                                armature=s.armature if kind.armature else None)
-        check_margins(found, h, s.stability_check)
-        if found:
-            info["stability"] = [m.describe() for m in found]
-    elif mode == "continuous" and s.method == "rk4" and s.stability_check != "off":
-        from ..stability import check_margins, continuous_margins
-
-        found = continuous_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, s.dt,
-                                   inertias=_reference_inertias_once(scn))
-        check_margins(found, s.dt, s.stability_check, step="dt", kind="RK4 step-size margin")
-    if kind.compares_model and s.consistency_check == "on":
-        info["consistency"] = check_consistency(scn, plant)
-    return info
-
-
 def _run(scn: Scenario, progress=None) -> SimulationResult:
     """Build the plant its kind declares, check once, simulate (:func:`adaptarm.sim.simulate`).
 
     ``solver.mode`` picks the paper's continuous co-simulation or the sampled-data loop; a plant
     kind that advances itself (MuJoCo, Gymnasium) runs sampled only (:func:`adaptarm.sim.kinds.run_mode`).
     """
-    from ..sim.kinds import close_plant, control_period, plant_kind, run_mode
+    from ..sim.kinds import close_plant, compare_model, control_period, plant_kind, run_mode
+    from ..stability import pre_run_margins, reference_walk
 
     s = scn.config.solver
+    key = reference_key(scn.config, scn.reference)  # what the walk along the reference depends on
+    kind = plant_kind(s.plant)
     mode = run_mode(s)
-    plant = plant_kind(s.plant).build(s, scn.plant, scn.config.robot.path) if mode == "sampled" else scn.plant
+    plant = kind.build(s, scn.plant, scn.config.robot.path) if mode == "sampled" else scn.plant
     try:
         h = control_period(s, plant)
-        info = _pre_run_checks(scn, plant, mode, h)
+        # checked once, before the first step, from what the plant kind declares: the margins on the one
+        # walk along the reference (sampled at the control period with the plant's armature where it has
+        # one, or RK4's step-size margins), then the robot model against a plant with its own task frame
+        info = {}
+        walk = reference_walk(key, scn.plant, scn.reference, scn.q0, s.t_final)
+        found = pre_run_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, s.t_final, mode=mode,
+                                step=h if mode == "sampled" else s.dt, method=s.method,
+                                armature=s.armature if kind.armature else None, policy=s.stability_check, walk=walk)
+        if found:
+            info["stability"] = found
+        if kind.compares_model and s.consistency_check == "on":
+            info["consistency"] = compare_model(scn.plant, plant, scn.q0, frame=s.frame,
+                                                tolerance=s.consistency_tolerance)
         res = simulate(
             plant, scn.controller, scn.reference, q0=scn.q0, qd0=scn.qd0, t_final=s.t_final, dt=s.dt,
             method=s.method, mode=mode, control_dt=h, analysis_model=scn.plant, events=scn.events,

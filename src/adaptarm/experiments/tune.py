@@ -136,14 +136,14 @@ def default_K_ranges(scn, k: int) -> dict:
     :math:`\lambda_{\max}(AK) \le K_p\lambda_{\max}(A_{pp}) + K_o\lambda_{\max}(A_{oo})`, so each group
     gets half of :data:`K_MARGIN_FRACTION` × 2/h: :math:`K_g \le 0.9/(h\max_t\lambda_{\max}(A_{gg}))`,
     down to a thousandth of that. Continuous mode: the default ranges."""
-    from ..reach import follow_reference
     from ..stability import inverse_task_inertias
+    from .scenario import scenario_walk
 
     s = scn.config.solver
     if run_mode(s) != "sampled":
         return {}
     plant, m = scn.plant, scn.plant.task_dim
-    _, qs = follow_reference(plant, scn.reference, scn.q0, s.t_final, 50)
+    _, qs = scenario_walk(scn).path
     worst = {"position": 0.0, "orientation": 0.0}
     for _, A in inverse_task_inertias(plant, qs, s.armature if plant_kind(s.plant).armature else None):
         for g, sl in (("position", slice(0, k)), ("orientation", slice(k, m))):

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from ..errors import ConfigError
 
-__all__ = ["PlantKind", "register_plant_kind", "plant_kind", "plant_kinds", "run_mode", "control_period",
+__all__ = ["PlantKind", "register_plant_kind", "plant_kind", "plant_kinds", "run_mode", "control_period", "compare_model",
            "check_step", "close_plant"]
 
 
@@ -97,3 +97,42 @@ def close_plant(plant) -> None:
     close = getattr(plant, "close", None)
     if callable(close):
         close()
+
+
+def compare_model(model, plant, q0, *, frame=None, tolerance: float = 1e-3, count: int = 6, seed: int = 0) -> dict:
+    """The robot model against a plant with its own task frame (``find_frame``, ``frame_kinematics``:
+    MuJoCo, Gymnasium) before a run: at the start and ``count − 1`` configurations near it (±0.3 rad,
+    inside the limits), the displacement of the task frame from the start and the position rows of J,
+    model against plant — displacements, so a base offset between the two is no gap. A gap above
+    ``tolerance`` (``solver.consistency_tolerance``) is a one-line :class:`ConfigError` naming the
+    worst configuration and the gap; returns the gaps."""
+    import numpy as np
+
+    found = plant.find_frame([frame, getattr(model, "frame", None), "payload", "tip", "fingertip", "ee",
+                              "end_effector"])
+    if found is None:
+        raise ConfigError("solver.frame", "the plant's model has no site or body named like the robot's task frame:"
+                          " name it in solver.frame (or set solver.consistency_check = \"off\")")
+    rows = min(model.position_dims, 3)
+    n = model.n_joints
+    lo, hi = model.joint_limits() if hasattr(model, "joint_limits") else (np.full(n, -np.inf), np.full(n, np.inf))
+    rng = np.random.default_rng(seed)
+    q0 = np.asarray(q0, dtype=float)
+    qs = [q0] + [np.clip(q0 + rng.uniform(-0.3, 0.3, q0.size), lo, hi) for _ in range(count - 1)]
+    x0m = model.forward_kinematics(q0)[:rows]
+    x0p = plant.frame_kinematics(q0, found)[0][:rows]
+    worst = (0.0, 0.0, q0)
+    for q in qs:
+        xm, Jm = model.forward_kinematics(q)[:rows], model.jacobian(q)[:rows]
+        xp, Jp = plant.frame_kinematics(q, found)
+        gx = float(np.max(np.abs((xm - x0m) - (xp[:rows] - x0p))))
+        gj = float(np.max(np.abs(Jm - Jp[:rows])))
+        if max(gx, gj) > max(worst[0], worst[1]):
+            worst = (gx, gj, q)
+    gx, gj, q = worst
+    if max(gx, gj) > tolerance:
+        raise ConfigError("solver.consistency_check", f"the robot model and the MuJoCo plant disagree: at q ="
+                          f" {np.round(q, 3).tolist()} the task frame's displacement differs by {gx:.3g} m and J by"
+                          f" {gj:.3g} m/rad (plant frame {found[2]!r}; tolerance {tolerance:g}): fix the robot model,"
+                          " name the plant's frame in solver.frame, or set solver.consistency_check = \"off\"")
+    return {"frame": found[2], "gap_x": gx, "gap_J": gj, "configurations": len(qs)}

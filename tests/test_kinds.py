@@ -93,3 +93,11 @@ def test_a_reference_kind_from_outside_the_package_plugs_in(monkeypatch):
     assert ref.compiled_form() is None  # no compiled form declared: the numpy path, and the loop says why
     with pytest.raises(ValueError, match="registered twice"):
         reference_kind("test_ramp")(build_ramp)
+
+
+def test_the_kernels_codes_are_the_compiled_layers_own_tables_covering_every_controller_choice():
+    from adaptarm.compiled import spec
+    from adaptarm.controllers.ge1997 import SATURATION, SWITCHING
+
+    assert set(spec.SWITCHING_CODES) == set(SWITCHING) and set(spec.SATURATION_CODES) == set(SATURATION)
+    assert sorted(spec.SWITCHING_CODES.values()) == [0, 1, 2] and spec.SATURATION_CODES["none"] == spec.SAT_NONE == 0

@@ -29,7 +29,8 @@ COMPILED = ROOT / "src" / "adaptarm" / "compiled"
 #: the modules that hold kernels (kernels.py only re-exports them)
 KERNEL_FILES = [COMPILED / f"{m}.py" for m in ("chain_planar", "chain_spatial", "law", "linalg", "loop", "loop_sampled")]
 TESTS = ["tests/test_compiled.py", "tests/test_reference_run.py", "tests/test_study.py", "tests/test_realtime.py",
-         "tests/test_redundant.py", "tests/test_arena.py", "tests/test_lean_mujoco.py", "tests/test_chain_spatial.py"]
+         "tests/test_redundant.py", "tests/test_arena.py", "tests/test_lean_mujoco.py", "tests/test_chain_spatial.py",
+         "tests/test_references.py"]
 
 # (name, text in the kernel modules, replacement): each text must occur exactly once among them all
 MUTANTS = [
@@ -70,6 +71,9 @@ MUTANTS = [
     ("condition number: no rotation", "                rotated = True\n", "                rotated = False\n                continue\n"),
     ("null-space term not projected (N^T dropped)", "            s -= J[i, jj] * sig[SIG_NSC, i]",
      "            s -= 0.0 * J[i, jj] * sig[SIG_NSC, i]"),
+    ("piecewise-polynomial reference: ẍ_d's falling factorial off by one",
+     "a = (order - 1) * (order - 2) * coef[lo, 0, j]", "a = (order - 1) * (order - 1) * coef[lo, 0, j]"),
+    ("sines reference: ẋ_d without its ω", "vd[i] += amp * w * c", "vd[i] += amp * c"),
     ("redundant analysis: J̄ = D⁻¹Jᵀ(JD⁻¹Jᵀ) (Λ⁻¹ for Λ)", "    matmul(Y, Lam, pm[M_JI, :n, :m], False)",
      "    matmul(Y, A, pm[M_JI, :n, :m], False)"),
 ]

@@ -48,6 +48,9 @@ from .spec import (
     MAT_K,
     MAT_KINV,
     MAT_LAMBDA,
+    SAT_AUGMENTED,
+    SAT_CONDITIONAL,
+    SAT_NONE,
     SIG_DEL,
     SIG_DF,
     SIG_E,
@@ -65,6 +68,8 @@ from .spec import (
     SIG_XRD,
     SIG_XRDD,
     SIG_Z,
+    SWITCH_SAT,
+    SWITCH_SIGN,
 )
 
 __all__ = ["gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "null_space_torque",
@@ -221,7 +226,7 @@ def law_signals(q, qd, xd, vd, ad, w, wbase, ctl, cw):
         sig[SIG_XRD, i] = s1  # (5.2)
         sig[SIG_XRDD, i] = s2
         sig[SIG_R, i] = s1 - sig[SIG_XDOT, i]  # (5.3)
-    if ipar[IP_SATURATION] == 2 and ipar[IP_ADAPT] != 0:  # the laws' error: the augmented r − ε (ε after the weights)
+    if ipar[IP_SATURATION] == SAT_AUGMENTED and ipar[IP_ADAPT] != 0:  # the laws' error: the augmented r − ε (ε after the weights)
         ue = uint64(wbase) + stored_weights(ctl)
         for i in range(m):
             sig[SIG_RL, i] = sig[SIG_R, i] - w[ue + uint64(i)]
@@ -252,9 +257,9 @@ def law_output(q, qd, ctl, cw):
             s += H[0, i, jj] * sig[SIG_XRDD, jj] + H[1, i, jj] * sig[SIG_XRD, jj] + mats[MAT_K, i, jj] * sig[SIG_R, jj]
         if ks != 0.0:
             ri = sig[SIG_R, i]
-            if switching == 0:
+            if switching == SWITCH_SIGN:
                 s += ks * (1.0 if ri > 0 else (-1.0 if ri < 0 else 0.0))
-            elif switching == 1:
+            elif switching == SWITCH_SAT:
                 v = ri / phi_bl
                 s += ks * (1.0 if v > 1.0 else (-1.0 if v < -1.0 else v))
             else:
@@ -291,7 +296,7 @@ def adaptation_post(w, wbase, ctl, cw, dw, dbase):
         for i in range(uint64(0), nw):
             dw[ud + i] = 0.0
         return
-    if ipar[IP_SATURATION] != 0:
+    if ipar[IP_SATURATION] != SAT_NONE:
         saturation_aware(ctl, cw, w, uw, nw, dw, ud)
     rn = r_norm(ctl, cw)
     if fpar[FP_DEAD_ZONE] > 0.0 and rn < fpar[FP_DEAD_ZONE]:  # dead zone on ‖r‖
@@ -371,7 +376,7 @@ def realtime_core(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
     """One sample given x and J in ``cw``: τ in ``cw.sig[SIG_TAU]`` and ``w_out = w_in + dt·ẇ``; in one pass
     over the weights (:func:`gl_euler`) where the controller allows it, else the law then the update."""
     ipar, fpar = ctl.ipar, ctl.fpar
-    if ipar[IP_BLOCK_GAIN] != 0 and ipar[IP_SATURATION] == 0 and not fpar[FP_RADIUS] > 0.0:
+    if ipar[IP_BLOCK_GAIN] != 0 and ipar[IP_SATURATION] == SAT_NONE and not fpar[FP_RADIUS] > 0.0:
         law_signals(q, qd, xd, vd, ad, w_in, 0, ctl, cw)
         rn = r_norm(ctl, cw)
         adapt = ipar[IP_ADAPT] != 0 and not (fpar[FP_DEAD_ZONE] > 0.0 and rn < fpar[FP_DEAD_ZONE])
@@ -451,7 +456,7 @@ def saturation_aware(ctl, cw, w, uw, nw, dw, ud):
         d = t - tm if t > tm else (t + tm if t < -tm else 0.0)
         sig[SIG_DEL, i] = d
         any_sat |= d != 0.0
-    if sat_mode == 1:
+    if sat_mode == SAT_CONDITIONAL:
         if not any_sat:
             return
         for e in range(blk.shape[0]):

@@ -80,6 +80,13 @@ IPAR = ("adapt", "kpose", "switching", "n", "m", "uD0", "uD1", "uC0", "uC1", "uG
 (IP_ADAPT, IP_KPOSE, IP_SWITCHING, IP_N, IP_M, IP_UD0, IP_UD1, IP_UC0, IP_UC1, IP_UG0, IP_UG1, IP_SATURATION,
  IP_NW, IP_NULL, IP_BLOCK_GAIN) = range(15)
 
+#: the kernels' codes for ``ipar[IP_SWITCHING]`` and ``ipar[IP_SATURATION]``: the compiled layer's own
+#: tables (a controller maps its names to them, :func:`adaptarm.controllers.packed.pack_controller`)
+SWITCH_SIGN, SWITCH_SAT, SWITCH_TANH = range(3)
+SWITCHING_CODES = {"sign": SWITCH_SIGN, "sat": SWITCH_SAT, "tanh": SWITCH_TANH}
+SAT_NONE, SAT_CONDITIONAL, SAT_AUGMENTED = range(3)
+SATURATION_CODES = {"none": SAT_NONE, "conditional": SAT_CONDITIONAL, "augmented": SAT_AUGMENTED}
+
 #: ``Controller.fpar`` scalars: k_s, boundary layer φ, σ- and ν (e-) modification, projection radius
 #: (0: off), dead zone δ, augmentation bandwidth λ_a; the link lengths follow, then the torque limits
 FPAR = ("ks", "phi", "sigma", "nu", "radius", "dead_zone", "aug_bandwidth")

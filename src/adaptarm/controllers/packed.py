@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..compiled import spec
-from .ge1997 import SATURATION, SWITCHING, RBFTaskSpaceController
+from .ge1997 import RBFTaskSpaceController
 
 __all__ = ["pack_controller", "collapse_weights", "controller_work"]
 
@@ -45,9 +45,9 @@ def pack_controller(ctl: RBFTaskSpaceController):
     gain = np.ascontiguousarray(np.stack([g, np.ones_like(g)]))  # gains; multiplicity 1: every weight stored
     mats = np.ascontiguousarray(np.stack([ctl.K, ctl.Lambda, ctl.K_inv]))
     uD0, uD1, uC0, uC1, uG0, uG1 = ranges
-    ipar = spec.pack_ipar(adapt=int(ctl.adapt), kpose=int(bool(kin["pose"])), switching=SWITCHING.index(ctl.switching),
+    ipar = spec.pack_ipar(adapt=int(ctl.adapt), kpose=int(bool(kin["pose"])), switching=spec.SWITCHING_CODES[ctl.switching],
                           n=n, m=m, uD0=uD0, uD1=uD1, uC0=uC0, uC1=uC1, uG0=uG0, uG1=uG1,
-                          saturation=SATURATION.index(ctl.saturation), nw=ctl.n_weights,
+                          saturation=spec.SATURATION_CODES[ctl.saturation], nw=ctl.n_weights,
                           null=_null_code(ctl.null_space), block_gain=0)
     ns = ctl.null_space
     null = None if ns is None else (ns.posture, ns.stiffness, ns.damping, ns.constant_weight_inverse)

@@ -195,7 +195,7 @@ def torque_limits(cfg: ScenarioConfig, plant: RobotModel):
     elif cfg.faults.tau_max is not None:
         lim, field = cfg.faults.tau_max, "faults.tau_max"
     elif plant_kind(cfg.solver.plant).actuator_limits:
-        lim = plant_kind(cfg.solver.plant).build(cfg.solver, plant, cfg.robot.path).torque_limits
+        lim = plant_kind(cfg.solver.plant).build(cfg.solver, plant, getattr(cfg.robot, "path", None)).torque_limits
         field = "controller.tau_limits"
         if lim is None or not np.all(np.isfinite(lim)):
             raise ConfigError("controller.tau_limits", f"saturation = {c.saturation!r}: the {cfg.solver.plant} plant's"
@@ -413,7 +413,7 @@ def mujoco_plant(scn: Scenario):
     """The MuJoCo plant of a built scenario (:func:`adaptarm.sim.mujoco_plant.build_mujoco_plant`)."""
     from ..sim.mujoco_plant import build_mujoco_plant
 
-    return build_mujoco_plant(scn.config.solver, scn.plant, robot_path=scn.config.robot.path)
+    return build_mujoco_plant(scn.config.solver, scn.plant, robot_path=getattr(scn.config.robot, "path", None))
 
 
 def gym_plant(scn: Scenario):
@@ -453,7 +453,7 @@ def _run(scn: Scenario, progress=None) -> SimulationResult:
     key = reference_key(scn.config, scn.reference)  # what the walk along the reference depends on
     kind = plant_kind(s.plant)
     mode = run_mode(s)
-    plant = kind.build(s, scn.plant, scn.config.robot.path) if mode == "sampled" else scn.plant
+    plant = kind.build(s, scn.plant, getattr(scn.config.robot, "path", None)) if mode == "sampled" else scn.plant
     try:
         h = control_period(s, plant)
         # checked once, before the first step, from what the plant kind declares: the margins on the one

@@ -101,3 +101,11 @@ def test_the_kernels_codes_are_the_compiled_layers_own_tables_covering_every_con
 
     assert set(spec.SWITCHING_CODES) == set(SWITCHING) and set(spec.SATURATION_CODES) == set(SATURATION)
     assert sorted(spec.SWITCHING_CODES.values()) == [0, 1, 2] and spec.SATURATION_CODES["none"] == spec.SAT_NONE == 0
+
+
+def test_every_plant_builder_takes_the_declared_arguments():
+    import inspect
+
+    for tag in plant_kinds():
+        params = list(inspect.signature(plant_kind(tag).build).parameters)
+        assert params[:3] == ["solver", "model", "robot_path"], (tag, params)

@@ -194,9 +194,10 @@ class GymPlant:
             raise EnvTerminated(f"the environment terminated the episode after {self.steps} steps")
 
 
-def build_gym_plant(solver, model) -> GymPlant:
+def build_gym_plant(solver, model, robot_path=None) -> GymPlant:
     """``solver.plant = "gym"``: the environment ``solver.env`` (with ``env_kwargs``, an episode long
-    enough for ``t_final``) as the plant, driving the robot's joints."""
+    enough for ``t_final``) as the plant, driving the robot's joints (``robot_path`` is unused: the
+    environment brings its own model)."""
     env = make_env(solver.env, solver.env_kwargs, solver.t_final)
     joints = getattr(model, "joint_names", None)
     try:

@@ -291,9 +291,9 @@ class SplineConfig(_ReferenceBase):
 
     type: Literal["spline"]
     """Selects this reference: the quintic spline through the waypoints (C², at rest at its ends and holds)."""
-    points: Annotated[list[list[float]], Field(min_length=1, max_length=100_000)]
+    points: Annotated[list[list[float]], Field(min_length=1, max_length=10_000)]
     """[m, rad] The waypoints, each in task coordinates (a pose task: position, then the rotation vector relative to the start rotation; with quaternions: positions only)."""
-    times: Annotated[list[NonNegativeFloat], Field(min_length=1, max_length=100_001)] | None = None
+    times: Annotated[list[NonNegativeFloat], Field(min_length=1, max_length=10_001)] | None = None
     """[s] Arrival time at each waypoint, strictly increasing (periodic: one more, the return to the first); unset: from duration or the limits."""
     hold: list[NonNegativeFloat] | None = None
     """[s] Time to stay at each waypoint on arrival (one per waypoint, 0 = pass through)."""

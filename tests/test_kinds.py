@@ -109,3 +109,22 @@ def test_every_plant_builder_takes_the_declared_arguments():
     for tag in plant_kinds():
         params = list(inspect.signature(plant_kind(tag).build).parameters)
         assert params[:3] == ["solver", "model", "robot_path"], (tag, params)
+
+
+def test_the_sampled_loops_choice_is_one_function_and_its_fallback_is_stated():
+    from adaptarm.compiled.select import choose_sampled_loop
+    from adaptarm.experiments import build_scenario as build
+    from adaptarm.experiments import run_scenario
+
+    d = {"name": "s", "robot": {"model": "ge1997_two_link"}, "initial": {"x": [1.0, 1.0]},
+         "reference": {"type": "setpoint", "target": "start"},
+         "controller": {"networks": {"D": {"nodes": 2}, "C": {"nodes": 2}, "G": {"nodes": 2}}},
+         "solver": {"mode": "sampled", "t_final": 0.05}}
+    res = run_scenario(build(parse_config(d)))
+    assert res.info["loop"] == "python" and "has no compiled stepping" in res.info["loop_note"]
+
+    class Stepping:
+        compiled_io = object()
+
+    why = choose_sampled_loop(Stepping(), None, None, None)
+    assert why.backend == "numpy" and why.reason == "the controller's step runs no compiled spatial chain"

@@ -13,7 +13,9 @@ and none decides again. It reads capabilities, never types:
 
 The whole-loop path (``loop=`` given: the continuous RK4 co-simulation) needs all of them; the
 controller-only path (``loop=None``: the sampled loop and the real-time step) needs the
-controller alone, with any kinematics.
+controller alone, with any kinematics. Whether the sampled loop then runs whole periods in one
+kernel (MuJoCo's ``mj_step`` inside it) is :func:`choose_sampled_loop`, with its reason recorded in
+the result (``info["loop"]``, ``info["loop_note"]``).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from typing import NamedTuple
 from ..errors import ConfigError, MissingExtraError
 from . import available, fallback
 
-__all__ = ["BACKENDS", "Choice", "LoopNeeds", "choose_backend", "enforce"]
+__all__ = ["BACKENDS", "Choice", "LoopNeeds", "choose_backend", "choose_sampled_loop", "enforce"]
 
 BACKENDS = ("auto", "numpy", "numba")
 
@@ -108,6 +110,35 @@ def choose_backend(requested: str, controller, loop: LoopNeeds | None = None) ->
         return Choice("numpy", "")
     why = _obstacle(controller, loop)
     return Choice("numba", "") if not why else Choice("numpy", why)
+
+
+def choose_sampled_loop(plant, step_parts, model, reference, ideal_weights=None) -> Choice:
+    """Whether the sampled loop runs whole periods in one kernel (:mod:`adaptarm.compiled.loop_sampled`),
+    for a run whose controller step is already compiled: ``Choice("numba", "")``, or ``"numpy"`` (the
+    periods in Python, each one compiled controller step) with the reason in one line — what
+    ``info["loop_note"]`` records. It needs a plant that steps itself in compiled code (MuJoCo's
+    ``compiled_io``), the controller's step on a compiled spatial chain (``step_parts``), an analysis
+    model that is one too with the same task, a reference with a compiled form, and no ideal weights."""
+    from .chain_spatial import from_pinocchio
+
+    if getattr(plant, "compiled_io", None) is None:
+        return Choice("numpy", f"plant {type(plant).__name__} has no compiled stepping (MuJoCo's mj_step)")
+    if step_parts is None:
+        return Choice("numpy", "the controller's step runs no compiled spatial chain")
+    if ideal_weights is not None:
+        return Choice("numpy", "recording V with ideal weights runs in Python")
+    if model is None:
+        return Choice("numpy", "no analysis model of the plant")
+    ach, why = from_pinocchio(model)
+    if ach is None:
+        return Choice("numpy", f"the analysis model has no compiled spatial chain ({why})" if why else
+                      "the analysis model has no compiled spatial chain")
+    if ach.fpar[1] != step_parts[2].fpar[1]:
+        return Choice("numpy", "the analysis model's task differs from the controller's")
+    form = getattr(reference, "compiled_form", None)
+    if form is None or form() is None:
+        return Choice("numpy", f"reference {type(reference).__name__} has no compiled form")
+    return Choice("numba", "")
 
 
 def enforce(requested: str, choice: Choice, *, field: str = "solver.backend") -> Choice:

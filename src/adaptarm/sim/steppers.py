@@ -337,6 +337,7 @@ class ZOH:
             self.apply_event(None, e)
         self.saturated = 0
         self.lean = None
+        self.loop_note = ""
 
     def start(self, ctx, q0, qd0) -> None:
         self.n = ctx.n
@@ -354,20 +355,17 @@ class ZOH:
         ideal weights are recorded (V); else ``None`` and the periods run in Python."""
         from ..compiled import chain_spatial, kernels, note_compile
         from ..compiled.loop_sampled import sampled_mujoco
+        from ..compiled.select import choose_sampled_loop
         from ..taskspace import DEFAULT_MAX_COND
         from .compiled_loop import loop_work
 
         p, parts = self.p, self.stepper.compiled_parts
-        io = getattr(p.plant, "compiled_io", None)
-        if io is None or parts is None or self.model is None or p.ideal_weights is not None:
+        choice = choose_sampled_loop(p.plant, parts, self.model, p.reference, p.ideal_weights)
+        if choice.backend != "numba":
+            self.loop_note = choice.reason
             return None
-        ach, _ = chain_spatial.from_pinocchio(self.model)
-        if ach is None or ach.fpar[1] != parts[2].fpar[1]:
-            return None
-        try:
-            ref = kernels.Reference(*p.reference.compiled_form())
-        except AttributeError:  # a reference without a compiled form
-            return None
+        io = p.plant.compiled_io
+        ref = kernels.Reference(*p.reference.compiled_form())
         n, m = ctx.n, self.stepper.m
         cols = signals.columns(n, m, compiled=True)
         lw = loop_work(n, m, cols, (1, 1))
@@ -375,7 +373,8 @@ class ZOH:
         budget = self.lean_budget or max(200, self.steps // 10)  # samples per call: Ctrl-C and progress between calls
         try:
             mj = io(self.dt)
-        except (OSError, RuntimeError):  # libmujoco's symbols cannot be loaded: the periods run in Python
+        except (OSError, RuntimeError) as exc:  # libmujoco's symbols cannot be loaded: the periods run in Python
+            self.loop_note = f"libmujoco's symbols cannot be loaded for compiled code ({type(exc).__name__})"
             return None
         note_compile(sampled_mujoco)
         return _Lean(io=mj, parts=parts, ref=ref, nz=nz, lw=lw, cols=cols, budget=budget,
@@ -486,6 +485,8 @@ class ZOH:
                                             self.p.reference.dim))}
         if self.stepper is not None and self.stepper.fallback_reason:
             out["backend_note"] = self.stepper.fallback_reason
+        if self.lean is None and self.loop_note:
+            out["loop_note"] = self.loop_note
         if hasattr(plant, "physics_dt"):
             out["physics_dt"] = float(plant.physics_dt)
         limits = np.asarray(self.tau_max, dtype=float) if self.p.faults.tau_max is not None else None

@@ -128,3 +128,12 @@ def test_the_sampled_loops_choice_is_one_function_and_its_fallback_is_stated():
 
     why = choose_sampled_loop(Stepping(), None, None, None)
     assert why.backend == "numpy" and why.reason == "the controller's step runs no compiled spatial chain"
+
+
+def test_registered_controller_kinds_are_the_configs_tags():
+    from adaptarm.controllers.kinds import controller_kind_of, controller_kinds
+
+    union = [get_args(a)[0] for a in get_args(ScenarioConfig.model_fields["controller"].annotation)]
+    tags = {get_args(c.model_fields["type"].annotation)[0] for c in union}
+    assert tags == set(controller_kinds())
+    assert controller_kind_of("slotine_li").square_only and not controller_kind_of("ge1997").square_only

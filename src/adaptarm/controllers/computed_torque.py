@@ -28,6 +28,7 @@ from ..errors import SingularityError
 from ..protocols import ControlOutput
 from ..taskspace import DEFAULT_MAX_COND
 from .common import check_null_space, nan_matrix, task_shape
+from .kinds import controller_kind
 
 __all__ = ["ComputedTorque"]
 
@@ -76,3 +77,11 @@ class ComputedTorque:
 
     def describe(self):
         return {"type": "computed_torque", "Kp": self.Kp.tolist(), "Kd": self.Kd.tolist()}
+
+
+@controller_kind("computed_torque")
+def build_computed_torque(c, ctx):
+    """Computed torque on the robot model with ``model_payload`` (its kinematics the controller's own
+    when ``controller.kinematics_lengths`` changes them)."""
+    model = (ctx.kinematics if ctx.own_lengths else ctx.plant).with_payload(c.model_payload)
+    return ComputedTorque(model, Kp=c.Kp, Kd=c.Kd, null_space=ctx.null_space)

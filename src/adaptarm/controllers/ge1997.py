@@ -85,6 +85,7 @@ from ..protocols import ControlOutput
 from ..rbf import ElementwiseRBF
 from .common import check_null_space, task_shape, tracking_signals
 from .gains import as_row_gains
+from .kinds import controller_kind
 
 __all__ = ["RBFTaskSpaceController", "ControlOutput", "SWITCHING", "SATURATION"]
 
@@ -391,3 +392,21 @@ class RBFTaskSpaceController:
             "networks": {"D": self.D_net.describe(), "C": self.C_net.describe(), "G": self.G_net.describe()},
             "n_weights": self.n_weights,
         }
+
+
+@controller_kind("ge1997")
+def build_ge1997(c, ctx):
+    """The paper's controller from its config table: networks D, C, G of ``controller.networks``
+    (inputs q, [q; q̇], q), the gains and the robust and saturation-aware laws."""
+    kin = ctx.kinematics
+    n, m = int(kin.n_joints), int(kin.task_dim)
+    D = ctx.network("D", m, m, n)
+    C = ctx.network("C", m, m, 2 * n)
+    G = ctx.network("G", m, 1, n)
+    return RBFTaskSpaceController(
+        kin, D, C, G, K=c.K, Lambda=c.Lambda, ks=c.ks, switching=c.switching, boundary_layer=c.boundary_layer,
+        Gamma=c.Gamma, Q=c.Q, N=c.N, adapt=c.adapt, sigma_mod=c.sigma_mod, e_mod=c.e_mod,
+        projection_radius=c.projection_radius, dead_zone=c.dead_zone, saturation=c.saturation,
+        tau_limits=ctx.torque_limits() if c.saturation != "none" else None,
+        augmentation_bandwidth=c.augmentation_bandwidth, null_space=ctx.null_space,
+    )

@@ -25,6 +25,7 @@ from ..limits import MAX_NODES
 from ..protocols import ControlOutput
 from ..rbf import GaussianRBF, lhs_centres
 from .common import check_null_space, gains, nan_matrix, null_torque, task_shape, tracking_signals
+from .kinds import controller_kind
 
 __all__ = ["LewisNN"]
 
@@ -73,3 +74,9 @@ class LewisNN:
     def describe(self):
         return {"type": "lewis_nn", "K": self.K.tolist(), "Lambda": self.Lambda.tolist(), "nodes": self.L - 1,
                 "F": self.F, "kappa": self.kappa}
+
+
+@controller_kind("lewis_nn")
+def build_lewis_nn(c, ctx):
+    return LewisNN(ctx.kinematics, K=c.K, Lambda=c.Lambda, nodes=c.nodes, sigma2=c.sigma2, F=c.F, kappa=c.kappa,
+                   seed=c.seed, ranges=c.ranges, null_space=ctx.null_space)

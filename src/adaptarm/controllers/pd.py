@@ -11,6 +11,7 @@ import numpy as np
 
 from ..protocols import ControlOutput
 from .common import check_null_space, gains, nan_matrix, null_torque, task_shape, tracking_signals
+from .kinds import controller_kind
 
 __all__ = ["TaskSpacePD"]
 
@@ -38,3 +39,8 @@ class TaskSpacePD:
     def describe(self):
         return {"type": "pd", "K": self.K.tolist(), "Lambda": self.Lambda.tolist(),
                 "null_space": None if self.null_space is None else self.null_space.describe()}
+
+
+@controller_kind("pd")
+def build_pd(c, ctx):
+    return TaskSpacePD(ctx.kinematics, K=c.K, Lambda=c.Lambda, null_space=ctx.null_space)

@@ -31,6 +31,7 @@ from ..errors import ConfigError, SingularityError
 from ..protocols import ControlOutput
 from ..taskspace import DEFAULT_MAX_COND
 from .common import gains, nan_matrix, tracking_signals
+from .kinds import controller_kind
 
 __all__ = ["SlotineLi2Link", "regressor_2link"]
 
@@ -80,3 +81,8 @@ class SlotineLi2Link:
 
     def describe(self):
         return {"type": "slotine_li", "K": self.K.tolist(), "Lambda": self.Lambda.tolist(), "Gamma": self.Gamma.tolist()}
+
+
+@controller_kind("slotine_li", square_only="slotine_li has the 2-link arm's regressor only")
+def build_slotine_li(c, ctx):
+    return SlotineLi2Link(ctx.kinematics, K=c.K, Lambda=c.Lambda, Gamma=c.Gamma, initial_params=c.initial_params)

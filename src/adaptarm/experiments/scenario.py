@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controllers import ComputedTorque, LewisNN, NullSpace, RBFTaskSpaceController, SlotineLi2Link, TaskSpacePD
+from ..controllers import NullSpace
 from ..errors import ConfigError, ShapeError
 from ..rbf import make_network
 from ..references import Reference, ReferenceContext, build_reference
@@ -266,36 +266,22 @@ def build_null_space(cfg: ScenarioConfig, plant: RobotModel, kin, q0):
 def build_controller(cfg: ScenarioConfig, plant: RobotModel, q0=None):
     """The scenario's controller, of any ``controller.type`` (``q0``: the start, the default posture
     of a redundant arm's null-space term)."""
+    from ..controllers.kinds import ControllerContext, build_controller_kind, controller_kind_of
+
     c = cfg.controller
     n, m = plant.n_joints, plant.task_dim
     kin = _kinematics(cfg, plant)
-    if m < n and c.type == "slotine_li":
-        raise ConfigError("controller.type", "slotine_li has the 2-link arm's regressor only")
+    kind = controller_kind_of(c.type)
+    if m < n and kind.square_only:
+        raise ConfigError("controller.type", kind.square_only)
     ns = build_null_space(cfg, plant, kin, np.zeros(n) if q0 is None else q0) if m < n else None
+    networks = getattr(c, "networks", None)
+    ctx = ControllerContext(
+        kinematics=kin, plant=plant, null_space=ns,
+        network=lambda name, rows, cols, dim: _network(getattr(networks, name), name, rows, cols, dim, n),
+        torque_limits=lambda: torque_limits(cfg, plant), own_lengths=c.kinematics_lengths is not None)
     try:
-        if c.type == "ge1997":
-            nets = c.networks
-            D = _network(nets.D, "D", m, m, n, n)
-            C = _network(nets.C, "C", m, m, 2 * n, n)
-            G = _network(nets.G, "G", m, 1, n, n)
-            return RBFTaskSpaceController(
-                kin, D, C, G, K=c.K, Lambda=c.Lambda, ks=c.ks, switching=c.switching,
-                boundary_layer=c.boundary_layer, Gamma=c.Gamma, Q=c.Q, N=c.N, adapt=c.adapt,
-                sigma_mod=c.sigma_mod, e_mod=c.e_mod, projection_radius=c.projection_radius, dead_zone=c.dead_zone,
-                saturation=c.saturation, tau_limits=torque_limits(cfg, plant) if c.saturation != "none" else None,
-                augmentation_bandwidth=c.augmentation_bandwidth, null_space=ns,
-            )
-        if c.type == "pd":
-            return TaskSpacePD(kin, K=c.K, Lambda=c.Lambda, null_space=ns)
-        if c.type == "computed_torque":
-            model = plant.with_payload(c.model_payload)
-            if c.kinematics_lengths is not None:
-                model = _kinematics(cfg, plant).with_payload(c.model_payload)
-            return ComputedTorque(model, Kp=c.Kp, Kd=c.Kd, null_space=ns)
-        if c.type == "slotine_li":
-            return SlotineLi2Link(kin, K=c.K, Lambda=c.Lambda, Gamma=c.Gamma, initial_params=c.initial_params)
-        return LewisNN(kin, K=c.K, Lambda=c.Lambda, nodes=c.nodes, sigma2=c.sigma2, F=c.F, kappa=c.kappa, seed=c.seed,
-                       ranges=c.ranges, null_space=ns)
+        return build_controller_kind(c, ctx)
     except ShapeError as exc:
         raise ConfigError("controller", str(exc)) from None
 

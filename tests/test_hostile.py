@@ -218,6 +218,12 @@ def test_a_storage_password_is_never_printed(tmp_path):
                           "--storage", "mysql://alice:S3cretPW@127.0.0.1:1/db"], capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 2 and "S3cretPW" not in out.stderr + out.stdout and "alice:***@" in out.stderr, out.stderr
+    # the password as a query parameter (libpq's form) is as secret
+    out = subprocess.run([sys.executable, "-m", "adaptarm", "tune", str(ROOT / "configs" / "ur10_circle.toml"),
+                          "--trials", "1", "--out", str(tmp_path / "out2"),
+                          "--storage", "postgresql://alice@127.0.0.1:1/db?password=S3cretPW"], capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 2 and "S3cretPW" not in out.stderr + out.stdout and "password=***" in out.stderr, out.stderr
 
 
 def test_an_unrelated_sqlite_file_in_out_is_not_given_optuna_tables(tmp_path):
@@ -583,11 +589,21 @@ def test_storage_urls_are_redacted_in_every_shape():
                        ("postgresql://alice:S3cret@/studies", "postgresql://alice:***@/studies"),
                        ("mysql://bob:pw@h:3306/s", "mysql://bob:***@h:3306/s"),
                        ("sqlite:///tmp/tune.db", "sqlite:///tmp/tune.db"),
-                       ("http://[::1", "<unparsable URL>")]:
+                       ("http://[::1", "<unparsable URL>"),
+                       ("postgresql://alice@127.0.0.1:1/db?password=S3cretPW",
+                        "postgresql://alice@127.0.0.1:1/db?password=***"),
+                       ("postgresql://h/db?sslmode=require&sslkey=/k/secret.key&PWD=x%20y",
+                        "postgresql://h/db?sslmode=require&sslkey=***&PWD=***"),
+                       ("postgresql://a:S3cret@[::1]:5432/d?application_name=tune",
+                        "postgresql://a:***@[::1]:5432/d?application_name=tune")]:
         assert redact_url(url) == shown
     assert _redacted("login S3cret failed for S3cret", "postgresql://a:S3cret@h/d") == "login *** failed for ***"
     assert _redacted("no password here", "sqlite:///tmp/tune.db") == "no password here"
     assert _redacted("as typed: http://[::1", "http://[::1") == "as typed: http://[::1"
+    # a password in the query string, and a percent-encoded one, are redacted in a driver's message too
+    assert _redacted("auth failed (password=S3cretPW)", "postgresql://a@h/d?password=S3cretPW") == \
+        "auth failed (password=***)"
+    assert _redacted("bad key /k/my key", "postgresql://h/d?sslkey=/k/my%20key") == "bad key ***"
 
 
 def test_only_another_programs_sqlite_file_is_called_foreign(tmp_path):

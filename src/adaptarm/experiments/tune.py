@@ -264,21 +264,51 @@ class _Runner:
         return parts["objective"]
 
 
+#: query parameters of a storage URL whose values are secrets (passwords, keys, tokens): shown as ``***``
+SECRET_QUERY_KEYS = frozenset({"password", "passwd", "pwd", "pass", "sslpassword", "sslkey", "sslcert", "sslrootcert",
+                               "sslcrl", "token", "access_token", "auth_token", "secret", "api_key", "apikey", "key"})
+
+
+def _query_secrets(query: str) -> list[str]:
+    """The values of the secret parameters of a URL's query string, raw and percent-decoded."""
+    from urllib.parse import unquote_plus
+
+    out = []
+    for item in query.split("&"):
+        key, eq, value = item.partition("=")
+        if eq and value and unquote_plus(key).strip().lower() in SECRET_QUERY_KEYS:
+            out += [value, unquote_plus(value)]
+    return out
+
+
 def redact_url(url: str) -> str:
-    """``url`` with its password replaced by ``***`` (``postgresql://alice:***@host/db``): what every
-    message and log shows of a storage URL."""
-    from urllib.parse import urlsplit, urlunsplit
+    """``url`` with its password replaced by ``***`` (``postgresql://alice:***@host/db``), and the values
+    of secret query parameters too (``?password=***``, ``&sslkey=***``; :data:`SECRET_QUERY_KEYS`):
+    what every message and log shows of a storage URL."""
+    from urllib.parse import unquote_plus, urlsplit, urlunsplit
 
     try:
         parts = urlsplit(url)
+        password, port = parts.password, parts.port
     except ValueError:
         return "<unparsable URL>"
-    if parts.password is None:
-        return url
-    user = parts.username or ""
-    host = parts.hostname or ""
-    port = f":{parts.port}" if parts.port else ""
-    return urlunsplit(parts._replace(netloc=f"{user}:***@{host}{port}"))
+    out = url
+    if password is not None:
+        user = parts.username or ""
+        host = parts.hostname or ""
+        if ":" in host:  # an IPv6 literal keeps its brackets
+            host = f"[{host}]"
+        out = urlunsplit(parts._replace(netloc=f"{user}:***@{host}{f':{port}' if port else ''}"))
+    if parts.query:
+        items = []
+        for item in parts.query.split("&"):
+            key, eq, value = item.partition("=")
+            secret = eq and value and unquote_plus(key).strip().lower() in SECRET_QUERY_KEYS
+            items.append(f"{key}=***" if secret else item)
+        query = "&".join(items)
+        if query != parts.query:  # the rest of the URL as written (urlunsplit would drop an empty "//")
+            out = out.replace("?" + parts.query, "?" + query, 1)
+    return out
 
 
 class StorageURL:
@@ -305,14 +335,20 @@ class StorageURL:
 
 
 def _redacted(text: str, url: str) -> str:
-    """``text`` with the URL's password (wherever it appears, e.g. in a driver's error) as ``***``."""
-    from urllib.parse import urlsplit
+    """``text`` with the URL's secrets — its password and the values of secret query parameters —
+    as ``***`` wherever they appear (e.g. in a driver's error)."""
+    from urllib.parse import unquote, urlsplit
 
     try:
-        pw = urlsplit(url).password
+        parts = urlsplit(url)
+        secrets = [parts.password] if parts.password else []
+        secrets += [unquote(parts.password)] if parts.password else []
+        secrets += _query_secrets(parts.query)
     except ValueError:
-        pw = None
-    return text.replace(pw, "***") if pw else text
+        secrets = []
+    for secret in sorted(set(secrets), key=len, reverse=True):  # the longest first: no secret left in pieces
+        text = text.replace(secret, "***")
+    return text
 
 
 #: tables of Optuna's RDB storage (any one of them marks a study, also one left half-made by a kill)

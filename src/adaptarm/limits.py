@@ -16,8 +16,7 @@ limit                  value       what it bounds
 ``MAX_CONFIG_BYTES``   1 MiB       size of a TOML config, sweep or comparison file
 ``MAX_TOML_DEPTH``     32          nesting of tables and arrays in such a file
 ``MAX_NAME_CHARS``     128         a scenario, sweep, comparison or controller name
-``MAX_TRAJ_BYTES``     64 MiB      a trajectory file (``reference.type = "file"``),
-``MAX_TRAJ_SAMPLES``   1e6         and its samples
+``MAX_TRAJECTORY_*``   64 MiB/1e6  a trajectory file (``reference.type = "file"``): bytes, samples
 =====================  ==========  ==============================================================
 """
 
@@ -38,8 +37,8 @@ MAX_RUNS = 1_000_000
 MAX_CONFIG_BYTES = 2**20
 MAX_TOML_DEPTH = 32
 MAX_NAME_CHARS = 128
-MAX_TRAJ_BYTES = MAX_TRAJECTORY_BYTES = 64 * 2**20
-MAX_TRAJ_SAMPLES = MAX_TRAJECTORY_SAMPLES = 1_000_000
+MAX_TRAJECTORY_BYTES = 64 * 2**20
+MAX_TRAJECTORY_SAMPLES = 1_000_000
 
 # bytes per recorded sample: the numeric columns (from the signal table) plus a margin of about
 # 112 bytes per signal for the numpy path's per-sample work

@@ -409,15 +409,6 @@ def gym_plant(scn: Scenario):
     return build_gym_plant(scn.config.solver, scn.plant)
 
 
-def check_consistency(scn: Scenario, plant, *, count: int = 6, seed: int = 0) -> dict:
-    """The robot model against a plant with its own task frame (:func:`adaptarm.sim.kinds.compare_model`)."""
-    from ..sim.kinds import compare_model
-
-    s = scn.config.solver
-    return compare_model(scn.plant, plant, scn.q0, frame=s.frame, tolerance=s.consistency_tolerance, count=count,
-                         seed=seed)
-
-
 def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
     """:func:`_run` with the reference's description (kind, waypoints, …) in ``info["reference"]``,
     so a saved result redraws what it tracked without the files it came from."""

@@ -36,11 +36,11 @@ def rng():
 def assert_same_signals(a, b, loose=None):
     """Every signal of two runs of one scenario on two code paths: NaN exactly where the other is NaN,
     else within 1e-9 of the signal's own scale (x and J equal to 1e-15; over thousands of closed-loop
-    samples the paths' round-off grows to ~4e-11 of τ). ``loose`` (default: ‖C_x‖ 1e-5, cond J 1e-8)
-    for the two signals the paths compute differently: the numpy path's J̇ of a URDF arm (or a pose
-    task's rotation rows) is a central difference (~1e-6 relative in ‖C_x‖), the compiled cond J a
+    samples the paths' round-off grows to ~4e-11 of τ). ``loose`` (default: ‖C_x‖ and ‖Ĉ_x − C_x‖ 1e-5,
+    cond J 1e-8) for the signals the paths compute differently: the numpy path's J̇ of a URDF arm (or a pose
+    task's rotation rows) is a central difference (~1e-6 relative in C_x), the compiled cond J a
     Jacobi SVD against LAPACK's (~1e-9)."""
-    loose = {"Cx_norm": 1e-5, "cond_J": 1e-8} if loose is None else loose
+    loose = {"Cx_norm": 1e-5, "Cx_err": 1e-5, "cond_J": 1e-8} if loose is None else loose
     assert a.t.shape == b.t.shape
     np.testing.assert_array_equal(a.t, b.t)
     for k in a.signals:

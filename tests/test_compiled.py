@@ -8,7 +8,7 @@ the paper's 10 s study every recorded signal agrees to 1e-9 (observed: ~1e-13).
 import numpy as np
 import pytest
 
-from adaptarm import compiled
+from adaptarm import compiled, signals
 from adaptarm.controllers import RBFTaskSpaceController
 from adaptarm.errors import ConfigError
 from adaptarm.experiments import build_scenario, ge1997_config
@@ -52,7 +52,7 @@ def test_paper_study_identical_on_both_paths(case):
     assert a.events == b.events
 
 
-ANALYSIS = ("Dx_norm", "Cx_norm", "Gx_norm", "Gx", "V_r")
+ANALYSIS = tuple(s.name for s in signals.TABLE if s.when == "analysis")
 
 
 def test_recording_without_the_analysis_leaves_everything_else_and_every_metric_unchanged():

@@ -55,6 +55,9 @@ TABLE: tuple[Signal, ...] = (
     Signal("weight_norm", "1", "-", "Euclidean norm of the controller's weight vector"),
     Signal("payload", "1", "kg", "payload mass carried by the plant"),
     Signal("cond_J", "1", "-", "condition number of the plant's Jacobian"),
+    Signal("Dx_err", "1", "kg", "learned-model error ‖D̂_x − D_x‖_F at the current state (D_x symmetrised)", "analysis"),
+    Signal("Cx_err", "1", "kg/s", "learned-model error ‖Ĉ_x − C_x‖_F at the current state", "analysis"),
+    Signal("Gx_err", "1", "N", "learned-model error ‖Ĝ_x − G_x‖ at the current state", "analysis"),
     Signal("V", "1", "J", "full Lyapunov function (5.9) when ideal weights are given, else NaN", "ideal"),
 )
 

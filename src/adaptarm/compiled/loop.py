@@ -55,13 +55,16 @@ from .spec import (
     PP_POSE,
     PP_STATE_BOUND,
     REC_COND,
+    REC_CXE,
     REC_CXHN,
     REC_CXN,
+    REC_DXE,
     REC_DXHN,
     REC_DXN,
     REC_E,
     REC_FX,
     REC_GX,
+    REC_GXE,
     REC_GXH,
     REC_GXHN,
     REC_GXN,
@@ -387,15 +390,18 @@ def record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis):
     cond, nD, nC, nG, vr = task_space_analysis(Jp, Jd, D, C, pw[W_G, :n], sig[SIG_R, :m], pm, max_cond, analysis,
                                                rec[s, gx0: gx0 + m])
     ww = weighted_square_sum(gain[1], y, 2 * n, ipar[IP_NW])  # the weights, not ε; each as often as it stands for
-    write_row(s, t, q, qd, tau, x, Jp, R3, sig, H, cond, nD, nC, nG, vr, math.sqrt(ww), payload[ep], rec, col)
+    write_row(s, t, q, qd, tau, x, Jp, R3, sig, H, cond, nD, nC, nG, vr, math.sqrt(ww), payload[ep], rec, col,
+              pm[M_DX, :m, :m], pm[M_CX, :m, :m])
 
 
 @kernel(inline="always")
-def write_row(s, t, q, qd, tau, x, J, R3, sig, H, cond, nD, nC, nG, vr, wn, payload, rec, col):
+def write_row(s, t, q, qd, tau, x, J, R3, sig, H, cond, nD, nC, nG, vr, wn, payload, rec, col, Dx, Cx):
     """One recorded sample into row ``s`` of ``rec`` at the columns ``col`` gives (both compiled loops):
     the true q, q̇, the applied τ, x and ẋ = J q̇ of the plant, the reference (``R3``), the controller's
     F_x, r, e, Ĝ_x and the norms of D̂_x, Ĉ_x, Ĝ_x (``sig``, ``H``), the plant's analysis (cond J, ‖D_x‖,
-    ‖C_x‖, ‖G_x‖, V_r; G_x itself is written by the analysis), ‖ŵ‖ and the payload."""
+    ‖C_x‖, ‖G_x‖, V_r; G_x itself is written by the analysis), ‖ŵ‖ and the payload, and the learned
+    model's errors ‖D̂_x − D_x‖, ‖Ĉ_x − C_x‖, ‖Ĝ_x − G_x‖ against the analysis' ``Dx``, ``Cx`` (read only
+    when the analysis succeeded, ``nD`` finite; NaN otherwise)."""
     n = q.size
     m = x.size
     rec[s, col[REC_T]] = t
@@ -433,6 +439,24 @@ def write_row(s, t, q, qd, tau, x, J, R3, sig, H, cond, nD, nC, nG, vr, wn, payl
     rec[s, col[REC_WN]] = wn
     rec[s, col[REC_PAYLOAD]] = payload
     rec[s, col[REC_COND]] = cond
+    eD = np.nan
+    eC = np.nan
+    eG = np.nan
+    if math.isfinite(nD):
+        eD = 0.0
+        eC = 0.0
+        eG = 0.0
+        for i in range(m):
+            eG += (H[2, i, 0] - rec[s, col[REC_GX] + i]) ** 2
+            for jj in range(m):
+                eD += (H[0, i, jj] - 0.5 * (Dx[i, jj] + Dx[jj, i])) ** 2
+                eC += (H[1, i, jj] - Cx[i, jj]) ** 2
+        eD = math.sqrt(eD)
+        eC = math.sqrt(eC)
+        eG = math.sqrt(eG)
+    rec[s, col[REC_DXE]] = eD
+    rec[s, col[REC_CXE]] = eC
+    rec[s, col[REC_GXE]] = eG
 
 
 @kernel(inline="always")

@@ -35,6 +35,8 @@ from .spec import (
     IP_M,
     IP_N,
     IP_NW,
+    M_CX,
+    M_DX,
     M_J,
     REC_GX,
     SC_PARITY,
@@ -136,7 +138,7 @@ def sampled_mujoco(k0, k1, dt, record_every, analysis, mj, tau_max, state_bound,
                              rec[s, gx0: gx0 + m], stats)
             wn = math.sqrt(weighted_square_sum(ctl.gain[1], w, 0, ctl.ipar[IP_NW]))
             write_row(s, t, q, qd, tau, x, J, R3, sig, cw.H, stats[0], stats[1], stats[2], stats[3], stats[4], wn, payload,
-                      rec, col)
+                      rec, col, pm[M_DX, :m, :m], pm[M_CX, :m, :m])
             cur[SC_ROWS] = s + 1
         cur[SC_PARITY] = 1 - p
     cur[SC_SAMPLE] = k1

@@ -127,9 +127,11 @@ SC_SAMPLE, SC_PARITY, SC_ROWS, SC_SATURATED = range(4)
 
 #: the recorded signals the compiled recorder writes (``LoopWork.col`` holds their columns)
 REC = ("t", "q", "qd", "tau", "x", "xdot", "x_d", "xdot_d", "Fx", "r", "e", "Gx_hat", "Gx", "Dx_norm", "Dx_hat_norm",
-       "Cx_norm", "Cx_hat_norm", "Gx_norm", "Gx_hat_norm", "V_r", "weight_norm", "payload", "cond_J")
+       "Cx_norm", "Cx_hat_norm", "Gx_norm", "Gx_hat_norm", "V_r", "weight_norm", "payload", "cond_J",
+       "Dx_err", "Cx_err", "Gx_err")
 (REC_T, REC_Q, REC_QD, REC_TAU, REC_X, REC_XDOT, REC_XD, REC_XDOTD, REC_FX, REC_R, REC_E, REC_GXH, REC_GX, REC_DXN,
- REC_DXHN, REC_CXN, REC_CXHN, REC_GXN, REC_GXHN, REC_VR, REC_WN, REC_PAYLOAD, REC_COND) = range(23)
+ REC_DXHN, REC_CXN, REC_CXHN, REC_GXN, REC_GXHN, REC_VR, REC_WN, REC_PAYLOAD, REC_COND,
+ REC_DXE, REC_CXE, REC_GXE) = range(26)
 
 
 def _pack(names: tuple, values: dict, dtype) -> np.ndarray:

@@ -74,12 +74,17 @@ class Recorder:
             if full:
                 S["Dx_norm"][i], S["Cx_norm"][i], S["Gx_norm"][i], V_r = A[1], A[2], A[3], A[4]
                 S["Gx"][i] = A[5:]
+                if Gh is not None and math.isfinite(A[1]):
+                    Dx, Cx = self.compiled_analysis.matrices()
+                    self._model_errors(i, out, Dx, Cx, A[5:])
         elif model is not None and full:
             ts = task_space_dynamics(model, q, qd, on_singular="nan")
             S["Gx"][i] = ts.Gx
             S["Dx_norm"][i], S["Cx_norm"][i], S["Gx_norm"][i] = _norm(ts.Dx), _norm(ts.Cx), _norm(ts.Gx)
             V_r = 0.5 * float(r @ ts.Dx @ r)
             S["cond_J"][i] = ts.cond
+            if Gh is not None:
+                self._model_errors(i, out, ts.Dx, ts.Cx, ts.Gx)
         else:
             S["cond_J"][i] = self.cond(J)
         S["V_r"][i] = V_r
@@ -88,6 +93,14 @@ class Recorder:
         S["weight_norm"][i] = _norm(w[: self.n_weights])
         S["payload"][i] = payload
         self.i = i + 1
+
+    def _model_errors(self, i, out, Dx, Cx, Gx) -> None:
+        """The learned model's errors at sample ``i``: ‖D̂_x − D_x‖_F (D_x symmetrised, as its norm),
+        ‖Ĉ_x − C_x‖_F, ‖Ĝ_x − G_x‖ (NaN where the analysis is, at a singular J)."""
+        S = self.sig
+        S["Dx_err"][i] = _norm(out.Dx_hat - 0.5 * (Dx + Dx.T))
+        S["Cx_err"][i] = _norm(out.Cx_hat - Cx)
+        S["Gx_err"][i] = _norm(out.Gx_hat - Gx)
 
     def extend(self, block, cols: dict) -> None:
         """Append the rows of a compiled recording matrix (``cols`` from :func:`adaptarm.signals.columns` with
@@ -136,3 +149,10 @@ class CompiledAnalysis:
                                  np.ascontiguousarray(r, float), bool(full), self.max_cond, self.chw, self.pw, self.pm,
                                  self.dD, self.x, self.J, A[5:], A[:5])
         return self.x.copy(), self.J.copy(), A
+
+    def matrices(self):
+        """The plant's D_x and C_x of the last call (valid when its ‖D_x‖ is finite)."""
+        from ..compiled.spec import M_CX, M_DX
+
+        m = self.x.size
+        return self.pm[M_DX, :m, :m].copy(), self.pm[M_CX, :m, :m].copy()

@@ -77,3 +77,56 @@ def test_tracking_error_converges(exact_setup):
     assert err[res.t >= 15.0].max() < 0.05 * err[0]
     dissipated = np.trapezoid(4.0 * np.sum(res.r**2, axis=1), res.t)
     assert dissipated <= res.V[0] * (1 + 1e-6)
+
+
+# ---------------------------------------------------------------- composite learning
+KAPPA = 0.5
+
+
+@pytest.fixture(scope="module")
+def composite_setup():
+    """The exact setup of :func:`exact_setup` with composite learning: the networks represent the plant
+    exactly and the arm starts at rest, so the prediction error is ε_k = w̃_kᵀφ_f,k and
+    V̇ = −rᵀKr − κ‖ε‖² (docs/controllers.md, "Composite learning")."""
+    rng = np.random.default_rng(7)
+    eta_basis = GaussianRBF(lattice_centres([[-1, 1], [-1, 1]], 3), 0.8)
+    beta_star = rng.normal(scale=3.0, size=(2, eta_basis.size))
+    plant = CartesianPointMass(mass=MASS, dim=2, force_field=lambda q: beta_star @ eta_basis(q))
+    d_basis = GaussianRBF(random_centres(4, [[-1, 1], [-1, 1]], seed=1), 1.0, bias=True)
+    c_basis = GaussianRBF(random_centres(5, [[-1, 1]] * 4, seed=2), 2.0)
+    nets = (ElementwiseRBF([[d_basis, d_basis], [d_basis, d_basis]]), ElementwiseRBF([[c_basis, c_basis], [c_basis, c_basis]]),
+            ElementwiseRBF([[eta_basis], [eta_basis]]))
+    theta = np.zeros(nets[0].size)
+    for k in range(2):
+        theta[nets[0].layout.block_slice(k, k).stop - 1] = MASS
+    w_star = np.concatenate([theta, np.zeros(nets[1].size), beta_star.ravel()])
+    ref = Circle(center=(0.2, -0.1), radius=0.3, omega=2.0)
+    ctl = RBFTaskSpaceController(plant, *nets, K=4.0, Lambda=3.0, ks=0.0, Gamma=0.5, Q=0.3, N=2.0,
+                                 learning="composite", composite_gain=KAPPA, filter_bandwidth=8.0)
+    return simulate(plant, ctl, ref, q0=[0.6, 0.4], t_final=8.0, dt=1e-3, ideal_weights=w_star)
+
+
+def test_composite_lyapunov_identity_holds(composite_setup):
+    """V(t) + ∫rᵀKr + κ∫‖ε‖² = V(0) to the trapezoid's accuracy (1e-5 of V(0), as above), and V falls."""
+    res = composite_setup
+    assert res.ok
+    eps = res.prediction_error
+    assert np.all(np.isfinite(eps)) and np.max(np.abs(eps)) > 1e-2  # the extra term is at work
+    dissipated = cumulative_trapezoid(4.0 * np.sum(res.r**2, axis=1) + KAPPA * np.sum(eps**2, axis=1), res.t, initial=0.0)
+    V0 = res.V[0]
+    assert np.max(np.abs(res.V + dissipated - V0)) < 1e-5 * V0
+    assert np.all(np.diff(res.V) < 1e-9 * V0)
+    # without the κ‖ε‖² term the balance is off by far more than the tolerance
+    only_r = cumulative_trapezoid(4.0 * np.sum(res.r**2, axis=1), res.t, initial=0.0)
+    assert np.max(np.abs(res.V + only_r - V0)) > 1e-2 * V0
+
+
+def test_composite_prediction_error_decays(composite_setup, exact_setup):
+    """ε ∈ L2 (the identity bounds κ∫‖ε‖² by V(0)), and it decays: its rms over the last 2 s is below a
+    fifth of the first second's (measured 2.12 → 0.28 N). The gradient law records no ε (NaN)."""
+    res = composite_setup
+    e2 = np.sum(res.prediction_error**2, axis=1)
+    rms = lambda a, b: np.sqrt(np.mean(e2[(res.t >= a) & (res.t < b)]))
+    assert rms(6.0, 8.0) < 0.2 * rms(0.0, 1.0)
+    assert KAPPA * np.trapezoid(e2, res.t) <= res.V[0]
+    assert np.all(np.isnan(exact_setup.prediction_error))

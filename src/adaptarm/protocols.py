@@ -40,6 +40,7 @@ class ControlOutput(NamedTuple):
     Dx_hat: np.ndarray
     Cx_hat: np.ndarray
     Gx_hat: np.ndarray
+    prediction_error: np.ndarray | None = None  # composite learning's ε (m,), None without it
 
 
 @runtime_checkable

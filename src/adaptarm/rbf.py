@@ -251,6 +251,29 @@ class ElementwiseRBF:
         out[self._bias_idx] = 1.0
         return out
 
+    def evaluate_rate(self, y, ydot):
+        r"""``(a, ȧ)``: the flat basis GL matrix at ``y`` and its time derivative along ``ẏ``,
+        :math:`\dot a_i = -2 a_i (y-\mu_i)^T\dot y/\sigma_i^2` for each Gaussian (0 for a bias node).
+        Used by composite learning's filtered regressor (no acceleration is measured)."""
+        y = np.asarray(y, dtype=float)
+        ydot = np.asarray(ydot, dtype=float)
+        if self.shared:
+            b = self._basis
+            diff = y - b.centres
+            g = np.exp(-np.einsum("ij,ij->i", diff, diff) * b.inv_sigma2)
+            gd = -2.0 * g * (diff @ ydot) * b.inv_sigma2
+            if b.bias:
+                g, gd = np.append(g, 1.0), np.append(gd, 0.0)
+            return np.tile(g, self._n_elements), np.tile(gd, self._n_elements)
+        out = np.empty(self.layout.total)
+        rate = np.zeros(self.layout.total)
+        diff = y - self._centres
+        g = np.exp(-np.einsum("ij,ij->i", diff, diff) * self._inv_s2)
+        out[self._gauss_idx] = g
+        rate[self._gauss_idx] = -2.0 * g * (diff @ ydot) * self._inv_s2
+        out[self._bias_idx] = 1.0
+        return out, rate
+
     def node_table(self):
         """Distinct Gaussian nodes and, per element block, where its basis values come from.
 

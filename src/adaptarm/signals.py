@@ -13,7 +13,9 @@ Shapes are symbolic: ``"n"`` a vector over the joints, ``"m"`` a vector over the
 * ``"analysis"`` — the plant's own task-space quantities (D_x, C_x, G_x, eq. 4.3–4.5, and V_r):
   every sample with ``record_analysis = true``, else at the final sample only (NaN before it);
 * ``"ideal"`` — only when the plant's ideal network weights are given (the full Lyapunov function
-  (5.9)); NaN otherwise, and never on the compiled path.
+  (5.9)); NaN otherwise, and never on the compiled path;
+* ``"composite"`` — only with composite learning (its prediction error), which runs on the numpy path;
+  NaN otherwise.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ class Signal(NamedTuple):
     shape: str  # "n", "m" or "1"
     unit: str
     description: str
-    when: str = "always"  # "always", "analysis" or "ideal"
+    when: str = "always"  # "always", "analysis", "ideal" or "composite"
 
 
 #: The recorded signals, in the order of the compiled recorder's columns (after the time ``t``).
@@ -59,7 +61,11 @@ TABLE: tuple[Signal, ...] = (
     Signal("Cx_err", "1", "kg/s", "learned-model error ‖Ĉ_x − C_x‖_F at the current state", "analysis"),
     Signal("Gx_err", "1", "N", "learned-model error ‖Ĝ_x − G_x‖ at the current state", "analysis"),
     Signal("V", "1", "J", "full Lyapunov function (5.9) when ideal weights are given, else NaN", "ideal"),
+    Signal("prediction_error", "m", "N (N·m)", "composite learning's prediction error ε = H[F_x] − ŵᵀφ_f", "composite"),
 )
+
+#: the ``when`` kinds the compiled recorder never writes (their columns are left out of its matrix)
+NOT_COMPILED = ("ideal", "composite")
 
 #: ``{name: description}`` of every signal (the documentation of :class:`~adaptarm.results.SimulationResult`).
 SIGNALS: dict[str, str] = {s.name: s.description for s in TABLE}
@@ -89,13 +95,13 @@ def sample_width(n: int, m: int) -> int:
 def columns(n: int, m: int, *, compiled: bool = False) -> dict[str, tuple[int, int]]:
     """``{name: (first column, width)}`` of a recording matrix whose column 0 is the time.
 
-    ``compiled=True`` leaves out the ``"ideal"`` signals, which the compiled recorder never
+    ``compiled=True`` leaves out the ``"ideal"`` and ``"composite"`` signals, which the compiled recorder never
     writes; the kernels read these offsets by the named indices of :mod:`adaptarm.compiled.spec`.
     """
     out = {"t": (0, 1)}
     c = 1
     for s in TABLE:
-        if compiled and s.when == "ideal":
+        if compiled and s.when in NOT_COMPILED:
             continue
         w = width(s, n, m)
         out[s.name] = (c, w)

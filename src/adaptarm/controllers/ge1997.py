@@ -68,6 +68,33 @@ row's adaptation moves :math:`F_{x,k}` in the direction of :math:`r_k`: with (5.
   so the part of the error that the missing torque causes is not learned as model error.
   :math:`\epsilon` is controller state, after the weights: ``[θ̂ | α̂ | β̂ | ε]``.
 
+Composite learning (``learning = "composite"``): the laws above drive only the tracking error, so
+on a path that is not persistently exciting D̂_x and Ĉ_x need not approach D_x, C_x. Composite
+adaptation adds the *prediction error* of the learned model on filtered signals (Slotine & Li,
+"Composite adaptive control of robot manipulators", *Automatica* 25(4), 1989; with neural networks,
+Pan & Yu, "Composite learning robot control with guaranteed parameter convergence", *Automatica* 89,
+2018). With the first-order filter :math:`H(s) = \lambda_f/(s + \lambda_f)` (zero initial state)
+the task-space model :math:`F_{x,k} = \sum_j\theta_{kj}^T\xi_{kj}\ddot x_j +
+\sum_j\alpha_{kj}^T\zeta_{kj}\dot x_j + \beta_k^T\eta_k` is linear in the weights, and its filtered
+form needs no acceleration: :math:`H[\xi\ddot x_j] = \lambda_f(\xi\dot x_j - H[\xi\dot x_j]) -
+H[\dot\xi\dot x_j]` with :math:`\dot\xi` the basis' rate along :math:`\dot q` (exact when the
+arm starts at rest; otherwise up to a transient :math:`\lambda_f\xi(q_0)\dot x_j(0)e^{-\lambda_f t}`).
+Row k's filtered regressor is :math:`\phi_{f,k} = [H[\xi_{kj}\ddot x_j];\ H[\zeta_{kj}\dot x_j];\
+H[\eta_k]]`, its prediction error :math:`\epsilon_k = H[F_{x,k}] - \hat w_k^T\phi_{f,k}`, and the
+update of row k's weights becomes
+
+.. math:: \dot{\hat w}_k = \Gamma_k\,(\phi_k\, r_k + \kappa\,\phi_{f,k}\,\epsilon_k)
+
+(:math:`\Gamma_k` the row's gains Γ, Q, N; :math:`\kappa` ``composite_gain``). In (5.9)'s V the extra
+term is :math:`-\kappa\sum_k \tilde w_k^T\phi_{f,k}\epsilon_k = -\kappa\|\epsilon\|^2` when the
+networks represent the arm exactly (then :math:`\epsilon_k = \tilde w_k^T\phi_{f,k}`), so
+:math:`\dot V = -r^TKr - k_s r^Ts(r) - \kappa\|\epsilon\|^2` and ŵ → w* when
+:math:`\phi_f` is persistently exciting. F_x is the force the arm receives only for a square arm
+without actuator saturation, so composite learning refuses a redundant arm and the
+saturation-aware laws; σ-/e-modification and projection act on the combined update, and the dead
+zone stops both terms. The filters are controller state after the weights:
+``[θ̂ | α̂ | β̂ | H[ξẋ] | H[ξ̇ẋ] | H[ζẋ] | H[η] | H[F_x]]``.
+
 The controller knows only the arm's kinematics (``kinematics.forward_kinematics`` and
 ``kinematics.jacobian``); it never sees :math:`D, C, G`. Its state is the flat weight
 vector ``[θ̂ | α̂ | β̂]``; :meth:`output` and :meth:`state_derivative` are pure functions
@@ -87,10 +114,11 @@ from .common import check_null_space, task_shape, tracking_signals
 from .gains import as_row_gains
 from .kinds import controller_kind
 
-__all__ = ["RBFTaskSpaceController", "ControlOutput", "SWITCHING", "SATURATION"]
+__all__ = ["RBFTaskSpaceController", "ControlOutput", "SWITCHING", "SATURATION", "LEARNING"]
 
 SWITCHING = ("sign", "sat", "tanh")
 SATURATION = ("none", "conditional", "augmented")
+LEARNING = ("gradient", "composite")
 
 
 def _task_deficit(J, delta):
@@ -155,6 +183,9 @@ class RBFTaskSpaceController:
         tau_limits=None,
         augmentation_bandwidth: float = 10.0,
         null_space=None,
+        learning: str = "gradient",
+        composite_gain: float = 1.0,
+        filter_bandwidth: float = 10.0,
     ):
         self.kinematics = kinematics
         n = int(kinematics.n_joints)
@@ -218,13 +249,16 @@ class RBFTaskSpaceController:
             self.tau_limits = None
         self.augmentation_bandwidth = float(augmentation_bandwidth)
         self._K_inv = np.linalg.inv(self.K)
+        self._check_learning(learning, composite_gain, filter_bandwidth)
         #: length of the augmentation filter state ε after the weights (0 unless "augmented" and adapting)
         self.n_aug = m if (saturation == "augmented" and self.adapt) else 0
         if initial_weights is None:
             w0 = np.zeros(self.n_weights)
         else:
             w0 = finite_array("initial_weights", initial_weights, (self.n_weights,))
-        w0 = np.concatenate([w0, np.zeros(self.n_aug)])
+        #: length of composite learning's filter states after the weights (and ε): H[ξẋ], H[ξ̇ẋ], H[ζẋ], H[η], H[F_x]
+        self.n_filt = (2 * nD + nC + nG + m) if self.composite else 0
+        w0 = np.concatenate([w0, np.zeros(self.n_aug + self.n_filt)])
         w0.setflags(write=False)
         self._w0 = w0
         # element (k, j) of each GL layout -> row k and column j, for the adaptation products
@@ -232,10 +266,34 @@ class RBFTaskSpaceController:
         self._C_row, self._C_col = C_net.layout.row_of, C_net.layout.col_of
         self._G_row = G_net.layout.row_of
 
+    def _check_learning(self, learning, gain, bandwidth):
+        if learning not in LEARNING:
+            raise ConfigError("controller.learning", f"expected one of {', '.join(LEARNING)}, got {learning!r}")
+        self.learning = learning
+        self.composite = learning == "composite"
+        if not self.composite:
+            self.composite_gain, self.filter_bandwidth = 0.0, float(bandwidth)
+            return
+        if not self.adapt:
+            raise ConfigError("controller.learning", "composite learning needs adapt = true")
+        if self.m < self.n:
+            raise ConfigError("controller.learning", "composite learning needs a square task (the force a redundant"
+                                                     " arm's task receives is not F_x)")
+        if self.saturation != "none":
+            raise ConfigError("controller.learning", f"composite learning cannot join saturation = {self.saturation!r}"
+                                                     " (the applied force is not the commanded F_x while saturated)")
+        if not (np.isfinite(gain) and gain > 0):
+            raise ConfigError("controller.composite.gain", f"must be finite and > 0, got {gain}")
+        if not (np.isfinite(bandwidth) and bandwidth > 0):
+            raise ConfigError("controller.composite.filter_bandwidth", f"must be finite and > 0, got {bandwidth}")
+        self.composite_gain, self.filter_bandwidth = float(gain), float(bandwidth)
+
     # ------------------------------------------------------------------ compiled form
     def form_obstacle(self) -> tuple[str, str] | None:
         """What the packed form (the compiled kernels and the C export share it) cannot carry yet:
         ``(config field, what)``, or None."""
+        if self.composite:
+            return "controller.learning", "composite learning"
         if any(g.kind != "diagonal" for g in (self.Gamma, self.Q, self.N)):
             return "controller.Gamma/Q/N", "full-block adaptation gains"
         if self.null_space is not None and self.null_space.constant_weight_inverse is None:
@@ -266,6 +324,18 @@ class RBFTaskSpaceController:
     def init_state(self) -> np.ndarray:
         """Initial state ``[θ̂ | α̂ | β̂]`` (plus ``ε``, zero, with ``saturation = "augmented"``), a fresh copy."""
         return self._w0.copy()
+
+    def starting_from(self, weights) -> "RBFTaskSpaceController":
+        """The same controller with initial weights ``weights`` (``[θ̂ | α̂ | β̂]``, a warm start); the
+        augmentation and filter states start at zero."""
+        import copy
+
+        w0 = np.concatenate([finite_array("initial_weights", weights, (self.n_weights,)),
+                             np.zeros(self.n_aug + self.n_filt)])
+        w0.setflags(write=False)
+        new = copy.copy(self)
+        new._w0 = w0
+        return new
 
     def weights_of(self, state) -> np.ndarray:
         """The weight part ``[θ̂ | α̂ | β̂]`` of a controller state."""
@@ -299,7 +369,10 @@ class RBFTaskSpaceController:
         x, J, xdot, e, xr_dot, r, xr_ddot = tracking_signals(self.kinematics, self.Lambda, q, qd, ref)
 
         theta, alpha, beta = self.split_weights(w)
-        xi = self.D_net.evaluate(q)
+        if self.composite:
+            xi, xi_rate = self.D_net.evaluate_rate(q, qd)
+        else:
+            xi = self.D_net.evaluate(q)
         zeta = self.C_net.evaluate(np.concatenate([q, qd]))
         eta = self.G_net.evaluate(q)
         Dx_hat = flat_gl_product(self.D_net.layout, theta, xi)  # (4.14) without E_D
@@ -312,6 +385,7 @@ class RBFTaskSpaceController:
         if self.null_space is not None:
             tau = tau + self.null_space.torque(q, qd, J)
 
+        eps_pred = None
         if self.adapt:
             rl = r  # the error the laws use
             if self.saturation != "none":
@@ -326,15 +400,54 @@ class RBFTaskSpaceController:
                     rl = r - eps
                     dF = _task_deficit(J, delta) if saturated else np.zeros(self.m)
                     deps = self.augmentation_bandwidth * (self._K_inv @ dF - eps)
-            dtheta = self.Gamma.apply(xi * (xr_ddot[self._D_col] * rl[self._D_row]))  # (5.6)
-            dalpha = self.Q.apply(zeta * (xr_dot[self._C_col] * rl[self._C_row]))  # (5.7)
-            dbeta = self.N.apply(eta * rl[self._G_row])  # (5.8)
-            dw = self._robust(np.concatenate([dtheta, dalpha, dbeta]), w[: self.n_weights], r)
+            uD = xi * (xr_ddot[self._D_col] * rl[self._D_row])  # (5.6) before its gain
+            uC = zeta * (xr_dot[self._C_col] * rl[self._C_row])  # (5.7)
+            uG = eta * rl[self._G_row]  # (5.8)
+            if self.composite:
+                eps_pred, (cD, cC, cG), dfilt = self._composite(w, xi, xi_rate, zeta, eta, xdot, Fx)
+                uD, uC, uG = uD + cD, uC + cC, uG + cG
+            dw = self._robust(np.concatenate([self.Gamma.apply(uD), self.Q.apply(uC), self.N.apply(uG)]),
+                              w[: self.n_weights], r)
             if self.n_aug:
                 dw = np.concatenate([dw, deps])
+            if self.n_filt:
+                dw = np.concatenate([dw, dfilt])
         else:
             dw = np.zeros(self._w0.size)
-        return ControlOutput(tau, Fx, dw, x, xdot, e, r, xr_dot, xr_ddot, Dx_hat, Cx_hat, Gx_hat)
+        return ControlOutput(tau, Fx, dw, x, xdot, e, r, xr_dot, xr_ddot, Dx_hat, Cx_hat, Gx_hat, eps_pred)
+
+    def filter_states(self, state):
+        """Composite learning's filter states ``(H[ξẋ], H[ξ̇ẋ], H[ζẋ], H[η], H[F_x])`` of a controller state."""
+        nD, nC, nG = self.D_net.size, self.C_net.size, self.G_net.size
+        f = np.asarray(state)[self.n_weights + self.n_aug:]
+        cuts = np.cumsum([nD, nD, nC, nG])
+        return tuple(np.split(f, cuts))
+
+    def filtered_regressor(self, state, q, qd):
+        """Row k's filtered regressor :math:`\phi_{f}` (flat over the D, C, G layouts) and
+        :math:`H[F_x]` from the filter states at ``(q, q̇)``."""
+        yD, yDd, yC, yG, yF = self.filter_states(state)
+        xdot = self.kinematics.jacobian(q) @ qd
+        xi = self.D_net.evaluate(q)
+        phiD = self.filter_bandwidth * (xi * xdot[self._D_col] - yD) - yDd  # H[ξ ẍ_j], no ẍ measured
+        return phiD, yC, yG, yF
+
+    def _composite(self, w, xi, xi_rate, zeta, eta, xdot, Fx):
+        """The prediction error ε = H[F_x] − ŵᵀφ_f, the composite terms κφ_f ε (before the gains) and the
+        filters' derivatives (module docstring)."""
+        theta, alpha, beta = self.split_weights(w)
+        yD, yDd, yC, yG, yF = self.filter_states(w)
+        lam = self.filter_bandwidth
+        gD = xi * xdot[self._D_col]
+        phiD = lam * (gD - yD) - yDd
+        pred = (flat_gl_product(self.D_net.layout, theta, phiD).sum(axis=1)
+                + flat_gl_product(self.C_net.layout, alpha, yC).sum(axis=1)
+                + flat_gl_product(self.G_net.layout, beta, yG)[:, 0])
+        eps = yF - pred
+        k = self.composite_gain
+        terms = (k * phiD * eps[self._D_row], k * yC * eps[self._C_row], k * yG * eps[self._G_row])
+        g = np.concatenate([gD, xi_rate * xdot[self._D_col], zeta * xdot[self._C_col], eta, Fx])
+        return eps, terms, lam * (g - w[self.n_weights + self.n_aug:])
 
     def _gain_times(self, v):
         th, al, be = self.split_weights(v)
@@ -370,7 +483,7 @@ class RBFTaskSpaceController:
     # ------------------------------------------------------------------ analysis
     def weight_lyapunov(self, w, w_star) -> float:
         """Weight part of V (eq. 5.9): ½Σθ̃ᵀΓ⁻¹θ̃ + ½Σα̃ᵀQ⁻¹α̃ + ½Σβ̃ᵀN⁻¹β̃, with ``θ̃ = θ* − θ̂``."""
-        err = np.asarray(w_star, dtype=float) - np.asarray(w, dtype=float)
+        err = np.asarray(w_star, dtype=float) - np.asarray(w, dtype=float)[: self.n_weights]
         th, al, be = self.split_weights(err)
         return 0.5 * (self.Gamma.inverse_quadratic(th) + self.Q.inverse_quadratic(al) + self.N.inverse_quadratic(be))
 
@@ -388,6 +501,7 @@ class RBFTaskSpaceController:
             "saturation": self.saturation,
             "tau_limits": None if self.tau_limits is None else self.tau_limits.tolist(),
             "augmentation_bandwidth": self.augmentation_bandwidth,
+            "learning": self.learning, "composite_gain": self.composite_gain, "filter_bandwidth": self.filter_bandwidth,
             "null_space": None if self.null_space is None else self.null_space.describe(),
             "networks": {"D": self.D_net.describe(), "C": self.C_net.describe(), "G": self.G_net.describe()},
             "n_weights": self.n_weights,
@@ -409,4 +523,5 @@ def build_ge1997(c, ctx):
         projection_radius=c.projection_radius, dead_zone=c.dead_zone, saturation=c.saturation,
         tau_limits=ctx.torque_limits() if c.saturation != "none" else None,
         augmentation_bandwidth=c.augmentation_bandwidth, null_space=ctx.null_space,
+        learning=c.learning, composite_gain=c.composite.gain, filter_bandwidth=c.composite.filter_bandwidth,
     )

@@ -377,6 +377,8 @@ class NetworksConfig(StrictModel):
     """Networks of Ĉ_x, input z = [q; q̇]."""
     G: NetworkConfig = NetworkConfig(nodes=100)
     """Networks of Ĝ_x, input q."""
+    initial: PathText | None = None
+    """A warm start: a recorded result (.npz) of the same layout, robot and task whose final weights start this run; relative to the config file (unset: zero weights)."""
 
 
 class NullSpaceConfig(StrictModel):
@@ -392,6 +394,15 @@ class NullSpaceConfig(StrictModel):
     """[N·m/rad] Posture stiffness K₀ (one value or one per joint); unset: scaled to the arm, K₀ = 25·D_ii(q₀) (with the damping's default, a critically damped 5 rad/s posture loop per joint; both scaled down where coupled light joints would make the loop use more than a quarter of the step's margin)."""
     damping: Union[NonNegativeFloat, list[NonNegativeFloat], None] = None
     """[N·m·s/rad] Posture damping B₀ (one value or one per joint), what keeps the self-motion bounded; unset: B₀ = 10·D_ii(q₀)."""
+
+
+class CompositeConfig(StrictModel):
+    """Composite learning's prediction-error term (adaptarm.controllers.ge1997): ŵ̇_k = Γ_k(φ_k r_k + κ φ_f,k ε_k)."""
+
+    gain: PositiveFloat = 1.0
+    """[s/kg] κ, the weight of the prediction error ε = H[F_x] − ŵᵀφ_f against the tracking term."""
+    filter_bandwidth: PositiveFloat = 10.0
+    """[1/s] λ_f of the filter H(s) = λ_f/(s + λ_f) of F_x and the regressors."""
 
 
 class _ControllerBase(StrictModel):
@@ -440,6 +451,10 @@ class ControllerConfig(_ControllerBase):
     """[N·m] The actuators' torque limits the saturation-aware laws assume (one or one per joint); unset: faults.tau_max, else the MuJoCo model's actuator limits."""
     augmentation_bandwidth: PositiveFloat = 10.0
     """[1/s] Bandwidth λ_a of the augmentation filter ε̇ = λ_a(K⁻¹ΔF − ε)."""
+    learning: Literal["gradient", "composite"] = "gradient"
+    """Adaptation: "gradient", the paper's laws (5.6)–(5.8), or "composite", which adds the filtered prediction error of the learned model (Slotine & Li 1989; Pan & Yu 2018) so the networks learn D_x, C_x, G_x."""
+    composite: CompositeConfig = CompositeConfig()
+    """Gains of composite learning (used with learning = "composite")."""
 
 
 class PDConfig(_ControllerBase):

@@ -281,9 +281,27 @@ def build_controller(cfg: ScenarioConfig, plant: RobotModel, q0=None):
         network=lambda name, rows, cols, dim: _network(getattr(networks, name), name, rows, cols, dim, n),
         torque_limits=lambda: torque_limits(cfg, plant), own_lengths=c.kinematics_lengths is not None)
     try:
-        return build_controller_kind(c, ctx)
+        ctl = build_controller_kind(c, ctx)
     except ShapeError as exc:
         raise ConfigError("controller", str(exc)) from None
+    initial = getattr(networks, "initial", None)
+    if initial is not None:
+        from ..learning import warm_start_weights
+
+        ctl = ctl.starting_from(warm_start_weights(initial, ctl, cfg.robot.model_dump(mode="json")))
+    return ctl
+
+
+def task_gravity(cfg: ScenarioConfig) -> list[float]:
+    """Gravity in the task's position coordinates (the robot table's ``g`` or ``gravity``): what the
+    payload estimate reads Ĝ_x along (:func:`adaptarm.learning.payload_estimate`)."""
+    r = cfg.robot
+    if hasattr(r, "gravity"):
+        g = list(r.gravity)
+        return g[:2] if getattr(r, "task", "position") == "planar" else g
+    if hasattr(r, "g"):
+        return [0.0, -float(r.g)]
+    return [0.0, 0.0, -9.81]  # an MJCF arm: MuJoCo's default gravity
 
 
 def _faults(cfg) -> Faults:
@@ -414,6 +432,14 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
     so a saved result redraws what it tracked without the files it came from."""
     res = _run(scn, progress)
     res.info["reference"] = scn.reference.describe()
+    ctl = scn.controller
+    if hasattr(ctl, "D_net"):  # what the networks learned (the learned model, a warm start's layout)
+        from ..learning import layout_fingerprint, learning_metrics
+
+        res.info["networks"] = {"layout": layout_fingerprint(ctl), "n_weights": int(ctl.n_weights),
+                                "learning": getattr(ctl, "learning", "gradient"),
+                                "warm_start": scn.config.controller.networks.initial is not None}
+        res.info["learned"] = learning_metrics(res, task_gravity(scn.config))
     return res
 
 

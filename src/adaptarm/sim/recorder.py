@@ -91,6 +91,9 @@ class Recorder:
         if self.lyapunov is not None:
             S["V"][i] = V_r + self.lyapunov(w)
         S["weight_norm"][i] = _norm(w[: self.n_weights])
+        pe = getattr(out, "prediction_error", None)
+        if pe is not None:
+            S["prediction_error"][i] = pe
         S["payload"][i] = payload
         self.i = i + 1
 

@@ -123,6 +123,15 @@ def _set_base(base, items):
     return replace_fields(base, _overrides(items))
 
 
+def _learned_line(learned) -> str:
+    """The summary line's payload estimate: "; payload +0.50 kg estimated 0.53 kg (settled in 1.2 s)"."""
+    parts = []
+    for p in (learned or {}).get("payload_estimate", []):
+        settle = f"settled in {p['settle_s']:.2f} s" if p["settle_s"] == p["settle_s"] else "not settled within ±10 %"
+        parts.append(f"payload {p['true']:+.3g} kg estimated {_num(p['estimate'], '.3g')} kg ({settle})")
+    return ("; " + "; ".join(parts)) if parts else ""
+
+
 def cmd_simulate(args) -> int:
     from .experiments import build_scenario, load_config, run_scenario
     from .plots import scenario_figures
@@ -142,9 +151,11 @@ def cmd_simulate(args) -> int:
     v = tracking_verdict(res, tol.position, tol.orientation, cfg.metrics.settle_time)
     m.update(v)
     m["start_warnings"] = list(scn.warnings)
+    if "learned" in res.info:
+        m["learned"] = res.info["learned"]
     verdict = {"ok": "tracking ok", "missed": f"tracking {v.get('tracking_detail', '')}", "n/a": "tracking n/a"}
     print(f"{cfg.name}: rms error {_num(m['rms_error'], '.4f')} m, max after 1 s {_num(m['max_error_after_1s'], '.4f')} m"
-          f" [{res.status}, {verdict[v['tracking']]}]")
+          f" [{res.status}, {verdict[v['tracking']]}]{_learned_line(res.info.get('learned'))}")
     saved = _save_or_say("result.npz (all signals)", out / "result.npz", lambda: res.save(out / "result.npz"))
     saved &= _save_or_say("metrics.json", out / "metrics.json",
                           lambda: write_json(out / "metrics.json", {"cases": {cfg.name: m}}))

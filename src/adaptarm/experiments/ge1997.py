@@ -92,6 +92,8 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
         res = run_scenario(scn, progress=progress(name) if progress else None)
         res.save(out / f"{name}.npz")
         cases[name] = tracking_metrics(res, cfg.metrics.windows)
+        if case == 2:
+            cases[name]["learned"] = res.info.get("learned")
         runs[f"Case {case} ({name})"] = res
         if not figures:
             continue

@@ -35,6 +35,7 @@ nav:
       - Robots: robots.md
       - Trajectories: trajectories.md
       - Controllers: controllers.md
+      - Learning: learning.md
       - Tuning and margins: tuning.md
       - Robustness: robustness.md
       - Speed: speed.md

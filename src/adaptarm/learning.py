@@ -150,11 +150,12 @@ def warm_start_weights(path, controller, robot: dict, field: str = "controller.n
 
 
 def payload_estimate(result, gravity, *, position_dims: int | None = None, match_window: float = 2.0,
-                     max_distance: float = 0.05, band: float = 0.1) -> list[dict]:
+                     max_distance: float = 0.05, band: float = 0.1, hold: float = 0.5) -> list[dict]:
     """One estimate per payload event of the run (module docstring): ``{"t", "true", "estimate",
     "settle_s", "error"}`` — ``true`` the change of the plant's payload (kg), ``estimate`` the median of
     :math:`\\hat m(t)` over the run's last second, ``settle_s`` the time after the event from which
-    :math:`\\hat m` stays within ±``band`` of the true change (NaN if it never does).
+    :math:`\\hat m` stays within ±``band`` of the true change to the end of the segment, for at least
+    ``hold`` seconds (NaN if it never does).
 
     ``gravity`` is the gravity vector in task coordinates (its first ``position_dims`` rows); pre-event
     samples of the last ``match_window`` s are matched by nearest q within ``max_distance`` (rad), later
@@ -193,6 +194,8 @@ def payload_estimate(result, gravity, *, position_dims: int | None = None, match
         if not bad[-1]:
             last_bad = np.flatnonzero(bad)
             settle = float(t[after[last_bad[-1] + 1]] - te) if last_bad.size else 0.0
+            if t[end - 1] - (te + settle) < hold:
+                settle = math.nan  # inside the band only at the very end: not settled
         out.append({"t": float(te), "true": true, "estimate": est, "settle_s": settle,
                     "error": (est - true) / true if true else math.nan})
     return out

@@ -1,0 +1,79 @@
+"""What the networks learn, by law and by warm start: the table of docs/learning.md.
+
+    python tools/learning_examples.py [--out results/learning]
+
+Runs ``configs/ge1997_lattice.toml`` (the paper's arm, circle and payload with a lattice layout) with
+the gradient laws (5.6)–(5.8), with composite learning, and twice more from the previous run's final
+weights (``controller.networks.initial``); and ``configs/ge1997_sines.toml`` with the lattice layout's
+networks and gains, gradient and composite. Prints per run the rms tracking error over 0–4 s and 1–4 s
+(the start's 0.2 m offset alone gives ~0.03 m over 0–4 s), the learned-model errors of the last 2 s
+(rms ‖D̂_x − D_x‖ / rms ‖D_x‖, the same for C_x and G_x), the held-out errors at states near the path,
+and the payload estimate with its settling time. Writes ``learning_examples.json`` into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _rms(res, a, b):
+    m = (res.t >= a) & (res.t < b)
+    return float(np.sqrt(np.mean(res.error_norm[m] ** 2)))
+
+
+def main(argv=None) -> int:
+    from adaptarm.experiments import build_scenario, load_config, replace_fields, run_scenario
+    from adaptarm.learning import held_out_errors
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="results/learning")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    lattice = load_config(ROOT / "configs" / "ge1997_lattice.toml")
+    sines = load_config(ROOT / "configs" / "ge1997_sines.toml")
+    sines = replace_fields(sines, {"controller": lattice.controller.model_dump(mode="json")})
+    runs = []
+
+    def run(label, cfg):
+        t0 = time.perf_counter()
+        scn = build_scenario(cfg)
+        res = run_scenario(scn)
+        final = scn.events[-1].apply(scn.plant) if scn.events else scn.plant
+        held = held_out_errors(scn.controller, final, res)
+        learned = res.info["learned"]
+        pay = learned["payload_estimate"][0] if learned["payload_estimate"] else {}
+        row = {"run": label, "status": res.status, "rms_0_4": _rms(res, 0, 4), "rms_1_4": _rms(res, 1, 4),
+               "rms_4_10": _rms(res, 4, 10), "model_error_last_2s": learned["model_error_last_2s"], "held_out": held,
+               "payload_estimate": pay.get("estimate"), "payload_settle_s": pay.get("settle_s"),
+               "backend": res.info.get("backend"), "wall_s": time.perf_counter() - t0}
+        runs.append(row)
+        me = row["model_error_last_2s"]
+        print(f"{label:34s} rms 0–4 {row['rms_0_4']:.4f} 1–4 {row['rms_1_4']:.4f} 4–10 {row['rms_4_10']:.4f} m | "
+              f"last 2 s D {me['D']:.2f} C {me['C']:.2f} G {me['G']:.3f} | held-out D {held['D']:.2f} G {held['G']:.3f} | "
+              f"payload {row['payload_estimate'] or float('nan'):.3f} kg, settled {row['payload_settle_s']} s", flush=True)
+        return res
+
+    path = out / "lattice_gradient.npz"
+    run("circle, gradient", lattice).save(path)
+    for i in (1, 2):
+        warm = replace_fields(lattice, {"controller.networks.initial": str(path)})
+        path = out / f"lattice_warm{i}.npz"
+        run(f"circle, gradient, warm start {i}", warm).save(path)
+    run("circle, composite", replace_fields(lattice, {"controller.learning": "composite"}))
+    run("sines, gradient", sines)
+    run("sines, composite", replace_fields(sines, {"controller.learning": "composite"}))
+    (out / "learning_examples.json").write_text(json.dumps(runs, indent=2, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -34,6 +34,9 @@ def test_compare_all_controllers_on_the_papers_study(tmp_path):
     assert err["slotine_li"] < err["computed_torque"]
     for k in ("rms_error", "max_error", "rms_torque", "peak_torque"):
         assert float(rows["pd"][k]) > 0
+    # the learned model's error (last 2 s): recorded for the networks of the paper's controller, NaN for PD
+    assert 0.3 < float(rows["ge1997_adaptive"]["model_error_D"]) < 1.0 and float(rows["ge1997_adaptive"]["model_error_G"]) < 0.2
+    assert rows["pd"]["model_error_D"] == "nan"
     assert (out / "compare_error_torque.png").is_file() and (out / "compare_path.png").is_file()
     assert (out / "slotine_li.npz").is_file()
 

@@ -80,7 +80,13 @@ def test_new_figures_of_a_run(case2, tmp_path):
     from adaptarm.plots import adaptation_figure, error_rows, path_figure, scenario_figures
 
     made = {p.name for p in scenario_figures(case2, tmp_path, "c2")}
-    assert {"path.png", "error_rows.png", "adaptation.png"} <= made
+    assert {"path.png", "error_rows.png", "adaptation.png", "learned.png"} <= made
+    from adaptarm.plots import learned_model
+
+    lm = learned_model(case2).axes[0]
+    ok = case2.Dx_norm > 0
+    np.testing.assert_allclose(lm.get_lines()[0].get_ydata()[ok], (case2.Dx_err / case2.Dx_norm)[ok], rtol=1e-12)
+    assert lm.get_yscale() == "log"
     ax = path_figure(case2).axes[0]
     xs, ys = ax.get_lines()[1].get_data()  # the tip's path is the recorded x
     np.testing.assert_array_equal(xs, case2.x[:, 0])

@@ -21,6 +21,7 @@ __all__ = [
     "velocity_tracking",
     "control_torques",
     "norm_comparison",
+    "learned_model",
     "tracking_error",
     "error_lines",
     "save_figure",
@@ -256,6 +257,30 @@ def adaptation_figure(result: SimulationResult, title: str = "Adaptation") -> Fi
     return fig
 
 
+def learned_model(result: SimulationResult, title: str = "What the networks learned") -> Figure:
+    """The learned model's relative error at the current state, ‖D̂_x − D_x‖/‖D_x‖, ‖Ĉ_x − C_x‖/‖C_x‖ and
+    ‖Ĝ_x − G_x‖/‖G_x‖ (log scale; C_x vanishes at rest, where its ratio is not drawn), above the tracking
+    error ‖x_d − x‖ on the same time axis."""
+    fig, axes = _new(2, title, height=2.4)
+    S = result.signals
+    for k, colour in (("D", "C0"), ("C", "C1"), ("G", "C2")):
+        err, nrm = S.get(f"{k}x_err"), S[f"{k}x_norm"]
+        if err is None:
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = np.where(nrm > 1e-9 * np.nanmax(nrm, initial=0.0), err / nrm, np.nan)
+        axes[0].semilogy(result.t, np.maximum(rel, ERROR_FLOOR), colour, lw=1.0,
+                         label=f"$\\|\\hat {k}_x - {k}_x\\| / \\|{k}_x\\|$")
+    axes[0].set_ylabel("relative error")
+    error_lines(axes[1], {"tracking error": result})
+    _mark_events(axes[0], result)
+    for ax in axes:
+        _legend(ax)
+    axes[-1].set_xlabel("time (s)")
+    _status_note(fig, result)
+    return fig
+
+
 def save_figure(fig: Figure, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -279,4 +304,6 @@ def scenario_figures(result: SimulationResult, out_dir, name: str) -> list[Path]
     if np.any(np.isfinite(result.signals["Dx_hat_norm"])):
         for which in "DCG":
             made.append(save_figure(norm_comparison(result, which), out_dir / f"norm_{which}.png"))
+    if np.any(np.isfinite(result.signals.get("Dx_err", np.full(1, np.nan)))):
+        made.append(save_figure(learned_model(result, f"{name}: what the networks learned"), out_dir / "learned.png"))
     return made

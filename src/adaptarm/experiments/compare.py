@@ -12,7 +12,8 @@ A comparison file names a base scenario and the controllers to run on it::
 
 Every controller sees the same plant, reference, events, faults and solver. Written to the output
 directory: ``comparison.csv`` (one row per controller: status, rms and max error, error after the
-first payload change, rms and peak torque), ``comparison.json``, each run as ``NAME.npz``, and
+first payload change, rms and peak torque, the learned model's error over the last 2 s —
+``model_error_D``/``_C``/``_G``, NaN for a controller without networks), ``comparison.json``, each run as ``NAME.npz``, and
 overlay figures of the tracking error, the torque and the end-effector path.
 """
 
@@ -108,6 +109,9 @@ def comparison_row(name: str, kind: str, res: SimulationResult, windows) -> dict
         "rms_torque": float(np.sqrt(np.mean(np.sum(tau**2, axis=1)))) if t.size else float("nan"),
         "peak_torque": float(np.abs(tau).max()) if t.size else float("nan"),
         "t_reached": float(t[-1]) if t.size else 0.0,
+        # the learned model's error over the last 2 s (adaptarm.learning); NaN for a controller without networks
+        **{f"model_error_{k}": float((res.info.get("learned") or {}).get("model_error_last_2s", {}).get(k, float("nan")))
+           for k in "DCG"},
     }
 
 

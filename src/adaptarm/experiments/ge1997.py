@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..plots import control_torques, norm_comparison, position_tracking, save_figure, velocity_tracking
+from ..plots import control_torques, learned_model, norm_comparison, position_tracking, save_figure, velocity_tracking
 from ..results import tracking_metrics, write_json
 from .config import ScenarioConfig, parse_config
 from .scenario import build_scenario, run_scenario
@@ -103,6 +103,7 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
             save_figure(norm_comparison(res, "D", "Fig. 8 — $\\|D_x\\|_F$ vs $\\|\\hat D_x\\|_F$ (adaptive)"), out / "fig08.png")
             save_figure(norm_comparison(res, "C", "Fig. 9 — $\\|C_x\\|_F$ vs $\\|\\hat C_x\\|_F$ (adaptive)"), out / "fig09.png")
             save_figure(norm_comparison(res, "G", "Fig. 10 — $\\|G_x\\|$ vs $\\|\\hat G_x\\|$ (adaptive)"), out / "fig10.png")
+            save_figure(learned_model(res, "What the networks learned (adaptive)"), out / "learned.png")
     if figures:
         from ..plots import tracking_error
 

@@ -172,3 +172,11 @@ def test_composite_filters_are_exact_filters_of_the_regressor():
         _, y, _ = lsim(([10.0], [1.0, 10.0]), res.Fx[:, k], res.t)
         assert abs(y[-1] - yF[k]) < 0.02 * np.ptp(res.Fx[:, k])
     assert np.all(np.isfinite(res.prediction_error))
+
+
+def test_memory_form_is_refused_without_composite_or_for_a_too_large_row():
+    with pytest.raises(ConfigError, match="needs learning = 'composite'"):
+        build_scenario(parse_config(paper(composite={"memory": True})))
+    big = {k: {"layout": "paper", "nodes": n, "sigma2": 10.0} for k, n in (("D", 300), ("C", 300), ("G", 100))}
+    with pytest.raises(ConfigError, match=r"task row 0 has 1300 weights"):
+        build_scenario(parse_config(paper(learning="composite", composite={"memory": True}, networks=big)))

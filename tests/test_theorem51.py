@@ -130,3 +130,38 @@ def test_composite_prediction_error_decays(composite_setup, exact_setup):
     assert rms(6.0, 8.0) < 0.2 * rms(0.0, 1.0)
     assert KAPPA * np.trapezoid(e2, res.t) <= res.V[0]
     assert np.all(np.isnan(exact_setup.prediction_error))
+
+
+@pytest.fixture(scope="module")
+def memory_setup():
+    """A point mass whose D_x (bias nodes), C_x = 0 (bias nodes) and G_x (a 3×3 lattice) the networks
+    represent exactly, tracking a sum of sines, with composite learning's memory form (κ = 5, λ_m = 0.1/s)."""
+    from adaptarm.references.sines import Sines
+
+    rng = np.random.default_rng(7)
+    eta_basis = GaussianRBF(lattice_centres([[-0.6, 0.6], [-0.6, 0.6]], 3), 0.5)
+    beta_star = rng.normal(scale=3.0, size=(2, eta_basis.size))
+    plant = CartesianPointMass(mass=MASS, dim=2, force_field=lambda q: beta_star @ eta_basis(q))
+    b2, b4 = GaussianRBF(np.zeros((0, 2)), 1.0, bias=True), GaussianRBF(np.zeros((0, 4)), 1.0, bias=True)
+    nets = (ElementwiseRBF([[b2, b2], [b2, b2]]), ElementwiseRBF([[b4, b4], [b4, b4]]), ElementwiseRBF([[eta_basis], [eta_basis]]))
+    w_star = np.concatenate([[MASS, 0.0, 0.0, MASS], np.zeros(nets[1].size), beta_star.ravel()])
+    ref = Sines(center=(0.0, 0.0), terms=[[0, 0.3, 1.3, 0.0], [0, 0.15, 3.1, 1.0], [1, 0.3, 1.7, 0.5], [1, 0.15, 2.3, 0.0]])
+    ctl = RBFTaskSpaceController(plant, *nets, K=4.0, Lambda=3.0, ks=0.0, Gamma=0.5, Q=0.3, N=2.0, learning="composite",
+                                 composite_gain=5.0, filter_bandwidth=8.0, memory_forgetting=0.1)
+    return ctl, simulate(plant, ctl, ref, q0=[0.0, 0.0], t_final=6.0, dt=1e-3, ideal_weights=w_star)
+
+
+def test_memory_form_dissipates_and_learns_the_weights(memory_setup):
+    """The memory form adds −κ Σ_k w̃_kᵀΘ_k w̃_k ≤ 0 to V̇ (docs/controllers.md): V never rises, V(t) + ∫rᵀKr
+    stays below V(0) by a margin (the memory's own dissipation), the accumulated Θ_k is positive definite
+    (interval excitation reached), and the weight error falls to under 40 % of its start in 6 s (measured
+    30 %; the gradient laws alone on the same run leave 66 % after 8 s)."""
+    ctl, res = memory_setup
+    assert res.ok
+    V0 = res.V[0]
+    assert np.all(np.diff(res.V) < 1e-9 * V0)
+    only_r = cumulative_trapezoid(4.0 * np.sum(res.r**2, axis=1), res.t, initial=0.0)
+    assert res.V[-1] + only_r[-1] < 0.9 * V0
+    assert min(ctl.excitation(res.final_state[4:])) > 0
+    Vw = res.V - res.V_r
+    assert Vw[-1] < 0.4 * Vw[0]

@@ -3,7 +3,8 @@
     python tools/learning_examples.py [--out results/learning]
 
 Runs ``configs/ge1997_lattice.toml`` (the paper's arm, circle and payload with a lattice layout) with
-the gradient laws (5.6)–(5.8), with composite learning, and twice more from the previous run's final
+the gradient laws (5.6)–(5.8), with composite learning (instantaneous, and the memory form with
+κ = 0.1, λ_m = 0.2/s), and twice more from the previous run's final
 weights (``controller.networks.initial``); and ``configs/ge1997_sines.toml`` with the lattice layout's
 networks and gains, gradient and composite. Prints per run the rms tracking error over 0–4 s and 1–4 s
 (the start's 0.2 m offset alone gives ~0.03 m over 0–4 s), the learned-model errors of the last 2 s
@@ -69,6 +70,9 @@ def main(argv=None) -> int:
         path = out / f"lattice_warm{i}.npz"
         run(f"circle, gradient, warm start {i}", warm).save(path)
     run("circle, composite", replace_fields(lattice, {"controller.learning": "composite"}))
+    run("circle, composite with memory", replace_fields(lattice, {
+        "controller.learning": "composite", "controller.composite.memory": True, "controller.composite.gain": 0.1,
+        "controller.composite.forgetting": 0.2}))
     run("sines, gradient", sines)
     run("sines, composite", replace_fields(sines, {"controller.learning": "composite"}))
     (out / "learning_examples.json").write_text(json.dumps(runs, indent=2, default=float))

@@ -186,6 +186,7 @@ class RBFTaskSpaceController:
         learning: str = "gradient",
         composite_gain: float = 1.0,
         filter_bandwidth: float = 10.0,
+        memory_forgetting: float | None = None,
     ):
         self.kinematics = kinematics
         n = int(kinematics.n_joints)
@@ -250,6 +251,7 @@ class RBFTaskSpaceController:
         self.augmentation_bandwidth = float(augmentation_bandwidth)
         self._K_inv = np.linalg.inv(self.K)
         self._check_learning(learning, composite_gain, filter_bandwidth)
+        self._setup_memory(memory_forgetting)
         #: length of the augmentation filter state ε after the weights (0 unless "augmented" and adapting)
         self.n_aug = m if (saturation == "augmented" and self.adapt) else 0
         if initial_weights is None:
@@ -258,7 +260,7 @@ class RBFTaskSpaceController:
             w0 = finite_array("initial_weights", initial_weights, (self.n_weights,))
         #: length of composite learning's filter states after the weights (and ε): H[ξẋ], H[ξ̇ẋ], H[ζẋ], H[η], H[F_x]
         self.n_filt = (2 * nD + nC + nG + m) if self.composite else 0
-        w0 = np.concatenate([w0, np.zeros(self.n_aug + self.n_filt)])
+        w0 = np.concatenate([w0, np.zeros(self.n_aug + self.n_filt + self.n_mem)])
         w0.setflags(write=False)
         self._w0 = w0
         # element (k, j) of each GL layout -> row k and column j, for the adaptation products
@@ -287,6 +289,49 @@ class RBFTaskSpaceController:
         if not (np.isfinite(bandwidth) and bandwidth > 0):
             raise ConfigError("controller.composite.filter_bandwidth", f"must be finite and > 0, got {bandwidth}")
         self.composite_gain, self.filter_bandwidth = float(gain), float(bandwidth)
+
+    #: the largest row regressor the memory form keeps a p×p matrix of (p² numbers per task row)
+    MAX_MEMORY_ROW = 1000
+
+    def _setup_memory(self, forgetting):
+        """The memory form: per task row k the indices of its weights in the flat vector and the offsets of
+        Θ_k (p_k × p_k) and N_k (p_k) in the state, after the filters."""
+        self.memory_forgetting = None
+        self.n_mem = 0
+        self._rows = []
+        if forgetting is None:
+            return
+        if not self.composite:
+            raise ConfigError("controller.composite.memory", "the memory form needs learning = 'composite'")
+        if not (np.isfinite(forgetting) and forgetting >= 0):
+            raise ConfigError("controller.composite.forgetting", f"must be finite and >= 0, got {forgetting}")
+        self.memory_forgetting = float(forgetting)
+        s = self.slices
+        rows_D, rows_C, rows_G = self.D_net.layout.row_of, self.C_net.layout.row_of, self.G_net.layout.row_of
+        off = 0
+        for k in range(self.m):
+            idx = np.concatenate([np.flatnonzero(rows_D == k), s["alpha"].start + np.flatnonzero(rows_C == k),
+                                  s["beta"].start + np.flatnonzero(rows_G == k)])
+            p = idx.size
+            if p > self.MAX_MEMORY_ROW:
+                raise ConfigError("controller.composite.memory", f"task row {k} has {p} weights; the memory form keeps a"
+                                  f" {p}x{p} matrix per row (at most {self.MAX_MEMORY_ROW} weights per row: use a smaller layout)")
+            self._rows.append((idx, off, p))
+            off += p * p + p
+        self.n_mem = off
+
+    def memory(self, state):
+        """``[(Θ_k, N_k)]`` of the memory form, one per task row (views into ``state``)."""
+        base = self.n_weights + self.n_aug + self.n_filt
+        out = []
+        for _idx, off, p in self._rows:
+            a = base + off
+            out.append((np.asarray(state)[a: a + p * p].reshape(p, p), np.asarray(state)[a + p * p: a + p * p + p]))
+        return out
+
+    def excitation(self, state) -> list[float]:
+        """λ_min(Θ_k) per task row: the memory's excitation level (interval excitation when it is > 0)."""
+        return [float(np.linalg.eigvalsh(0.5 * (T + T.T))[0]) for T, _ in self.memory(state)]
 
     # ------------------------------------------------------------------ compiled form
     def form_obstacle(self) -> tuple[str, str] | None:
@@ -331,7 +376,7 @@ class RBFTaskSpaceController:
         import copy
 
         w0 = np.concatenate([finite_array("initial_weights", weights, (self.n_weights,)),
-                             np.zeros(self.n_aug + self.n_filt)])
+                             np.zeros(self.n_aug + self.n_filt + self.n_mem)])
         w0.setflags(write=False)
         new = copy.copy(self)
         new._w0 = w0
@@ -419,7 +464,8 @@ class RBFTaskSpaceController:
     def filter_states(self, state):
         """Composite learning's filter states ``(H[ξẋ], H[ξ̇ẋ], H[ζẋ], H[η], H[F_x])`` of a controller state."""
         nD, nC, nG = self.D_net.size, self.C_net.size, self.G_net.size
-        f = np.asarray(state)[self.n_weights + self.n_aug:]
+        base = self.n_weights + self.n_aug
+        f = np.asarray(state)[base: base + self.n_filt]
         cuts = np.cumsum([nD, nD, nC, nG])
         return tuple(np.split(f, cuts))
 
@@ -445,9 +491,24 @@ class RBFTaskSpaceController:
                 + flat_gl_product(self.G_net.layout, beta, yG)[:, 0])
         eps = yF - pred
         k = self.composite_gain
-        terms = (k * phiD * eps[self._D_row], k * yC * eps[self._C_row], k * yG * eps[self._G_row])
         g = np.concatenate([gD, xi_rate * xdot[self._D_col], zeta * xdot[self._C_col], eta, Fx])
-        return eps, terms, lam * (g - w[self.n_weights + self.n_aug:])
+        base = self.n_weights + self.n_aug
+        dfilt = lam * (g - w[base: base + self.n_filt])
+        if not self.n_mem:
+            terms = (k * phiD * eps[self._D_row], k * yC * eps[self._C_row], k * yG * eps[self._G_row])
+            return eps, terms, dfilt
+        # memory form: ε_k = N_k − Θ_k ŵ_k with Θ̇_k = −λ_m Θ_k + φ_f,k φ_f,kᵀ, Ṅ_k = −λ_m N_k + φ_f,k H[F_x,k]
+        phi = np.concatenate([phiD, yC, yG])
+        c = np.zeros(self.n_weights)
+        dmem = np.empty(self.n_mem)
+        lm = self.memory_forgetting
+        for row, ((idx, off, p), (T, Nv)) in enumerate(zip(self._rows, self.memory(w))):
+            ph = phi[idx]
+            c[idx] = k * (Nv - T @ w[idx])
+            dmem[off: off + p * p] = (np.outer(ph, ph) - lm * T).ravel()
+            dmem[off + p * p: off + p * p + p] = ph * yF[row] - lm * Nv
+        s = self.slices
+        return eps, (c[s["theta"]], c[s["alpha"]], c[s["beta"]]), np.concatenate([dfilt, dmem])
 
     def _gain_times(self, v):
         th, al, be = self.split_weights(v)
@@ -502,6 +563,7 @@ class RBFTaskSpaceController:
             "tau_limits": None if self.tau_limits is None else self.tau_limits.tolist(),
             "augmentation_bandwidth": self.augmentation_bandwidth,
             "learning": self.learning, "composite_gain": self.composite_gain, "filter_bandwidth": self.filter_bandwidth,
+            "memory_forgetting": self.memory_forgetting,
             "null_space": None if self.null_space is None else self.null_space.describe(),
             "networks": {"D": self.D_net.describe(), "C": self.C_net.describe(), "G": self.G_net.describe()},
             "n_weights": self.n_weights,
@@ -524,4 +586,5 @@ def build_ge1997(c, ctx):
         tau_limits=ctx.torque_limits() if c.saturation != "none" else None,
         augmentation_bandwidth=c.augmentation_bandwidth, null_space=ctx.null_space,
         learning=c.learning, composite_gain=c.composite.gain, filter_bandwidth=c.composite.filter_bandwidth,
+        memory_forgetting=c.composite.forgetting if c.composite.memory else None,
     )

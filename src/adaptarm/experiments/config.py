@@ -403,6 +403,10 @@ class CompositeConfig(StrictModel):
     """[s/kg] κ, the weight of the prediction error ε = H[F_x] − ŵᵀφ_f against the tracking term."""
     filter_bandwidth: PositiveFloat = 10.0
     """[1/s] λ_f of the filter H(s) = λ_f/(s + λ_f) of F_x and the regressors."""
+    memory: bool = False
+    """The memory form: ε_k = N_k − Θ_k ŵ_k from the accumulated Θ_k = ∫ e^{−λ_m(t−s)} φ_f φ_fᵀ ds (and N_k), so past excitation keeps acting (interval excitation; Pan & Yu 2018). Keeps a p×p matrix per task row (p its weights, at most 1000)."""
+    forgetting: NonNegativeFloat = 0.1
+    """[1/s] λ_m, the memory's forgetting rate (0: remember everything)."""
 
 
 class _ControllerBase(StrictModel):

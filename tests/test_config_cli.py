@@ -128,6 +128,19 @@ def test_cli_reproduce_short_horizon(tmp_path):
     assert "rms 4–10 s n/a m" in r.stdout and "nan" not in r.stdout  # the console says what metrics.json says
 
 
+def test_cli_reproduce_adds_the_composite_case(tmp_path):
+    """--learning composite: a third case, Case 2 with composite learning, with its learned-model entry and
+    figure; Cases 1 and 2 are unchanged by it."""
+    out = tmp_path / "rep"
+    r = run_cli("reproduce", "ge1997", "--out", str(out), "--t-final", "0.5", "--quiet", "--learning", "composite")
+    assert r.returncode == 0, r.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["cases"]) == {"nonadaptive", "adaptive", "composite"} and m["learning"] == "composite"
+    assert set(m["cases"]["composite"]["learned"]["model_error_last_2s"]) == {"D", "C", "G"}
+    assert (out / "learned_composite.png").stat().st_size > 10_000 and (out / "composite.npz").is_file()
+    assert m["cases"]["composite"]["rms_error"] != m["cases"]["adaptive"]["rms_error"]
+
+
 def test_cli_version_no_figures_and_exit_codes_in_help(tmp_path):
     from adaptarm import __version__
 

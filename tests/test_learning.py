@@ -180,3 +180,14 @@ def test_memory_form_is_refused_without_composite_or_for_a_too_large_row():
     big = {k: {"layout": "paper", "nodes": n, "sigma2": 10.0} for k, n in (("D", 300), ("C", 300), ("G", 100))}
     with pytest.raises(ConfigError, match=r"task row 0 has 1300 weights"):
         build_scenario(parse_config(paper(learning="composite", composite={"memory": True}, networks=big)))
+
+
+def test_composite_gain_past_the_step_size_margin_is_refused_in_one_line():
+    """κ·max φ_fᵀΓφ_f·dt (the prediction-error term's fastest weight mode, estimated along the reference)
+    past RK4's 2.785: refused before the run, naming controller.composite.gain; a safe κ passes."""
+    d = paper(learning="composite", composite={"gain": 1e4})
+    with pytest.raises(ConfigError) as exc:
+        run_scenario(build_scenario(parse_config(d)))
+    assert exc.value.field == "controller.composite.gain" and "step-size margin gone" in str(exc.value)
+    d = paper(t_final=0.01, learning="composite", composite={"gain": 1e-3, "memory": False})
+    assert run_scenario(build_scenario(parse_config(d))).ok

@@ -87,7 +87,8 @@ def cmd_reproduce(args) -> int:
         raise AdaptarmError(f"--dt/--t-final: {str(exc).partition(': ')[2]}") from None
     out = _out_dir(args.out)
     metrics = reproduce(out, t_final=args.t_final, dt=args.dt, elbow=args.elbow,
-                        progress=_progress_factory(not args.quiet), figures=not args.no_figures)
+                        progress=_progress_factory(not args.quiet), figures=not args.no_figures,
+                        learning=getattr(args, "learning", "gradient"))
     for name, m in metrics["cases"].items():
         print(f"{name:>12}: rms error {m['rms_error']:.4f} m, rms 4–10 s {_num(m.get('rms_error_4_10'), '.4f')} m,"
               f" ‖Ĝx‖ final rel. error {_num(m['gx_final_relative_error'], '.3f')}  [{m['status']}]")
@@ -430,6 +431,8 @@ def _parser_reproduce(sub) -> None:
                    help="initial elbow branch: sign of q2 (default positive: q(0) = (0, π/2))")
     r.add_argument("--quiet", action="store_true", help="no progress bars")
     r.add_argument("--no-figures", action="store_true", help="skip the figures (metrics and results only)")
+    r.add_argument("--learning", choices=("gradient", "composite"), default="gradient",
+                   help="composite: add a third case, Case 2 with composite learning (numpy path, ~1 min)")
     r.set_defaults(func=cmd_reproduce)
 
 

@@ -114,6 +114,30 @@ def _p_rows(ctl, q, qd, xr_dot, xr_ddot) -> np.ndarray:
     return p
 
 
+def _composite_margins(ctl, samples, reference, t_final: float, step: float, limit: float, symbol: str) -> list:
+    """Composite learning's fastest weight mode (adaptarm.controllers.ge1997): the prediction-error term
+    moves row k's weights as ŵ̇_k ∋ −κΓ_kφ_f,kφ_f,kᵀŵ_k, whose rate κφ_f,kᵀΓ_kφ_f,k is estimated along the
+    reference with φ_f ≈ φ at the desired ẋ_d, ẍ_d (the filters' steady state: p_k of (5.6)–(5.8) at
+    ẋ_d, ẍ_d); the memory form's Θ_k accumulates it over min(1/λ_m, t_final). And the filters' own
+    rate λ_f. ``samples``: ``(t, q, J)`` along the reference."""
+    if not getattr(ctl, "composite", False):
+        return []
+    worst, at = 0.0, 0.0
+    with np.errstate(all="ignore"):
+        for t, q, J in samples:
+            _x, v_d, a_d = reference.evaluate(t)
+            qd = np.linalg.lstsq(J, v_d, rcond=None)[0]
+            p = float(np.max(_p_rows(ctl, q, qd, np.asarray(v_d, float), np.asarray(a_d, float))))
+            if p > worst:
+                worst, at = p, float(t)
+    lm = ctl.memory_forgetting
+    span = 1.0 if lm is None else (min(1.0 / lm, t_final) if lm > 0 else t_final)
+    what = f"{symbol}·κ·max φ_fᵀΓφ_f" + ("" if lm is None else "·min(1/λ_m, t_final)")
+    return [Margin("controller.composite.gain", f"{what} (composite learning)", step * ctl.composite_gain * worst * span,
+                   limit, f"t = {at:.3g} s of the reference"),
+            Margin("controller.composite.filter_bandwidth", f"{symbol}·λ_f", step * ctl.filter_bandwidth, limit)]
+
+
 def _worst_k(samples, K) -> tuple[float, float, int]:
     """``(max_t λmax(D_x⁻¹K), its t, the task row of its eigenvector)`` over ``(t, D_x⁻¹)`` samples."""
     worst, at, row = 0.0, 0.0, 0
@@ -197,6 +221,7 @@ def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: fl
                               f"‖r(0)‖ = {np.linalg.norm(r0):.3g}"))
         if ctl.n_aug:
             out.append(Margin("controller.augmentation_bandwidth", "h·λ_a", h * ctl.augmentation_bandwidth, 2.0))
+        out += _composite_margins(ctl, ((t, q, J) for t, q, J, _ in along), reference, t_final, h, 2.0, "h")
     return out
 
 
@@ -269,6 +294,7 @@ def continuous_margins(plant, controller, reference, q0, qd0, t_final: float, dt
     if ns is not None and np.any(ns.damping > 0):
         out.append(Margin("controller.null_space.damping", "dt·λmax(D⁻¹B₀)", dt * worst_b, RK4_LIMIT,
                           f"t = {at_b:.3g} s of the reference"))
+    out += _composite_margins(controller, ((t, q, J) for t, q, J, _Dx, _D in rows), reference, t_final, dt, RK4_LIMIT, "dt")
     return out
 
 

@@ -75,10 +75,17 @@ FIGURES = {
 }
 
 
+#: Case 2's controller with composite learning (``reproduce --learning composite``): κ and λ_f of the
+#: prediction-error term, chosen inside the step-size margin checked before the run
+COMPOSITE = {"learning": "composite", "composite": {"gain": 1.0, "filter_bandwidth": 10.0}}
+
+
 def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = "positive", progress=None,
-              figures: bool = True) -> dict:
+              figures: bool = True, learning: str = "gradient") -> dict:
     """Run Cases 1 and 2, write ``fig02.png`` … ``fig10.png`` (unless ``figures=False``), per-case
-    results and ``metrics.json``.
+    results and ``metrics.json``. ``learning="composite"`` adds a third case, ``composite``: Case 2 with
+    composite learning (:data:`COMPOSITE`), its run, metrics and ``learned_composite.png``, and its line
+    in ``error.png``.
 
     ``progress(case_name)`` may return a callback ``(t, t_final)`` for each run.
     Returns the metrics mapping written to ``metrics.json``.
@@ -86,16 +93,25 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cases, runs = {}, {}
-    for name, case in CASES.items():
+    cases_run = dict(CASES, **({"composite": 2} if learning == "composite" else {}))
+    for name, case in cases_run.items():
         cfg = ge1997_config(case, t_final=t_final, dt=dt, elbow=elbow)
+        if name == "composite":
+            d = cfg.model_dump(mode="json")
+            d["name"] = "ge1997_case2_composite"
+            d["controller"].update(COMPOSITE)
+            cfg = parse_config(d)
         scn = build_scenario(cfg)
         res = run_scenario(scn, progress=progress(name) if progress else None)
         res.save(out / f"{name}.npz")
         cases[name] = tracking_metrics(res, cfg.metrics.windows)
-        if case == 2:
+        if case == 2:  # the adaptive cases
             cases[name]["learned"] = res.info.get("learned")
         runs[f"Case {case} ({name})"] = res
         if not figures:
+            continue
+        if name == "composite":
+            save_figure(learned_model(res, "What the networks learned (composite learning)"), out / "learned_composite.png")
             continue
         for fname, fn, title in FIGURES[name]:
             save_figure(fn(res, title), out / fname)
@@ -114,6 +130,7 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
         "t_final": t_final,
         "dt": dt,
         "elbow": elbow,
+        "learning": learning,
         "cases": cases,
     }
     write_json(out / "metrics.json", metrics)

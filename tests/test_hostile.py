@@ -631,3 +631,21 @@ def test_only_another_programs_sqlite_file_is_called_foreign(tmp_path):
     url = "postgresql://alice:S3cret@db.example/studies"
     back = pickle.loads(pickle.dumps(StorageURL(url)))
     assert back.reveal() == url and "S3cret" not in repr(back) and str(back) == repr(back)
+
+
+@pytest.mark.parametrize("sets,needle", [
+    (["solver.dt=1e-300", "solver.t_final=1e12"], "solver.dt"),
+    (["controller.K=1e308"], "controller.K"),
+    (["faults.noise_q=1e-3", "faults.noise_dt=1e-300"], "faults.noise_dt"),
+    (["faults.noise_q=1e-3", "faults.noise_dt=1e-9"], "faults.noise_dt"),
+])
+def test_extreme_numbers_are_refused_in_one_line(sets, needle, tmp_path):
+    """Numbers at the float range's edge: each a one-line error naming its field, exit 2 — not an
+    OverflowError, a LinAlgError, a ValueError or an out-of-memory noise table."""
+    cfg = Path(__file__).parents[1] / "configs" / "ge1997_case2.toml"
+    args = [a for kv in sets for a in ("--set", kv)]
+    r = subprocess.run([sys.executable, "-m", "adaptarm", "simulate", str(cfg), "--out", str(tmp_path / "o"), "--quiet",
+                        "--no-figures", *args], capture_output=True, text=True, timeout=600)
+    errs = [x for x in r.stderr.splitlines() if x.strip()]
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert len(errs) == 1 and needle in errs[0], r.stderr

@@ -191,3 +191,4 @@ def test_composite_gain_past_the_step_size_margin_is_refused_in_one_line():
     assert exc.value.field == "controller.composite.gain" and "step-size margin gone" in str(exc.value)
     d = paper(t_final=0.01, learning="composite", composite={"gain": 1e-3, "memory": False})
     assert run_scenario(build_scenario(parse_config(d))).ok
+

@@ -75,8 +75,8 @@ def _save_or_say(what: str, path: Path, write) -> bool:
 def cmd_reproduce(args) -> int:
     from .experiments.ge1997 import reproduce
 
-    if not (args.t_final > 0 and args.t_final < float("inf")):
-        raise AdaptarmError(f"--t-final: must be finite and > 0, got {args.t_final}")
+    if not (args.t_final > 0 and args.t_final < float("inf")) or args.t_final > 1e9:
+        raise AdaptarmError(f"--t-final: must be > 0 and at most 1e9 s, got {args.t_final}")
     if not (args.dt > 0 and args.dt < args.t_final):
         raise AdaptarmError(f"--dt: must be > 0 and shorter than the horizon, got {args.dt}")
     from .limits import check_run_size

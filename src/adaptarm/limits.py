@@ -28,7 +28,7 @@ from . import signals
 from .errors import ConfigError
 
 __all__ = ["MAX_STEPS", "MAX_RECORD_BYTES", "MAX_NODES", "MAX_RUNS", "MAX_CONFIG_BYTES", "MAX_TOML_DEPTH", "MAX_NAME_CHARS", "MAX_TRAJECTORY_BYTES", "MAX_TRAJECTORY_SAMPLES",
-           "check_run_size"]
+           "check_run_size", "check_noise_size", "MAX_NOISE_ROWS"]
 
 MAX_STEPS = 200_000_000
 MAX_RECORD_BYTES = 4 * 2**30
@@ -54,8 +54,14 @@ def _human(nbytes: float) -> str:
 
 
 def check_run_size(t_final: float, dt: float, record_every: int, n: int, m: int, *, dt_field: str = "solver.dt"):
-    """Refuse a run whose step count or recording would exceed the limits; returns ``(steps, samples, bytes)``."""
-    steps = math.ceil(t_final / dt - 1e-9)
+    """Refuse a run whose step count or recording would exceed the limits; returns ``(steps, samples, bytes)``.
+    The ratio is compared as a float first, so ``t_final / dt`` past the float range (``1e12 / 1e-300``) is
+    refused in the same words instead of overflowing."""
+    ratio = t_final / dt if dt > 0 else math.inf
+    if not math.isfinite(ratio) or ratio > MAX_STEPS:
+        raise ConfigError(dt_field, f"t_final / dt = {t_final:g} / {dt:g} is {ratio:.3g} steps, more than the"
+                          f" {MAX_STEPS:.0e} a run may take; lengthen dt or shorten t_final")
+    steps = math.ceil(ratio - 1e-9)
     if steps > MAX_STEPS:
         raise ConfigError(dt_field, f"t_final / dt = {t_final:g} / {dt:g} is {steps:.3g} steps, more than the"
                           f" {MAX_STEPS:.0e} a run may take; lengthen dt or shorten t_final")
@@ -66,3 +72,16 @@ def check_run_size(t_final: float, dt: float, record_every: int, n: int, m: int,
         raise ConfigError("solver.record_every", f"recording {samples:.3g} samples would take about {_human(nbytes)},"
                           f" more than the {_human(MAX_RECORD_BYTES)} allowed; raise record_every")
     return steps, samples, nbytes
+
+
+#: rows of a fault's noise table a run may draw (``faults.noise_dt``): 8 bytes × 2n per row
+MAX_NOISE_ROWS = 50_000_000
+
+
+def check_noise_size(t_final: float, noise_dt: float, n: int) -> None:
+    """Refuse a noise table (one row per ``faults.noise_dt`` over the run) past :data:`MAX_NOISE_ROWS` rows
+    or 2 GiB, before it is drawn."""
+    rows = t_final / noise_dt if noise_dt > 0 else math.inf
+    if not math.isfinite(rows) or rows > MAX_NOISE_ROWS or rows * 16 * n > 2 * 2**30:
+        raise ConfigError("faults.noise_dt", f"t_final / noise_dt = {t_final:g} / {noise_dt:g} is {rows:.3g} noise"
+                          f" samples, more than the {MAX_NOISE_ROWS:.0e} (or 2 GiB) a run may draw; lengthen noise_dt")

@@ -143,8 +143,9 @@ def _worst_k(samples, K) -> tuple[float, float, int]:
     worst, at, row = 0.0, 0.0, 0
     with np.errstate(all="ignore"):
         for t, Dx_inv in samples:
-            if np.all(np.isfinite(Dx_inv)):
-                lam, vec = np.linalg.eig(Dx_inv @ K)
+            A = Dx_inv @ K  # a gain near the float range (K = 1e308) overflows here: an infinite rate
+            if np.all(np.isfinite(A)):
+                lam, vec = np.linalg.eig(A)
                 lk = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
             else:
                 lam, vec, lk = None, None, np.inf

@@ -82,6 +82,9 @@ class Faults:
         """Seeded noise samples, one row ``[δq, δq̇]`` per ``noise_dt`` over ``[0, t_final]``."""
         key = (n, round(t_final, 12))
         if key not in self._noise:
+            from ..limits import check_noise_size
+
+            check_noise_size(t_final, self.noise_dt, n)
             rows = int(np.ceil(t_final / self.noise_dt)) + 2
             rng = np.random.default_rng(self.seed)
             tab = rng.standard_normal((rows, 2 * n))

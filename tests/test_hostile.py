@@ -649,3 +649,26 @@ def test_extreme_numbers_are_refused_in_one_line(sets, needle, tmp_path):
     errs = [x for x in r.stderr.splitlines() if x.strip()]
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert len(errs) == 1 and needle in errs[0], r.stderr
+
+
+def test_a_list_index_one_past_the_end_is_a_config_error_not_an_index_error():
+    """``events.1.t`` when the study has one event: the dotted path names nothing (a one-line
+    ConfigError), never a bare IndexError from the last index."""
+    from adaptarm.experiments import replace_fields
+
+    cfg = ge1997_config(2)
+    assert replace_fields(cfg, {"events.0.t": 3.0}).events[0].t == 3.0
+    with pytest.raises(ConfigError, match="does not name a field"):
+        replace_fields(cfg, {"events.1.t": 2.0})
+
+
+def test_null_space_takes_pure_damping_or_pure_stiffness():
+    """Zero stiffness (pure damping of the self-motion) and zero damping are documented, valid posture
+    tasks (values ≥ 0); a negative one is refused naming the field."""
+    from adaptarm.controllers import NullSpace
+
+    ns = NullSpace(3, np.zeros(3), stiffness=0.0, damping=2.0)
+    assert np.all(ns.stiffness == 0) and np.all(ns.damping == 2.0)
+    assert np.all(NullSpace(3, np.zeros(3), stiffness=5.0, damping=0.0).damping == 0)
+    with pytest.raises(ConfigError, match="controller.null_space.damping"):
+        NullSpace(3, np.zeros(3), damping=-1.0)

@@ -79,3 +79,24 @@ def test_gym_bad_input(capsys, tmp_path):
     assert main(["simulate", str(PUSHER), "--set", "solver.env=Nope-v9", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "solver.env" in err[0]
+
+
+@pytest.mark.parametrize("kwargs,needle", [
+    ({"render_mode": "human"}, "render_mode: a run is headless"),
+    ({"width": 4096}, "width: a run is headless"),
+    ({"xml_file": "./fifo.xml"}, "xml_file: give the model as robot.path"),
+    ({"frame_skip": 0}, "frame_skip: must be a whole number from 1 to 1000"),
+    ({"frame_skip": 10**9}, "frame_skip: must be a whole number from 1 to 1000"),
+    ({"reset_noise_scale": float("inf")}, "reset_noise_scale: must be finite"),
+    ({"anything": "text"}, "a headless run takes numbers and true/false"),
+])
+def test_env_kwargs_a_headless_run_cannot_take_are_refused_before_gymnasium_sees_them(kwargs, needle):
+    """render_mode = "human" aborted the process in GLFW and xml_file let Gymnasium open any path (a FIFO
+    hung it): both refused by the config, before gymnasium.make, in one line naming the key."""
+    d = load_config(PUSHER).model_dump(mode="json")
+    d["solver"]["env_kwargs"] = kwargs
+    with pytest.raises(ConfigError) as exc:
+        parse_config(d)
+    assert exc.value.field == "solver.env_kwargs" and needle in str(exc.value)
+    d["solver"]["env_kwargs"] = {"frame_skip": 2, "reset_noise_scale": 0.0}
+    assert parse_config(d).solver.env_kwargs == {"frame_skip": 2, "reset_noise_scale": 0.0}

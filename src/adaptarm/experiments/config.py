@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import difflib
 import functools
+import math
 import tomllib
 import types
 from pathlib import Path
@@ -27,6 +28,7 @@ from pydantic import (
     PositiveFloat,
     Tag,
     ValidationError,
+    field_validator,
     model_validator,
 )
 
@@ -573,6 +575,11 @@ class FaultsConfig(StrictModel):
 JointValues = Union[NonNegativeFloat, list[NonNegativeFloat], None]
 
 
+#: gymnasium.make keywords that open a window or render: refused (a run is headless)
+_WINDOW_KWARGS = ("render_mode", "width", "height", "camera_id", "camera_name", "default_camera_config",
+                  "visual_options", "render_fps", "max_geom")
+
+
 class SolverConfig(StrictModel):
     """How the closed loop is simulated: plant, mode, code path, steps and horizon."""
 
@@ -581,7 +588,24 @@ class SolverConfig(StrictModel):
     env: Identifier | None = None
     """solver.plant = "gym": the environment id (e.g. "Pusher-v5"); its episode is made long enough for t_final."""
     env_kwargs: dict[Identifier, Union[bool, int, float, str]] = {}
-    """solver.plant = "gym": keyword arguments of gymnasium.make (e.g. frame_skip = 1 for a faster control rate)."""
+    """solver.plant = "gym": keyword arguments of gymnasium.make (e.g. frame_skip = 1 for a faster control rate): numbers and true/false only — a run is headless (no render_mode, camera or window keys) and the model comes from the environment or robot.path, never from xml_file; frame_skip is 1…1000."""
+
+    @field_validator("env_kwargs", mode="before")
+    @classmethod
+    def _headless(cls, v):
+        for key, value in (v.items() if isinstance(v, dict) else ()):
+            if key in _WINDOW_KWARGS:
+                raise ValueError(f"{key}: a run is headless (rendering is adaptarm animate's); leave it out")
+            if key == "xml_file":
+                raise ValueError("xml_file: give the model as robot.path (model = \"mjcf\"), read and checked like"
+                                 " every MJCF file, relative to the config file")
+            if isinstance(value, str):
+                raise ValueError(f"{key}: a headless run takes numbers and true/false here, got the text {value[:40]!r}")
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ValueError(f"{key}: must be finite, got {value}")
+            if key == "frame_skip" and (isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 1000):
+                raise ValueError(f"frame_skip: must be a whole number from 1 to 1000, got {value!r}")
+        return v
     mode: Literal["continuous", "sampled"] | None = None
     """"continuous": the paper's co-simulation (weights in the ODE state, one integrator); "sampled": the controller every control_dt under a zero-order hold, forward-Euler adaptation. Unset: continuous for the internal plant, sampled for MuJoCo (its only mode)."""
     backend: Literal["auto", "numpy", "numba"] = "auto"
@@ -788,7 +812,7 @@ def format_validation_error(exc: ValidationError) -> ConfigError:
     unknown = [e for e in errors if e["type"] == "extra_forbidden"]
     first = unknown[0] if unknown else errors[0]
     field = _field_path(first["loc"])
-    msg = first["msg"]
+    msg = first["msg"].removeprefix("Value error, ")  # a validator's own words, without pydantic's label
     if first["type"] == "extra_forbidden":
         key = str(first["loc"][-1])
         parent = _field_path(first["loc"][:-1])

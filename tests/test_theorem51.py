@@ -25,29 +25,31 @@ from adaptarm.sim import simulate
 MASS = 2.0
 
 
-@pytest.fixture(scope="module")
-def exact_setup():
+def exact_plant():
+    """The point mass, its networks (D, C, G) and the ideal weights that represent it exactly:
+    θ*_kk = m on the bias node, everything else of D_x and all of C_x zero, G_x = B*ᵀη(q)."""
     rng = np.random.default_rng(7)
     eta_basis = GaussianRBF(lattice_centres([[-1, 1], [-1, 1]], 3), 0.8)
     beta_star = rng.normal(scale=3.0, size=(2, eta_basis.size))
     plant = CartesianPointMass(mass=MASS, dim=2, force_field=lambda q: beta_star @ eta_basis(q))
-
     d_basis = GaussianRBF(random_centres(4, [[-1, 1], [-1, 1]], seed=1), 1.0, bias=True)
     c_basis = GaussianRBF(random_centres(5, [[-1, 1]] * 4, seed=2), 2.0)
-    D_net = ElementwiseRBF([[d_basis, d_basis], [d_basis, d_basis]])
-    C_net = ElementwiseRBF([[c_basis, c_basis], [c_basis, c_basis]])
-    G_net = ElementwiseRBF([[eta_basis], [eta_basis]])
-    ctl = RBFTaskSpaceController(plant, D_net, C_net, G_net, K=4.0, Lambda=3.0, ks=0.0, Gamma=0.5, Q=0.3, N=2.0)
-
-    # ideal weights: θ*_kk = m on the bias node, everything else of D_x and all of C_x zero
-    theta = np.zeros(D_net.size)
+    nets = (ElementwiseRBF([[d_basis, d_basis], [d_basis, d_basis]]), ElementwiseRBF([[c_basis, c_basis], [c_basis, c_basis]]),
+            ElementwiseRBF([[eta_basis], [eta_basis]]))
+    theta = np.zeros(nets[0].size)
     for k in range(2):
-        sl = D_net.layout.block_slice(k, k)
-        theta[sl.stop - 1] = MASS
-    w_star = np.concatenate([theta, np.zeros(C_net.size), beta_star.ravel()])
-    ref = Circle(center=(0.2, -0.1), radius=0.3, omega=2.0)
-    res = simulate(plant, ctl, ref, q0=[0.6, 0.4], t_final=20.0, dt=1e-3, ideal_weights=w_star)
-    return res
+        theta[nets[0].layout.block_slice(k, k).stop - 1] = MASS
+    return plant, nets, np.concatenate([theta, np.zeros(nets[1].size), beta_star.ravel()])
+
+
+REF = Circle(center=(0.2, -0.1), radius=0.3, omega=2.0)
+
+
+@pytest.fixture(scope="module")
+def exact_setup():
+    plant, nets, w_star = exact_plant()
+    ctl = RBFTaskSpaceController(plant, *nets, K=4.0, Lambda=3.0, ks=0.0, Gamma=0.5, Q=0.3, N=2.0)
+    return simulate(plant, ctl, REF, q0=[0.6, 0.4], t_final=20.0, dt=1e-3, ideal_weights=w_star)
 
 
 def test_networks_represent_the_plant_exactly(exact_setup):
@@ -88,22 +90,10 @@ def composite_setup():
     """The exact setup of :func:`exact_setup` with composite learning: the networks represent the plant
     exactly and the arm starts at rest, so the prediction error is ε_k = w̃_kᵀφ_f,k and
     V̇ = −rᵀKr − κ‖ε‖² (docs/controllers.md, "Composite learning")."""
-    rng = np.random.default_rng(7)
-    eta_basis = GaussianRBF(lattice_centres([[-1, 1], [-1, 1]], 3), 0.8)
-    beta_star = rng.normal(scale=3.0, size=(2, eta_basis.size))
-    plant = CartesianPointMass(mass=MASS, dim=2, force_field=lambda q: beta_star @ eta_basis(q))
-    d_basis = GaussianRBF(random_centres(4, [[-1, 1], [-1, 1]], seed=1), 1.0, bias=True)
-    c_basis = GaussianRBF(random_centres(5, [[-1, 1]] * 4, seed=2), 2.0)
-    nets = (ElementwiseRBF([[d_basis, d_basis], [d_basis, d_basis]]), ElementwiseRBF([[c_basis, c_basis], [c_basis, c_basis]]),
-            ElementwiseRBF([[eta_basis], [eta_basis]]))
-    theta = np.zeros(nets[0].size)
-    for k in range(2):
-        theta[nets[0].layout.block_slice(k, k).stop - 1] = MASS
-    w_star = np.concatenate([theta, np.zeros(nets[1].size), beta_star.ravel()])
-    ref = Circle(center=(0.2, -0.1), radius=0.3, omega=2.0)
+    plant, nets, w_star = exact_plant()
     ctl = RBFTaskSpaceController(plant, *nets, K=4.0, Lambda=3.0, ks=0.0, Gamma=0.5, Q=0.3, N=2.0,
                                  learning="composite", composite_gain=KAPPA, filter_bandwidth=8.0)
-    return simulate(plant, ctl, ref, q0=[0.6, 0.4], t_final=8.0, dt=1e-3, ideal_weights=w_star)
+    return simulate(plant, ctl, REF, q0=[0.6, 0.4], t_final=8.0, dt=1e-3, ideal_weights=w_star)
 
 
 def test_composite_lyapunov_identity_holds(composite_setup):

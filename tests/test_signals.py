@@ -48,18 +48,18 @@ def test_compiled_columns_are_the_table_in_order_without_the_numpy_only_signals(
     n, m = 3, 2
     cols = signals.columns(n, m, compiled=True)
     names = [k for k in cols if k not in ("t", "_width")]
-    assert names == [s.name for s in signals.TABLE if s.when not in ("ideal", "composite")]
+    assert names == [s.name for s in signals.TABLE if s.when not in signals.NOT_COMPILED]
     ends = [c + w for c, w in (cols[k] for k in names)]
     starts = [cols[k][0] for k in names]
     assert starts[0] == 1 and starts[1:] == ends[:-1]  # contiguous after the time column
-    assert cols["_width"][0] == ends[-1] == signals.sample_width(n, m) - 1 - m  # all but V and ε
+    assert cols["_width"][0] == ends[-1] == signals.sample_width(n, m) - 1 - 2 * m  # all but V, ε and the bound
 
 
 def test_results_and_limits_derive_from_the_table():
     assert SIGNALS == {s.name: s.description for s in signals.TABLE}
-    # the size estimate counts the table's numbers per sample: 1 + 3n + 10m + 14 for this table
+    # the size estimate counts the table's numbers per sample: 1 + 3n + 11m + 14 for this table
     n, m = 6, 3
-    assert signals.sample_width(n, m) == 1 + 3 * n + 10 * m + 14
+    assert signals.sample_width(n, m) == 1 + 3 * n + 11 * m + 14
     _, samples, nbytes = check_run_size(1.0, 1e-3, 1, n, m)
     assert nbytes == samples * (8 * signals.sample_width(n, m) + len(signals.TABLE) * 112)
 

@@ -5,7 +5,15 @@ of Robot Manipulators in Task Space", IEEE Trans. Industrial Electronics 44(6), 
 """
 
 from ._version import __version__ as __version__  # the one source of the version
-from .controllers import ControlOutput, NullSpace, RBFTaskSpaceController, RealtimeStepper, RowGains
+from .controllers import (
+    ControlOutput,
+    NullSpace,
+    RBFTaskSpaceController,
+    RealtimeStepper,
+    RowGains,
+    TaskBarrier,
+    TaskFunnel,
+)
 from .errors import AdaptarmError, ConfigError, MissingExtraError, ResultFileError, ShapeError, SingularityError
 from .experiments import (
     build_scenario,
@@ -25,7 +33,7 @@ from .sim import ModelPlant, PayloadChange, Plant, simulate, simulate_sampled
 from .taskspace import TaskSpaceDynamics, task_force, task_space_dynamics
 
 __all__ = [
-    "RBFTaskSpaceController", "ControlOutput", "RowGains", "RealtimeStepper", "NullSpace",
+    "RBFTaskSpaceController", "ControlOutput", "RowGains", "RealtimeStepper", "NullSpace", "TaskFunnel", "TaskBarrier",
     "GLLayout", "GLMatrix", "gl_product", "gl_row_product",
     "GaussianRBF", "ElementwiseRBF", "make_network",
     "RobotModel", "Ge1997TwoLink", "PlanarArm", "CartesianPointMass", "Kinematics", "PlanarKinematics",

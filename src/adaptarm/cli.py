@@ -133,6 +133,15 @@ def _learned_line(learned) -> str:
     return ("; " + "; ".join(parts)) if parts else ""
 
 
+def _bound_line(m) -> str:
+    """The summary line's task-error bound: "; inside its bound (peak 0.93 of it)" or the samples outside."""
+    if "bound_violations" not in m:
+        return ""
+    k = m["bound_violations"]
+    peak = f"peak {m['bound_peak']:.3g} of it on axis {m['bound_peak_axis']}"
+    return f"; inside its bound ({peak})" if k == 0 else f"; outside its bound in {k} samples ({peak})"
+
+
 def cmd_simulate(args) -> int:
     from .experiments import build_scenario, load_config, run_scenario
     from .plots import scenario_figures
@@ -156,7 +165,7 @@ def cmd_simulate(args) -> int:
         m["learned"] = res.info["learned"]
     verdict = {"ok": "tracking ok", "missed": f"tracking {v.get('tracking_detail', '')}", "n/a": "tracking n/a"}
     print(f"{cfg.name}: rms error {_num(m['rms_error'], '.4f')} m, max after 1 s {_num(m['max_error_after_1s'], '.4f')} m"
-          f" [{res.status}, {verdict[v['tracking']]}]{_learned_line(res.info.get('learned'))}")
+          f" [{res.status}, {verdict[v['tracking']]}]{_bound_line(m)}{_learned_line(res.info.get('learned'))}")
     saved = _save_or_say("result.npz (all signals)", out / "result.npz", lambda: res.save(out / "result.npz"))
     saved &= _save_or_say("metrics.json", out / "metrics.json",
                           lambda: write_json(out / "metrics.json", {"cases": {cfg.name: m}}))

@@ -22,6 +22,7 @@ __all__ = [
     "control_torques",
     "norm_comparison",
     "learned_model",
+    "bound_figure",
     "tracking_error",
     "error_lines",
     "save_figure",
@@ -236,6 +237,30 @@ def error_rows(result: SimulationResult, title: str = "Error per task row") -> F
     return fig
 
 
+def bound_figure(result: SimulationResult, title: str = "Error inside its bound") -> Figure:
+    """Each constrained task row's error e_i(t) inside its bound ±ρ_i(t) (the funnel, or the
+    barrier's ±k_b), with the samples outside it marked (``controller.constraints``)."""
+    coords = _coordinates(result)
+    b = result.signals["bound"]
+    rows = [i for i in range(b.shape[1]) if np.any(np.isfinite(b[:, i]))]
+    fig, axes = _new(max(len(rows), 1), title, height=2.4)
+    e = result.signals["e"]
+    for ax, i in zip(axes, rows):
+        ax.fill_between(result.t, -b[:, i], b[:, i], color="C7", alpha=0.18, lw=0, label="bound")
+        ax.plot(result.t, b[:, i], "C7", lw=0.8)
+        ax.plot(result.t, -b[:, i], "C7", lw=0.8)
+        ax.plot(result.t, e[:, i], f"C{i % 10}", lw=1.0, label=f"$e_{{{coords[i][0]}}}$")
+        out = np.abs(e[:, i]) >= b[:, i]
+        if np.any(out):
+            ax.plot(result.t[out], e[out, i], "rx", ms=3, label=f"outside ({int(out.sum())} samples)")
+        ax.set_ylabel(f"$e_{{{coords[i][0]}}}$")
+        _mark_events(ax, result)
+        _legend(ax)
+    axes[-1].set_xlabel("time (s)")
+    _status_note(fig, result)
+    return fig
+
+
 def adaptation_figure(result: SimulationResult, title: str = "Adaptation") -> Figure:
     """‖ŵ‖ (every network weight) and V_r = ½ rᵀ D_x r (the error part of the Lyapunov function
     (5.9), from the plant's own D_x; log scale) over time."""
@@ -290,7 +315,8 @@ def save_figure(fig: Figure, path) -> Path:
 
 def scenario_figures(result: SimulationResult, out_dir, name: str) -> list[Path]:
     """The standard set for one run: position, velocity, torques (limits shaded), error, path, error
-    per task row, ‖ŵ‖ and V_r, and the three norm comparisons."""
+    per task row, ‖ŵ‖ and V_r, the three norm comparisons, the error inside its bound (with
+    ``controller.constraints``) and what the networks learned."""
     out_dir = Path(out_dir)
     made = [
         save_figure(position_tracking(result, f"{name}: position tracking"), out_dir / "position.png"),
@@ -304,6 +330,8 @@ def scenario_figures(result: SimulationResult, out_dir, name: str) -> list[Path]
     if np.any(np.isfinite(result.signals["Dx_hat_norm"])):
         for which in "DCG":
             made.append(save_figure(norm_comparison(result, which), out_dir / f"norm_{which}.png"))
+    if np.any(np.isfinite(result.signals.get("bound", np.full(1, np.nan)))):
+        made.append(save_figure(bound_figure(result, f"{name}: error inside its bound"), out_dir / "bound.png"))
     if np.any(np.isfinite(result.signals.get("Dx_err", np.full(1, np.nan)))):
         made.append(save_figure(learned_model(result, f"{name}: what the networks learned"), out_dir / "learned.png"))
     return made

@@ -41,6 +41,7 @@ class ControlOutput(NamedTuple):
     Cx_hat: np.ndarray
     Gx_hat: np.ndarray
     prediction_error: np.ndarray | None = None  # composite learning's ε (m,), None without it
+    bound: np.ndarray | None = None  # the task-error bound ρ(t) or k_b per axis (inf where free), None without constraints
 
 
 @runtime_checkable

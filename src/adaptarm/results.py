@@ -221,6 +221,9 @@ def tracking_metrics(result: SimulationResult, windows=((0.0, 4.0), (4.0, 10.0))
       final time (so 0–4 excludes t = 4, 4–10 includes t = 10);
     * ``gx_final_relative_error`` = | ‖Ĝ_x‖ − ‖G_x‖ | / ‖G_x‖ at the last sample;
     * ``max_torque`` (max |τ_i| per joint), ``rms_torque`` per joint;
+    * with ``controller.constraints`` (the ``bound`` signal): ``bound_violations``, the samples where
+      some constrained axis has |e_i| ≥ its bound, ``bound_peak`` = max |e_i|/bound_i (< 1:
+      inside throughout) and ``bound_peak_axis``;
     * ``status``, ``message``, ``t_final`` (time reached), ``n_samples``.
     """
     t = result.t
@@ -252,7 +255,22 @@ def tracking_metrics(result: SimulationResult, windows=((0.0, 4.0), (4.0, 10.0))
     out["max_torque"] = np.abs(tau).max(axis=0).tolist() if t.size else []
     out["rms_torque"] = np.sqrt(np.mean(tau**2, axis=0)).tolist() if t.size else []
     out["final_weight_norm"] = float(result.signals["weight_norm"][-1]) if t.size else float("nan")
+    out.update(bound_metrics(result))
     return out
+
+
+def bound_metrics(result: SimulationResult) -> dict:
+    """``bound_violations``, ``bound_peak``, ``bound_peak_axis`` of a run with a task-error bound (the
+    ``bound`` signal, :mod:`adaptarm.controllers.constraints`); ``{}`` without one."""
+    b = result.signals.get("bound")
+    if b is None or not b.size or not np.any(np.isfinite(b)):
+        return {}
+    e = np.abs(result.signals["e"])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(np.isfinite(b), e / b, 0.0)
+    peak = np.nanmax(ratio, axis=0)
+    return {"bound_violations": int(np.count_nonzero(np.any(ratio >= 1.0, axis=1))),
+            "bound_peak": float(np.max(peak)), "bound_peak_axis": int(np.argmax(peak))}
 
 
 def tracking_verdict(result: SimulationResult, position: float = 0.01, orientation: float = 0.05,

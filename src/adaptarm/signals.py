@@ -15,7 +15,9 @@ Shapes are symbolic: ``"n"`` a vector over the joints, ``"m"`` a vector over the
 * ``"ideal"`` — only when the plant's ideal network weights are given (the full Lyapunov function
   (5.9)); NaN otherwise, and never on the compiled path;
 * ``"composite"`` — only with composite learning (its prediction error), which runs on the numpy path;
-  NaN otherwise.
+  NaN otherwise;
+* ``"constraints"`` — only with ``controller.constraints`` (the task-error bound), numpy path; NaN
+  otherwise and on unconstrained axes.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ class Signal(NamedTuple):
     shape: str  # "n", "m" or "1"
     unit: str
     description: str
-    when: str = "always"  # "always", "analysis", "ideal" or "composite"
+    when: str = "always"  # "always", "analysis", "ideal", "composite" or "constraints"
 
 
 #: The recorded signals, in the order of the compiled recorder's columns (after the time ``t``).
@@ -62,10 +64,12 @@ TABLE: tuple[Signal, ...] = (
     Signal("Gx_err", "1", "N", "learned-model error ‖Ĝ_x − G_x‖ at the current state", "analysis"),
     Signal("V", "1", "J", "full Lyapunov function (5.9) when ideal weights are given, else NaN", "ideal"),
     Signal("prediction_error", "m", "N (N·m)", "composite learning's prediction error ε = H[F_x] − ŵᵀφ_f", "composite"),
+    Signal("bound", "m", "m (rad)", "the task-error bound per axis: the funnel ρ(t) or the barrier's k_b (NaN: free axis)",
+           "constraints"),
 )
 
 #: the ``when`` kinds the compiled recorder never writes (their columns are left out of its matrix)
-NOT_COMPILED = ("ideal", "composite")
+NOT_COMPILED = ("ideal", "composite", "constraints")
 
 #: ``{name: description}`` of every signal (the documentation of :class:`~adaptarm.results.SimulationResult`).
 SIGNALS: dict[str, str] = {s.name: s.description for s in TABLE}
@@ -95,7 +99,7 @@ def sample_width(n: int, m: int) -> int:
 def columns(n: int, m: int, *, compiled: bool = False) -> dict[str, tuple[int, int]]:
     """``{name: (first column, width)}`` of a recording matrix whose column 0 is the time.
 
-    ``compiled=True`` leaves out the ``"ideal"`` and ``"composite"`` signals, which the compiled recorder never
+    ``compiled=True`` leaves out the ``"ideal"``, ``"composite"`` and ``"constraints"`` signals, which the compiled recorder never
     writes; the kernels read these offsets by the named indices of :mod:`adaptarm.compiled.spec`.
     """
     out = {"t": (0, 1)}

@@ -35,6 +35,12 @@ the robot model's :math:`D(q)` plus the MuJoCo armature when the run sets one:
   :math:`\|r(0)\| = \|\dot x_d(0) + \Lambda e(0) - J\dot q_0\|` (the largest ‖r‖ of a run that
   converges is near its start): :math:`\rho_\nu = h\,\nu\|r(0)\|\gamma_{\max} < 2`.
 * **augmentation filter** — :math:`\rho_a = h\lambda_a < 2`.
+* **task-error bounds** (``controller.constraints``) — the funnel's transformed error linearised at
+  :math:`|\xi| = 0.9` has the rate :math:`\lambda_iT'(\xi) = \lambda_i(1+\xi^2)/(1-\xi^2)^2`:
+  :math:`50\,h\lambda_{\max} < 2`; the
+  barrier's force is a spring of stiffness :math:`c(1+\xi^2)/((1-\xi^2)^2k_b^2)` there:
+  :math:`h\sqrt{\lambda_{\max}(D_x^{-1})\,\cdot\,\text{stiffness}} < 2`; and the hold acts about h/2 late,
+  so the arm lags the reference by :math:`|\dot x_d|h/2`: :math:`\max|\dot x_{d,i}|\,h/(2\rho_{\infty,i}) < 1`.
 
 The limits are those of the linearised loops, so a factor near its limit is a warning (from 80 %
 of it) and a factor past it is refused before the run; ``solver.stability_check = "warn"`` runs
@@ -138,6 +144,39 @@ def _composite_margins(ctl, samples, reference, t_final: float, step: float, lim
             Margin("controller.composite.filter_bandwidth", f"{symbol}·λ_f", step * ctl.filter_bandwidth, limit)]
 
 
+#: the normalised error |ξ| = |e|/bound at which the constraints' linearised gains are checked
+CONSTRAINT_XI = 0.9
+
+
+def _constraint_margins(ctl, dx_inv_max: float, step: float, limit: float, symbol: str) -> list:
+    """The task-error bound's fastest loops (adaptarm.controllers.constraints) at |ξ| = 0.9 of the bound:
+    the funnel's ξ̇ = −λT(ξ) + … linearised there has the rate λT'(ξ) = λ(1 + ξ²)/(1 − ξ²)² (50 λ); the barrier's force
+    c·e/(k_b² − e²) is a spring of stiffness c(k_b² + e²)/(k_b² − e²)² = 50 c/k_b² there, whose frequency
+    through the task inertia is √(λmax(D_x⁻¹)·stiffness) (``dx_inv_max`` along the reference)."""
+    con = getattr(ctl, "constraint", None)
+    if con is None or not con.enforce:
+        return []
+    lam = np.diag(ctl.Lambda)[list(con.axes)]
+    xi = CONSTRAINT_XI
+    if con.kind == "funnel":
+        from .controllers.constraints import transform_rate
+
+        return [Margin("controller.constraints", f"{symbol}·λmax(Λ)·T'(ξ) at ξ = {xi} (the funnel's gain)",
+                       step * float(np.max(lam)) * float(transform_rate(xi)), limit)]
+    kb = float(np.min(con.k_b[list(con.axes)]))
+    stiff = con.gain * (1.0 + xi * xi) / ((1.0 - xi * xi) ** 2 * kb * kb)
+    with np.errstate(all="ignore"):
+        omega = float(np.sqrt(dx_inv_max * stiff))
+    return [Margin("controller.constraints.gain", f"{symbol}·√(λmax(D_x⁻¹)·c(1 + ξ²)/((1 − ξ²)²k_b²)) at ξ = {xi}"
+                   " (the barrier's spring)", step * omega, limit, f"k_b = {kb:g}")]
+
+
+def _max_dx_inv(samples) -> float:
+    with np.errstate(all="ignore"):
+        vals = [float(np.max(np.linalg.eigvalsh(0.5 * (D + D.T)))) for D in samples]
+    return max(vals) if vals else 0.0
+
+
 def _worst_k(samples, K) -> tuple[float, float, int]:
     """``(max_t λmax(D_x⁻¹K), its t, the task row of its eigenvector)`` over ``(t, D_x⁻¹)`` samples."""
     worst, at, row = 0.0, 0.0, 0
@@ -223,7 +262,24 @@ def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: fl
         if ctl.n_aug:
             out.append(Margin("controller.augmentation_bandwidth", "h·λ_a", h * ctl.augmentation_bandwidth, 2.0))
         out += _composite_margins(ctl, ((t, q, J) for t, q, J, _ in along), reference, t_final, h, 2.0, "h")
+    out += _constraint_margins(ctl, _max_dx_inv(D for _t, _q, _J, D in along), h, 2.0, "h")
+    out += _funnel_floor(ctl, reference, ts, h)
     return out
+
+
+def _funnel_floor(ctl, reference, ts, h: float) -> list:
+    """The narrowest funnel a sampled controller can keep: the zero-order hold acts on average h/2 late,
+    so the arm lags the reference by about |ẋ_d|·h/2 whatever the gains; ρ∞ must be wider than that
+    (factor max_t |ẋ_d,i|·h/(2ρ∞,i) < 1, over the reference samples ``ts``)."""
+    con = getattr(ctl, "constraint", None)
+    if con is None or con.kind != "funnel" or not con.enforce:
+        return []
+    v = np.max(np.abs(np.array([np.asarray(reference.evaluate(float(t))[1], float) for t in ts])), axis=0)
+    ax = list(con.axes)
+    f = v[ax] * h / (2.0 * con.rho_inf[ax])
+    i = int(np.argmax(f))
+    return [Margin("controller.constraints.rho_inf", "max|ẋ_d|·h/(2ρ∞) (the hold's lag against the funnel)", float(f[i]),
+                   1.0, f"axis {ax[i]}: |ẋ_d| up to {v[ax[i]]:.3g}, ρ∞ = {con.rho_inf[ax[i]]:g}")]
 
 
 def _k_hint(K, factor: float, limit: float, row: int) -> str:
@@ -296,6 +352,7 @@ def continuous_margins(plant, controller, reference, q0, qd0, t_final: float, dt
         out.append(Margin("controller.null_space.damping", "dt·λmax(D⁻¹B₀)", dt * worst_b, RK4_LIMIT,
                           f"t = {at_b:.3g} s of the reference"))
     out += _composite_margins(controller, ((t, q, J) for t, q, J, _Dx, _D in rows), reference, t_final, dt, RK4_LIMIT, "dt")
+    out += _constraint_margins(controller, _max_dx_inv(Dx for _t, _q, _J, Dx, _D in rows), dt, RK4_LIMIT, "dt")
     return out
 
 

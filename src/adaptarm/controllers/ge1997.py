@@ -111,6 +111,8 @@ from ..gl import flat_gl_product
 from ..protocols import ControlOutput
 from ..rbf import ElementwiseRBF
 from .common import check_null_space, task_shape, tracking_signals
+from .constraints import _diag_lambda
+from .constraints import from_config as task_constraint
 from .gains import as_row_gains
 from .kinds import controller_kind
 
@@ -152,6 +154,9 @@ class RBFTaskSpaceController:
         ``False`` freezes the weights (the paper's Case 1).
     initial_weights
         Flat ``[θ̂ | α̂ | β̂]``; zero by default.
+    constraint
+        A :class:`~adaptarm.controllers.constraints.TaskFunnel` or
+        :class:`~adaptarm.controllers.constraints.TaskBarrier` on the task error (needs a diagonal Λ).
     null_space
         A :class:`~adaptarm.controllers.null_space.NullSpace` posture term for a redundant arm:
         :math:`\tau = J^T F_x + N^T\tau_0`. ``None``: :math:`\tau = J^T F_x` only (the self-motion
@@ -187,6 +192,7 @@ class RBFTaskSpaceController:
         composite_gain: float = 1.0,
         filter_bandwidth: float = 10.0,
         memory_forgetting: float | None = None,
+        constraint=None,
     ):
         self.kinematics = kinematics
         n = int(kinematics.n_joints)
@@ -251,6 +257,11 @@ class RBFTaskSpaceController:
         self.augmentation_bandwidth = float(augmentation_bandwidth)
         self._K_inv = np.linalg.inv(self.K)
         self._check_learning(learning, composite_gain, filter_bandwidth)
+        self.constraint = constraint
+        if constraint is not None:
+            if int(constraint.m) != m:
+                raise ShapeError(f"controller.constraints: made for a {constraint.m}-D task, the task is {m}-D")
+            self._lam = _diag_lambda(self.Lambda)
         self._setup_memory(memory_forgetting)
         #: length of the augmentation filter state ε after the weights (0 unless "augmented" and adapting)
         self.n_aug = m if (saturation == "augmented" and self.adapt) else 0
@@ -339,6 +350,8 @@ class RBFTaskSpaceController:
         ``(config field, what)``, or None."""
         if self.composite:
             return "controller.learning", "composite learning"
+        if self.constraint is not None:
+            return "controller.constraints", f"a task-error {self.constraint.kind}"
         if any(g.kind != "diagonal" for g in (self.Gamma, self.Q, self.N)):
             return "controller.Gamma/Q/N", "full-block adaptation gains"
         if self.null_space is not None and self.null_space.constant_weight_inverse is None:
@@ -412,6 +425,12 @@ class RBFTaskSpaceController:
         """
         # (5.1)–(5.3): e = x_d − x, ẋ_r = ẋ_d + Λe, r = ẋ_r − ẋ, and ẍ_r = ẍ_d + Λė
         x, J, xdot, e, xr_dot, r, xr_ddot = tracking_signals(self.kinematics, self.Lambda, q, qd, ref)
+        nu = bound = None
+        if self.constraint is not None:  # the funnel's ẋ_r, ẍ_r or the barrier's force (constraints.py)
+            v_d, a_d = np.asarray(ref[1], float), np.asarray(ref[2], float)
+            xr_dot, xr_ddot, nu = self.constraint.shape(t, e, v_d - xdot, v_d, a_d, self._lam)
+            r = xr_dot - xdot
+            bound = self.constraint.bound(t)[0]
 
         theta, alpha, beta = self.split_weights(w)
         if self.composite:
@@ -426,6 +445,8 @@ class RBFTaskSpaceController:
         Fx = Dx_hat @ xr_ddot + Cx_hat @ xr_dot + Gx_hat + self.K @ r  # (5.4)
         if self.ks:
             Fx = Fx + self.ks * self._switch(r)
+        if nu is not None:
+            Fx = Fx + nu
         tau = J.T @ Fx
         if self.null_space is not None:
             tau = tau + self.null_space.torque(q, qd, J)
@@ -459,7 +480,7 @@ class RBFTaskSpaceController:
                 dw = np.concatenate([dw, dfilt])
         else:
             dw = np.zeros(self._w0.size)
-        return ControlOutput(tau, Fx, dw, x, xdot, e, r, xr_dot, xr_ddot, Dx_hat, Cx_hat, Gx_hat, eps_pred)
+        return ControlOutput(tau, Fx, dw, x, xdot, e, r, xr_dot, xr_ddot, Dx_hat, Cx_hat, Gx_hat, eps_pred, bound)
 
     def filter_states(self, state):
         """Composite learning's filter states ``(H[ξẋ], H[ξ̇ẋ], H[ζẋ], H[η], H[F_x])`` of a controller state."""
@@ -470,7 +491,7 @@ class RBFTaskSpaceController:
         return tuple(np.split(f, cuts))
 
     def filtered_regressor(self, state, q, qd):
-        """Row k's filtered regressor :math:`\phi_{f}` (flat over the D, C, G layouts) and
+        r"""Row k's filtered regressor :math:`\phi_{f}` (flat over the D, C, G layouts) and
         :math:`H[F_x]` from the filter states at ``(q, q̇)``."""
         yD, yDd, yC, yG, yF = self.filter_states(state)
         xdot = self.kinematics.jacobian(q) @ qd
@@ -564,6 +585,7 @@ class RBFTaskSpaceController:
             "augmentation_bandwidth": self.augmentation_bandwidth,
             "learning": self.learning, "composite_gain": self.composite_gain, "filter_bandwidth": self.filter_bandwidth,
             "memory_forgetting": self.memory_forgetting,
+            "constraints": None if self.constraint is None else self.constraint.describe(),
             "null_space": None if self.null_space is None else self.null_space.describe(),
             "networks": {"D": self.D_net.describe(), "C": self.C_net.describe(), "G": self.G_net.describe()},
             "n_weights": self.n_weights,
@@ -587,4 +609,5 @@ def build_ge1997(c, ctx):
         augmentation_bandwidth=c.augmentation_bandwidth, null_space=ctx.null_space,
         learning=c.learning, composite_gain=c.composite.gain, filter_bandwidth=c.composite.filter_bandwidth,
         memory_forgetting=c.composite.forgetting if c.composite.memory else None,
+        constraint=task_constraint(c.constraints, m, rearm_at=ctx.event_times),
     )

@@ -35,6 +35,8 @@ class ControllerContext:
     torque_limits: Callable | None = None
     #: whether ``controller.kinematics_lengths`` changed the kinematics from the plant's
     own_lengths: bool = False
+    #: the times of the scenario's ``[[events]]`` (a funnel that re-arms at a payload change reads them)
+    event_times: tuple = ()
 
 
 @dataclass(frozen=True)

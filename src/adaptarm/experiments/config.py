@@ -411,11 +411,75 @@ class CompositeConfig(StrictModel):
     """[1/s] λ_m, the memory's forgetting rate (0: remember everything)."""
 
 
+PerAxis = Union[PositiveFloat, Annotated[list[PositiveFloat], Field(min_length=1)]]
+
+
+class _ConstraintBase(StrictModel):
+    axes: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=1)] | None = None
+    """Task axes (0-based rows of the task) the bound applies to; unset: every axis."""
+    enforce: bool = True
+    """false: the paper's law, with the bound only recorded and its violations counted (the unconstrained comparison)."""
+
+
+class FunnelConfig(_ConstraintBase):
+    """Prescribed-performance funnel |e_i(t)| < ρ_i(t) = (ρ₀ − ρ∞)e^{−ℓt} + ρ∞ (Bechlioulis & Rovithakis 2008; adaptarm.controllers.constraints)."""
+
+    kind: Literal["funnel"]
+    """Selects the funnel."""
+    rho_0: PerAxis
+    """[m (rad)] ρ₀, the funnel's width at the start (one value or one per constrained axis); the start's error must be inside."""
+    rho_inf: PerAxis
+    """[m (rad)] ρ∞ < ρ₀, the width it narrows to."""
+    rate: PerAxis = 1.0
+    """[1/s] ℓ, the rate it narrows at."""
+    rearm: bool = False
+    """Re-open the funnel to ρ₀ at each [[events]] time (a payload change), then narrow again."""
+
+    @model_validator(mode="after")
+    def _narrows(self):
+        a = self.rho_0 if isinstance(self.rho_0, list) else None
+        b = self.rho_inf if isinstance(self.rho_inf, list) else None
+        k = len(a) if a is not None else (len(b) if b is not None else 1)
+        if a is not None and b is not None and len(a) != len(b):
+            raise FieldRule("controller.constraints.rho_inf", f"has {len(b)} values, rho_0 has {len(a)}")
+        r0 = a if a is not None else [self.rho_0] * k
+        ri = b if b is not None else [self.rho_inf] * k
+        for i, (x0, xi) in enumerate(zip(r0, ri)):
+            if not xi < x0:
+                where = f" (value {i})" if k > 1 else ""
+                raise FieldRule("controller.constraints.rho_inf", f"ρ∞ = {xi:g} must be below ρ₀ = {x0:g}{where}: the"
+                                " funnel narrows (a constant bound is kind = \"barrier\")")
+        return self
+
+
+class BarrierConfig(_ConstraintBase):
+    """Log barrier Lyapunov bound |e_i| < k_b,i (Tee, Ge & Tay 2009; adaptarm.controllers.constraints)."""
+
+    kind: Literal["barrier"]
+    """Selects the barrier."""
+    k_b: PerAxis
+    """[m (rad)] The bound k_b (one value or one per constrained axis); the start's error must be inside."""
+    gain: PositiveFloat = 1.0
+    """[J] c of V_b = Σ (c/2) ln(k_b²/(k_b² − e²)); F_x gains c·e/(k_b² − e²)."""
+
+
+def _constraint_tag(v):
+    return v.get("kind") if isinstance(v, dict) else getattr(v, "kind", None)
+
+
+AnyConstraint = Annotated[
+    Union[Annotated[FunnelConfig, Tag("funnel")], Annotated[BarrierConfig, Tag("barrier")]],
+    Discriminator(_constraint_tag),
+]
+
+
 class _ControllerBase(StrictModel):
     kinematics_lengths: Annotated[list[PositiveFloat], Field(min_length=1)] | None = None
     """[m] Link lengths of the controller's kinematics (planar arms): unset uses the arm's own (set: a wrong-model fault)."""
     null_space: NullSpaceConfig = NullSpaceConfig()
     """A redundant arm's posture task in the null space of J (ignored when the task has as many rows as the arm has joints)."""
+    constraints: AnyConstraint | None = None
+    """A bound on the task error the controller keeps by design: kind = "funnel" or "barrier" (the paper's controller only; unset: none)."""
 
 
 class ControllerConfig(_ControllerBase):
@@ -732,6 +796,9 @@ class ScenarioConfig(StrictModel):
                 raise FieldRule(f"metrics.windows.{i}", f"window end {hi} must be after its start {lo}")
         if c.type == "ge1997" and c.switching != "sign" and c.boundary_layer <= 0:
             raise FieldRule("controller.boundary_layer", f"must be > 0 with switching = {c.switching!r}")
+        if c.constraints is not None and c.type != "ge1997":
+            raise FieldRule("controller.constraints", f"the {c.type} controller does not keep constraints (the paper's"
+                            " controller, type = \"ge1997\", does)")
         if f.delay and f.delay < sv.dt:
             raise FieldRule("faults.delay", f"must be 0 or at least solver.dt = {sv.dt}")
         kind = plant_kind(sv.plant)
@@ -804,6 +871,11 @@ def _field_path(loc) -> str:
     return ".".join(parts)
 
 
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def format_validation_error(exc: ValidationError) -> ConfigError:
     """The first pydantic error as a one-line :class:`ConfigError` naming the field."""
     errors = exc.errors()
@@ -813,6 +885,8 @@ def format_validation_error(exc: ValidationError) -> ConfigError:
     first = unknown[0] if unknown else errors[0]
     field = _field_path(first["loc"])
     msg = first["msg"].removeprefix("Value error, ")  # a validator's own words, without pydantic's label
+    if first["type"] == "union_tag_not_found":  # a tagged table given as something else, or without its tag
+        msg = f"expected a table with its kind (e.g. {{kind = \"funnel\", ...}}), got {_short(first.get('input'))}"
     if first["type"] == "extra_forbidden":
         key = str(first["loc"][-1])
         parent = _field_path(first["loc"][:-1])

@@ -279,7 +279,8 @@ def build_controller(cfg: ScenarioConfig, plant: RobotModel, q0=None):
     ctx = ControllerContext(
         kinematics=kin, plant=plant, null_space=ns,
         network=lambda name, rows, cols, dim: _network(getattr(networks, name), name, rows, cols, dim, n),
-        torque_limits=lambda: torque_limits(cfg, plant), own_lengths=c.kinematics_lengths is not None)
+        torque_limits=lambda: torque_limits(cfg, plant), own_lengths=c.kinematics_lengths is not None,
+        event_times=tuple(float(ev.t) for ev in cfg.events))
     try:
         ctl = build_controller_kind(c, ctx)
     except ShapeError as exc:
@@ -395,6 +396,9 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
         plant = plant.with_orientation_reference(plant.rotation(q0))
     controller = build_controller(cfg, plant, q0)
     reference = _reference(cfg, plant, q0)
+    constraint = getattr(controller, "constraint", None)
+    if constraint is not None:  # the start inside the bound, on the plant's own kinematics
+        constraint.check_start(np.asarray(reference.evaluate(0.0)[0], float) - plant.forward_kinematics(q0))
     if cfg.reference.check_reach and getattr(reference, "smoothness", 2) >= 2:
         _check_reach_once(cfg, plant, reference, q0)
     events = tuple(PayloadChange(e.t, e.payload) for e in cfg.events)

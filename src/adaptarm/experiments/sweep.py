@@ -437,7 +437,8 @@ def _label(field: str) -> str:
 
 
 _METRIC_UNITS = {"rms_error": "m", "max_error": "m", "final_error": "m", "gx_final_relative_error": "",
-                 "final_weight_norm": "", "rms_position_after_settle": "m", "max_torque": "N·m", "rms_torque": "N·m"}
+                 "final_weight_norm": "", "rms_position_after_settle": "m", "max_torque": "N·m", "rms_torque": "N·m",
+                 "bound_violations": "samples", "bound_peak": ""}
 
 
 def _metric_label(metric: str) -> str:

@@ -94,6 +94,9 @@ class Recorder:
         pe = getattr(out, "prediction_error", None)
         if pe is not None:
             S["prediction_error"][i] = pe
+        bd = getattr(out, "bound", None)
+        if bd is not None:
+            S["bound"][i] = np.where(np.isinf(bd), np.nan, bd)
         S["payload"][i] = payload
         self.i = i + 1
 

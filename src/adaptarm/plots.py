@@ -23,6 +23,7 @@ __all__ = [
     "norm_comparison",
     "learned_model",
     "bound_figure",
+    "joints_figure",
     "tracking_error",
     "error_lines",
     "save_figure",
@@ -261,6 +262,38 @@ def bound_figure(result: SimulationResult, title: str = "Error inside its bound"
     return fig
 
 
+def joints_figure(result: SimulationResult, title: str = "Joints against their limits") -> Figure:
+    """Each limited joint's position as a fraction of its range, (q − lower)/(upper − lower): the limits
+    at 0 and 1, the margin kept (``controller.joint_limits``) shaded, samples outside marked."""
+    jl = result.info["joint_limits"]
+    lo = np.array([np.nan if v is None else v for v in jl["lower"]], dtype=float)
+    hi = np.array([np.nan if v is None else v for v in jl["upper"]], dtype=float)
+    names = jl.get("names") or [f"joint {i + 1}" for i in range(lo.size)]
+    fig, axes = _new(1, title, height=3.2)
+    ax = axes[0]
+    q = result.signals["q"]
+    for i in np.flatnonzero(np.isfinite(lo) & np.isfinite(hi)):
+        frac = (q[:, i] - lo[i]) / (hi[i] - lo[i])
+        ax.plot(result.t, frac, f"C{i % 10}", lw=1.0, label=names[i])
+        out = (frac < 0) | (frac > 1)
+        if np.any(out):
+            ax.plot(result.t[out], frac[out], "rx", ms=3)
+    span = hi - lo
+    m = float(jl.get("margin", 0.0))
+    if m > 0 and np.any(np.isfinite(span)):
+        band = m / float(np.nanmin(span))
+        ax.axhspan(0.0, band, color="C3", alpha=0.12, lw=0, label="margin (narrowest joint)")
+        ax.axhspan(1.0 - band, 1.0, color="C3", alpha=0.12, lw=0)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_ylabel("(q − lower)/(upper − lower)")
+    ax.set_xlabel("time (s)")
+    _mark_events(ax, result)
+    _legend(ax)
+    _status_note(fig, result)
+    return fig
+
+
 def adaptation_figure(result: SimulationResult, title: str = "Adaptation") -> Figure:
     """‖ŵ‖ (every network weight) and V_r = ½ rᵀ D_x r (the error part of the Lyapunov function
     (5.9), from the plant's own D_x; log scale) over time."""
@@ -330,6 +363,8 @@ def scenario_figures(result: SimulationResult, out_dir, name: str) -> list[Path]
     if np.any(np.isfinite(result.signals["Dx_hat_norm"])):
         for which in "DCG":
             made.append(save_figure(norm_comparison(result, which), out_dir / f"norm_{which}.png"))
+    if result.info.get("joint_limits"):
+        made.append(save_figure(joints_figure(result, f"{name}: joints against their limits"), out_dir / "joints.png"))
     if np.any(np.isfinite(result.signals.get("bound", np.full(1, np.nan)))):
         made.append(save_figure(bound_figure(result, f"{name}: error inside its bound"), out_dir / "bound.png"))
     if np.any(np.isfinite(result.signals.get("Dx_err", np.full(1, np.nan)))):

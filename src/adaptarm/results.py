@@ -224,6 +224,7 @@ def tracking_metrics(result: SimulationResult, windows=((0.0, 4.0), (4.0, 10.0))
     * with ``controller.constraints`` (the ``bound`` signal): ``bound_violations``, the samples where
       some constrained axis has |e_i| ≥ its bound, ``bound_peak`` = max |e_i|/bound_i (< 1:
       inside throughout) and ``bound_peak_axis``;
+    * for an arm with joint limits: ``joint_limit_violations``, ``joint_margin_min``, ``joint_margin_joint``;
     * ``status``, ``message``, ``t_final`` (time reached), ``n_samples``.
     """
     t = result.t
@@ -256,7 +257,25 @@ def tracking_metrics(result: SimulationResult, windows=((0.0, 4.0), (4.0, 10.0))
     out["rms_torque"] = np.sqrt(np.mean(tau**2, axis=0)).tolist() if t.size else []
     out["final_weight_norm"] = float(result.signals["weight_norm"][-1]) if t.size else float("nan")
     out.update(bound_metrics(result))
+    out.update(joint_limit_metrics(result))
     return out
+
+
+def joint_limit_metrics(result: SimulationResult) -> dict:
+    """``joint_limit_violations`` (samples where some joint is outside the robot file's limits),
+    ``joint_margin_min`` (the closest any joint came to a limit, negative outside) and its joint's index
+    ``joint_margin_joint``, from ``info["joint_limits"]``; ``{}`` for an arm without limits."""
+    jl = result.info.get("joint_limits")
+    q = result.signals.get("q")
+    if not jl or q is None or not q.size:
+        return {}
+    lo = np.array([-np.inf if v is None else v for v in jl["lower"]], dtype=float)
+    hi = np.array([np.inf if v is None else v for v in jl["upper"]], dtype=float)
+    dist = np.minimum(q - lo, hi - q)
+    closest = np.min(dist, axis=0)
+    j = int(np.argmin(closest))
+    return {"joint_limit_violations": int(np.count_nonzero(np.any(dist < 0.0, axis=1))),
+            "joint_margin_min": float(closest[j]), "joint_margin_joint": j}
 
 
 def bound_metrics(result: SimulationResult) -> dict:

@@ -354,6 +354,8 @@ class RBFTaskSpaceController:
             return "controller.constraints", f"a task-error {self.constraint.kind}"
         if any(g.kind != "diagonal" for g in (self.Gamma, self.Q, self.N)):
             return "controller.Gamma/Q/N", "full-block adaptation gains"
+        if self.null_space is not None and self.null_space.limit_gain:
+            return "controller.joint_limits.gain", "a null-space joint-limit barrier"
         if self.null_space is not None and self.null_space.constant_weight_inverse is None:
             return "controller.null_space.inertia", "a null-space projector with the model's inertia D̂(q)"
         if self.m < self.n and self.saturation == "augmented":

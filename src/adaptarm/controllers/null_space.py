@@ -25,6 +25,14 @@ with ``projector``
 damps the joint velocity with :math:`B_0` (diagonal, one value or one per joint); the damping is what
 keeps the self-motion bounded (Sadeghian, Villani, Keshmiri & Siciliano, *IEEE Trans. Robotics* 30(2),
 2014; docs/controllers.md).
+
+Joint limits (``controller.joint_limits.gain`` :math:`k_l > 0`): :math:`\tau_0` gains
+:math:`-k_l\nabla\phi(q)`, the gradient of the log barrier
+:math:`\phi = -\sum_i\ln\frac{(q_i - a_i)(b_i - q_i)}{((b_i - a_i)/2)^2}` on the kept range
+:math:`[a_i, b_i]` (the robot file's limits less a margin) — the gradient-projection idea of Liégeois
+(*IEEE SMC* 7(12), 1977) with a barrier potential. It acts through :math:`N^T` only, so it keeps the
+task's priority and does **not** guarantee the limits: where the task itself drives a joint to its
+limit, the self-motion cannot hold it back (the run counts it: ``joint_limit_violations``).
 """
 
 from __future__ import annotations
@@ -65,8 +73,10 @@ class NullSpace:
         For ``"dynamic"``: a callable ``q -> D̂(q)`` (n×n), a constant n×n matrix or n diagonal values.
     """
 
-    def __init__(self, n: int, posture, *, stiffness=10.0, damping=2.0, projector: str = "kinematic", inertia=None):
+    def __init__(self, n: int, posture, *, stiffness=10.0, damping=2.0, projector: str = "kinematic", inertia=None,
+                 limits=None, limit_gain: float = 0.0):
         self.n = int(n)
+        self._set_limits(limits, limit_gain)
         if projector not in PROJECTORS:
             raise ConfigError("controller.null_space.projector",
                               f"expected one of {', '.join(PROJECTORS)}, got {projector!r}")
@@ -96,6 +106,36 @@ class NullSpace:
                                   f"expected {self.n} diagonal values or a {self.n}x{self.n} matrix, got shape {W.shape}")
             self._Winv = self._inverse(W, "the constant estimate")
 
+    def _set_limits(self, limits, gain) -> None:
+        """The kept joint range ``(a, b)`` (±inf where a joint is free) and the barrier's gain k_l."""
+        if not (np.isfinite(gain) and gain >= 0):
+            raise ConfigError("controller.joint_limits.gain", f"must be finite and >= 0, got {gain}")
+        self.limit_gain = float(gain)
+        if limits is None:
+            self.limits = None
+            return
+        a, b = (np.asarray(v, dtype=float) for v in limits)
+        if a.shape != (self.n,) or b.shape != (self.n,):
+            raise ConfigError("controller.joint_limits", f"expected {self.n} lower and upper limits")
+        if np.any(b <= a):
+            raise ConfigError("controller.joint_limits", f"an empty kept range: {a.tolist()} … {b.tolist()}")
+        self.limits = (a, b)
+
+    def limit_gradient(self, q) -> np.ndarray:
+        r""":math:`\nabla\phi(q)` of the joint-limit barrier :math:`\phi = -\sum_i \ln\frac{(q_i - a_i)(b_i - q_i)}{((b_i - a_i)/2)^2}`
+        (zero at the middle of the kept range, infinite at its ends; free joints contribute nothing).
+        Past an end the gradient is the one at 10⁻⁶ of the range inside it."""
+        g = np.zeros(self.n)
+        if self.limits is None:
+            return g
+        a, b = self.limits
+        f = np.isfinite(a) & np.isfinite(b)
+        eps = 1e-6 * (b[f] - a[f])
+        lo = np.maximum(q[f] - a[f], eps)
+        hi = np.maximum(b[f] - q[f], eps)
+        g[f] = 1.0 / hi - 1.0 / lo
+        return g
+
     @staticmethod
     def _inverse(W, where: str) -> np.ndarray:
         if not np.all(np.isfinite(W)):
@@ -121,8 +161,11 @@ class NullSpace:
         return self._Winv
 
     def posture_torque(self, q, qd) -> np.ndarray:
-        """:math:`\\tau_0 = -K_0(q - q_0) - B_0\\dot q`."""
-        return -self.stiffness * (q - self.posture) - self.damping * qd
+        """:math:`\\tau_0 = -K_0(q - q_0) - B_0\\dot q - k_l\\nabla\\phi(q)` (the last with ``limit_gain``)."""
+        tau0 = -self.stiffness * (q - self.posture) - self.damping * qd
+        if self.limit_gain:
+            tau0 = tau0 - self.limit_gain * self.limit_gradient(q)
+        return tau0
 
     def project(self, q, J, tau0) -> np.ndarray:
         """:math:`N^T\\tau_0 = \\tau_0 - J^T (J W^{-1} J^T)^{-1} J W^{-1} \\tau_0`."""
@@ -140,4 +183,4 @@ class NullSpace:
                 "inertia": "model" if self._inertia_fn is not None else (
                     None if self.projector == "kinematic" else np.linalg.inv(self._Winv).tolist()),
                 "posture": self.posture.tolist(), "stiffness": self.stiffness.tolist(),
-                "damping": self.damping.tolist()}
+                "damping": self.damping.tolist(), "limit_gain": self.limit_gain}

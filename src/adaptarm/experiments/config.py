@@ -153,6 +153,8 @@ class PlanarRobotConfig(StrictModel):
     """[m/s²] Gravity."""
     task: Literal["position", "pose"] = "position"
     """Task coordinates: "position" (x, y of the tip) or "pose" (x, y and the angle φ)."""
+    limits: list[FloatPair] | None = None
+    """[rad] Joint position limits, one [lower, upper] per joint (unset: none)."""
 
 
 class UrdfRobotConfig(StrictModel):
@@ -473,6 +475,15 @@ AnyConstraint = Annotated[
 ]
 
 
+class JointLimitsConfig(StrictModel):
+    """The robot file's joint-position limits, kept with a margin (adaptarm.controllers.null_space)."""
+
+    margin: NonNegativeFloat = 0.05
+    """[rad or m] The kept range is each limited joint's [lower + margin, upper − margin]: the start must be inside it (refused otherwise), and a square arm's path is checked against it before the run."""
+    gain: NonNegativeFloat = 0.0
+    """[N·m] k_l of a redundant arm's null-space barrier τ₀ −= k_l∇φ(q), φ the log barrier on the kept range (0: only checked and recorded; a square arm has no self-motion, so only 0)."""
+
+
 class _ControllerBase(StrictModel):
     kinematics_lengths: Annotated[list[PositiveFloat], Field(min_length=1)] | None = None
     """[m] Link lengths of the controller's kinematics (planar arms): unset uses the arm's own (set: a wrong-model fault)."""
@@ -480,6 +491,8 @@ class _ControllerBase(StrictModel):
     """A redundant arm's posture task in the null space of J (ignored when the task has as many rows as the arm has joints)."""
     constraints: AnyConstraint | None = None
     """A bound on the task error the controller keeps by design: kind = "funnel" or "barrier" (the paper's controller only; unset: none)."""
+    joint_limits: JointLimitsConfig | None = None
+    """Keep the joints inside the robot file's limits less a margin: the start and a square arm's path checked, a redundant arm's null space pushed away from them (unset: the start only warned about)."""
 
 
 class ControllerConfig(_ControllerBase):

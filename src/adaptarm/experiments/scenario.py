@@ -107,6 +107,7 @@ def build_robot(cfg, solver=None) -> RobotModel:
             com=None if cfg.com is None else tuple(cfg.com),
             inertias=None if cfg.inertias is None else tuple(cfg.inertias),
             payload=cfg.payload, payload_inertia=cfg.payload_inertia, g=cfg.g, task=cfg.task,
+            limits=None if cfg.limits is None else tuple(tuple(p) for p in cfg.limits),
         )
     except ShapeError as exc:
         field, _, msg = str(exc).partition(": ")
@@ -217,6 +218,60 @@ def joint_limits(plant) -> tuple[np.ndarray, np.ndarray]:
     return fn()
 
 
+def kept_range(cfg: ScenarioConfig, plant) -> tuple[np.ndarray, np.ndarray] | None:
+    """``controller.joint_limits``' kept range ``(lower + margin, upper − margin)`` (±inf where a joint is
+    free), or None without the table; a margin as wide as half a joint's range is refused, naming it."""
+    jl = getattr(cfg.controller, "joint_limits", None)
+    if jl is None:
+        return None
+    lo, hi = joint_limits(plant)
+    names = getattr(plant, "joint_names", None) or [f"joint {i + 1}" for i in range(plant.n_joints)]
+    finite = np.isfinite(lo) & np.isfinite(hi)
+    if not np.any(finite):
+        raise ConfigError("controller.joint_limits", "this robot model has no joint position limits to keep")
+    for i in np.flatnonzero(finite):
+        if not 2.0 * jl.margin < hi[i] - lo[i]:
+            raise ConfigError("controller.joint_limits.margin", f"{jl.margin:g} on each side is wider than {names[i]}'s"
+                              f" range [{lo[i]:.6g}, {hi[i]:.6g}] allows")
+    return np.where(finite, lo + jl.margin, -np.inf), np.where(finite, hi - jl.margin, np.inf)
+
+
+def check_joint_start(cfg: ScenarioConfig, plant, q0) -> None:
+    """With ``controller.joint_limits``: the start inside the kept range (one line naming the joint)."""
+    kept = kept_range(cfg, plant)
+    if kept is None:
+        return
+    a, b = kept
+    names = getattr(plant, "joint_names", None) or [f"joint {i + 1}" for i in range(plant.n_joints)]
+    bad = np.flatnonzero((q0 < a) | (q0 > b))
+    if bad.size:
+        i = int(bad[0])
+        raise ConfigError("initial.q", f"{names[i]} = {q0[i]:.6g} starts outside its kept range [{a[i]:.6g}, {b[i]:.6g}]"
+                          f" (its limits less controller.joint_limits.margin = {cfg.controller.joint_limits.margin:g})")
+
+
+def check_joint_path(cfg: ScenarioConfig, plant, path) -> list[str]:
+    """With ``controller.joint_limits``: the joints along the reference (``path`` = (t, q) of the walk) inside
+    the kept range. A square arm's joints follow its task, so leaving the range is refused (one line naming the
+    joint and the time); a redundant arm's walk is one of many solutions, so it is a warning."""
+    kept = kept_range(cfg, plant)
+    if kept is None:
+        return []
+    a, b = kept
+    ts, qs = path
+    names = getattr(plant, "joint_names", None) or [f"joint {i + 1}" for i in range(plant.n_joints)]
+    for t, q in zip(ts, qs):
+        bad = np.flatnonzero((q < a) | (q > b))
+        if bad.size:
+            i = int(bad[0])
+            text = (f"the reference takes {names[i]} to {q[i]:.6g} at t = {float(t):.3g} s, outside its kept range"
+                    f" [{a[i]:.6g}, {b[i]:.6g}]")
+            if plant.task_dim >= plant.n_joints:
+                raise ConfigError("controller.joint_limits", text + ": move the path or widen the margin")
+            return [f"controller.joint_limits: {text} (on the walk's solution; the null space may keep it inside)"]
+    return []
+
+
 def build_null_space(cfg: ScenarioConfig, plant: RobotModel, kin, q0):
     """The posture term of a redundant arm (``controller.null_space``), or None for a square task."""
     ns = cfg.controller.null_space
@@ -257,8 +312,10 @@ def build_null_space(cfg: ScenarioConfig, plant: RobotModel, kin, q0):
         s_ = max(1.0, rate * h / 0.5) if np.isfinite(rate) else 1.0
         stiffness = 25.0 * d / s_ ** 2 if stiffness is None else stiffness
         damping = 10.0 * d / s_ if damping is None else damping
+    jl = getattr(cfg.controller, "joint_limits", None)
     out_ns = NullSpace(n, posture, stiffness=tup(stiffness), damping=tup(damping), projector=ns.projector,
-                       inertia=inertia)
+                       inertia=inertia, limits=kept_range(cfg, plant) if jl is not None and jl.gain else None,
+                       limit_gain=jl.gain if jl is not None else 0.0)
     out_ns.check_inertia_at(q0)
     return out_ns
 
@@ -323,12 +380,16 @@ def _faults(cfg) -> Faults:
 _REACHED: dict = {}  # reachability verdicts already found in this process (a sweep's points share them)
 
 
-def scenario_walk(scn: Scenario):
-    """The scenario's :class:`~adaptarm.stability.ReferenceWalk` (keyed by :func:`reference_key`)."""
+def reference_walk_of(cfg: ScenarioConfig, plant, reference, q0):
+    """The process-wide :class:`~adaptarm.stability.ReferenceWalk` of a scenario's parts."""
     from ..stability import reference_walk
 
-    return reference_walk(reference_key(scn.config, scn.reference), scn.plant, scn.reference, scn.q0,
-                          scn.config.solver.t_final)
+    return reference_walk(reference_key(cfg, reference), plant, reference, q0, cfg.solver.t_final)
+
+
+def scenario_walk(scn: Scenario):
+    """The scenario's :class:`~adaptarm.stability.ReferenceWalk` (keyed by :func:`reference_key`)."""
+    return reference_walk_of(scn.config, scn.plant, scn.reference, scn.q0)
 
 
 def _check_inertia(plant, q0) -> None:
@@ -394,6 +455,15 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
     if getattr(plant, "task", None) == "pose" and hasattr(plant, "with_orientation_reference"):
         # orientation coordinates relative to the initial rotation: φ(q0) = 0, far from |φ| = π
         plant = plant.with_orientation_reference(plant.rotation(q0))
+    check_joint_start(cfg, plant, q0)
+    jl = getattr(cfg.controller, "joint_limits", None)
+    if jl is not None and jl.gain and m >= n:
+        raise ConfigError("controller.joint_limits.gain", "a square arm has no self-motion to hold its joints away from"
+                          " their limits (its task decides q): the gain is for redundant arms; the start and the path"
+                          " are checked")
+    if jl is not None and jl.gain and cfg.controller.null_space.projector == "none":
+        raise ConfigError("controller.joint_limits.gain", "acts through the null-space term: null_space.projector ="
+                          " \"none\" leaves none")
     controller = build_controller(cfg, plant, q0)
     reference = _reference(cfg, plant, q0)
     constraint = getattr(controller, "constraint", None)
@@ -409,6 +479,8 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
         if isinstance(v, list) and len(v) != size:
             raise ConfigError(f"faults.{name}", f"expected {size} values, got {len(v)}")
     found = start_warnings(plant, controller, q0)
+    if jl is not None and getattr(reference, "smoothness", 2) >= 2:
+        found += check_joint_path(cfg, plant, reference_walk_of(cfg, plant, reference, q0).path)
     if found:
         import warnings as _w
 
@@ -436,6 +508,13 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
     so a saved result redraws what it tracked without the files it came from."""
     res = _run(scn, progress)
     res.info["reference"] = scn.reference.describe()
+    lo, hi = joint_limits(scn.plant)
+    if np.any(np.isfinite(lo) | np.isfinite(hi)):  # what joint_limit metrics and the joints figure read
+        jl = getattr(scn.config.controller, "joint_limits", None)
+        res.info["joint_limits"] = {"lower": [float(v) if np.isfinite(v) else None for v in lo],
+                                    "upper": [float(v) if np.isfinite(v) else None for v in hi],
+                                    "margin": 0.0 if jl is None else float(jl.margin),
+                                    "names": list(getattr(scn.plant, "joint_names", None) or [])}
     ctl = scn.controller
     if hasattr(ctl, "D_net"):  # what the networks learned (the learned model, a warm start's layout)
         from ..learning import layout_fingerprint, learning_metrics

@@ -438,7 +438,8 @@ def _label(field: str) -> str:
 
 _METRIC_UNITS = {"rms_error": "m", "max_error": "m", "final_error": "m", "gx_final_relative_error": "",
                  "final_weight_norm": "", "rms_position_after_settle": "m", "max_torque": "N·m", "rms_torque": "N·m",
-                 "bound_violations": "samples", "bound_peak": ""}
+                 "bound_violations": "samples", "bound_peak": "", "joint_limit_violations": "samples",
+                 "joint_margin_min": "rad"}
 
 
 def _metric_label(metric: str) -> str:

@@ -50,6 +50,7 @@ class PlanarArm(RobotModel):
     payload_inertia: float = 0.0
     g: float = 9.81
     task: str = "position"
+    limits: tuple | None = None  # one (lower, upper) per joint [rad], or None: no limits
     n_joints: int = field(init=False)
     task_dim: int = field(init=False)
 
@@ -71,6 +72,12 @@ class PlanarArm(RobotModel):
             raise ShapeError("payload_inertia: must be non-negative and finite")
         if self.task not in ("position", "pose"):
             raise ShapeError(f"task: expected 'position' or 'pose', got {self.task!r}")
+        if self.limits is not None:
+            lim = np.asarray(self.limits, dtype=float)
+            if lim.shape != (n, 2) or np.any(np.isnan(lim)) or np.any(lim[:, 1] <= lim[:, 0]):
+                raise ShapeError(f"limits: expected one [lower, upper] per joint ({n}), lower < upper, got"
+                                 f" {np.asarray(self.limits).tolist()}")
+            object.__setattr__(self, "limits", tuple((float(a), float(b)) for a, b in lim))
         for name, arr in (("lengths", l), ("masses", m), ("com", c), ("inertias", inertia)):
             object.__setattr__(self, name, tuple(float(v) for v in arr))
         object.__setattr__(self, "n_joints", n)
@@ -102,6 +109,13 @@ class PlanarArm(RobotModel):
         object.__setattr__(self, "_w", w)
         object.__setattr__(self, "_ind", ind)
         object.__setattr__(self, "_l", l)
+
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lower, upper)`` per joint (±inf without ``limits``)."""
+        if self.limits is None:
+            return np.full(self.n_joints, -np.inf), np.full(self.n_joints, np.inf)
+        lim = np.asarray(self.limits, dtype=float)
+        return lim[:, 0].copy(), lim[:, 1].copy()
 
     # ------------------------------------------------------------ dynamics
     def _phi(self, q):

@@ -102,6 +102,39 @@ def test_the_paper_law_leaves_the_same_funnel(funnel_runs):
     np.testing.assert_allclose(off.signals["bound"], funnel_runs[True].signals["bound"], rtol=0, atol=0)
 
 
+@pytest.mark.parametrize("kind", ["funnel-rearmed", "barrier", "funnel-one-axis"])
+def test_compiled_loop_and_realtime_step_are_the_numpy_law(kind):
+    """The kernels' funnel (ρ(t) from the law's clock) and barrier force against the numpy law: every signal
+    of a 1 s run of the paper's arm with a payload event (observed ~2e-13 on |τ| up to 100 N·m), and 300
+    real-time steps (observed ~6e-15 relative)."""
+    pytest.importorskip("numba")
+    from test_compiled import both, max_diff
+
+    from adaptarm.controllers import RealtimeStepper
+    from adaptarm.experiments import build_scenario, ge1997_config
+    from adaptarm.sim import PayloadChange
+
+    scn = build_scenario(ge1997_config(2, t_final=1.0))
+    c = scn.controller
+    con = {"funnel-rearmed": TaskFunnel(2, 0.3, 0.01, 3.0, rearm_at=[0.6]), "barrier": TaskBarrier(2, [0.25, 0.21], 0.5),
+           "funnel-one-axis": TaskFunnel(2, 0.3, 0.01, 3.0, axes=[1])}[kind]
+    ctl = RBFTaskSpaceController(c.kinematics, c.D_net, c.C_net, c.G_net, K=10.0, Lambda=5.0, Gamma=0.02, Q=0.1, N=5.0,
+                                 constraint=con)
+    assert ctl.compiled_obstacle() == ""
+    a, b = both(scn.plant, ctl, scn.reference, q0=scn.q0, t_final=1.0, dt=1e-3, events=[PayloadChange(0.6, 0.5)])
+    assert a.ok and b.ok
+    d = max_diff(a, b)
+    assert max(d.values()) < 1e-10, sorted(d.items(), key=lambda kv: -kv[1])[:3]
+    assert bound_metrics(b) == bound_metrics(a)
+    sa, sb = RealtimeStepper(ctl, 1e-3, backend="numpy"), RealtimeStepper(ctl, 1e-3, backend="numba")
+    for k in range(300):
+        ref = scn.reference.evaluate(k * 1e-3)
+        ta, tb = sa.step(a.q[k], a.qd[k], ref), sb.step(a.q[k], a.qd[k], ref)
+        np.testing.assert_allclose(tb, ta, rtol=1e-12, atol=1e-12 * max(1.0, float(np.abs(ta).max())))
+    assert sa.time == sb.time == pytest.approx(0.3)
+    np.testing.assert_allclose(sb.weights, sa.weights, rtol=0, atol=1e-14)
+
+
 def test_funnel_reference_acceleration_is_the_derivative_of_its_velocity():
     """ẍ_r of the funnel (no measured acceleration) against a central difference of ẋ_r along a smooth e(t)
     inside the funnel; a re-arm re-opens it to ρ₀."""

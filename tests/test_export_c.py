@@ -189,5 +189,11 @@ def test_export_refusals(tmp_path, capsys):
                                                                             inertia=arm.mass_matrix))
     with pytest.raises(ConfigError, match="controller.null_space.inertia"):
         export_c(model_inertia, tmp_path, 1e-3)
+    capsys.readouterr()
+    assert main(["export", str(ROOT / "configs" / "ge1997_case2.toml"), "--out", str(tmp_path / "f"), "--set",
+                 'controller.constraints={kind = "funnel", rho_0 = 0.3, rho_inf = 0.01}']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["adaptarm: error: controller.constraints: a task-error funnel (the compiled kernels carry it): the C"
+                   " export does not carry it yet"], err
     assert main(["export", str(ROOT / "configs" / "ge1997_case2.toml"), "--out", str(tmp_path / "p"),
                  "--dt", "0"]) == 2

@@ -44,11 +44,15 @@ def both(d):
     return a, b
 
 
-@pytest.mark.parametrize("case", ["event-noise-decimated", "limits-no-analysis"])
+@pytest.mark.parametrize("case", ["event-noise-decimated", "limits-no-analysis", "funnel-rearmed"])
 def test_compiled_mujoco_loop_equals_the_python_loop(case):
     if case == "event-noise-decimated":
         d = ur5(record_every=3)
         d["faults"] = {"noise_q": 1e-4, "noise_qd": 1e-3, "noise_dt": 2e-3, "seed": 4}
+    elif case == "funnel-rearmed":  # the law's time reaches the kernel: ρ(t), re-opened at the payload event
+        d = ur5()
+        d["controller"]["constraints"] = {"kind": "funnel", "rho_0": 0.15, "rho_inf": 0.01, "rate": 3.0,
+                                          "axes": [0, 1, 2], "rearm": True}
     else:
         d = ur5(record_analysis=False)
         d["faults"] = {"tau_max": [150.0, 36.0, 20.0, 28.0, 28.0, 28.0]}
@@ -56,6 +60,9 @@ def test_compiled_mujoco_loop_equals_the_python_loop(case):
     assert a.ok and b.ok
     assert_same(a, b)
     assert a.info["saturated_samples"] == b.info["saturated_samples"]
+    if case == "funnel-rearmed":
+        rho = b.signals["bound"]
+        assert np.nanmax(rho[b.t >= 0.5, 0]) == pytest.approx(0.15) and rho[b.t < 0.5, 0].min() < 0.05
     if case == "limits-no-analysis":
         assert b.info["saturated_samples"] > 0
         assert np.all(np.isnan(b.signals["Dx_norm"][:-1])) and np.isfinite(b.signals["Dx_norm"][-1])

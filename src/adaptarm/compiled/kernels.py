@@ -47,6 +47,7 @@ from .loop import (
 )
 from .spec import (
     SIG_DEL,
+    SIG_CLK,
     SIG_DF,
     SIG_E,
     SIG_F,
@@ -76,5 +77,5 @@ __all__ = [
     "ref_eval", "measure", "saturate", "sense_and_control", "closed_loop_rhs", "record_sample", "record_core",
     "closed_loop_rk4", "task_space_analysis", "spatial_analysis",
     "SIG_X", "SIG_XDOT", "SIG_E", "SIG_R", "SIG_XRD", "SIG_XRDD", "SIG_F", "SIG_Z", "SIG_TAU", "SIG_ONE", "SIG_RL",
-    "SIG_DEL", "SIG_DF",
+    "SIG_DEL", "SIG_DF", "SIG_CLK",
 ]

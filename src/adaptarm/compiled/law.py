@@ -25,7 +25,11 @@ from .spec import (
     BLK_MULT,
     BLK_NG,
     BLK_STRIDE,
+    CON_BARRIER,
+    CON_FUNNEL,
     FP_AUG,
+    FP_CON_CLIP,
+    FP_CON_GAIN,
     FP_DEAD_ZONE,
     FP_KS,
     FP_LENGTHS,
@@ -37,9 +41,11 @@ from .spec import (
     H_NSL,
     IP_ADAPT,
     IP_BLOCK_GAIN,
+    IP_CON,
     IP_KPOSE,
     IP_M,
     IP_N,
+    IP_NREARM,
     IP_NULL,
     IP_SATURATION,
     IP_SWITCHING,
@@ -51,6 +57,7 @@ from .spec import (
     SAT_AUGMENTED,
     SAT_CONDITIONAL,
     SAT_NONE,
+    SIG_CLK,
     SIG_DEL,
     SIG_DF,
     SIG_E,
@@ -203,6 +210,64 @@ def stored_weights(ctl):
 
 
 @kernel(inline="always")
+def con_base(ipar):
+    """Where the task-error bound's parameters start in ``fpar`` (:func:`adaptarm.compiled.spec.constraint_base`)."""
+    n = ipar[IP_N]
+    return FP_LENGTHS + 2 * n + (3 * n + n * n if ipar[IP_NULL] != 0 else 0)
+
+
+@kernel(inline="always")
+def funnel_signals(vd, ad, ctl, sig):
+    """The funnel's ẋ_r, ẍ_r and r on its axes (:class:`adaptarm.controllers.constraints.TaskFunnel`) at the time
+    ``sig[SIG_CLK, 0]``: ρ = (ρ₀ − ρ∞)e^{−ℓ(t − t₀)} + ρ∞ from the last re-arm t₀ ≤ t, ξ = e/ρ clipped,
+    ε = ξ/(1 − ξ²), ẋ_r = ẋ_d − ρ̇ξ + λρε, ẍ_r = ẍ_d − ρ̈ξ − ρ̇ξ̇ + λ(ρ̇ε + ρT′(ξ)ξ̇)."""
+    ipar, fpar, mats = ctl.ipar, ctl.fpar, ctl.mats
+    m = ipar[IP_M]
+    b = con_base(ipar)
+    t = sig[SIG_CLK, 0]
+    t0 = 0.0
+    for k in range(ipar[IP_NREARM]):
+        tk = fpar[b + 4 * m + k]
+        if tk <= t:
+            t0 = tk
+    clip = fpar[FP_CON_CLIP]
+    for i in range(m):
+        if fpar[b + i] == 0.0:
+            continue
+        rate = fpar[b + 3 * m + i]
+        rinf = fpar[b + 2 * m + i]
+        d = fpar[b + m + i] - rinf
+        ex = math.exp(-rate * (t - t0))
+        rho = d * ex + rinf
+        rd = -rate * d * ex
+        rdd = rate * rate * d * ex
+        raw = sig[SIG_E, i] / rho
+        xi = clip if raw > clip else (-clip if raw < -clip else raw)
+        one = 1.0 - xi * xi
+        eps = xi / one
+        xid = ((vd[i] - sig[SIG_XDOT, i]) - rd * xi) / rho
+        epsd = (1.0 + xi * xi) / (one * one) * xid if abs(raw) <= clip else 0.0
+        lam = mats[MAT_LAMBDA, i, i]
+        sig[SIG_XRD, i] = vd[i] - rd * xi + lam * rho * eps
+        sig[SIG_XRDD, i] = ad[i] - rdd * xi - rd * xid + lam * (rd * eps + rho * epsd)
+        sig[SIG_R, i] = sig[SIG_XRD, i] - sig[SIG_XDOT, i]
+
+
+@kernel(inline="always")
+def barrier_force(ctl, sig, i):
+    """The barrier's force ν_i = c·e_i/(k_b² − e_i²) (|e_i| clipped below k_b), 0 on a free axis."""
+    fpar = ctl.fpar
+    b = con_base(ctl.ipar)
+    if fpar[b + i] == 0.0:
+        return 0.0
+    kb = fpar[b + ctl.ipar[IP_M] + i]
+    lim = fpar[FP_CON_CLIP] * kb
+    e = sig[SIG_E, i]
+    e = lim if e > lim else (-lim if e < -lim else e)
+    return fpar[FP_CON_GAIN] * e / (kb * kb - e * e)
+
+
+@kernel(inline="always")
 def law_signals(q, qd, xd, vd, ad, w, wbase, ctl, cw):
     """Everything the law needs before the weights: ẋ = J q̇, e (5.1), ẋ_r, ẍ_r (5.2), r (5.3), the
     laws' error (r, or r − ε with the augmented error) and the Gaussians (3.2) at z = [q; q̇]."""
@@ -226,6 +291,8 @@ def law_signals(q, qd, xd, vd, ad, w, wbase, ctl, cw):
         sig[SIG_XRD, i] = s1  # (5.2)
         sig[SIG_XRDD, i] = s2
         sig[SIG_R, i] = s1 - sig[SIG_XDOT, i]  # (5.3)
+    if ipar[IP_CON] == CON_FUNNEL:
+        funnel_signals(vd, ad, ctl, sig)
     if ipar[IP_SATURATION] == SAT_AUGMENTED and ipar[IP_ADAPT] != 0:  # the laws' error: the augmented r − ε (ε after the weights)
         ue = uint64(wbase) + stored_weights(ctl)
         for i in range(m):
@@ -264,6 +331,8 @@ def law_output(q, qd, ctl, cw):
                 s += ks * (1.0 if v > 1.0 else (-1.0 if v < -1.0 else v))
             else:
                 s += ks * math.tanh(ri / phi_bl)
+        if ipar[IP_CON] == CON_BARRIER:
+            s += barrier_force(ctl, sig, i)
         sig[SIG_F, i] = s  # (5.4)
     for jj in range(n):
         s = 0.0

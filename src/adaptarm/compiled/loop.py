@@ -80,6 +80,7 @@ from .spec import (
     REC_XD,
     REC_XDOT,
     REC_XDOTD,
+    SIG_CLK,
     SIG_F,
     SIG_R,
     SIG_TAU,
@@ -226,6 +227,7 @@ def sense_and_control(t, y, plant, nz, ref, ctl, cw, lw, dw, dbase):
     ref_eval(t, ref, R3[0], R3[1], R3[2])
     # the controller's kinematics (a planar chain, or the arm's spatial chain without payload), then the law
     controller_kinematics(plant, pw[W_QM, :n], pw[W_QDM, :n], cw.sig[SIG_X, : ctl.ipar[IP_M]], cw.J, ctl)
+    cw.sig[SIG_CLK, 0] = t  # the law's time (a funnel's ρ(t))
     controller_core(pw[W_QM, :n], pw[W_QDM, :n], R3[0], R3[1], R3[2], y, 2 * n, ctl, cw, dw, dbase)
 
 

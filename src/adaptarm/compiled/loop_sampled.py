@@ -43,6 +43,7 @@ from .spec import (
     SC_ROWS,
     SC_SAMPLE,
     SC_SATURATED,
+    SIG_CLK,
     SIG_R,
     SIG_TAU,
     SIG_X,
@@ -114,6 +115,7 @@ def sampled_mujoco(k0, k1, dt, record_every, analysis, mj, tau_max, state_bound,
         w = W2[p]
         spatial_forward(kin, qm, qdm, kw)
         spatial_task(kin, qm, kw, sig[SIG_X, :m], cw.J)
+        sig[SIG_CLK, 0] = t  # the law's time (a funnel's ρ(t))
         realtime_core(qm, qdm, R3[0], R3[1], R3[2], w, W2[1 - p], dt, ctl, cw)
         for i in range(n):  # the torque held over the period, as MujocoPlant.advance applies it
             tau[i] = saturate(sig[SIG_TAU, i], tau_max[i])

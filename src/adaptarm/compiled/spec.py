@@ -19,10 +19,12 @@ and the constants are checked against the lists by ``tests/test_kernels_spec.py`
     fpar float                  ``FPAR``, then the kinematics' n link lengths from ``FP_LENGTHS``,
                                 then the n torque limits τ̄, then (``null`` = 1, a redundant arm's
                                 posture term) the posture q₀, stiffness K₀, damping B₀ (n each) and
-                                the projector's W⁻¹ (n·n, row-major; the identity for "kinematic")
+                                the projector's W⁻¹ (n·n, row-major; the identity for "kinematic"),
+                                then (``constraint`` ≠ 0) the task-error bound: mask, ρ₀ or k_b, ρ∞, ℓ
+                                (m each) and the funnel's ``n_rearm`` re-arm times
 
 ``ControllerWork`` — where the law writes (:func:`adaptarm.controllers.packed.controller_work`):
-sig (17, M) rows ``SIG``; J (m, n); H (6, m, m) D̂, Ĉ, Ĝ, a scratch matrix, J W⁻¹ Jᵀ and its
+sig (18, M) rows ``SIG`` (``clock``: the time the caller evaluates the law at, in column 0); J (m, n); H (6, m, m) D̂, Ĉ, Ĝ, a scratch matrix, J W⁻¹ Jᵀ and its
 Cholesky factor; a (2U,) Gaussian
 values, then work space; dw (nw + m_ε,) the state derivative where no caller's array takes it.
 
@@ -63,9 +65,9 @@ SpatialPlant = namedtuple("SpatialPlant", ["ch", "mass", "com", "Icom", "kin", "
 #: rows of ``ControllerWork.sig``: x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z = [q; q̇], τ, ones, the laws' error
 #: (r, or r − ε), the saturation deficit δ, ΔF; the null-space term's τ₀, W⁻¹τ₀, J W⁻¹τ₀ and the solve's result
 SIG = ("x", "xdot", "e", "r", "xr_dot", "xr_ddot", "F", "z", "tau", "one", "r_law", "delta", "dF", "tau0", "ns_y",
-       "ns_b", "ns_c")
+       "ns_b", "ns_c", "clock")
 (SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE, SIG_RL, SIG_DEL, SIG_DF, SIG_T0,
- SIG_NSY, SIG_NSB, SIG_NSC) = range(17)
+ SIG_NSY, SIG_NSB, SIG_NSC, SIG_CLK) = range(18)
 
 #: ``ControllerWork.H`` matrices: D̂_x, Ĉ_x, Ĝ_x, a scratch matrix, J W⁻¹ Jᵀ, its Cholesky factor
 H_D, H_C, H_G, H_SCRATCH, H_NSA, H_NSL = range(6)
@@ -76,9 +78,13 @@ H_D, H_C, H_G, H_SCRATCH, H_NSA, H_NSL = range(6)
 #: block, its bias included, has the same adaptation gain: the real-time step then fuses the law's
 #: products with the forward-Euler update, :func:`adaptarm.compiled.law.gl_euler`)
 IPAR = ("adapt", "kpose", "switching", "n", "m", "uD0", "uD1", "uC0", "uC1", "uG0", "uG1", "saturation", "nw", "null",
-        "block_gain")
+        "block_gain", "constraint", "n_rearm")
 (IP_ADAPT, IP_KPOSE, IP_SWITCHING, IP_N, IP_M, IP_UD0, IP_UD1, IP_UC0, IP_UC1, IP_UG0, IP_UG1, IP_SATURATION,
- IP_NW, IP_NULL, IP_BLOCK_GAIN) = range(15)
+ IP_NW, IP_NULL, IP_BLOCK_GAIN, IP_CON, IP_NREARM) = range(17)
+
+#: ``ipar[IP_CON]``: the task-error bound (:mod:`adaptarm.controllers.constraints`): none, a funnel, a barrier
+CON_NONE, CON_FUNNEL, CON_BARRIER = range(3)
+CONSTRAINT_CODES = {"funnel": CON_FUNNEL, "barrier": CON_BARRIER}
 
 #: the kernels' codes for ``ipar[IP_SWITCHING]`` and ``ipar[IP_SATURATION]``: the compiled layer's own
 #: tables (a controller maps its names to them, :func:`adaptarm.controllers.packed.pack_controller`)
@@ -88,10 +94,11 @@ SAT_NONE, SAT_CONDITIONAL, SAT_AUGMENTED = range(3)
 SATURATION_CODES = {"none": SAT_NONE, "conditional": SAT_CONDITIONAL, "augmented": SAT_AUGMENTED}
 
 #: ``Controller.fpar`` scalars: k_s, boundary layer φ, σ- and ν (e-) modification, projection radius
-#: (0: off), dead zone δ, augmentation bandwidth λ_a; the link lengths follow, then the torque limits
-FPAR = ("ks", "phi", "sigma", "nu", "radius", "dead_zone", "aug_bandwidth")
-FP_KS, FP_PHI, FP_SIGMA, FP_NU, FP_RADIUS, FP_DEAD_ZONE, FP_AUG = range(7)
-FP_LENGTHS = 7
+#: (0: off), dead zone δ, augmentation bandwidth λ_a, the barrier's gain c and the bound's clip of |ξ|; the
+#: link lengths follow, then the torque limits
+FPAR = ("ks", "phi", "sigma", "nu", "radius", "dead_zone", "aug_bandwidth", "con_gain", "con_clip")
+FP_KS, FP_PHI, FP_SIGMA, FP_NU, FP_RADIUS, FP_DEAD_ZONE, FP_AUG, FP_CON_GAIN, FP_CON_CLIP = range(9)
+FP_LENGTHS = 9
 
 #: ``ChainPlant.ppar`` scalars: gravity, pose task?, the Jacobian's singularity cut-off, the state
 #: bound; the link lengths follow, then the torque limits
@@ -147,13 +154,22 @@ def pack_ipar(**values) -> np.ndarray:
     return _pack(IPAR, values, np.int64)
 
 
-def pack_fpar(lengths, tau_limits, null=None, **values) -> np.ndarray:
+def pack_fpar(lengths, tau_limits, null=None, constraint=None, **values) -> np.ndarray:
     """``Controller.fpar``: the ``FPAR`` scalars, then the link lengths, then the torque limits, then
-    (``null`` = ``(posture, stiffness, damping, W⁻¹)``) the null-space term's parameters."""
+    (``null`` = ``(posture, stiffness, damping, W⁻¹)``) the null-space term's parameters, then
+    (``constraint`` = ``(mask, a, b, rate, rearm times)``, m each but the times) the task-error bound's:
+    per axis 1/0 constrained, ρ₀ or k_b, ρ∞, ℓ, then the funnel's re-arm times (:func:`constraint_base`)."""
     parts = [_pack(FPAR, values, float), np.asarray(lengths, float), np.asarray(tau_limits, float)]
     if null is not None:
         parts += [np.asarray(v, float).ravel() for v in null]
+    if constraint is not None:
+        parts += [np.asarray(v, float).ravel() for v in constraint]
     return np.concatenate(parts)
+
+
+def constraint_base(n: int, null: int) -> int:
+    """Where the task-error bound's parameters start in ``Controller.fpar`` (after a null-space term's)."""
+    return FP_LENGTHS + 2 * n + (3 * n + n * n if null != 0 else 0)
 
 
 def pack_ppar(lengths, tau_max, **values) -> np.ndarray:

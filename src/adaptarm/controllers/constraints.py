@@ -149,6 +149,12 @@ class _Constraint:
         rho = self.bound(t)[0]
         return np.where(self.mask, np.asarray(e, float) / rho, 0.0)
 
+    def bounds(self, ts) -> np.ndarray:
+        """The bound at each time of ``ts``, (len(ts), m), NaN on free axes: the ``bound`` signal of a run whose
+        loop does not record it (the compiled loops)."""
+        out = np.array([self.bound(float(t))[0] for t in np.asarray(ts, float)]).reshape(-1, self.m)
+        return np.where(np.isinf(out), np.nan, out)
+
     def check_start(self, e0) -> None:
         """Refuse (one line, naming the axis) a start whose task error is not inside the bound."""
         rho = self.bound(0.0)[0]

@@ -350,8 +350,6 @@ class RBFTaskSpaceController:
         ``(config field, what)``, or None."""
         if self.composite:
             return "controller.learning", "composite learning"
-        if self.constraint is not None:
-            return "controller.constraints", f"a task-error {self.constraint.kind}"
         if any(g.kind != "diagonal" for g in (self.Gamma, self.Q, self.N)):
             return "controller.Gamma/Q/N", "full-block adaptation gains"
         if self.null_space is not None and self.null_space.limit_gain:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..compiled import spec
+from .constraints import XI_CLIP
 from .ge1997 import RBFTaskSpaceController
 
 __all__ = ["pack_controller", "collapse_weights", "controller_work"]
@@ -48,13 +49,25 @@ def pack_controller(ctl: RBFTaskSpaceController):
     ipar = spec.pack_ipar(adapt=int(ctl.adapt), kpose=int(bool(kin["pose"])), switching=spec.SWITCHING_CODES[ctl.switching],
                           n=n, m=m, uD0=uD0, uD1=uD1, uC0=uC0, uC1=uC1, uG0=uG0, uG1=uG1,
                           saturation=spec.SATURATION_CODES[ctl.saturation], nw=ctl.n_weights,
-                          null=_null_code(ctl.null_space), block_gain=0)
+                          null=_null_code(ctl.null_space), block_gain=0, constraint=0, n_rearm=0)
     ns = ctl.null_space
     null = None if ns is None else (ns.posture, ns.stiffness, ns.damping, ns.constant_weight_inverse)
     limits = ctl.tau_limits if ctl.tau_limits is not None else np.full(n, np.inf)
-    fpar = spec.pack_fpar(kin["lengths"], limits, null, ks=ctl.ks, phi=ctl.boundary_layer or 1.0, sigma=ctl.sigma_mod,
-                          nu=ctl.e_mod, radius=ctl.projection_radius or 0.0, dead_zone=ctl.dead_zone,
-                          aug_bandwidth=ctl.augmentation_bandwidth)
+    con, block, gain_c = ctl.constraint, None, 0.0
+    if con is not None and con.enforce:
+        ipar[spec.IP_CON] = spec.CONSTRAINT_CODES[con.kind]
+        mask = con.mask.astype(float)
+        if con.kind == "funnel":
+            block = (mask, np.where(con.mask, con.rho_0, 0.0), np.where(con.mask, con.rho_inf, 0.0),
+                     np.where(con.mask, con.rate, 0.0), con.rearm_at)
+            ipar[spec.IP_NREARM] = con.rearm_at.size
+        else:
+            block = (mask, np.where(con.mask, con.k_b, 0.0), np.zeros(m), np.zeros(m), np.zeros(0))
+            gain_c = con.gain
+    fpar = spec.pack_fpar(kin["lengths"], limits, null, block, ks=ctl.ks, phi=ctl.boundary_layer or 1.0,
+                          sigma=ctl.sigma_mod, nu=ctl.e_mod, radius=ctl.projection_radius or 0.0, dead_zone=ctl.dead_zone,
+                          aug_bandwidth=ctl.augmentation_bandwidth, con_gain=gain_c,
+                          con_clip=XI_CLIP if block is not None else 1.0)
     blk = np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 9))
     ipar[spec.IP_BLOCK_GAIN] = int(block_gain_uniform(blk, gain[0]))
     # centres transposed, one row per input coordinate: the distance loops then run over nodes (vectorised)

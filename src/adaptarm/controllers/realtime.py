@@ -11,10 +11,11 @@ sample period :math:`T`, the usual sample-and-hold implementation:
 Two ways to call it:
 
 * ``tau = stepper.step(q, qd, ref)`` — the weights live inside the stepper (``stepper.weights``,
-  ``stepper.reset()``); ``ref`` is ``(x_d, ẋ_d, ẍ_d)``.
-* ``tau = stepper.advance(q, qd, ref, state, out)`` — state in, state out: reads the weights
-  ``state``, writes the next ones into ``out`` (which may be ``state`` itself). For a batch, a
-  solver or a replay.
+  ``stepper.reset()``); ``ref`` is ``(x_d, ẋ_d, ẍ_d)``. The stepper keeps its own time, k·dt after k
+  steps since the last reset (``stepper.time``: what a funnel's ρ(t) reads).
+* ``tau = stepper.advance(q, qd, ref, state, out, t)`` — state in, state out: reads the weights
+  ``state``, writes the next ones into ``out`` (which may be ``state`` itself), at time ``t``
+  (default 0). For a batch, a solver or a replay.
 
 Inputs may be lists or any float dtype: each is converted to float64 once per call (no copy
 when it already is one) and its shape checked, so a float32 array never triggers a recompile.
@@ -120,8 +121,9 @@ class RealtimeStepper:
             # compile (or load from cache) now, not in the first control period
             w = controller.init_state()
             zn, zm = np.zeros(self.n), np.zeros(self.m)
-            self._advance(zn, zn, (zm, zm, zm), w, w.copy())
+            self._advance(zn, zn, (zm, zm, zm), w, w.copy(), 0.0)
         self._w = controller.init_state()
+        self._clock = 0.0  # step()'s time: k·dt after k steps since the last reset (a funnel's ρ(t))
 
     @property
     def compiled_parts(self):
@@ -143,6 +145,7 @@ class RealtimeStepper:
     def reset(self, weights=None) -> None:
         """Start :meth:`step` again from the initial weights (or from ``weights``)."""
         self._w = self.init_state() if weights is None else _vec("weights", weights, self.n_state).copy()
+        self._clock = 0.0
 
     # ------------------------------------------------------------ stepping
     def step(self, q, qd, ref, *legacy) -> np.ndarray:
@@ -180,13 +183,22 @@ class RealtimeStepper:
         if not (type(ad) is nd and ad.dtype is f8 and ad.shape == sm):
             ad = _vec("xdd_d", ad, m)
         w = self._w
+        t = self._clock
+        self._clock = t + self.dt
         if self._chain:  # x and J inside the kernel: one call, nothing else (the weights updated in place)
+            self._work.sig[self._k.SIG_CLK, 0] = t
             self._kernel(q, qd, xd, vd, ad, w, w, self.dt, *self._args)
             return self._tau.copy()
-        return self._advance(q, qd, (xd, vd, ad), w, w)
+        return self._advance(q, qd, (xd, vd, ad), w, w, t)
 
-    def advance(self, q, qd, ref, state, out) -> np.ndarray:
-        """τ for this sample; the next weights are written into ``out`` (may be ``state``)."""
+    @property
+    def time(self) -> float:
+        """The time :meth:`step` evaluates its next sample at: k·dt after k steps since the last :meth:`reset`."""
+        return self._clock
+
+    def advance(self, q, qd, ref, state, out, t: float = 0.0) -> np.ndarray:
+        """τ for this sample at time ``t`` (what a time-varying law, a funnel's ρ(t), reads); the next
+        weights are written into ``out`` (may be ``state``)."""
         n, m = self.n, self.m
         q, qd = _vec("q", q, n), _vec("qd", qd, n)
         if len(ref) != 3:
@@ -198,18 +210,21 @@ class RealtimeStepper:
                              f" got {state.dtype} {state.shape}")
         if not isinstance(out, np.ndarray) or out.shape != (self.n_state,) or out.dtype != np.float64:
             raise ShapeError(f"out: expected a float64 array of {self.n_state} numbers (the controller state)")
-        return self._advance(q, qd, ref, state, out)
+        if not np.isfinite(t):
+            raise ShapeError(f"t: must be finite, got {t}")
+        return self._advance(q, qd, ref, state, out, float(t))
 
-    def _advance(self, q, qd, ref, state, out) -> np.ndarray:
+    def _advance(self, q, qd, ref, state, out, t) -> np.ndarray:
         if self.backend == "numba":
             sig, J = self._work.sig, self._work.J
+            sig[self._k.SIG_CLK, 0] = t
             if not self._chain:
                 kin = self.controller.kinematics
                 sig[0, : self.m] = kin.forward_kinematics(q)
                 J[:, :] = kin.jacobian(q)
             self._kernel(q, qd, ref[0], ref[1], ref[2], state, out, self.dt, *self._args)
             return sig[self._k.SIG_TAU, : self.n].copy()
-        res = self.controller.evaluate(0.0, q, qd, ref, state)
+        res = self.controller.evaluate(t, q, qd, ref, state)
         np.add(state, self.dt * res.dw, out=out)
         self._last = res
         return np.array(res.tau, dtype=float)

@@ -91,6 +91,9 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
         c, w = cols[name]
         # one copy each (contiguous), out of the recording matrix
         recorded[name] = np.ascontiguousarray(rec[:, c: c + w]) if name in signals.VECTORS else rec[:, c].copy()
+    from .loop import fill_bound
+
+    fill_bound(recorded, controller, rec[:, 0])
     status = Status(int(status))
     message = status_message(status, t_stop, state_bound=state_bound,
                              detail=f"LinAlgError: mass matrix not positive definite at t={t_stop:.6g} s")

@@ -124,6 +124,15 @@ def check_problem(p: Problem, n: int, m: int, *, dt: float, dt_field: str) -> tu
     return q0, qd0
 
 
+def fill_bound(recorded: dict, controller, t) -> None:
+    """The ``bound`` signal of a constrained controller where the loop did not record it (the compiled step
+    and loops write no "constraints" signal): the bound is a function of time alone."""
+    con = getattr(controller, "constraint", None)
+    b = recorded.get("bound")
+    if con is not None and b is not None and b.size and np.all(np.isnan(b)):
+        recorded["bound"] = con.bounds(t)
+
+
 def run(problem: Problem, stepper) -> SimulationResult:
     """Run ``problem`` under ``stepper`` (see the module docstring); never raises for numerical
     trouble (the result's status says how the run ended), only for a bad problem."""
@@ -187,5 +196,7 @@ def run(problem: Problem, stepper) -> SimulationResult:
         p.progress(rec.last_t, p.t_final)
     info = {**stepper.info(), "wall_s": wall, "backend": choice.backend, "faults": faults.describe(),
             **({"backend_note": choice.reason} if choice.reason else {})}
-    return SimulationResult(t=rec.times(), signals=rec.signals(), final_state=stepper.final_state(), status=status.label,
+    recorded = rec.signals()
+    fill_bound(recorded, p.controller, rec.times())
+    return SimulationResult(t=rec.times(), signals=recorded, final_state=stepper.final_state(), status=status.label,
                             message=message, config=p.config or {}, events=applied, info=info)

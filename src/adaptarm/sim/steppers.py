@@ -421,7 +421,7 @@ class ZOH:
             qm, qdm = q + nz[:n], qd + nz[n:]
         ref = p.reference.evaluate(t)
         if self.stepper is not None:
-            tau_cmd = self.stepper.advance(qm, qdm, ref, self.w, self.w_next)
+            tau_cmd = self.stepper.advance(qm, qdm, ref, self.w, self.w_next, t)
             out = self.stepper.last()
             self._dw = None
         else:

@@ -46,8 +46,8 @@ from .loop import (
     task_space_analysis,
 )
 from .spec import (
-    SIG_DEL,
     SIG_CLK,
+    SIG_DEL,
     SIG_DF,
     SIG_E,
     SIG_F,

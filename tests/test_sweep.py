@@ -77,6 +77,26 @@ integer = true
     assert sweep_points(cfg) == pts  # seeded
 
 
+def test_a_sampled_value_is_rounded_to_its_step_so_an_event_lands_on_the_control_grid(tmp_path):
+    """Random event times rounded to the 1 ms period: every point is a valid run (unrounded, every one of them
+    would be refused: "event ... is not on the control grid")."""
+    cfg, base = load_sweep(write_sweep(tmp_path, """
+[sampling]
+method = "random"
+samples = 40
+seed = 1
+[[parameters]]
+field = "events.0.t"
+low = 0.05
+high = 0.25
+step = 0.001
+"""))
+    pts = sweep_points(cfg)
+    t = np.array([p["events.0.t"] for p in pts])
+    np.testing.assert_allclose(t * 1000, np.round(t * 1000), rtol=0, atol=1e-9)
+    assert len(set(t.tolist())) > 30 and t.min() >= 0.05 and t.max() <= 0.25
+
+
 def test_sweep_runs_writes_table_and_figures(tmp_path):
     cfg, base = load_sweep(write_sweep(tmp_path, GRID))
     out = tmp_path / "out"

@@ -179,6 +179,9 @@ class TaskFunnel(_Constraint):
             if not self.rho_inf[i] < self.rho_0[i]:
                 raise ConfigError("controller.constraints.rho_inf", f"axis {i}: ρ∞ = {self.rho_inf[i]:g} must be below"
                                   f" ρ₀ = {self.rho_0[i]:g} (a constant bound is kind = \"barrier\")")
+        self._rinf = np.where(self.mask, self.rho_inf, 0.0)
+        self._d = np.where(self.mask, self.rho_0, 0.0) - self._rinf
+        self._rate = np.where(self.mask, self.rate, 0.0)
         times = np.asarray(sorted(float(t) for t in rearm_at), dtype=float)
         if times.size and not np.all(np.isfinite(times) & (times > 0)):
             raise ConfigError("controller.constraints.rearm", f"re-arm times must be finite and > 0, got {times.tolist()}")
@@ -188,10 +191,9 @@ class TaskFunnel(_Constraint):
         """``(ρ, ρ̇, ρ̈)`` at time t (inf, 0, 0 on unconstrained axes); re-armed at each ``rearm_at`` time."""
         k = int(np.searchsorted(self.rearm_at, t, side="right"))
         t0 = self.rearm_at[k - 1] if k else 0.0
-        d = np.where(self.mask, self.rho_0 - self.rho_inf, 0.0)
-        ex = np.exp(-np.where(self.mask, self.rate, 0.0) * (t - t0))
-        rho = np.where(self.mask, d * ex + self.rho_inf, np.inf)
-        rate = np.where(self.mask, self.rate, 0.0)
+        d, rinf, rate = self._d, self._rinf, self._rate  # 0 on free axes (no inf − inf)
+        ex = np.exp(-rate * (t - t0))
+        rho = np.where(self.mask, d * ex + rinf, np.inf)
         return rho, -rate * d * ex, rate * rate * d * ex
 
     def shape(self, t, e, edot, v_d, a_d, lam):

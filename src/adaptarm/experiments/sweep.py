@@ -57,7 +57,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, PositiveFloat, model_validator
 from scipy.stats import qmc
 
 from .._io import OutputError, atomic_write
@@ -98,6 +98,8 @@ class ParameterConfig(StrictModel):
     """Sample the range uniformly in log(value) (needs low > 0)."""
     integer: bool = False
     """Round sampled values to integers."""
+    step: PositiveFloat | None = None
+    """[the field's unit] Round sampled values to a multiple of this (e.g. an event time to the control period)."""
 
     @model_validator(mode="after")
     def _spec(self):
@@ -196,6 +198,8 @@ def sweep_points(cfg: SweepConfig) -> list[dict]:
                 point[p.field] = p.values[min(int(ui * len(p.values)), len(p.values) - 1)]
                 continue
             v = math.exp(math.log(p.low) + ui * (math.log(p.high) - math.log(p.low))) if p.log else p.low + ui * (p.high - p.low)
+            if p.step is not None:
+                v = round(round(v / p.step) * p.step, 12)
             point[p.field] = int(round(v)) if p.integer else float(v)
         points.append(point)
     return points

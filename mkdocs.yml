@@ -36,6 +36,7 @@ nav:
       - Trajectories: trajectories.md
       - Controllers: controllers.md
       - Learning: learning.md
+      - Guaranteed bounds: bounds.md
       - Tuning and margins: tuning.md
       - Robustness: robustness.md
       - Speed: speed.md

@@ -215,3 +215,18 @@ def test_a_funnel_narrower_than_the_hold_allows_is_refused(capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1
     assert err[0].startswith("adaptarm: error: controller.constraints.rho_inf: sampled-data margin gone: max|ẋ_d|·h/(2ρ∞)"), err
+
+
+def test_a_constrained_run_reports_its_bound_and_draws_it(capsys, tmp_path):
+    """The summary line, metrics.json and bound.png of a (compiled) run of the paper's arm with a funnel."""
+    import json
+
+    out = tmp_path / "o"
+    code = main(["simulate", CASE2, "--set", "solver.t_final=0.5", "--set",
+                 'controller.constraints={kind = "funnel", rho_0 = 0.3, rho_inf = 0.01, rate = 3.0}', "--out", str(out),
+                 "--quiet"])
+    text = capsys.readouterr().out
+    assert code == 0 and "; inside its bound (peak " in text, text
+    m = json.loads((out / "metrics.json").read_text())["cases"]["ge1997_case2"]
+    assert m["bound_violations"] == 0 and 0.5 < m["bound_peak"] < 1.0
+    assert (out / "bound.png").stat().st_size > 5000

@@ -672,3 +672,21 @@ def test_null_space_takes_pure_damping_or_pure_stiffness():
     assert np.all(NullSpace(3, np.zeros(3), stiffness=5.0, damping=0.0).damping == 0)
     with pytest.raises(ConfigError, match="controller.null_space.damping"):
         NullSpace(3, np.zeros(3), damping=-1.0)
+
+
+@pytest.mark.parametrize("value,words", [
+    (-1.0, "controller.K: must be > 0, got -1"),
+    ([10.0, 0.0], "controller.K: every diagonal value must be > 0, got 0"),
+    ([[1.0, 2.0], [3.0, 1.0]], "controller.K: a full gain matrix must be symmetric"),
+    ([[1.0, 2.0], [2.0, 1.0]], "controller.K: a full gain matrix must be positive definite (smallest eigenvalue -1)"),
+    ([[1.0], [2.0, 1.0]], "controller.K: a full gain matrix must be square"),
+])
+def test_replace_fields_refuses_a_gain_that_no_robot_could_take(value, words):
+    """docs/api.md: a bad value is a ConfigError from replace_fields itself, not later from build_scenario."""
+    from adaptarm.experiments import load_config, replace_fields
+
+    cfg = load_config(ROOT / "configs" / "ge1997_case2.toml")
+    with pytest.raises(ConfigError) as info:
+        replace_fields(cfg, {"controller.K": value})
+    assert str(info.value).startswith(words), str(info.value)
+    assert replace_fields(cfg, {"controller.K": [[2.0, 0.1], [0.1, 2.0]]}).controller.K == [[2.0, 0.1], [0.1, 2.0]]

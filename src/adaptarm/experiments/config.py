@@ -100,8 +100,37 @@ PositiveGain = Annotated[float, Field(gt=0)]
 FloatPair = Annotated[list[float], Field(min_length=2, max_length=2)]
 TimePair = Annotated[list[NonNegativeFloat], Field(min_length=2, max_length=2)]
 IndexPair = Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=2, max_length=2)]
-# scalar, diagonal, or full matrix; definiteness and size are checked against the robot later
-GainSpec = Union[float, list[float], list[list[float]]]
+def _check_gain(v):
+    """A gain K or Λ: a scalar > 0, a diagonal of values > 0, or a square symmetric positive definite
+    matrix (its size is checked against the robot's task when the scenario is built)."""
+    if isinstance(v, (int, float)):
+        if not v > 0:
+            raise ValueError(f"must be > 0, got {v:g}")
+        return v
+    if v and isinstance(v[0], list):
+        k = len(v)
+        if any(len(row) != k for row in v):
+            raise ValueError(f"a full gain matrix must be square, got rows of {sorted({len(r) for r in v})} values"
+                             f" for {k} rows")
+        import numpy as np
+
+        a = np.asarray(v, dtype=float)
+        if not np.allclose(a, a.T, rtol=1e-9, atol=1e-12 * max(1.0, float(np.abs(a).max()))):
+            raise ValueError("a full gain matrix must be symmetric")
+        low = float(np.linalg.eigvalsh(0.5 * (a + a.T))[0])
+        if not low > 0:
+            raise ValueError(f"a full gain matrix must be positive definite (smallest eigenvalue {low:.3g})")
+        return v
+    if not v:
+        raise ValueError("give one value, one per task row, or a full matrix")
+    bad = [x for x in v if not x > 0]
+    if bad:
+        raise ValueError(f"every diagonal value must be > 0, got {bad[0]:g}")
+    return v
+
+
+# scalar, diagonal, or full SPD matrix; the size is checked against the robot later
+GainSpec = Annotated[Union[float, list[float], list[list[float]]], AfterValidator(_check_gain)]
 # adaptation gains: one scalar for all rows or one positive scalar per row
 RowGainSpec = Union[PositiveGain, list[PositiveGain]]
 

@@ -100,3 +100,19 @@ def test_env_kwargs_a_headless_run_cannot_take_are_refused_before_gymnasium_sees
     assert exc.value.field == "solver.env_kwargs" and needle in str(exc.value)
     d["solver"]["env_kwargs"] = {"frame_skip": 2, "reset_noise_scale": 0.0}
     assert parse_config(d).solver.env_kwargs == {"frame_skip": 2, "reset_noise_scale": 0.0}
+
+
+def test_export_takes_the_period_the_environment_runs_the_controller_at(tmp_path, capsys):
+    """Pusher's env steps every 0.01 s (frame_skip 5 × 2 ms): the exported step is 0.01 s, not solver.control_dt,
+    and a --dt that differs is refused in one line (the weights would integrate 10× too slowly)."""
+    from adaptarm.cli import main
+
+    assert main(["export", str(PUSHER), "--out", str(tmp_path / "c")]) == 0
+    out = capsys.readouterr().out
+    assert "step 0.01 s" in out, out
+    header = next((tmp_path / "c").glob("*.h")).read_text()
+    assert "ADAPTARM_DT 0.01" in header
+    assert main(["export", str(PUSHER), "--out", str(tmp_path / "d"), "--dt", "0.001"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["adaptarm: error: --dt: 0.001 s, but the scenario's controller runs every 0.01 s (the gym plant's own"
+                   " period): its weights would integrate at the wrong rate; omit --dt"], err

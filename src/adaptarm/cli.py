@@ -387,14 +387,35 @@ def cmd_export(args) -> int:
     if args.set:
         cfg = replace_fields(cfg, _overrides(args.set))
     scn = build_scenario(cfg)
-    dt = cfg.solver.control_dt if args.dt is None else args.dt
+    period, own = _run_period(scn)
+    dt = period if args.dt is None else args.dt
     if not (math.isfinite(dt) and dt > 0):
         raise AdaptarmError(f"--dt: must be a positive number of seconds, got {dt}")
+    if args.dt is not None and own and not math.isclose(dt, period, rel_tol=1e-12):
+        raise AdaptarmError(f"--dt: {dt:g} s, but the scenario's controller runs every {period:g} s (the"
+                            f" {cfg.solver.plant} plant's own period): its weights would integrate at the wrong rate;"
+                            " omit --dt")
     out = _out_dir(args.out)
     h, c = export_c(scn.controller, out, dt)
     print(f"wrote {h} and {c} ({scn.controller.n} joints, {scn.controller.m} task rows,"
           f" {scn.controller.n_weights} weights, step {dt:g} s)")
     return 0
+
+
+def _run_period(scn) -> tuple[float, bool]:
+    """The period the scenario's controller runs at, and whether the plant sets it: a plant kind with its
+    own rate (a Gymnasium env's frame_skip × timestep) says so once built; else ``solver.control_dt``."""
+    from .sim.kinds import close_plant, control_period, plant_kind
+
+    s = scn.config.solver
+    kind = plant_kind(s.plant)
+    if not kind.own_rate:
+        return float(s.control_dt), False
+    plant = kind.build(s, scn.plant, getattr(scn.config.robot, "path", None))
+    try:
+        return control_period(s, plant), True
+    finally:
+        close_plant(plant)
 
 
 def cmd_robot(args) -> int:

@@ -146,3 +146,35 @@ def test_robot_command_on_an_mjcf(capsys):
     assert main(["robot", str(ARM3), "--frame", "tip"]) == 0
     out = capsys.readouterr().out
     assert "4 moving joints" in out and "wrist" in out and "tip" in out
+
+
+def test_a_control_period_the_mjcf_timestep_cannot_step_is_refused_before_the_run(tmp_path, capsys):
+    """arm3.xml steps at 1 ms: a 2.5 ms control period is a config error known before the first step — exit 2,
+    one line, no result written (it used to end as "run stopped early: failed: ConfigError…", exit 1)."""
+    from adaptarm.cli import main
+
+    d = _cfg()
+    d["robot"]["path"] = str(ARM3)
+    d["solver"].update(control_dt=0.0025, t_final=0.1)
+    d["events"] = []
+    cfg = tmp_path / "arm3.toml"
+    cfg.write_text("\n".join(_toml_lines(d)))
+    assert main(["simulate", str(cfg), "--out", str(tmp_path / "o"), "--quiet", "--no-figures"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["adaptarm: error: solver.control_dt: 0.0025 s must be a multiple of the MuJoCo timestep 0.001 s"], err
+    assert not (tmp_path / "o" / "result.npz").exists()
+
+
+def _toml_lines(d, prefix=""):
+    """A small TOML writer for the test's nested dict (tables, arrays, scalars)."""
+    import json
+
+    scalars = {k: v for k, v in d.items() if not isinstance(v, dict) and not (isinstance(v, list) and v
+                                                                             and isinstance(v[0], dict))}
+    out = [f"[{prefix}]"] if prefix else []
+    for k, v in scalars.items():
+        out.append(f"{k} = {json.dumps(v)}")
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out += _toml_lines(v, f"{prefix}.{k}" if prefix else k)
+    return out

@@ -542,6 +542,8 @@ def _run(scn: Scenario, progress=None) -> SimulationResult:
     plant = kind.build(s, scn.plant, getattr(scn.config.robot, "path", None)) if mode == "sampled" else scn.plant
     try:
         h = control_period(s, plant)
+        if mode == "sampled" and hasattr(plant, "check_period"):  # a period the plant cannot step: before any run
+            plant.check_period(h)
         # checked once, before the first step, from what the plant kind declares: the margins on the one
         # walk along the reference (sampled at the control period with the plant's armature where it has
         # one, or RK4's step-size margins), then the robot model against a plant with its own task frame

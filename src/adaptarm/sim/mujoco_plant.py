@@ -340,10 +340,17 @@ class MujocoPlant:
     def state(self):
         return self.data.qpos[self.qadr].copy(), self.data.qvel[self.dadr].copy()
 
-    def advance(self, tau, dt: float):
+    def check_period(self, dt: float) -> int:
+        """The MuJoCo steps in one control period ``dt``; a period that is not a whole number of them is a
+        one-line :class:`ConfigError` (checked before a run, and at every :meth:`advance`)."""
         n_steps = int(round(dt / self.physics_dt))
         if n_steps < 1 or abs(n_steps * self.physics_dt - dt) > 1e-9 * dt:
-            raise ConfigError("solver.control_dt", f"must be a multiple of the MuJoCo timestep {self.physics_dt:g} s")
+            raise ConfigError("solver.control_dt", f"{dt:g} s must be a multiple of the MuJoCo timestep"
+                              f" {self.physics_dt:g} s")
+        return n_steps
+
+    def advance(self, tau, dt: float):
+        n_steps = self.check_period(dt)
         tau = np.asarray(tau, dtype=float)
         d = self.data
         if self.act_ids is None:
@@ -368,9 +375,7 @@ class MujocoPlant:
         ``mj_step`` callable from compiled code (:func:`load_symbols`)."""
         from ..compiled.loop_sampled import MujocoIO
 
-        n_sub = int(round(control_dt / self.physics_dt))
-        if n_sub < 1 or abs(n_sub * self.physics_dt - control_dt) > 1e-9 * control_dt:
-            raise ConfigError("solver.control_dt", f"must be a multiple of the MuJoCo timestep {self.physics_dt:g} s")
+        n_sub = self.check_period(control_dt)
         load_symbols(self._mj)
         m, d, n = self.model, self.data, self.n_joints
         idx = np.full((3, n), -1, dtype=np.int64)

@@ -194,3 +194,31 @@ def test_sweep_on_a_local_dask_cluster(tmp_path):
     a = {r["id"]: r["rms_error"] for r in read_csv(tmp_path / "dask" / "results.csv")}
     b = {r["id"]: r["rms_error"] for r in read_csv(tmp_path / "local" / "results.csv")}
     assert a == b  # same runs, same numbers, wherever they ran
+
+
+def test_a_plot_over_a_text_field_draws_categories_and_loses_nothing(tmp_path):
+    """[[plots]] over controller.switching (text values): the figure puts the names on the axis, and the table and
+    summary.json are written (a plot over a text field used to raise after every run had finished)."""
+    p = write_sweep(tmp_path, """
+[sampling]
+method = "grid"
+[[parameters]]
+field = "controller.switching"
+values = ["sat", "tanh"]
+[[parameters]]
+field = "controller.K"
+values = [5.0, 10.0]
+[[plots]]
+metric = "rms_error"
+fields = ["controller.switching"]
+[[plots]]
+metric = "rms_error"
+fields = ["controller.switching", "controller.K"]
+""")
+    base = p.parent / "base.toml"
+    base.write_text(base.read_text().replace("ks = 0.0", "ks = 1.0\nboundary_layer = 0.05"))
+    cfg, b = load_sweep(p)
+    summary = run_sweep(cfg, b, tmp_path / "out", workers=1, progress=False)
+    assert summary["statuses"] == {"success": 4} and "figure_error" not in summary
+    assert len(summary["figures"]) == 2 and all(Path(f).stat().st_size > 5000 for f in summary["figures"])
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["finished"] == 4

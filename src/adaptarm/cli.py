@@ -273,6 +273,9 @@ def cmd_sweep(args) -> int:
     out = _out_dir(args.out)
     summary = run_sweep(cfg, base, out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
     print(sweep_line(summary, out))
+    if summary.get("figure_error"):
+        print(f"adaptarm: warning: the sweep's figures were not drawn ({summary['figure_error']}); the table and"
+              " summary.json are written", file=sys.stderr)
     return 0
 
 

@@ -322,6 +322,17 @@ def write_table(out_dir: Path, cfg: SweepConfig, records: list[dict]) -> list[Pa
     return written
 
 
+def _axis(vals, field: str):
+    """A swept field's values as axis positions: numbers as they are; anything else (a switching function's
+    name, a list) as categories 0, 1, … in first-seen order, with their labels."""
+    raw = [v[field] for v, _ in vals]
+    if all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in raw):
+        return np.array(raw, dtype=float), None
+    labels = list(dict.fromkeys(json.dumps(x) if not isinstance(x, str) else x for x in raw))
+    index = {lab: i for i, lab in enumerate(labels)}
+    return np.array([index[json.dumps(x) if not isinstance(x, str) else x] for x in raw], dtype=float), labels
+
+
 def sweep_figures(out_dir: Path, cfg: SweepConfig, records: list[dict]) -> list[Path]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -338,7 +349,7 @@ def sweep_figures(out_dir: Path, cfg: SweepConfig, records: list[dict]) -> list[
         averaged = False
         if len(pl.fields) == 1:
             f = pl.fields[0]
-            xs = np.array([float(v[f]) for v, _ in vals])
+            xs, xlab = _axis(vals, f)
             ys = np.array([m for _, m in vals])
             order = np.argsort(xs)
             ux = np.unique(xs)
@@ -350,12 +361,13 @@ def sweep_figures(out_dir: Path, cfg: SweepConfig, records: list[dict]) -> list[
                 ax.plot(xs[order], ys[order], "C0-o", ms=3)
             ax.set_xlabel(_label(f))
             ax.set_ylabel(_metric_label(pl.metric))
-            if _log_axis(cfg, f, xs):
+            if xlab is not None:
+                ax.set_xticks(range(len(xlab)), xlab)
+            elif _log_axis(cfg, f, xs):
                 ax.set_xscale("log")
         else:
             fx, fy = pl.fields
-            xs = np.array([float(v[fx]) for v, _ in vals])
-            ys = np.array([float(v[fy]) for v, _ in vals])
+            (xs, xlab), (ys, ylab) = _axis(vals, fx), _axis(vals, fy)
             zs = np.array([m for _, m in vals])
             ux, uy = np.unique(xs), np.unique(ys)
             cells = {}
@@ -369,14 +381,18 @@ def sweep_figures(out_dir: Path, cfg: SweepConfig, records: list[dict]) -> list[
                 im = ax.imshow(Z, origin="lower", aspect="auto", cmap="viridis")
                 for (iy, ix), z in np.ndenumerate(Z):
                     ax.text(ix, iy, f"{z:.3g}", ha="center", va="center", fontsize=7, color="w")
-                ax.set_xticks(range(len(ux)), [f"{u:g}" for u in ux])
-                ax.set_yticks(range(len(uy)), [f"{u:g}" for u in uy])
+                ax.set_xticks(range(len(ux)), [xlab[int(u)] if xlab else f"{u:g}" for u in ux])
+                ax.set_yticks(range(len(uy)), [ylab[int(u)] if ylab else f"{u:g}" for u in uy])
                 averaged = any(len(zl) > 1 for zl in cells.values())
             else:  # scattered samples: on the axes' own scale (logarithmic where they were sampled so)
                 im = ax.scatter(xs, ys, c=zs, cmap="viridis", s=12)
-                if _log_axis(cfg, fx, xs):
+                if xlab is not None:
+                    ax.set_xticks(range(len(xlab)), xlab)
+                elif _log_axis(cfg, fx, xs):
                     ax.set_xscale("log")
-                if _log_axis(cfg, fy, ys):
+                if ylab is not None:
+                    ax.set_yticks(range(len(ylab)), ylab)
+                elif _log_axis(cfg, fy, ys):
                     ax.set_yscale("log")
             fig.colorbar(im, ax=ax, label=_metric_label(pl.metric))
             ax.set_xlabel(_label(fx))
@@ -621,14 +637,20 @@ def _run_locked(cfg, base, out, runs_dir, workers, scheduler, progress):
                 done[rid] = rec
     records = [done[rid] for rid in dict.fromkeys(ids) if rid in done]
     tables = write_table(out, cfg, records)
-    figs = [] if interrupted else sweep_figures(out, cfg, records)
+    figs, figure_error = [], ""
+    if not interrupted:
+        try:
+            figs = sweep_figures(out, cfg, records)
+        except (ValueError, TypeError, OverflowError, OSError) as exc:  # the table and summary are written regardless
+            figure_error = f"{type(exc).__name__}: {exc}"
     statuses: dict[str, int] = {}
     for r in records:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
     summary = {"name": cfg.name, "runs": len(wanted), "finished": len(records), "ran_now": len(records) - reused,
                "reused": reused, "not_reused": not_reused, "damaged": damaged, "interrupted": interrupted,
                "statuses": statuses, "wall_s": wall, "adaptarm": __version__,
-               "tables": [str(p) for p in tables], "figures": [str(p) for p in figs]}
+               "tables": [str(p) for p in tables], "figures": [str(p) for p in figs],
+               **({"figure_error": figure_error} if figure_error else {})}
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     if interrupted:
         raise SweepInterrupted(summary)

@@ -637,12 +637,7 @@ def _run_locked(cfg, base, out, runs_dir, workers, scheduler, progress):
                 done[rid] = rec
     records = [done[rid] for rid in dict.fromkeys(ids) if rid in done]
     tables = write_table(out, cfg, records)
-    figs, figure_error = [], ""
-    if not interrupted:
-        try:
-            figs = sweep_figures(out, cfg, records)
-        except (ValueError, TypeError, OverflowError, OSError) as exc:  # the table and summary are written regardless
-            figure_error = f"{type(exc).__name__}: {exc}"
+    figs, figure_error = ([], "") if interrupted else _figures_or_error(out, cfg, records)
     statuses: dict[str, int] = {}
     for r in records:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
@@ -655,6 +650,14 @@ def _run_locked(cfg, base, out, runs_dir, workers, scheduler, progress):
     if interrupted:
         raise SweepInterrupted(summary)
     return summary
+
+
+def _figures_or_error(out, cfg, records) -> tuple[list, str]:
+    """The sweep's figures, or ``([], why)`` when they cannot be drawn: the table and summary are written regardless."""
+    try:
+        return sweep_figures(out, cfg, records), ""
+    except (ValueError, TypeError, OverflowError, OSError) as exc:
+        return [], f"{type(exc).__name__}: {exc}"
 
 
 def _run_local(base, todo, runs_dir, workers, finished):

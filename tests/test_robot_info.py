@@ -139,3 +139,18 @@ def test_robot_command_with_locked_joints(capsys):
         assert main(["robot", "panda", "--lock", bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith(f"adaptarm: error: {field}"), err
+
+
+def test_the_reported_conditioning_is_the_worst_near_q():
+    """cond J in the report is the worst (largest) over the start and its sampled neighbours: at least the start's
+    own, computed here independently (a report of the best would hide the singular neighbour)."""
+    pytest.importorskip("pinocchio")
+    from adaptarm.experiments.robot_info import robot_info
+    from adaptarm.robots.pinocchio_robot import PinocchioRobot
+
+    q = [0.0, -1.2, 1.6, -1.97, -1.57, 0.0]
+    info = robot_info("ur5", q=q, samples=12)
+    arm = PinocchioRobot.from_example("ur5", frame=info["frame"], task="pose")
+    own = float(np.linalg.cond(arm.jacobian(np.asarray(q))))
+    reported = info["tasks"]["pose"]["cond_J"]
+    assert reported >= own * (1 + 1e-9), (reported, own)  # a neighbour within ±0.2 rad is worse than the start

@@ -86,6 +86,14 @@ def test_planar_three_link_pose_with_robust_terms_pinned(tmp_path):
     _pin(build_scenario(cfg), tmp_path, steps=1500)
 
 
+@pytest.mark.parametrize("switching,layer", [("tanh", 0.05), ("sign", 0.0)])
+def test_every_switching_function_pinned(tmp_path, switching, layer):
+    """k_s·tanh(r/φ) and k_s·sgn(r) in C (the "sat" form is pinned above): 400 steps of the paper's study."""
+    cfg = replace_fields(load_config(ROOT / "configs" / "ge1997_case2.toml"),
+                         {"controller.ks": 2.0, "controller.switching": switching, "controller.boundary_layer": layer})
+    _pin(build_scenario(cfg), tmp_path, steps=400)
+
+
 def test_augmented_saturation_pinned(tmp_path):
     cfg = replace_fields(load_config(ROOT / "configs" / "ge1997_case2.toml"),
                          {"controller.saturation": "augmented", "controller.tau_limits": 25.0,

@@ -116,3 +116,24 @@ def test_export_takes_the_period_the_environment_runs_the_controller_at(tmp_path
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["adaptarm: error: --dt: 0.001 s, but the scenario's controller runs every 0.01 s (the gym plant's own"
                    " period): its weights would integrate at the wrong rate; omit --dt"], err
+
+
+def test_the_applied_torque_of_a_geared_environment_is_the_joint_torque():
+    """Reacher's motors have gear 200: the torque the plant reports is the joint's (actuator force × gear), the
+    commanded one within the control range (float32 actions: 1e-6), not the actuator force 200× smaller."""
+    import gymnasium as gym
+
+    from adaptarm.sim.gym_plant import GymPlant
+
+    env = gym.make("Reacher-v5")
+    try:
+        plant = GymPlant(env, joints=["joint0", "joint1"])
+        assert np.all(plant.gear == 200.0)
+        plant.reset(np.array([0.1, 0.2]), np.zeros(2))
+        tau = np.array([20.0, -10.0])
+        plant.advance(tau, plant.control_dt)
+        np.testing.assert_allclose(plant.applied_torque, tau, rtol=1e-6)
+        plant.advance(np.array([500.0, 0.0]), plant.control_dt)  # past the control range: clipped at gear × 1
+        np.testing.assert_allclose(plant.applied_torque, [200.0, 0.0], rtol=1e-6, atol=1e-6)
+    finally:
+        env.close()

@@ -178,3 +178,23 @@ def _toml_lines(d, prefix=""):
         if isinstance(v, dict):
             out += _toml_lines(v, f"{prefix}.{k}" if prefix else k)
     return out
+
+
+def test_a_plant_whose_base_is_moved_passes_the_consistency_check(tmp_path):
+    """The same arm with its base 0.3 m away in the plant's world: the check compares displacements of the task
+    frame and J, so a constant offset is no gap (comparing absolute positions would refuse it); a changed link is
+    still a gap."""
+    from adaptarm.sim.kinds import compare_model
+    from adaptarm.sim.mujoco_plant import MujocoPlant
+
+    arm = MujocoArm.from_file(ARM3, "tip", joints=["yaw", "shoulder", "elbow"], hold={"wrist": 0.0})
+    text = ARM3.read_text()
+    moved = text.replace('<body name="base" pos="0 0 0.1">', '<body name="base" pos="0.3 -0.2 0.1">')
+    plant = MujocoPlant(moved, joints=["yaw", "shoulder", "elbow"])
+    q0 = np.array([0.2, -0.6, 1.2])
+    found = compare_model(arm, plant, q0, frame="tip")
+    assert found["gap_x"] < 1e-9, found
+    longer = MujocoPlant(text.replace('<body name="hand" pos="0.3 0 0">', '<body name="hand" pos="0.35 0 0">'),
+                         joints=["yaw", "shoulder", "elbow"])
+    with pytest.raises(ConfigError, match="solver.consistency_check: the robot model and the MuJoCo plant disagree"):
+        compare_model(arm, longer, q0, frame="tip")

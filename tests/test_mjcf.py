@@ -198,3 +198,31 @@ def test_a_plant_whose_base_is_moved_passes_the_consistency_check(tmp_path):
                          joints=["yaw", "shoulder", "elbow"])
     with pytest.raises(ConfigError, match="solver.consistency_check: the robot model and the MuJoCo plant disagree"):
         compare_model(arm, longer, q0, frame="tip")
+
+
+def test_pose_task_jdot_of_an_mjcf_arm_is_the_derivative_of_its_jacobian(rng):
+    """The orientation rows of J̇ (central differences inside the model) against a central difference of J along q̇:
+    the position-task test above does not see them."""
+    arm = MujocoArm.from_file(ARM3, "tip", joints=["yaw", "shoulder", "elbow"], hold={"wrist": 0.3}, task="pose")
+    h = 1e-6
+    for _ in range(3):
+        q, qd = rng.uniform(-1.0, 1.0, 3), rng.normal(size=3)
+        fd = (arm.jacobian(q + h * qd) - arm.jacobian(q - h * qd)) / (2 * h)
+        np.testing.assert_allclose(arm.jacobian_dot(q, qd), fd, atol=1e-6)
+
+
+def test_a_free_body_before_the_arm_changes_none_of_its_dynamics():
+    """A loose box with a free joint declared before the arm (7 qpos, 6 dofs): the arm's D(q), C q̇ + G and J are
+    the arm's alone — indexed by its dof addresses, not its qpos addresses."""
+    text = ARM3.read_text()
+    box = '<body name="box" pos="1 1 0.5"><freejoint/><inertial pos="0 0 0" mass="3" diaginertia="0.1 0.2 0.3"/></body>\n    '
+    scene = text.replace('<body name="base"', box + '<body name="base"', 1)
+    kw = dict(joints=["yaw", "shoulder", "elbow"], hold={"wrist": 0.3})
+    import mujoco
+
+    a = MujocoArm.from_file(ARM3, "tip", **kw)
+    b = MujocoArm(mujoco.MjModel.from_xml_string(scene), "tip", **kw)
+    q, qd = np.array([0.2, -0.6, 1.2]), np.array([0.3, -0.2, 0.5])
+    np.testing.assert_allclose(b.mass_matrix(q), a.mass_matrix(q), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(b.bias(q, qd), a.bias(q, qd), rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(b.jacobian(q), a.jacobian(q), rtol=1e-12, atol=1e-12)

@@ -63,3 +63,14 @@ def test_bad_set_is_one_line(tmp_path, capsys, cmd, config, item, field):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("adaptarm: error:") and field in err[0], err
     assert not any((tmp_path / "o").glob("**/*.npz"))  # refused before anything ran
+
+
+def test_every_command_takes_quiet(tmp_path, capsys):
+    """--quiet is accepted by every command (scripts pass it everywhere); plot and export then print nothing."""
+    from adaptarm.cli import build_parser, main
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command" or getattr(a, "choices", None))
+    for name, parser in sub.choices.items():
+        assert any("--quiet" in a.option_strings for a in parser._actions), name
+    assert main(["export", str(ROOT / "configs" / "ge1997_case2.toml"), "--out", str(tmp_path / "c"), "--quiet"]) == 0
+    assert capsys.readouterr().out == ""

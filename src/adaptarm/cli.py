@@ -191,7 +191,8 @@ def cmd_plot(args) -> int:
     out = _out_dir(args.out)
     name = str(res.config.get("name", Path(args.result).stem))[:128] if isinstance(res.config, dict) else Path(args.result).stem
     made = scenario_figures(res, out, "".join(c for c in name if c.isprintable()))
-    print(f"wrote {len(made)} figures to {out}")
+    if not args.quiet:
+        print(f"wrote {len(made)} figures to {out}")
     return 0
 
 
@@ -400,8 +401,9 @@ def cmd_export(args) -> int:
                             " omit --dt")
     out = _out_dir(args.out)
     h, c = export_c(scn.controller, out, dt)
-    print(f"wrote {h} and {c} ({scn.controller.n} joints, {scn.controller.m} task rows,"
-          f" {scn.controller.n_weights} weights, step {dt:g} s)")
+    if not args.quiet:
+        print(f"wrote {h} and {c} ({scn.controller.n} joints, {scn.controller.m} task rows,"
+              f" {scn.controller.n_weights} weights, step {dt:g} s)")
     return 0
 
 
@@ -488,6 +490,7 @@ def _parser_plot(sub) -> None:
                         description="Re-draw the figures that simulate makes from a saved result file.")
     pl.add_argument("result", help="a result file written by simulate, reproduce, compare or stress (.npz)")
     pl.add_argument("--out", required=True, help="output directory for the figures")
+    pl.add_argument("--quiet", action="store_true", help="no summary line (errors still go to stderr)")
     pl.set_defaults(func=cmd_plot)
 
 
@@ -514,6 +517,7 @@ def _parser_schema(sub) -> None:
                     help="which file (default: scenario)")
     sc.add_argument("--markdown", action="store_true",
                     help="print the reference of every file kind as Markdown instead (docs/config.md)")
+    sc.add_argument("--quiet", action="store_true", help="accepted as by every command (the schema is the output)")
     sc.set_defaults(func=cmd_schema)
 
 
@@ -577,6 +581,7 @@ def _parser_export(sub) -> None:
                     help="sample period of adaptarm_step (default: solver.control_dt)")
     ex.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="change one field of the config first, validated like the file (repeatable)")
+    ex.add_argument("--quiet", action="store_true", help="no summary line (errors still go to stderr)")
     ex.set_defaults(func=cmd_export)
 
 
@@ -592,6 +597,7 @@ def _parser_robot(sub) -> None:
     ro.add_argument("--lock", action="append", default=[], metavar="JOINT=VALUE",
                     help="hold a joint fixed at VALUE (rad or m) as robot.lock does (repeatable), e.g. the fingers")
     ro.add_argument("--json", action="store_true", help="print the report as JSON")
+    ro.add_argument("--quiet", action="store_true", help="accepted as by every command (the report is the output)")
     ro.set_defaults(func=cmd_robot)
 
 

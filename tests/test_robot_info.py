@@ -2,6 +2,7 @@
 refusal names the task row and a value that passes; the defects met on real arms."""
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -154,3 +155,23 @@ def test_the_reported_conditioning_is_the_worst_near_q():
     own = float(np.linalg.cond(arm.jacobian(np.asarray(q))))
     reported = info["tasks"]["pose"]["cond_J"]
     assert reported >= own * (1 + 1e-9), (reported, own)  # a neighbour within ±0.2 rad is worse than the start
+
+
+def test_robot_json_is_strict_json_for_a_joint_without_limits(tmp_path, capsys):
+    """An MJCF hinge without a range has no limits: --json writes null there, not Infinity (which strict parsers
+    refuse)."""
+    import json
+
+    from adaptarm.cli import main
+
+    arm3 = Path(__file__).parent / "data" / "arm3.xml"
+    free = tmp_path / "arm3_free_yaw.xml"
+    free.write_text(arm3.read_text().replace('axis="0 0 1" range="-3 3" limited="true"', 'axis="0 0 1" limited="false"'))
+    assert main(["robot", str(free), "--json", "--frame", "tip"]) == 0
+
+    def refuse(name):
+        raise ValueError(f"not strict JSON: {name}")
+
+    info = json.loads(capsys.readouterr().out, parse_constant=refuse)
+    yaw = next(j for j in info["joints"] if j["name"] == "yaw")
+    assert yaw["lower"] is None and yaw["upper"] is None

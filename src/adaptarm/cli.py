@@ -445,7 +445,10 @@ def cmd_robot(args) -> int:
         if not sep or not name.strip():
             raise ConfigError("--lock", f"expected JOINT=VALUE, got {item!r}")
     info = robot_info(args.robot, frame=args.frame, control_dt=args.control_dt, q=q, lock=lock or None)
-    print(json.dumps(info, indent=2) if args.json else format_robot_info(info))
+    from .results import json_safe
+
+    # strict JSON: no Infinity for a joint without limits (null), as metrics.json writes it
+    print(json.dumps(json_safe(info), indent=2, allow_nan=False) if args.json else format_robot_info(info))
     return 0
 
 

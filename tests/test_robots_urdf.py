@@ -189,3 +189,26 @@ def test_threads_get_their_own_pinocchio_data_and_agree_with_one_thread(ur5):
         np.testing.assert_array_equal(got[i][0], x)
         np.testing.assert_array_equal(got[i][1], J)
         np.testing.assert_array_equal(got[i][2], D)
+
+
+def test_a_link_and_the_joint_above_it_may_share_the_frame_name(tmp_path):
+    """A valid URDF whose tip link and the fixed joint to it are both called "tip" (two Pinocchio frames of one
+    name): the link is the frame meant, with no traceback; its position is the joint's origin."""
+    from adaptarm.robots.pinocchio_robot import PinocchioRobot
+
+    inertial = '<inertial><origin xyz="0.2 0 0"/><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+    rev = ('<joint name="{0}" type="revolute"><parent link="{1}"/><child link="{2}"/><origin xyz="{3} 0 0"/>'
+           '<axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="2"/></joint>')
+    urdf = tmp_path / "tip.urdf"
+    urdf.write_text("<robot name='r'>" + "".join(f'<link name="{n}">{inertial}</link>' for n in ("base", "a", "b", "tip"))
+                    + rev.format("j1", "base", "a", 0.0) + rev.format("j2", "a", "b", 0.4)
+                    + '<joint name="tip" type="fixed"><parent link="b"/><child link="tip"/><origin xyz="0.3 0 0"/></joint>'
+                    + "</robot>")
+    arm = PinocchioRobot.from_urdf_file(urdf, "tip", task="position")
+    np.testing.assert_allclose(arm.forward_kinematics(np.zeros(2)), [0.7, 0.0, 0.0], atol=1e-12)
+    pytest.importorskip("mujoco")
+    from adaptarm.sim.mujoco_plant import frame_body
+
+    link, offset = frame_body(arm)  # the MuJoCo plant's body for the frame: the link j2 moves, 0.3 m out
+    assert link == "b"
+    np.testing.assert_allclose(offset, [0.3, 0.0, 0.0], atol=1e-12)

@@ -62,6 +62,18 @@ def example_urdf(name: str) -> tuple[str, str]:
     return text, default_frame(text)
 
 
+#: which frame a name means when a link, a joint and a site share it: the link (body) first
+_FRAME_PREFERENCE = ("BODY", "OP_FRAME", "FIXED_JOINT", "JOINT", "SENSOR")
+
+
+def frame_index(model, name: str) -> int:
+    """The index of the frame called ``name``; a URDF may give a link and the joint above it one name (both are
+    Pinocchio frames), and then the link is the frame meant."""
+    found = [(i, str(f.type).rsplit(".", 1)[-1]) for i, f in enumerate(model.frames) if f.name == name]
+    rank = {t: k for k, t in enumerate(_FRAME_PREFERENCE)}
+    return min(found, key=lambda it: (rank.get(it[1], len(rank)), it[0]))[0]
+
+
 class PinocchioRobot(RobotModel):
     """A URDF arm through Pinocchio, with the task of frame ``frame`` (see module docstring)."""
 
@@ -93,7 +105,7 @@ class PinocchioRobot(RobotModel):
         if not model.existFrame(frame):
             bodies = [f.name for f in model.frames if str(f.type) == "BODY"]
             raise ConfigError("robot.frame", f"no frame named {frame!r}; the arm's links are {', '.join(bodies[-12:])}")
-        self.fid = model.getFrameId(frame)
+        self.fid = frame_index(model, frame)
         self.n_joints = int(model.nv)
         self.task_dim = TASKS[task]
         if not (np.isfinite(payload) and payload >= 0 and np.isfinite(payload_inertia) and payload_inertia >= 0):

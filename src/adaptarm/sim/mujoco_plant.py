@@ -463,7 +463,9 @@ def frame_body(model):
     link = next((fr.name for fr in pm.frames if fr.name != pm.names[jid] and
                  (fr.parentJoint if hasattr(fr, "parentJoint") else fr.parent) == jid and str(fr.type) == "BODY"), body)
     placement = pm.frames[model.fid].placement
-    link_frame = pm.frames[pm.getFrameId(link)].placement
+    from ..robots.pinocchio_robot import frame_index
+
+    link_frame = pm.frames[frame_index(pm, link)].placement
     return link, (link_frame.inverse() * placement).translation
 
 

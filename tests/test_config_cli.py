@@ -126,6 +126,9 @@ def test_cli_reproduce_short_horizon(tmp_path):
         assert case["rms_error_4_10"] is None  # the window lies beyond a 1 s horizon: null, not a number
     assert m["cases"]["adaptive"]["rms_error"] < m["cases"]["nonadaptive"]["rms_error"]
     assert "rms 4–10 s n/a m" in r.stdout and "nan" not in r.stdout  # the console says what metrics.json says
+    # the summary names every file it wrote, and only those
+    on_disk = sorted(p.name for p in out.iterdir())
+    assert m["files"] == on_disk and f"wrote {len(on_disk)} files to {out}: {', '.join(on_disk)}" in r.stdout
 
 
 def test_cli_reproduce_adds_the_composite_case(tmp_path):

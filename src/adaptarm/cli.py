@@ -92,7 +92,8 @@ def cmd_reproduce(args) -> int:
     for name, m in metrics["cases"].items():
         print(f"{name:>12}: rms error {m['rms_error']:.4f} m, rms 4–10 s {_num(m.get('rms_error_4_10'), '.4f')} m,"
               f" ‖Ĝx‖ final rel. error {_num(m['gx_final_relative_error'], '.3f')}  [{m['status']}]")
-    print(f"wrote {out}/" + ("fig02.png … fig10.png, " if not args.no_figures else "") + "metrics.json")
+    files = metrics.get("files", ["metrics.json"])
+    print(f"wrote {len(files)} files to {out}: {', '.join(files)}")
     return max(exit_code(m["status"]) for m in metrics["cases"].values())
 
 

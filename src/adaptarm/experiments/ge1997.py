@@ -93,6 +93,12 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cases, runs = {}, {}
+    written: list[str] = []
+
+    def figure(fig, name):
+        save_figure(fig, out / name)
+        written.append(name)
+
     cases_run = dict(CASES, **({"composite": 2} if learning == "composite" else {}))
     for name, case in cases_run.items():
         cfg = ge1997_config(case, t_final=t_final, dt=dt, elbow=elbow)
@@ -104,6 +110,7 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
         scn = build_scenario(cfg)
         res = run_scenario(scn, progress=progress(name) if progress else None)
         res.save(out / f"{name}.npz")
+        written.append(f"{name}.npz")
         cases[name] = tracking_metrics(res, cfg.metrics.windows)
         if case == 2:  # the adaptive cases
             cases[name]["learned"] = res.info.get("learned")
@@ -111,19 +118,19 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
         if not figures:
             continue
         if name == "composite":
-            save_figure(learned_model(res, "What the networks learned (composite learning)"), out / "learned_composite.png")
+            figure(learned_model(res, "What the networks learned (composite learning)"), "learned_composite.png")
             continue
         for fname, fn, title in FIGURES[name]:
-            save_figure(fn(res, title), out / fname)
+            figure(fn(res, title), fname)
         if name == "adaptive":
-            save_figure(norm_comparison(res, "D", "Fig. 8 — $\\|D_x\\|_F$ vs $\\|\\hat D_x\\|_F$ (adaptive)"), out / "fig08.png")
-            save_figure(norm_comparison(res, "C", "Fig. 9 — $\\|C_x\\|_F$ vs $\\|\\hat C_x\\|_F$ (adaptive)"), out / "fig09.png")
-            save_figure(norm_comparison(res, "G", "Fig. 10 — $\\|G_x\\|$ vs $\\|\\hat G_x\\|$ (adaptive)"), out / "fig10.png")
-            save_figure(learned_model(res, "What the networks learned (adaptive)"), out / "learned.png")
+            figure(norm_comparison(res, "D", "Fig. 8 — $\\|D_x\\|_F$ vs $\\|\\hat D_x\\|_F$ (adaptive)"), "fig08.png")
+            figure(norm_comparison(res, "C", "Fig. 9 — $\\|C_x\\|_F$ vs $\\|\\hat C_x\\|_F$ (adaptive)"), "fig09.png")
+            figure(norm_comparison(res, "G", "Fig. 10 — $\\|G_x\\|$ vs $\\|\\hat G_x\\|$ (adaptive)"), "fig10.png")
+            figure(learned_model(res, "What the networks learned (adaptive)"), "learned.png")
     if figures:
         from ..plots import tracking_error
 
-        save_figure(tracking_error(runs, "Tracking error ‖x_d − x‖, both cases"), out / "error.png")
+        figure(tracking_error(runs, "Tracking error ‖x_d − x‖, both cases"), "error.png")
     metrics = {
         "study": "Ge, Hang & Woon (1997), Section VI",
         "norms": "Frobenius for D_x, C_x; Euclidean for G_x",
@@ -132,6 +139,7 @@ def reproduce(out_dir, *, t_final: float = 10.0, dt: float = 1e-3, elbow: str = 
         "elbow": elbow,
         "learning": learning,
         "cases": cases,
+        "files": sorted(written + ["metrics.json"]),
     }
     write_json(out / "metrics.json", metrics)
     return metrics

@@ -175,3 +175,14 @@ def test_robot_json_is_strict_json_for_a_joint_without_limits(tmp_path, capsys):
     info = json.loads(capsys.readouterr().out, parse_constant=refuse)
     yaw = next(j for j in info["joints"] if j["name"] == "yaw")
     assert yaw["lower"] is None and yaw["upper"] is None
+
+
+def test_robot_says_when_the_registry_entry_is_corrected(capsys):
+    """example-robot-data's 'ur3' loads the UR5; adaptarm loads the UR3's own file and the report says so."""
+    pytest.importorskip("pinocchio")
+    from adaptarm.cli import main
+
+    assert main(["robot", "ur3"]) == 0
+    out = capsys.readouterr().out
+    assert "note: example-robot-data's 'ur3' entry loads the UR5" in out
+    assert main(["robot", "ur5"]) == 0 and "note:" not in capsys.readouterr().out

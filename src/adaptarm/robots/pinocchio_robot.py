@@ -136,10 +136,12 @@ class PinocchioRobot(RobotModel):
     def from_example(cls, name: str, frame: str | None = None, **kw) -> "PinocchioRobot":
         """An arm of the installed example-robot-data registry by name, at its default
         end-effector frame unless ``frame`` is given."""
-        from .registry import default_frame, example_robot
+        from .registry import default_frame, example_robot, example_robots
 
         urdf = example_robot(name)
-        return cls(urdf, frame or default_frame(urdf), name=name, **kw)
+        arm = cls(urdf, frame or default_frame(urdf), name=name, **kw)
+        arm.note = example_robots()[name].note  # a correction of the registry's own entry ("" for most)
+        return arm
 
     @classmethod
     def from_urdf_file(cls, path, frame: str, **kw) -> "PinocchioRobot":

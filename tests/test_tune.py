@@ -163,7 +163,9 @@ def test_best_toml_is_toml_with_the_tune_table(tmp_path):
     out.mkdir()
     run_tune(cfg, out, 2)
     data = tomllib.loads((out / "best.toml").read_text())
-    assert data["tune"]["seed"] == 3 and "adaptarm tune" in data["description"]
+    # the scenario has no description: best.toml's says only where its gains came from
+    assert data["tune"]["seed"] == 3 and data["description"].startswith("gains from adaptarm tune (trial ")
+    assert "the scenario tuned" not in data["description"]
     assert Path(out / "tune.db").read_bytes()[:15] == b"SQLite format 3"
 
 

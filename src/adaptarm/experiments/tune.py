@@ -566,8 +566,9 @@ def _write_outputs(study, base, m, k, out: Path, wall: float, before: int, raw: 
     if complete:
         best = study.best_trial
         d = _apply(base, best.params, m, k)
-        d["description"] = (f"{base.get('description', '')} — gains from adaptarm tune, trial {best.number} of"
-                            f" {len(trials)}: objective {best.value:.4g}").strip(" —")[:4000]
+        was = base.get("description", "")
+        d["description"] = (f"gains from adaptarm tune (trial {best.number} of {len(trials)}, objective {best.value:.4g})"
+                            + (f"; the scenario tuned: {was}" if was else ""))[:4000]
         if raw.get("tune"):
             d["tune"] = raw["tune"]
         d = _strip_none(d)

@@ -186,3 +186,18 @@ def test_robot_says_when_the_registry_entry_is_corrected(capsys):
     out = capsys.readouterr().out
     assert "note: example-robot-data's 'ur3' entry loads the UR5" in out
     assert main(["robot", "ur5"]) == 0 and "note:" not in capsys.readouterr().out
+
+
+def test_lock_holds_a_joint_of_an_mjcf_arm(capsys):
+    """--lock on an MJCF file holds the joint (as robot.hold does): arm3.xml's wrist locked leaves 3 moving joints;
+    a joint it does not have is a one-line error naming the ones it has."""
+    from adaptarm.cli import main
+
+    arm3 = str(Path(__file__).parent / "data" / "arm3.xml")
+    assert main(["robot", arm3, "--frame", "tip"]) == 0 and "4 moving joints" in capsys.readouterr().out
+    assert main(["robot", arm3, "--frame", "tip", "--lock", "wrist=0.3"]) == 0
+    out = capsys.readouterr().out
+    assert "3 moving joints" in out and "wrist" not in out.split("frames")[0]
+    assert main(["robot", arm3, "--frame", "tip", "--lock", "nosuch=0"]) == 2
+    assert capsys.readouterr().err.strip() == ("adaptarm: error: --lock: the MJCF has no joint 'nosuch' among its arm's"
+                                               " joints (yaw, shoulder, elbow, wrist)")

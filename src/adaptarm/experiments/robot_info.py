@@ -30,7 +30,16 @@ def _load(spec: str, frame: str | None, task: str, lock: dict | None):
     if spec.endswith((".xml", ".mjcf")):
         from ..robots.mjcf import MujocoArm
 
-        return MujocoArm.from_file(p, frame=frame, task=task)
+        arm = MujocoArm.from_file(p, frame=frame, task=task)
+        if not lock:
+            return arm
+        unknown = [j for j in lock if j not in arm.joint_names]
+        if unknown:
+            raise ConfigError("--lock", f"the MJCF has no joint {unknown[0]!r} among its arm's joints"
+                              f" ({', '.join(arm.joint_names)})")
+        # --lock holds joints as robot.hold does: the arm is the other joints
+        return MujocoArm.from_file(p, frame=frame, task=task, joints=[j for j in arm.joint_names if j not in lock],
+                                   hold=lock)
     from ..robots.pinocchio_robot import PinocchioRobot
 
     if spec.endswith(".urdf") or p.is_file():

@@ -201,3 +201,16 @@ def test_lock_holds_a_joint_of_an_mjcf_arm(capsys):
     assert main(["robot", arm3, "--frame", "tip", "--lock", "nosuch=0"]) == 2
     assert capsys.readouterr().err.strip() == ("adaptarm: error: --lock: the MJCF has no joint 'nosuch' among its arm's"
                                                " joints (yaw, shoulder, elbow, wrist)")
+
+
+@pytest.mark.parametrize("xml,dof,frame", [("reacher.xml", 2, "fingertip"), ("pusher_v5.xml", 7, "tips_arm")])
+def test_an_environment_mjcf_is_reported_as_its_arm(xml, dof, frame, capsys):
+    """Gymnasium's Reacher and Pusher models: the arm is the actuated joints (the goal's and target's unactuated
+    slides are not), and the default frame is the tip below the last of them, not the goal body."""
+    gymnasium = pytest.importorskip("gymnasium")
+    from adaptarm.cli import main
+
+    path = Path(gymnasium.__file__).parent / "envs" / "mujoco" / "assets" / xml
+    assert main(["robot", str(path)]) == 0
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.endswith(f"{dof} moving joints, end-effector frame {frame!r}, mass " + first.rsplit("mass ", 1)[1]), first

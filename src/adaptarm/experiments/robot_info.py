@@ -31,20 +31,48 @@ def _load(spec: str, frame: str | None, task: str, lock: dict | None):
         from ..robots.mjcf import MujocoArm
 
         arm = MujocoArm.from_file(p, frame=frame, task=task)
-        if not lock:
-            return arm
-        unknown = [j for j in lock if j not in arm.joint_names]
+        joints = _actuated(arm)
+        unknown = [j for j in (lock or {}) if j not in joints]
         if unknown:
             raise ConfigError("--lock", f"the MJCF has no joint {unknown[0]!r} among its arm's joints"
-                              f" ({', '.join(arm.joint_names)})")
-        # --lock holds joints as robot.hold does: the arm is the other joints
-        return MujocoArm.from_file(p, frame=frame, task=task, joints=[j for j in arm.joint_names if j not in lock],
-                                   hold=lock)
+                              f" ({', '.join(joints)})")
+        joints = [j for j in joints if j not in (lock or {})]  # --lock holds joints as robot.hold does
+        if tuple(joints) == tuple(arm.joint_names) and not lock and frame is not None:
+            return arm
+        return MujocoArm.from_file(p, frame=frame or _tip_of(arm, joints[-1]), task=task, joints=joints,
+                                   hold=lock or None)
     from ..robots.pinocchio_robot import PinocchioRobot
 
     if spec.endswith(".urdf") or p.is_file():
         return PinocchioRobot.from_urdf_file(p, frame, task=task, lock=lock)
     return PinocchioRobot.from_example(spec, frame=frame, task=task, lock=lock)
+
+
+def _actuated(arm) -> list[str]:
+    """The arm's joints of an MJCF: those an actuator drives, when the model has actuators on joints (a goal's
+    unactuated slides, a target's, are not the arm); else every hinge and slide joint."""
+    import mujoco
+
+    model = arm.base_model
+    driven = {int(model.actuator_trnid[a, 0]) for a in range(model.nu)
+              if int(model.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)}
+    names = [n for n, j in zip(arm.joint_names, arm.joint_ids) if int(j) in driven]
+    return names or list(arm.joint_names)
+
+
+def _tip_of(arm, last_joint: str) -> str:
+    """The default frame of an MJCF arm: the deepest body below the last arm joint's body (its first leaf),
+    where a fingertip or a tool sits, rather than a goal body elsewhere in the scene."""
+    import mujoco
+
+    model = arm.base_model
+    j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, last_joint)
+    body = int(model.jnt_bodyid[j])
+    while True:
+        kids = [b for b in range(model.nbody) if b != body and int(model.body_parentid[b]) == body]
+        if not kids:
+            return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)
+        body = kids[0]
 
 
 def _joints(arm) -> list[dict]:

@@ -48,7 +48,8 @@ def test_compare_bad_file(tmp_path):
     (tmp_path / "ge1997_case2.toml").write_text((ROOT / "configs" / "ge1997_case2.toml").read_text())
     (tmp_path / "c.toml").write_text('name = "x"\nbase = "ge1997_case2.toml"\n[controllers.a]\ntype = "pd"\nK = -1.0\n')
     r = run_cli("compare", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o"))
-    assert r.returncode == 2 and "controller.K" in r.stderr, r.stderr
+    # refused when the comparison file is read, naming the comparison's own field
+    assert r.returncode == 2 and r.stderr.strip() == "adaptarm: error: controllers.a.K: must be > 0, got -1", r.stderr
 
 
 def test_compare_refuses_an_inapplicable_controller_before_running(tmp_path):

@@ -51,6 +51,39 @@ def test_refuses_what_it_cannot_draw(two_link, tmp_path):
     assert not list(tmp_path.iterdir())  # nothing half-written
 
 
+def test_a_gif_too_big_for_memory_is_refused_before_a_frame_is_drawn(two_link, tmp_path, monkeypatch):
+    """The GIF writers hold every frame until the file is written: 1,001 frames of 3000x3000 px (dpi 600) would be
+    ~45 GB. Refused up front in one line with the estimate; the same frames as an .mp4 (streamed) pass the check."""
+    from pathlib import Path
+
+    import adaptarm.animate as an
+
+    with pytest.raises(AdaptarmError) as e:
+        animate(two_link, tmp_path / "a.gif", fps=1000, dpi=600)
+    msg = str(e.value)
+    assert "1001 frames of 3000x3000 px" in msg and "~45.0 GB" in msg and "--dpi" in msg and "\n" not in msg
+    assert not list(tmp_path.iterdir())
+    an.check_memory(1001, 3000, 3000, Path("a.mp4"))  # streamed: no estimate applies
+    # the allowance is the smaller of the fixed cap and half the free memory
+    monkeypatch.setattr(an.os, "sysconf", lambda k: 4096 if k == "SC_PAGE_SIZE" else 1000)
+    assert an._memory_cap() == 2048000
+    with pytest.raises(AdaptarmError, match="more than the 0.0 GB"):
+        an.check_memory(21, 200, 200, Path("a.gif"))
+
+
+def test_recorded_link_lengths_are_checked(two_link):
+    """A result handed over with its planar ``lengths`` as text (or too few, or negative) is a one-line error,
+    not a numpy traceback inside the animation."""
+    for bad in (["a", "b"], [1.0], [1.0, -1.0], "1 1", [1.0, float("inf")]):
+        res = SimpleNamespace(config={"robot": {"model": "planar", "lengths": bad}}, signals=two_link.signals)
+        with pytest.raises(AdaptarmError, match="robot.lengths is .*, not 2 finite positive lengths"):
+            link_lengths(res)
+    res = SimpleNamespace(config={"robot": {"model": "ge1997_two_link", "l1": "1"}}, signals=two_link.signals)
+    with pytest.raises(AdaptarmError, match="robot.l1/l2"):
+        link_lengths(res)
+    np.testing.assert_array_equal(link_lengths(two_link), [1.0, 1.0])
+
+
 def test_cli_animate(two_link, tmp_path):
     two_link.save(tmp_path / "r.npz")
     run = lambda *a: subprocess.run([sys.executable, "-m", "adaptarm", *a], capture_output=True, text=True)

@@ -690,3 +690,85 @@ def test_replace_fields_refuses_a_gain_that_no_robot_could_take(value, words):
         replace_fields(cfg, {"controller.K": value})
     assert str(info.value).startswith(words), str(info.value)
     assert replace_fields(cfg, {"controller.K": [[2.0, 0.1], [0.1, 2.0]]}).controller.K == [[2.0, 0.1], [0.1, 2.0]]
+
+
+def _nested_replicates(depth, count=10, inner='<body><geom size="0.1"/></body>'):
+    return "".join(f'<replicate count="{count}" offset="0.1 0 0">' for _ in range(depth)) + inner + \
+        "</replicate>" * depth
+
+
+def test_what_an_mjcf_expands_to_is_capped_before_mujoco_reads_it(tmp_path):
+    """640 bytes of nested ``<replicate>`` made 10⁶ bodies (no answer in 120 s, 2.3 GB). Elements are counted
+    with their copies — nested replicates multiply, through an ``<include>`` inside one too, and a
+    ``<composite>``/``<flexcomp>`` grid counts its points; a model of modest replicates still loads in MuJoCo."""
+    mujoco = pytest.importorskip("mujoco")
+    from adaptarm.robots.mjcf import MAX_MJCF_ELEMENTS, check_mjcf_files
+
+    bomb = tmp_path / "bomb.xml"
+    bomb.write_text(f"<mujoco><worldbody>{_nested_replicates(6)}</worldbody></mujoco>")
+    with pytest.raises(ConfigError) as e:
+        check_mjcf_files(bomb)
+    assert f"more than {MAX_MJCF_ELEMENTS} elements" in str(e.value) and "bomb.xml" in str(e.value)
+    # the copies of an include inside replicates: each file alone is small
+    (tmp_path / "part.xml").write_text(f"<mujoco>{_nested_replicates(3)}</mujoco>")
+    outer = tmp_path / "outer.xml"
+    include = '<include file="part.xml"/>'
+    outer.write_text(f"<mujoco><worldbody>{_nested_replicates(3, inner=include)}</worldbody></mujoco>")
+    with pytest.raises(ConfigError, match=r"part.xml \(included by outer.xml\): the model expands"):
+        check_mjcf_files(outer)
+    grid = tmp_path / "grid.xml"
+    grid.write_text('<mujoco><worldbody><composite type="particle" count="100 100 100" spacing="0.01">'
+                    '<geom size=".001"/></composite></worldbody></mujoco>')
+    with pytest.raises(ConfigError, match="grid.xml: a <composite> expands to more than 200000 copies"):
+        check_mjcf_files(grid)
+    fine = tmp_path / "fine.xml"
+    fine.write_text(f"<mujoco><worldbody>{_nested_replicates(2)}</worldbody></mujoco>")
+    check_mjcf_files(fine)
+    assert mujoco.MjModel.from_xml_path(str(fine)).nbody == 101
+
+
+def test_mjcf_asset_files_must_be_regular_files(tmp_path):
+    """A ``<mesh file>`` (or a cube texture's side) that is a FIFO hung MuJoCo's read: every asset file that
+    exists is checked (in the compiler's meshdir / texturedir, as MuJoCo looks) before MuJoCo reads the model;
+    one that does not exist is left to MuJoCo's own message."""
+    import os as _os
+
+    from adaptarm.robots.mjcf import check_mjcf_files
+
+    (tmp_path / "meshes").mkdir()
+    _os.mkfifo(tmp_path / "meshes" / "link.stl")
+    arm = tmp_path / "arm.xml"
+    arm.write_text('<mujoco><compiler meshdir="meshes"/><asset><mesh name="m" file="link.stl"/></asset>'
+                   '<worldbody/></mujoco>')
+    with pytest.raises(ConfigError) as e:
+        check_mjcf_files(arm, field="robot.path")
+    assert e.value.field == "robot.path" and "meshes/link.stl: the <mesh> file is not a regular file" in str(e.value)
+    _os.mkfifo(tmp_path / "side.png")
+    arm.write_text('<mujoco><asset><texture name="t" type="skybox" fileright="side.png"/></asset><worldbody/></mujoco>')
+    with pytest.raises(ConfigError, match="side.png: the <texture> file is not a regular file"):
+        check_mjcf_files(arm)
+    arm.write_text('<mujoco><asset><mesh name="m" file="gone.stl"/></asset><worldbody/></mujoco>')
+    check_mjcf_files(arm)  # MuJoCo names a missing file itself
+
+
+def test_robot_command_refuses_a_fifo_include_and_a_huge_urdf(tmp_path):
+    """``adaptarm robot x.xml`` skipped the MJCF checks (an ``<include>`` FIFO hung it); a 5,000-joint URDF chain
+    crashed the process inside Pinocchio's reader (SIGSEGV). Both are one-line errors, exit 2, within seconds."""
+    import os as _os
+
+    env = {**_os.environ, "PYTHONUNBUFFERED": "1"}
+    run = lambda *a: subprocess.run([sys.executable, "-m", "adaptarm", *a], capture_output=True, text=True,
+                                    timeout=120, env=env)
+    _os.mkfifo(tmp_path / "inc.xml")
+    (tmp_path / "arm.xml").write_text('<mujoco><include file="inc.xml"/><worldbody/></mujoco>')
+    r = run("robot", str(tmp_path / "arm.xml"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.strip().splitlines()[-1].endswith("inc.xml: not a regular file (a device, pipe or socket);"
+                                                     " give a MJCF file (included by arm.xml)")
+    links = ['<link name="l0"/>'] + [f'<link name="l{i}"/>' for i in range(1, 5001)]
+    joints = [f'<joint name="j{i}" type="revolute"><parent link="l{i - 1}"/><child link="l{i}"/><axis xyz="0 0 1"/>'
+              '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint>' for i in range(1, 5001)]
+    (tmp_path / "chain.urdf").write_text(f'<robot name="c">{"".join(links + joints)}</robot>')
+    r = run("robot", str(tmp_path / "chain.urdf"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr, (r.returncode, r.stderr[-500:])
+    assert "the URDF has 5000 joints, more than the 1000 allowed" in r.stderr

@@ -167,6 +167,20 @@ def test_what_is_saved_comes_back(tmp_path):
      "metadata field 'signals' is missing or not a list"),
     (lambda m: {**m, "signals": [*m["signals"], 3]}, "metadata field 'signals' must list signal names"),
     (lambda m: {**m, "signals": [s for s in m["signals"] if s not in ("x", "tau")]}, "signal 'tau' is missing"),
+    # the values the readers use, by the metadata's schema (these were tracebacks in plots, animate, metrics)
+    (lambda m: {**m, "events": [1]}, "metadata field 'events[0]': should be a mapping, got 1"),
+    (lambda m: {**m, "events": [{"type": "payload"}]}, "metadata field 'events[0].t' is missing"),
+    (lambda m: {**m, "events": [{"t": float("nan")}]}, "metadata field 'events[0].t': input should be a finite number,"
+     " got nan"),
+    (lambda m: {**m, "events": [{"t": "4"}]}, "metadata field 'events[0].t': input should be a valid number, got '4'"),
+    (lambda m: {**m, "info": {"position_dims": "two"}}, "metadata field 'info.position_dims': input should be a valid"
+     " integer, got 'two'"),
+    (lambda m: {**m, "info": {"position_dims": 0}}, "metadata field 'info.position_dims': input should be greater than"
+     " or equal to 1, got 0"),
+    (lambda m: {**m, "info": {"torque_limits": [1.0, "a"]}}, "metadata field 'info.torque_limits[1]': input should be"
+     " a valid number, got 'a'"),
+    (lambda m: {**m, "info": {"joint_limits": {"lower": [0.0], "upper": "x"}}}, "metadata field"
+     " 'info.joint_limits.upper': input should be a valid list, got 'x'"),
 ])
 def test_each_metadata_defect_is_named_with_the_file(tmp_path, change, message):
     good = complete().save(tmp_path / "good.npz")
@@ -178,6 +192,8 @@ def test_each_metadata_defect_is_named_with_the_file(tmp_path, change, message):
 
 @pytest.mark.parametrize("entry,array,message", [
     ("t.npy", np.array(["a", "b"]), "time base 't' has shape (2,), expected one dimension"),
+    ("t.npy", np.r_[np.linspace(0, 1, 20), np.nan], "time base 't' holds a non-finite time at sample 20"),
+    ("t.npy", np.r_[np.linspace(0, 1, 20), 0.5], "time base 't' goes back in time at sample 20"),
     ("final_state.npy", np.zeros((2, 2)), "'final_state' has shape (2, 2), expected one dimension"),
     ("signal.x.npy", np.zeros(21), "signal 'x' has shape (21,), expected (samples, components)"),
     ("signal.qd.npy", np.zeros((21, 3)), "signals 'q' and 'qd' have different widths"),

@@ -214,3 +214,26 @@ def test_an_environment_mjcf_is_reported_as_its_arm(xml, dof, frame, capsys):
     assert main(["robot", str(path)]) == 0
     first = capsys.readouterr().out.splitlines()[0]
     assert first.endswith(f"{dof} moving joints, end-effector frame {frame!r}, mass " + first.rsplit("mass ", 1)[1]), first
+
+
+def test_a_singular_default_is_also_reported_at_a_well_conditioned_configuration(capsys):
+    """At q = 0 the UR5's pose Jacobian is singular (wrist and shoulder aligned): the report said only that. It
+    now also gives the margins near the best conditioned of 200 seeded configurations within the limits — a
+    configuration whose own J, computed here, is well conditioned, and whose K bound is a finite positive number."""
+    from adaptarm.robots.pinocchio_robot import PinocchioRobot
+
+    info = robot_info("ur5", samples=4)
+    pose = info["tasks"]["pose"]
+    assert pose["cond_J"] > 1e8
+    w = pose["well_conditioned"]
+    arm = PinocchioRobot.from_example("ur5", frame=info["frame"], task="pose")
+    q1 = np.asarray(w["q"])
+    lo, hi = arm.joint_limits()
+    assert np.all((q1 >= np.maximum(lo, -np.pi)) & (q1 <= np.minimum(hi, np.pi)))
+    assert np.linalg.cond(arm.jacobian(q1)) < 50 and w["cond_J"] < 1e3
+    assert np.isfinite(w["K_scalar"]) and w["K_scalar"] > 0
+    assert "well_conditioned" not in info["tasks"]["position"]  # only where the given q is singular
+    assert robot_info("ur5", samples=4)["tasks"]["pose"]["well_conditioned"]["q"] == w["q"]  # seeded
+    assert main(["robot", "ur5"]) == 0
+    out = capsys.readouterr().out
+    assert "J is singular near this q" in out and "the best conditioned of 200 seeded draws" in out

@@ -15,6 +15,7 @@ Both take an optional ``progress(done, total)`` called as frames are rendered.
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 
@@ -38,11 +39,23 @@ def link_lengths(result: SimulationResult) -> np.ndarray:
     robot = result.config.get("robot", {}) if isinstance(result.config, dict) else {}
     model = robot.get("model")
     if model == "ge1997_two_link":
-        return np.array([robot.get("l1", 1.0), robot.get("l2", 1.0)], dtype=float)
+        return _lengths([robot.get("l1", 1.0), robot.get("l2", 1.0)], "robot.l1/l2", result)
     if model == "planar":
-        return np.asarray(robot["lengths"], dtype=float)
+        return _lengths(robot.get("lengths"), "robot.lengths", result)
     raise AdaptarmError(f"animate: draws planar arms (robot.model = ge1997_two_link or planar); this result's robot is "
                         f"{model or 'not recorded'}")
+
+
+def _lengths(values, field: str, result) -> np.ndarray:
+    """The recorded link lengths, checked: as many finite positive numbers as the arm has joints."""
+    ok = isinstance(values, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+    out = np.asarray(values, dtype=float) if ok else np.array([])
+    q = result.signals.get("q") if isinstance(getattr(result, "signals", None), dict) else None
+    n = q.shape[1] if q is not None and q.ndim == 2 else out.size
+    if not ok or out.size != n or not np.all(np.isfinite(out) & (out > 0)):
+        raise AdaptarmError(f"animate: the result's config {field} is {str(values)[:60]}, not {n} finite positive"
+                            " lengths (m)")
+    return out
 
 
 def joint_positions(q: np.ndarray, lengths: np.ndarray) -> np.ndarray:
@@ -77,11 +90,40 @@ def _frames(result, path, fps, speed, dpi, max_frames):
     return path, n_frames, np.minimum(np.searchsorted(t, frame_t - 1e-12), t.size - 1)
 
 
+#: bytes per pixel a GIF's frames take in memory before it is written: the RGBA (matplotlib) or RGB (MuJoCo)
+#: frame and its palette copy; an MP4 is streamed to ffmpeg a frame at a time
+_GIF_BYTES_PER_PIXEL = 5
+#: the most the frames of one GIF may hold in memory (less when the machine has less free)
+MAX_ANIMATION_BYTES = 4 * 2**30
+
+
+def _memory_cap() -> int:
+    try:
+        free = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return MAX_ANIMATION_BYTES
+    return int(min(MAX_ANIMATION_BYTES, 0.5 * free)) if free > 0 else MAX_ANIMATION_BYTES
+
+
+def check_memory(n_frames: int, width: int, height: int, path: Path) -> None:
+    """Refuse, before any frame is drawn, a GIF whose frames would not fit in memory (the writers hold every
+    frame until the file is written): the estimate, the allowance, and what to change, in one line."""
+    if path.suffix.lower() != ".gif":
+        return
+    need, cap = n_frames * width * height * _GIF_BYTES_PER_PIXEL, _memory_cap()
+    if need > cap:
+        raise AdaptarmError(f"animate: {n_frames} frames of {width}x{height} px hold ~{need / 1e9:.1f} GB before the"
+                            f" GIF is written, more than the {cap / 1e9:.1f} GB allowed here; lower --dpi or --fps,"
+                            " raise --speed, or write an .mp4 (streamed)")
+
+
 def _save(fig, draw, n_frames, path, fps, dpi, progress):
     from matplotlib import animation
 
     from ._io import atomic_path
 
+    w, h = fig.get_size_inches()
+    check_memory(n_frames, int(round(w * dpi)), int(round(h * dpi)), path)
     anim = animation.FuncAnimation(fig, draw, frames=n_frames, blit=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix.lower() == ".gif":
@@ -318,9 +360,10 @@ def animate_mujoco(result: SimulationResult, path, robot, *, fps: float = 20.0, 
     problem = gl_backend_problem()
     if problem:
         raise AdaptarmError(f"animate: MuJoCo's renderer is not available: {problem}")
+    size = int(5 * dpi)
+    check_memory(n_frames, size, size, path)
     model, qadr, hold, tip = render_model(robot)
     data = mujoco.MjData(model)
-    size = int(5 * dpi)
     t = result.t
     k = int(result.info.get("position_dims", result.signals["x"].shape[1]))
     xd = np.zeros((t.size, 3))
@@ -328,7 +371,6 @@ def animate_mujoco(result: SimulationResult, path, robot, *, fps: float = 20.0, 
     err = result.error_norm
     skel = np.array([np.asarray(robot.skeleton(result.q[i]), dtype=float) for i in idx])
     tips = np.empty((n_frames, 3))
-    frames = []
     pts = np.concatenate([skel.reshape(-1, 3), xd])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     cam = mujoco.MjvCamera()
@@ -340,8 +382,14 @@ def animate_mujoco(result: SimulationResult, path, robot, *, fps: float = 20.0, 
     ref_pts = xd[:: max(1, t.size // 200)]
     width = max(0.002, 0.004 * float(np.max(hi - lo)))
     name = result.config.get("name", "") if isinstance(result.config, dict) else ""
-    renderer = mujoco.Renderer(model, size, size)
-    try:
+    def frames():
+        renderer = mujoco.Renderer(model, size, size)
+        try:
+            yield from render(renderer)
+        finally:
+            renderer.close()
+
+    def render(renderer):
         for f in range(n_frames):
             i = int(idx[f])
             if hold is not None:
@@ -358,12 +406,11 @@ def animate_mujoco(result: SimulationResult, path, robot, *, fps: float = 20.0, 
             ImageDraw.Draw(img).multiline_text((6, 4), "\n".join(
                 [str(name)[:60] if title is None else title, f"t = {t[i]:5.2f} s", f"|x_d - x| = {err[i] * 1000:7.2f} mm",
                  *_event_lines(events, t[i])]), fill=(20, 20, 20))
-            frames.append(img)
+            yield img
             if progress is not None:
                 progress(f + 1, n_frames)
-    finally:
-        renderer.close()
-    _write_frames(frames, path, fps)
+
+    _write_frames(frames(), path, fps)
     return path, tips
 
 
@@ -386,7 +433,8 @@ def _add_sphere(mujoco, scn, p, radius, rgba):
 
 
 def _write_frames(frames, path: Path, fps: float) -> None:
-    """Rendered frames as a GIF (Pillow) or an MP4 (an ``ffmpeg`` binary), written atomically."""
+    """Rendered frames (an iterator: each is drawn when it is needed) as a GIF (Pillow) or an MP4 (an ``ffmpeg``
+    binary, fed one frame at a time), written atomically."""
     import shutil
     import subprocess
 
@@ -395,13 +443,21 @@ def _write_frames(frames, path: Path, fps: float) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path, suffix=path.suffix) as tmp:
         if path.suffix.lower() == ".gif":
-            frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=max(1, int(round(1000 / fps))),
-                           loop=0)
+            first = next(frames)
+            first.save(tmp, save_all=True, append_images=frames, duration=max(1, int(round(1000 / fps))), loop=0)
             return
         ffmpeg = shutil.which("ffmpeg")
         if ffmpeg is None:
             raise AdaptarmError(f"--out: {path.name}: MP4 needs an ffmpeg binary on the PATH; write a .gif instead")
-        w, h = frames[0].size
-        raw = b"".join(f.convert("RGB").tobytes() for f in frames)
-        subprocess.run([ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
-                        "-r", f"{fps:g}", "-i", "-", "-pix_fmt", "yuv420p", "-f", "mp4", str(tmp)], input=raw, check=True)
+        first = next(frames)
+        w, h = first.size
+        proc = subprocess.Popen([ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s",
+                                 f"{w}x{h}", "-r", f"{fps:g}", "-i", "-", "-pix_fmt", "yuv420p", "-f", "mp4", str(tmp)],
+                                stdin=subprocess.PIPE)
+        try:
+            for f in itertools.chain((first,), frames):
+                proc.stdin.write(f.convert("RGB").tobytes())
+        finally:
+            proc.stdin.close()
+            if proc.wait() != 0:
+                raise AdaptarmError(f"--out: {path.name}: ffmpeg failed (exit {proc.returncode})")

@@ -21,8 +21,10 @@ import zipfile
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated, Optional
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ._io import atomic_path, atomic_write
 from .errors import ResultFileError
@@ -139,6 +141,63 @@ def _npz_entries(path: Path) -> set:
     return out
 
 
+# ---------------------------------------------------------------- the metadata's schema
+# The values the readers (figures, animations, metrics, warm starts) take from a result's metadata, typed;
+# every other key is kept as it is (a newer writer's additions load). Numbers are strict: "4" is not 4.
+_Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+_Limit = Optional[Annotated[float, Field(strict=True)]]  # a limit may be infinite (written as Infinity) or null
+
+
+class _Open(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+
+class _EventMeta(_Open):
+    t: _Finite
+    type: Annotated[str, Field(strict=True)] = "event"
+    mass: Optional[_Finite] = None
+
+
+class _JointLimitsMeta(_Open):
+    lower: list[_Limit]
+    upper: list[_Limit]
+    names: Optional[list[Annotated[str, Field(strict=True)]]] = None
+
+
+class _InfoMeta(_Open):
+    position_dims: Optional[Annotated[int, Field(strict=True, ge=1, le=6)]] = None
+    torque_limits: Optional[list[_Limit]] = None
+    joint_limits: Optional[_JointLimitsMeta] = None
+
+
+class _MetaValues(BaseModel):
+    events: list[_EventMeta]
+    info: _InfoMeta
+
+
+def _where(loc) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _check_values(path: Path, meta: dict) -> None:
+    """The metadata's values against :class:`_MetaValues`; the first problem named by its place
+    (``events[0].t``, ``info.position_dims``) in one line."""
+    try:
+        _MetaValues.model_validate({"events": meta["events"], "info": meta.get("info", {})})
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        got = err.get("input")
+        shown = repr(got)[:60] if not isinstance(got, (dict, list)) else type(got).__name__
+        if err["type"] == "missing":
+            raise ResultFileError(f"{path}: metadata field {_where(err['loc'])!r} is missing") from None
+        msg = "should be a mapping" if err["type"] in ("model_type", "dict_type") else err["msg"]
+        msg = msg[0].lower() + msg[1:]
+        raise ResultFileError(f"{path}: metadata field {_where(err['loc'])!r}: {msg}, got {shown}") from None
+
+
 def _check_meta(path: Path, meta) -> dict:
     if not isinstance(meta, dict):
         raise ResultFileError(f"{path}: metadata is a {type(meta).__name__}, not a mapping")
@@ -157,6 +216,7 @@ def _check_meta(path: Path, meta) -> dict:
     absent = [k for k in SIGNALS if k not in meta["signals"]]
     if absent:
         raise ResultFileError(f"{path}: signal {absent[0]!r} is missing")
+    _check_values(path, meta)
     return meta
 
 
@@ -191,6 +251,10 @@ def load_result(path) -> SimulationResult:
         raise ResultFileError(f"{path}: unreadable or truncated results file ({type(exc).__name__})") from None
     if t.ndim != 1 or not np.issubdtype(t.dtype, np.number):
         raise ResultFileError(f"{path}: time base 't' has shape {t.shape}, expected one dimension")
+    if not np.all(np.isfinite(t)):
+        raise ResultFileError(f"{path}: time base 't' holds a non-finite time at sample {int(np.argmin(np.isfinite(t)))}")
+    if t.size > 1 and np.any(np.diff(t) < 0):
+        raise ResultFileError(f"{path}: time base 't' goes back in time at sample {int(np.argmax(np.diff(t) < 0)) + 1}")
     if final_state.ndim != 1:
         raise ResultFileError(f"{path}: 'final_state' has shape {final_state.shape}, expected one dimension")
     for k, v in signals.items():

@@ -137,8 +137,29 @@ def robot_info(spec: str, *, frame: str | None = None, control_dt: float = 1e-3,
         entry = {"rows": m, "possible": True, "kind": "square" if m == n else f"redundant ({n - m} null-space"
                  f" dimension{'s' if n - m > 1 else ''})"}
         entry.update(_gains(arm, qs, control_dt))
+        if entry["cond_J"] > _SINGULAR:  # also report where the task is well conditioned
+            q1 = _well_conditioned(arm, np.random.default_rng(seed))
+            entry["well_conditioned"] = {"q": q1.tolist(), **_gains(arm, _near(arm, q1, samples, rng), control_dt)}
         info["tasks"][task] = entry
     return info
+
+
+#: cond J above which a task is reported singular near a configuration
+_SINGULAR = 1e8
+
+
+def _well_conditioned(arm, rng, count: int = 200) -> np.ndarray:
+    """The best-conditioned of ``count`` seeded configurations drawn within the joint limits (within ±π for
+    joints with wider or no limits): where a task's margins mean something when the given q is singular."""
+    lo, hi = arm.joint_limits()
+    lo, hi = np.maximum(lo, -np.pi), np.minimum(hi, np.pi)
+    best, best_cond = None, np.inf
+    for _ in range(count):
+        q = rng.uniform(lo, hi)
+        c = float(np.linalg.cond(arm.jacobian(q)))
+        if c < best_cond:
+            best, best_cond = q, c
+    return best
 
 
 def format_robot_info(info: dict) -> str:
@@ -158,9 +179,14 @@ def format_robot_info(info: dict) -> str:
         if not t["possible"]:
             lines.append(f"    {task:<9} not possible: {t['why']}")
             continue
-        if t["cond_J"] > 1e8:
-            lines.append(f"    {task:<9} {t['rows']}-D, {t['kind']}; J is singular near this q (cond {t['cond_J']:.3g}):"
-                         " give another configuration (--q)")
+        if t["cond_J"] > _SINGULAR:
+            lines.append(f"    {task:<9} {t['rows']}-D, {t['kind']}; J is singular near this q (cond {t['cond_J']:.3g})")
+            w = t.get("well_conditioned")
+            if w is not None:
+                rows = ", ".join(f"{v:.4g}" for v in w["K_rows"])
+                lines.append(f"    {'':<9} near q = {np.round(w['q'], 3).tolist()} (the best conditioned of 200 seeded"
+                             f" draws; give your own with --q): K ≤ {w['K_scalar']:.4g} for every row (per row alone:"
+                             f" [{rows}]); cond J ≤ {w['cond_J']:.3g}")
             continue
         rows = ", ".join(f"{v:.4g}" for v in t["K_rows"])
         lines.append(f"    {task:<9} {t['rows']}-D, {t['kind']}; K ≤ {t['K_scalar']:.4g} for every row"

@@ -8,7 +8,6 @@ The scenario keeps the *plant* (true model, payload schedule) apart from the
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -63,7 +62,6 @@ def start_warnings(plant, controller, q0) -> list[str]:
 
 def build_robot(cfg, solver=None) -> RobotModel:
     if cfg.model == "mjcf":
-        from .._io import read_user_file
         from ..robots.mjcf import MujocoArm
 
         kw = dict(joints=cfg.joints, task=cfg.task, hold=cfg.hold, payload=cfg.payload,
@@ -80,9 +78,6 @@ def build_robot(cfg, solver=None) -> RobotModel:
                 finally:
                     env.close()
                 return MujocoArm(model, cfg.frame, name=solver.env, **kw)
-            from ..sim.mujoco_plant import check_mjcf_files
-
-            check_mjcf_files(Path(cfg.path), read_user_file, field="robot.path")
             return MujocoArm.from_file(cfg.path, cfg.frame, **kw)
         except ShapeError as exc:
             raise ConfigError("robot", str(exc)) from None

@@ -35,9 +35,111 @@ import numpy as np
 from ..errors import ConfigError, MissingExtraError, ShapeError
 from .base import TASK_ROWS, RobotModel
 
-__all__ = ["MujocoArm", "joint_map", "merge_point_mass", "log3", "jlog3"]
+__all__ = ["MujocoArm", "joint_map", "merge_point_mass", "log3", "jlog3", "check_mjcf_files"]
 
 TASKS = TASK_ROWS
+
+#: the most an MJCF and every file it includes may hold together
+MAX_MJCF_BYTES = 64 * 2**20
+#: the most its asset files (meshes, textures, height fields, skins) may hold together
+MAX_MJCF_ASSET_BYTES = 1024 * 2**20
+#: the most elements an MJCF may expand to (``<replicate>`` copies, ``<composite>``/``<flexcomp>`` grids
+#: counted): the largest shipped-with-MuJoCo arm scenes have a few thousand
+MAX_MJCF_ELEMENTS = 200_000
+
+#: asset elements and the attributes that name a file, with the compiler directory each is found in
+_ASSET_FILES = {"mesh": ("meshdir", ("file",)), "skin": ("meshdir", ("file",)), "hfield": ("assetdir", ("file",)),
+                "texture": ("texturedir", ("file", "fileright", "fileleft", "fileup", "filedown", "filefront",
+                                           "fileback"))}
+
+
+def _count(text: str | None, field: str, f, tag: str) -> int:
+    """The product of a ``count`` attribute's integers (``"3"``, ``"4 4 1"``); non-numbers are MuJoCo's to refuse."""
+    n = 1
+    for v in (text or "1").split():
+        try:
+            n *= max(int(v), 1)
+        except ValueError:
+            return 1
+        if n > MAX_MJCF_ELEMENTS:
+            raise ConfigError(field, f"{f}: a <{tag}> expands to more than {MAX_MJCF_ELEMENTS} copies")
+    return n
+
+
+def check_mjcf_files(path, read_user_file=None, field: str = "solver.mjcf") -> None:
+    """The checks on a user's MJCF before MuJoCo reads any of it.
+
+    * the size cap (and a text check) on the MJCF and on every file it ``<include>``\ s (or attaches as an
+      asset ``<model>``), recursively, relative to the main file's folder as MuJoCo resolves them;
+    * what the model *expands* to: every element counted as many times as the ``<replicate>`` copies around it
+      (nested ones multiply, through includes too) and ``<composite>``/``<flexcomp>`` grids by their counts,
+      at most :data:`MAX_MJCF_ELEMENTS` — a few hundred bytes of nested replicates make millions of bodies;
+    * every asset file (mesh, texture, height field, skin) that exists must be a regular file (a FIFO or a
+      device would block or never end MuJoCo's read) and all of them together under
+      :data:`MAX_MJCF_ASSET_BYTES`; one that does not exist is left to MuJoCo's own message.
+    """
+    import stat
+    import xml.etree.ElementTree as ET
+
+    if read_user_file is None:
+        from .._io import read_user_file
+    path = Path(path)
+    folder, total, seen, todo = path.parent, 0, set(), [(path, 1)]
+    elements, dirs, assets = 0, {}, []
+    while todo:
+        f, mult = todo.pop()
+        if f.resolve() in seen:
+            continue  # MuJoCo refuses a repeated include itself, in one line
+        seen.add(f.resolve())
+        by = f" (included by {path.name})" if f != path else ""
+        try:
+            raw = read_user_file(f, "MJCF", MAX_MJCF_BYTES - total)
+            text = raw.decode("utf-8")
+            root = ET.fromstring(text)
+        except ConfigError as exc:
+            raise ConfigError(field, exc.message + by) from None
+        except UnicodeDecodeError:
+            raise ConfigError(field, f"{f}: not an MJCF file (not UTF-8 text)") from None
+        except ET.ParseError as exc:
+            raise ConfigError(field, f"{f}: not valid XML ({exc})") from None
+        total += len(raw)
+        stack = [(root, mult)]
+        while stack:  # depth first, each element with the number of copies it stands for
+            el, m = stack.pop()
+            elements += m
+            if elements > MAX_MJCF_ELEMENTS:
+                raise ConfigError(field, f"{f}{by}: the model expands to more than {MAX_MJCF_ELEMENTS} elements"
+                                  " (<replicate> copies counted); a robot arm needs far fewer")
+            tag = el.tag if isinstance(el.tag, str) else ""
+            if tag in ("replicate", "composite", "flexcomp"):
+                m *= _count(el.get("count"), field, f, tag)
+                if tag != "replicate":
+                    elements += m
+                if elements > MAX_MJCF_ELEMENTS or m > MAX_MJCF_ELEMENTS:
+                    raise ConfigError(field, f"{f}{by}: the model expands to more than {MAX_MJCF_ELEMENTS} elements"
+                                      f" (a <{tag}> of {m} copies); a robot arm needs far fewer")
+            if tag == "compiler":
+                dirs.update({k: el.get(k) for k in ("meshdir", "texturedir", "assetdir") if el.get(k)})
+            elif tag in ("include", "model") and el.get("file"):
+                todo.append((folder / el.get("file"), m))
+            elif tag in _ASSET_FILES:
+                d, attrs = _ASSET_FILES[tag]
+                assets += [(tag, d, el.get(a)) for a in attrs if el.get(a)]
+            stack.extend((c, m) for c in el)
+    asset_bytes = 0
+    for tag, d, name in assets:
+        base = dirs.get(d) or dirs.get("assetdir") or ""
+        p = folder / base / name
+        try:
+            st = os.stat(p)
+        except (OSError, ValueError):
+            continue  # missing: MuJoCo names it
+        if not stat.S_ISREG(st.st_mode):
+            raise ConfigError(field, f"{p}: the <{tag}> file is not a regular file (a device, pipe or socket)")
+        asset_bytes += st.st_size
+        if asset_bytes > MAX_MJCF_ASSET_BYTES:
+            raise ConfigError(field, f"{p}: the model's asset files hold more than the {MAX_MJCF_ASSET_BYTES}"
+                              " bytes allowed together")
 
 
 def _mj():
@@ -182,6 +284,7 @@ class MujocoArm(RobotModel):
             found = False
         if not found:
             raise ConfigError("robot.path", f"{str(p)[:200]}: no such MJCF file")
+        check_mjcf_files(p, field="robot.path")
         try:
             model = mj.MjModel.from_xml_path(os.fspath(p))
         except Exception as exc:

@@ -86,8 +86,9 @@ class PinocchioRobot(RobotModel):
         self.urdf, self.frame, self.task, self.name = urdf, frame, task, name
         self.lock = dict(lock or {})
         if _model is None:
-            from .urdf import continuous_as_revolute, lock_joints, strip_meshes
+            from .urdf import check_urdf_size, continuous_as_revolute, lock_joints, strip_meshes
 
+            check_urdf_size(urdf)
             # the URDF of the arm that is simulated and controlled: locked joints made fixed,
             # continuous joints given one coordinate
             self.model_urdf = strip_meshes(continuous_as_revolute(lock_joints(urdf, self.lock)))
@@ -163,7 +164,9 @@ class PinocchioRobot(RobotModel):
             raise ConfigError("robot.path", exc.message) from None
         if frame is None:
             from .registry import default_frame
+            from .urdf import check_urdf_size
 
+            check_urdf_size(text)  # before the tree walks of default_frame
             frame = default_frame(text)
         return cls(text, frame, name=p.stem, **kw)
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["planar_urdf", "strip_meshes", "lock_joints", "joint_names", "continuous_as_revolute", "repair_inertias"]
+__all__ = ["planar_urdf", "check_urdf_size", "strip_meshes", "lock_joints", "joint_names", "continuous_as_revolute", "repair_inertias"]
 
 
 def planar_urdf(arm, name: str = "planar_arm") -> str:
@@ -46,6 +46,24 @@ def planar_urdf(arm, name: str = "planar_arm") -> str:
         "</robot>",
     ]
     return "\n".join(parts) + "\n"
+
+
+#: the most joints a URDF may have: Pinocchio's reader recurses once per joint of a chain and crashes the process
+#: (a segmentation fault, not an error) somewhere between 3,000 and 5,000; a humanoid has under 100
+MAX_URDF_JOINTS = 1000
+
+
+def check_urdf_size(urdf: str, field: str = "robot.path") -> None:
+    """Refuse a URDF with more than :data:`MAX_URDF_JOINTS` joints before any reader (Pinocchio, MuJoCo, the
+    tree walks) sees it; a text that is not XML is left to the caller's own parse and message."""
+    try:
+        root = ET.fromstring(urdf)
+    except ET.ParseError:
+        return
+    n = sum(1 for _ in root.iter("joint"))
+    if n > MAX_URDF_JOINTS:
+        raise ConfigError(field, f"the URDF has {n} joints, more than the {MAX_URDF_JOINTS} allowed"
+                          " (a robot arm or a humanoid has under 100)")
 
 
 def strip_meshes(urdf: str) -> str:

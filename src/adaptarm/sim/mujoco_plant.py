@@ -37,7 +37,7 @@ import os
 import numpy as np
 
 from ..errors import ConfigError, MissingExtraError
-from ..robots.mjcf import joint_map
+from ..robots.mjcf import MAX_MJCF_BYTES, check_mjcf_files, joint_map  # noqa: F401 (re-exported)
 from .kinds import PlantKind, register_plant_kind
 
 __all__ = ["MujocoPlant", "ge1997_mjcf", "joint_map", "motor_actuators"]
@@ -467,39 +467,6 @@ def frame_body(model):
 
     link_frame = pm.frames[frame_index(pm, link)].placement
     return link, (link_frame.inverse() * placement).translation
-
-
-#: the most an MJCF and every file it includes may hold together
-MAX_MJCF_BYTES = 64 * 2**20
-
-
-def check_mjcf_files(path, read_user_file=None, field: str = "solver.mjcf") -> None:
-    """The size cap (and a text check) on the MJCF and on every file it ``<include>``s, recursively
-    (relative to the main file's folder, as MuJoCo resolves them), before MuJoCo reads any."""
-    import xml.etree.ElementTree as ET
-    from pathlib import Path
-
-    if read_user_file is None:
-        from .._io import read_user_file
-    path = Path(path)
-    folder, total, seen, todo = path.parent, 0, set(), [path]
-    while todo:
-        f = todo.pop()
-        if f.resolve() in seen:
-            continue  # MuJoCo refuses a repeated include itself, in one line
-        seen.add(f.resolve())
-        try:
-            raw = read_user_file(f, "MJCF", MAX_MJCF_BYTES - total)
-            text = raw.decode("utf-8")
-            root = ET.fromstring(text)
-        except ConfigError as exc:
-            raise ConfigError(field, exc.message + (f" (included by {path.name})" if f != path else "")) from None
-        except UnicodeDecodeError:
-            raise ConfigError(field, f"{f}: not an MJCF file (not UTF-8 text)") from None
-        except ET.ParseError as exc:
-            raise ConfigError(field, f"{f}: not valid XML ({exc})") from None
-        total += len(raw)
-        todo.extend(folder / inc.get("file") for inc in root.iter("include") if inc.get("file"))
 
 
 def _user_mjcf(solver, model, shape: dict):

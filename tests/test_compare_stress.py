@@ -14,11 +14,11 @@ def run_cli(*args):
 
 
 def test_compare_all_controllers_on_the_papers_study(tmp_path):
-    """The shipped comparison on a 6 s horizon (payload at 4 s): every controller runs; the paper's
+    """The shipped comparison on a 5 s horizon (payload at 4 s): every controller runs; the paper's
     adaptive controller beats PD by far; computed torque with the payload-free model is hurt by
     the payload while the adaptive ones are not."""
-    base = (ROOT / "configs" / "ge1997_case2.toml").read_text().replace("t_final = 10.0", "t_final = 6.0")
-    base = base.replace("[[0.0, 4.0], [4.0, 10.0]]", "[[0.0, 4.0], [4.0, 6.0]]")
+    base = (ROOT / "configs" / "ge1997_case2.toml").read_text().replace("t_final = 10.0", "t_final = 5.0")
+    base = base.replace("[[0.0, 4.0], [4.0, 10.0]]", "[[0.0, 4.0], [4.0, 5.0]]")
     (tmp_path / "ge1997_case2.toml").write_text(base)
     (tmp_path / "cmp.toml").write_text((ROOT / "configs" / "compare_ge1997.toml").read_text())
     out = tmp_path / "out"

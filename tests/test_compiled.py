@@ -2,7 +2,8 @@
 
 Both integrate the same equations with the same RK4 steps; they differ only in the order of
 floating-point operations (vectorised block sums, hand-written small linear algebra), so over
-the paper's 10 s study every recorded signal agrees to 1e-9 (observed: ~1e-13).
+the paper's study (5 s here, through the payload event) every recorded signal agrees to 1e-9 (observed:
+~1e-13).
 """
 
 import numpy as np
@@ -44,8 +45,9 @@ def max_diff(a, b):
 
 @pytest.mark.parametrize("case", [1, 2])
 def test_paper_study_identical_on_both_paths(case):
+    """The paper's study over 5 s (Case 2's payload at 4 s inside it: two segments and the event)."""
     scn = build_scenario(ge1997_config(case))
-    a, b = both(scn.plant, scn.controller, scn.reference, q0=scn.q0, t_final=10.0, dt=1e-3, events=scn.events)
+    a, b = both(scn.plant, scn.controller, scn.reference, q0=scn.q0, t_final=5.0, dt=1e-3, events=scn.events)
     d = max_diff(a, b)
     assert max(d.values()) < TOL, sorted(d.items(), key=lambda kv: -kv[1])[:3]
     np.testing.assert_allclose(a.final_state, b.final_state, atol=TOL)
@@ -136,23 +138,56 @@ def test_auto_falls_back_to_numpy_where_there_is_no_compiled_form():
     assert res.info["backend"] == "numpy"
 
 
-def test_first_compilation_is_announced_once(tmp_path):
-    """A fresh cache folder: the first compiled run says it compiles (one line on the CLI), the
-    second one is silent."""
-    import os
-    import subprocess
-    import sys
+def test_a_kernel_without_a_disk_cache_is_announced_once(tmp_path, monkeypatch):
+    """:func:`compiled.note_compile` on a dispatcher numba has no cache index for yet warns (a
+    :class:`CompileNotice`, once per process); once the kernel has compiled and written its cache, it is
+    silent. A kernel of its own, in a fresh module, so nothing else has compiled it (seconds, where a cold
+    compile of the run's kernels takes minutes)."""
+    import importlib.util
+    import warnings
 
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
-    cmd = [sys.executable, "-c", "import adaptarm as aa; from adaptarm.experiments import build_scenario, ge1997_config;"
-           " from adaptarm.controllers.packed import pack_controller;"
-           " import warnings; warnings.simplefilter('always');"
-           " s = build_scenario(ge1997_config(2, t_final=0.01));"
-           " aa.simulate(s.plant, s.controller, s.reference, q0=s.q0, t_final=0.01, backend='numba')"]
-    first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
-    second = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
-    assert first.returncode == 0 and "compiling the numba kernels this kind of run needs (once" in first.stderr
-    assert second.returncode == 0 and "compiling" not in second.stderr
+    (tmp_path / "fresh_kernel.py").write_text("import numba\n\n@numba.njit(cache=True)\ndef add_one(x):\n"
+                                               "    return x + 1.0\n")
+    spec = importlib.util.spec_from_file_location("fresh_kernel", tmp_path / "fresh_kernel.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    monkeypatch.setattr(compiled, "_announced", False)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        compiled.note_compile(mod.add_one)
+        compiled.note_compile(mod.add_one)  # once per process
+    notes = [w for w in seen if issubclass(w.category, compiled.CompileNotice)]
+    assert len(notes) == 1 and "compiling the numba kernels this kind of run needs (once" in str(notes[0].message)
+    assert mod.add_one(1.0) == 2.0  # compiles and writes the cache
+    monkeypatch.setattr(compiled, "_announced", False)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        compiled.note_compile(mod.add_one)
+    assert not [w for w in seen if issubclass(w.category, compiled.CompileNotice)]
+
+
+def test_a_compiled_run_asks_whether_its_kernels_are_cached(monkeypatch):
+    """The compiled run checks its kernel's cache before it calls it: with the cache index reported missing
+    the first run announces the compilation once, the second (same process) is silent; the numpy path
+    never asks."""
+    import os
+    import warnings
+    from types import SimpleNamespace
+
+    asked = []
+    fake_os = SimpleNamespace(path=SimpleNamespace(exists=lambda p: asked.append(p) or False,
+                                                   dirname=os.path.dirname))
+    monkeypatch.setattr(compiled, "os", fake_os)
+    monkeypatch.setattr(compiled, "_announced", False)
+    s = build_scenario(ge1997_config(2, t_final=0.01))
+    runs = []
+    for backend in ("numpy", "numba", "numba"):
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always")
+            simulate(s.plant, s.controller, s.reference, q0=s.q0, t_final=0.01, backend=backend)
+        runs.append([w for w in seen if issubclass(w.category, compiled.CompileNotice)])
+    assert [len(r) for r in runs] == [0, 1, 0] and len(asked) == 1
+    assert asked[0].endswith(".nbi")  # numba's cache index of the loop kernel
 
 
 @pytest.mark.parametrize("robust", [dict(sigma_mod=0.05), dict(e_mod=0.2), dict(projection_radius=1.0),

@@ -772,3 +772,30 @@ def test_robot_command_refuses_a_fifo_include_and_a_huge_urdf(tmp_path):
     r = run("robot", str(tmp_path / "chain.urdf"))
     assert r.returncode == 2 and "Traceback" not in r.stderr, (r.returncode, r.stderr[-500:])
     assert "the URDF has 5000 joints, more than the 1000 allowed" in r.stderr
+
+
+@pytest.mark.parametrize("kind", ["results", "URDF", "MJCF"])
+def test_every_robot_and_result_file_goes_through_the_one_reader(tmp_path, kind):
+    """A FIFO given as a result (a warm start, `plot`, `animate`), a URDF or an MJCF is refused as not a
+    regular file — it used to read as "no such file" (``Path.is_file`` is False for a FIFO) — and a name
+    too long for the file system is a one-line error too."""
+    import os as _os
+
+    from adaptarm.robots.mjcf import MujocoArm
+    from adaptarm.robots.pinocchio_robot import PinocchioRobot
+
+    fifo = tmp_path / {"results": "r.npz", "URDF": "arm.urdf", "MJCF": "arm.xml"}[kind]
+    _os.mkfifo(fifo)
+    if kind == "results":
+        error, load = ResultFileError, load_result
+    elif kind == "URDF":
+        pytest.importorskip("pinocchio")
+        error, load = ConfigError, lambda p: PinocchioRobot.from_urdf_file(p, "tip")
+    else:
+        pytest.importorskip("mujoco")
+        error, load = ConfigError, MujocoArm.from_file
+    with pytest.raises(error) as e:
+        load(fifo)
+    assert f"{fifo}: not a regular file (a device, pipe or socket); give a {kind} file" in str(e.value)
+    with pytest.raises(error, match="cannot read|no such"):
+        load(tmp_path / ("x" * 300))

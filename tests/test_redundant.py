@@ -92,7 +92,9 @@ def _rbf(n, m, **kw):
 
 def _run(ctl, t_final=6.0, offset=(-0.05, 0.0)):
     ref = Circle(center=ARM.forward_kinematics(Q0) + offset, radius=0.05, omega=2.0)
-    return simulate(ARM, ctl, ref, q0=Q0, t_final=t_final, dt=1e-3, backend="numpy")
+    # the compiled path where the controller has a compiled form (pinned to numpy by
+    # test_compiled_redundant_loop_equals_numpy); the dynamic projector and the baselines run on numpy
+    return simulate(ARM, ctl, ref, q0=Q0, t_final=t_final, dt=1e-3)
 
 
 @pytest.mark.parametrize("projector", ["kinematic", "dynamic"])

@@ -76,8 +76,9 @@ def write_figure(fig, path, dpi: int = 110) -> Path:
     return path
 
 
-def read_user_file(path, what: str, max_bytes: int) -> bytes:
-    """The bytes of a user's file; refuses non-regular files and files over ``max_bytes``.
+def check_user_file(path, what: str, max_bytes: int) -> os.stat_result:
+    """The checks every file a user hands the library passes before it is opened: it exists, it is a
+    regular file (a FIFO or a device would block or never end a read), at most ``max_bytes``.
 
     Errors are one-line :class:`~adaptarm.errors.ConfigError` naming the path.
     """
@@ -86,14 +87,25 @@ def read_user_file(path, what: str, max_bytes: int) -> bytes:
         st = os.stat(path)
     except FileNotFoundError:
         raise ConfigError("", f"{path}: no such {what} file") from None
-    except OSError as exc:
-        raise ConfigError("", f"{path}: cannot read {what} ({exc.strerror or exc})") from None
+    except (OSError, ValueError) as exc:  # a name too long, a NUL byte
+        raise ConfigError("", f"{str(path)[:200]}: cannot read {what} ({getattr(exc, 'strerror', None) or exc})") \
+            from None
     if stat.S_ISDIR(st.st_mode):
         raise ConfigError("", f"{path}: cannot read {what}: it is a directory, not a file")
     if not stat.S_ISREG(st.st_mode):
         raise ConfigError("", f"{path}: not a regular file (a device, pipe or socket); give a {what} file")
     if st.st_size > max_bytes:
         raise ConfigError("", f"{path}: {st.st_size} bytes, more than the {max_bytes} allowed for a {what} file")
+    return st
+
+
+def read_user_file(path, what: str, max_bytes: int) -> bytes:
+    """The bytes of a user's file, after :func:`check_user_file`.
+
+    Errors are one-line :class:`~adaptarm.errors.ConfigError` naming the path.
+    """
+    path = Path(path)
+    check_user_file(path, what, max_bytes)
     try:
         with open(path, "rb") as fh:
             data = fh.read(max_bytes + 1)

@@ -227,9 +227,14 @@ def load_result(path) -> SimulationResult:
     metadata types, and the shapes of the time base, the final state and each signal — so a
     damaged, hostile or foreign file is a one-line :class:`~adaptarm.errors.ResultFileError`.
     """
+    from ._io import check_user_file
+    from .errors import ConfigError
+
     path = Path(path)
-    if not path.is_file():
-        raise ResultFileError(f"{path}: no such results file")
+    try:
+        check_user_file(path, "results", MAX_RESULT_BYTES)
+    except ConfigError as exc:
+        raise ResultFileError(exc.message) from None
     try:
         entries = _npz_entries(path)
         if "__meta__" not in entries:

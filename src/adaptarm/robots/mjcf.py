@@ -278,13 +278,7 @@ class MujocoArm(RobotModel):
         """An MJCF file (includes and assets relative to it)."""
         mj = _mj()
         p = Path(path)
-        try:
-            found = p.is_file()
-        except (OSError, ValueError):
-            found = False
-        if not found:
-            raise ConfigError("robot.path", f"{str(p)[:200]}: no such MJCF file")
-        check_mjcf_files(p, field="robot.path")
+        check_mjcf_files(p, field="robot.path")  # exists, a regular file, its includes and assets too
         try:
             model = mj.MjModel.from_xml_path(os.fspath(p))
         except Exception as exc:

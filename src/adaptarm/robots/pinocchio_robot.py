@@ -149,14 +149,7 @@ class PinocchioRobot(RobotModel):
         from .._io import read_user_file
 
         p = Path(path)
-        try:
-            found = p.is_file()
-        except (OSError, ValueError) as exc:  # a name too long, a NUL byte
-            raise ConfigError("robot.path", f"not a usable file path ({type(exc).__name__}: "
-                              f"{str(exc).splitlines()[0][:120]})") from None
-        if not found:
-            raise ConfigError("robot.path", f"{str(p)[:200]}: no such URDF file")
-        try:
+        try:  # exists, a regular file (not a FIFO or a device), at most 64 MiB, then read
             text = read_user_file(p, "URDF", 64 * 2**20).decode("utf-8")
         except UnicodeDecodeError:
             raise ConfigError("robot.path", f"{p}: not a URDF (not UTF-8 text)") from None

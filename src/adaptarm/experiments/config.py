@@ -689,8 +689,8 @@ _WINDOW_KWARGS = ("render_mode", "width", "height", "camera_id", "camera_name", 
 class SolverConfig(StrictModel):
     """How the closed loop is simulated: plant, mode, code path, steps and horizon."""
 
-    plant: Literal["internal", "mujoco", "gym"] = "internal"
-    """The plant: "internal" (the robot model itself), "mujoco" (MuJoCo physics; extra "mujoco") or "gym" (a Gymnasium MuJoCo environment, solver.env, at its own control rate; extra "gym")."""
+    plant: Literal["internal", "mujoco", "gym", "pybullet"] = "internal"
+    """The plant: "internal" (the robot model itself), "mujoco" (MuJoCo physics; extra "mujoco"), "gym" (a Gymnasium MuJoCo environment, solver.env, at its own control rate; extra "gym") or "pybullet" (PyBullet physics from the robot's URDF, headless; extra "pybullet")."""
     env: Identifier | None = None
     """solver.plant = "gym": the environment id (e.g. "Pusher-v5"); its episode is made long enough for t_final."""
     env_kwargs: dict[Identifier, Union[bool, int, float, str]] = {}
@@ -719,7 +719,9 @@ class SolverConfig(StrictModel):
     control_dt: PositiveFloat = 1e-3
     """[s] Control period of the sampled mode."""
     physics_dt: PositiveFloat | None = None
-    """[s] Plant sub-step of the sampled mode; unset: min(dt, control_dt) for the internal plant, 1 ms for a MuJoCo model generated from the URDF, the model's own timestep for a user MJCF."""
+    """[s] Plant sub-step of the sampled mode; unset: min(dt, control_dt) for the internal plant, 1 ms for a MuJoCo model generated from the URDF or for PyBullet, the model's own timestep for a user MJCF."""
+    substeps: Annotated[int, Field(ge=1, le=100)] | None = None
+    """solver.plant = "pybullet": PyBullet sub-steps inside each physics_dt (its numSubSteps); unset: 1."""
     mjcf: PathText | None = None
     """A MuJoCo model (MJCF) to use as the plant instead of one generated from the robot's URDF; relative to the config file."""
     joints: list[Identifier] | None = None
@@ -854,6 +856,8 @@ class ScenarioConfig(StrictModel):
         if self.robot.model == "mjcf" and self.robot.path is None and sv.plant != "gym":
             raise FieldRule("robot.path", "an MJCF robot needs its file (unset only with solver.plant = \"gym\":"
                             " the environment's model)")
+        if sv.plant != "pybullet" and sv.substeps is not None:
+            raise FieldRule("solver.substeps", "applies to the PyBullet plant only (solver.plant = \"pybullet\")")
         if sv.plant != "mujoco":
             for key in ("mjcf", "joints", "armature", "damping"):
                 if getattr(sv, key) is not None:

@@ -57,7 +57,7 @@ def register_plant_kind(kind: PlantKind) -> PlantKind:
 
 def _load() -> None:
     # the shipped kinds declare themselves in their own modules (which import their extras lazily)
-    from . import gym_plant, mujoco_plant, plant  # noqa: F401
+    from . import gym_plant, mujoco_plant, plant, pybullet_plant  # noqa: F401
 
 
 def plant_kinds() -> tuple[str, ...]:
@@ -131,7 +131,7 @@ def compare_model(model, plant, q0, *, frame=None, tolerance: float = 1e-3, coun
             worst = (gx, gj, q)
     gx, gj, q = worst
     if max(gx, gj) > tolerance:
-        raise ConfigError("solver.consistency_check", f"the robot model and the MuJoCo plant disagree: at q ="
+        raise ConfigError("solver.consistency_check", f"the robot model and the {getattr(plant, 'label', 'MuJoCo plant')} disagree: at q ="
                           f" {np.round(q, 3).tolist()} the task frame's displacement differs by {gx:.3g} m and J by"
                           f" {gj:.3g} m/rad (plant frame {found[2]!r}; tolerance {tolerance:g}): fix the robot model,"
                           " name the plant's frame in solver.frame, or set solver.consistency_check = \"off\"")

@@ -110,7 +110,7 @@ def test_what_the_pybullet_plant_refuses(ur5, monkeypatch):
         run_scenario(build_scenario(replace_fields(ge1997_config(2), {"solver.plant": "pybullet", "solver.t_final": 0.01})))
     with pytest.raises(ConfigError, match=r"solver.substeps: applies to the PyBullet plant only"):
         replace_fields(base, {"solver.plant": "mujoco", "solver.substeps": 2})
-    with pytest.raises(ConfigError, match=r"solver.control_dt: 0.0015 s must be a multiple of the PyBullet physics"):
+    with pytest.raises(ConfigError, match=r"solver.control_dt: 0.0015 s must be a multiple of the PyBullet physics step \(solver.physics_dt\) 0.001 s"):
         run_scenario(build_scenario(replace_fields(base, {"solver.control_dt": 0.0015, "controller.K": 10.0})))
     link, offset = frame_body(ur5)
     with pytest.raises(ConfigError, match="PyBullet's model has no joint 'elbow'"):

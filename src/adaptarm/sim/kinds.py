@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from ..errors import ConfigError
 
 __all__ = ["PlantKind", "register_plant_kind", "plant_kind", "plant_kinds", "run_mode", "control_period", "compare_model",
-           "check_step", "close_plant"]
+           "check_step", "close_plant", "whole_steps"]
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,16 @@ def check_step(solver) -> float:
     """The step the pre-run margins use: the control period in sampled mode, the RK4 step in
     continuous mode (a kind with its own rate reports it only once built: ``control_dt`` before)."""
     return float(solver.control_dt) if run_mode(solver) == "sampled" else float(solver.dt)
+
+
+def whole_steps(dt: float, step: float, engine: str) -> int:
+    """The physics steps of ``step`` seconds in one control period ``dt`` of a plant that steps itself
+    (``engine`` names it in the error); a period that is not a whole number of them is a one-line
+    :class:`ConfigError` on ``solver.control_dt``."""
+    n = int(round(dt / step))
+    if n < 1 or abs(n * step - dt) > 1e-9 * dt:
+        raise ConfigError("solver.control_dt", f"{dt:g} s must be a multiple of the {engine} {step:g} s")
+    return n
 
 
 def close_plant(plant) -> None:

@@ -38,7 +38,7 @@ import numpy as np
 
 from ..errors import ConfigError, MissingExtraError
 from ..robots.mjcf import MAX_MJCF_BYTES, check_mjcf_files, joint_map  # noqa: F401 (re-exported)
-from .kinds import PlantKind, register_plant_kind
+from .kinds import PlantKind, register_plant_kind, whole_steps
 
 __all__ = ["MujocoPlant", "ge1997_mjcf", "joint_map", "motor_actuators"]
 
@@ -343,11 +343,7 @@ class MujocoPlant:
     def check_period(self, dt: float) -> int:
         """The MuJoCo steps in one control period ``dt``; a period that is not a whole number of them is a
         one-line :class:`ConfigError` (checked before a run, and at every :meth:`advance`)."""
-        n_steps = int(round(dt / self.physics_dt))
-        if n_steps < 1 or abs(n_steps * self.physics_dt - dt) > 1e-9 * dt:
-            raise ConfigError("solver.control_dt", f"{dt:g} s must be a multiple of the MuJoCo timestep"
-                              f" {self.physics_dt:g} s")
-        return n_steps
+        return whole_steps(dt, self.physics_dt, "MuJoCo timestep")
 
     def advance(self, tau, dt: float):
         n_steps = self.check_period(dt)

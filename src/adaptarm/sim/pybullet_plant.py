@@ -35,7 +35,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..errors import ConfigError, MissingExtraError
-from .kinds import PlantKind, register_plant_kind
+from .kinds import PlantKind, register_plant_kind, whole_steps
 
 __all__ = ["PyBulletPlant", "build_pybullet_plant", "PAYLOAD_LINK"]
 
@@ -184,11 +184,7 @@ class PyBulletPlant:
     def check_period(self, dt: float) -> int:
         """The physics steps in one control period ``dt``; a period that is not a whole number of them is a
         one-line :class:`ConfigError` (checked before a run, and at every :meth:`advance`)."""
-        n = int(round(dt / self.physics_dt))
-        if n < 1 or abs(n * self.physics_dt - dt) > 1e-9 * dt:
-            raise ConfigError("solver.control_dt", f"{dt:g} s must be a multiple of the PyBullet physics step"
-                              f" {self.physics_dt:g} s (solver.physics_dt)")
-        return n
+        return whole_steps(dt, self.physics_dt, "PyBullet physics step (solver.physics_dt)")
 
     def advance(self, tau, dt: float) -> None:
         p, cid = self._p, self.cid

@@ -155,6 +155,7 @@ def cmd_simulate(args) -> int:
         cfg = replace_fields(cfg, _overrides(args.set))
     scn = build_scenario(cfg)
     out = _out_dir(args.out)
+    rerun = _rerun_target(args.rerun) if args.rerun else None  # checked before the run
     factory = _progress_factory(not args.quiet)
     res = run_scenario(scn, progress=factory(cfg.name) if factory else None)
     m = tracking_metrics(res, cfg.metrics.windows)
@@ -172,6 +173,8 @@ def cmd_simulate(args) -> int:
                           lambda: write_json(out / "metrics.json", {"cases": {cfg.name: m}}))
     if not args.no_figures:
         saved &= _save_or_say("figures", out, lambda: scenario_figures(res, out, cfg.name))
+    if rerun is not None:
+        saved &= _save_or_say("Rerun recording", rerun, lambda: _write_rerun(res, rerun))
     if not saved:
         return 2
     if not res.ok:
@@ -224,15 +227,7 @@ def cmd_animate(args) -> int:
                       file=sys.stderr)
             path = animate(res, out, **kw)
         else:  # any other arm in 3-D, its links from the robot model rebuilt from the result's config
-            from .experiments import parse_config
-            from .experiments.scenario import build_robot
-
-            if not isinstance(res.config, dict) or "robot" not in res.config:
-                raise AdaptarmError(f"animate: {args.result} records no robot config to draw the arm from")
-            cfg = parse_config(res.config)
-            robot = build_robot(cfg.robot, cfg.solver)
-            if not hasattr(robot, "skeleton"):
-                raise AdaptarmError(f"animate: cannot draw a {type(robot).__name__}")
+            robot = _result_robot(res, args.result, "animate")
             problem = gl_backend_problem() if args.renderer != "skeleton" else ""
             if problem:
                 print(f"note: MuJoCo's renderer is not available ({problem}): drawing the skeleton", file=sys.stderr)
@@ -244,6 +239,50 @@ def cmd_animate(args) -> int:
         if bar is not None:
             bar.close()
     print(f"wrote {path}")
+    return 0
+
+
+def _result_robot(res, source, command: str):
+    """The robot model a result was run with, rebuilt from its config, that can draw itself (``skeleton``)."""
+    from .experiments import parse_config
+    from .experiments.scenario import build_robot
+
+    if not isinstance(res.config, dict) or "robot" not in res.config:
+        raise AdaptarmError(f"{command}: {source} records no robot config to draw the arm from")
+    cfg = parse_config(res.config)
+    robot = build_robot(cfg.robot, cfg.solver)
+    if not hasattr(robot, "skeleton"):
+        raise AdaptarmError(f"{command}: cannot draw a {type(robot).__name__}")
+    return robot
+
+
+def _rerun_target(path: str, option: str = "--rerun") -> Path:
+    """A recording's path, checked before any work: the extra installed, the suffix, a writable folder."""
+    from .recording import _rr
+
+    _rr()
+    p = Path(path)
+    if p.suffix.lower() != ".rrd":
+        raise AdaptarmError(f"{option}: {p.name}: a Rerun recording is written as .rrd")
+    prepare_output_dir(p.parent if str(p.parent) else ".", option)
+    return p
+
+
+def _write_rerun(res, path: Path) -> Path:
+    from .animate import is_planar
+    from .recording import write_recording
+
+    skeleton = None if is_planar(res) else _result_robot(res, path, "view").skeleton
+    return write_recording(res, path, skeleton)
+
+
+def cmd_view(args) -> int:
+    from .results import load_result
+
+    res = load_result(args.result)
+    path = _write_rerun(res, _rerun_target(args.out, "--out"))
+    if not args.quiet:
+        print(f"wrote {path} (open it with: rerun {path})")
     return 0
 
 
@@ -486,6 +525,7 @@ def _parser_simulate(sub) -> None:
                    help="change one field of the config, validated like the file (repeatable), e.g. --set controller.K=20")
     s.add_argument("--strict", action="store_true",
                    help="exit 3 when the run ends but misses metrics.tolerance, or its start drew a warning")
+    s.add_argument("--rerun", metavar="FILE.rrd", help="also write a Rerun recording of the run (extra 'rerun')")
     s.set_defaults(func=cmd_simulate)
 
 
@@ -512,6 +552,17 @@ def _parser_animate(sub) -> None:
                          " MUJOCO_GL) or a 3-D skeleton; auto (default): MuJoCo where it can render, else the skeleton")
     an.add_argument("--quiet", action="store_true", help="no progress bar")
     an.set_defaults(func=cmd_animate)
+
+
+def _parser_view(sub) -> None:
+    vw = sub.add_parser("view", help="a saved result as a Rerun recording (.rrd): the arm and every signal on one timeline",
+                        description="Write a Rerun recording of a saved result: the arm posed at every sample, the"
+                                    " reference and the tip's trace, every signal as a scalar, payload events"
+                                    " (extra 'rerun'; open it with `rerun FILE.rrd`).")
+    vw.add_argument("result", help="a result file (.npz) written by simulate, reproduce, compare or stress")
+    vw.add_argument("--out", required=True, help="the recording file (.rrd)")
+    vw.add_argument("--quiet", action="store_true", help="no summary line")
+    vw.set_defaults(func=cmd_view)
 
 
 def _parser_schema(sub) -> None:
@@ -617,7 +668,7 @@ def _parser_bench(sub) -> None:
 
 
 #: the subcommands, in the order `adaptarm --help` lists them: each builds its own parser
-SUBCOMMANDS = (_parser_reproduce, _parser_simulate, _parser_plot, _parser_animate, _parser_schema, _parser_sweep,
+SUBCOMMANDS = (_parser_reproduce, _parser_simulate, _parser_plot, _parser_animate, _parser_view, _parser_schema, _parser_sweep,
                _parser_compare, _parser_stress, _parser_tune, _parser_export, _parser_robot, _parser_bench)
 
 

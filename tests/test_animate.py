@@ -193,10 +193,16 @@ def test_mujoco_render_of_a_urdf_arm(tmp_path, config, changes):
         gif.seek(k)
         frames.append(np.asarray(gif.convert("RGB"), dtype=float))
     for f in frames:
-        sky = np.median(f[-3:, :, :].reshape(-1, 3), axis=0)  # the bottom rows: sky only
+        sky = np.median(f[-3:, :, :].reshape(-1, 3), axis=0)  # the bottom rows: the floor
         drawn = np.abs(f - sky).sum(axis=2) > 60
         assert drawn.mean() > 0.01, drawn.mean()
     assert np.abs(frames[0] - frames[1]).sum(axis=2).max() > 60
+    # the tip's trace is drawn in its own orange, distinct from the arm, the floor and the reference
+    last = frames[1]
+    orange = (last[..., 0] > 180) & (last[..., 1] > 50) & (last[..., 1] < 170) & (last[..., 2] < 70)
+    first = frames[0]
+    orange0 = (first[..., 0] > 180) & (first[..., 1] > 50) & (first[..., 1] < 170) & (first[..., 2] < 70)
+    assert orange.sum() > 20 and orange.sum() > 3 * orange0.sum(), (orange.sum(), orange0.sum())
 
 
 def test_mujoco_render_of_an_mjcf_arm_through_the_cli_and_the_fallback(tmp_path):
@@ -229,3 +235,21 @@ def test_mujoco_render_of_an_mjcf_arm_through_the_cli_and_the_fallback(tmp_path)
     note = [line for line in r.stderr.splitlines() if line.startswith("note:")]
     assert len(note) == 1 and "drawing the skeleton" in note[0]
     assert Image.open(tmp_path / "fb.gif").n_frames == 2
+
+
+def test_scale_bar_lengths_and_camera_framing():
+    """The scale bar is a round length near a quarter of the path (1, 2 or 5 × 10ᵏ m); the "path" camera looks at
+    the centre of the task path from 3× its extent (at least 0.25 m), the "arm" camera at everything."""
+    from adaptarm.animate import framing, nice_length
+
+    assert [nice_length(e) for e in (0.1, 0.2, 0.04, 1.0, 3.0, 0.009)] == [0.02, 0.05, 0.01, 0.2, 0.5, 0.002]
+    theta = np.linspace(0, 2 * np.pi, 50)
+    circle = np.c_[0.5 + 0.1 * np.cos(theta), 0.1 + 0.1 * np.sin(theta), np.full(50, 0.25)]
+    arm = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.9], [0.5, 0.1, 0.25]])
+    look, dist, extent = framing("path", circle, arm)
+    np.testing.assert_allclose(look, [0.5, 0.1, 0.25], atol=2e-3)
+    assert extent == pytest.approx(0.2, rel=1e-2) and dist == pytest.approx(0.6, rel=1e-2)
+    look, dist, _ = framing("arm", circle, arm)
+    np.testing.assert_allclose(look, [0.3, 0.1, 0.45], atol=2e-3) and dist == pytest.approx(2.0 * 0.9 + 0.2)
+    with pytest.raises(AdaptarmError, match="--camera: expected one of path, arm"):
+        framing("top", circle, arm)

@@ -183,9 +183,14 @@ def animate_3d(result: SimulationResult, path, skeleton, *, fps: float = 20.0, s
         w3 = np.zeros((wp.shape[0], 3))
         w3[:, : wp.shape[1]] = wp
         ax.plot(w3[:, 0], w3[:, 1], w3[:, 2], "s", color="k", mfc="none", ms=5, label="waypoints")
-    (trace,) = ax.plot([], [], [], "C0", lw=1.0, label="tip $x$")
+    (trace,) = ax.plot([], [], [], color="tab:orange", lw=1.6, label="tip $x$")
     (links,) = ax.plot([], [], [], "o-", color="C3", lw=2.5, ms=3, label="links")
-    ax.legend(loc="upper right", fontsize=7)
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # four ticks a side: the labels do not run into each other
+        axis.set_major_locator(MaxNLocator(4))
+    ax.tick_params(labelsize=7)
+    fig.legend(loc="lower center", ncol=4, fontsize=7, frameon=False)  # below the axes, never over the arm
     text = fig.text(0.02, 0.97, "", va="top", fontsize=8, family="monospace")
     events = list(result.events)
 
@@ -239,11 +244,13 @@ def animate(result: SimulationResult, path, *, fps: float = 20.0, speed: float =
     wp = reference_waypoints(result, 2)
     if wp is not None:
         ax.plot(wp[:, 0], wp[:, 1], "s", color="k", mfc="none", ms=6, label="waypoints")
-    (trace,) = ax.plot([], [], "C0", lw=1.0, label="tip $x$")
+    (trace,) = ax.plot([], [], color="tab:orange", lw=1.6, label="tip $x$")
     (links,) = ax.plot([], [], "o-", color="C3", lw=3, ms=5, label="links")
     (target,) = ax.plot([], [], "kx", ms=8)
     ax.plot([0], [0], "ks", ms=7)
-    ax.legend(loc="lower left", fontsize=8)
+    # the legend under the axes, where it can cover neither the base (at the origin) nor the arm
+    fig.subplots_adjust(bottom=0.2)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8, frameon=False)
     text = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9, family="monospace")
     events = list(result.events)
 
@@ -324,6 +331,17 @@ def render_model(robot):
                 add(child)
 
         add(spec.worldbody)
+    # a floor just under the arm's lowest point at rest (its grid, 0.1 m squares, gives a scale) and the base
+    rest = np.asarray(robot.skeleton(robot.neutral() if hasattr(robot, "neutral") else np.zeros(robot.n_joints)),
+                      dtype=float)
+    spec.add_texture(name="adaptarm_grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                     rgb1=[0.86, 0.87, 0.89], rgb2=[0.78, 0.79, 0.82], width=64, height=64)
+    spec.add_material(name="adaptarm_floor", textures=["", "adaptarm_grid"], texrepeat=[10, 10])
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1.0, 1.0, 0.01], material="adaptarm_floor",
+                            pos=[rest[0, 0], rest[0, 1], float(np.min(rest[:, 2])) - 0.002], contype=0, conaffinity=0)
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[2.5 * radius, 0.5 * radius, 0],
+                            pos=[rest[0, 0], rest[0, 1], rest[0, 2] - 0.5 * radius], rgba=[0.25, 0.27, 0.3, 1],
+                            contype=0, conaffinity=0)
     spec.worldbody.add_light(pos=[0, 0, 3], dir=[0, 0, -1], diffuse=[0.7, 0.7, 0.7])
     spec.add_texture(name="adaptarm_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
                      rgb1=[0.95, 0.96, 0.98], rgb2=[0.75, 0.8, 0.88], width=64, height=64)
@@ -347,16 +365,21 @@ def render_model(robot):
 
 
 def animate_mujoco(result: SimulationResult, path, robot, *, fps: float = 20.0, speed: float = 1.0, dpi: int = 80,
-                   max_frames: int = 2000, title: str | None = None, progress=None) -> tuple[Path, np.ndarray]:
-    """Write an animation of a spatial arm rendered by MuJoCo offscreen (:func:`render_model`): the arm,
-    the reference path, the tip's trace so far and the target, with the time, the error and the payload
-    events written on each frame. Returns the path and the tip drawn at every frame — the task frame's
-    origin in the render model (tested against the recorded x). Needs a GL backend
+                   max_frames: int = 2000, title: str | None = None, progress=None,
+                   camera: str = "path") -> tuple[Path, np.ndarray]:
+    """Write an animation of a spatial arm rendered by MuJoCo offscreen (:func:`render_model`): the arm on a
+    floor with its base, the reference path (dark), the tip's trace so far (orange, wider) and the target
+    (green), a scale bar of a round length (:func:`nice_length`) beside the path, with the time, the error,
+    the bar's length and the payload events written on each frame. ``camera`` frames the task path
+    (default) or the whole arm (:func:`framing`). Returns the path and the tip drawn at every frame — the
+    task frame's origin in the render model (tested against the recorded x). Needs a GL backend
     (:func:`gl_backend_problem`)."""
     import mujoco
     from PIL import Image, ImageDraw
 
     path, n_frames, idx = _frames(result, path, fps, speed, dpi, max_frames)
+    if camera not in CAMERAS:
+        raise AdaptarmError(f"--camera: expected one of {', '.join(CAMERAS)}, got {camera!r}")
     problem = gl_backend_problem()
     if problem:
         raise AdaptarmError(f"animate: MuJoCo's renderer is not available: {problem}")
@@ -371,16 +394,22 @@ def animate_mujoco(result: SimulationResult, path, robot, *, fps: float = 20.0, 
     err = result.error_norm
     skel = np.array([np.asarray(robot.skeleton(result.q[i]), dtype=float) for i in idx])
     tips = np.empty((n_frames, 3))
-    pts = np.concatenate([skel.reshape(-1, 3), xd])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    x3 = np.zeros((t.size, 3))
+    x3[:, : min(k, 3)] = result.x[:, : min(k, 3)]
+    lookat, distance, extent = framing(camera, np.concatenate([xd, x3]), skel.reshape(-1, 3))
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = (lo + hi) / 2
-    cam.distance = 2.0 * float(np.max(hi - lo)) + 0.2
-    cam.azimuth, cam.elevation = 135.0, -25.0
+    cam.lookat[:] = lookat
+    cam.distance = distance
+    cam.azimuth, cam.elevation = 135.0, -45.0 if camera == "path" else -25.0  # the path seen from above
     events = list(result.events)
     ref_pts = xd[:: max(1, t.size // 200)]
-    width = max(0.002, 0.004 * float(np.max(hi - lo)))
+    trace_step = max(1, t.size // 800)  # the recorded tip, not only its position at the frames
+    px = 2.0 * np.tan(np.radians(model.vis.global_.fovy) / 2) * distance / size  # one pixel at the look-at point
+    width = 0.6 * px  # capsule radii: the reference ~1 pixel wide, the trace (2.5×) 3, whatever the framing
+    bar = nice_length(max(extent, 0.01))
+    plo = np.concatenate([xd, x3]).min(axis=0)
+    bar_pts = np.array([plo - [0, 0.15 * bar, 0], plo + [bar, -0.15 * bar, 0]])
     name = result.config.get("name", "") if isinstance(result.config, dict) else ""
     def frames():
         renderer = mujoco.Renderer(model, size, size)
@@ -399,19 +428,58 @@ def animate_mujoco(result: SimulationResult, path, robot, *, fps: float = 20.0, 
             tips[f] = tip(data) if tip is not None else skel[f, -1]
             renderer.update_scene(data, camera=cam)
             scn = renderer.scene
-            _add_path(mujoco, scn, ref_pts, width, (0.1, 0.1, 0.1, 0.8))
-            _add_path(mujoco, scn, tips[max(0, f - 400): f + 1], 1.5 * width, (0.1, 0.35, 0.9, 1.0))
-            _add_sphere(mujoco, scn, xd[i], 3 * width, (0.1, 0.7, 0.2, 1.0))
+            _add_path(mujoco, scn, ref_pts, width, REFERENCE_RGBA)
+            _add_path(mujoco, scn, np.concatenate([x3[: i + 1: trace_step], x3[i: i + 1]]), 2.5 * width, TRACE_RGBA)
+            _add_sphere(mujoco, scn, xd[i], 3 * width, TARGET_RGBA)
+            _add_path(mujoco, scn, bar_pts, 1.5 * width, SCALE_RGBA)
             img = Image.fromarray(renderer.render())
-            ImageDraw.Draw(img).multiline_text((6, 4), "\n".join(
-                [str(name)[:60] if title is None else title, f"t = {t[i]:5.2f} s", f"|x_d - x| = {err[i] * 1000:7.2f} mm",
-                 *_event_lines(events, t[i])]), fill=(20, 20, 20))
+            draw = ImageDraw.Draw(img, "RGBA")
+            label = "\n".join([str(name)[:60] if title is None else title, f"t = {t[i]:5.2f} s",
+                               f"|x_d - x| = {err[i] * 1000:7.2f} mm",
+                               f"scale bar {bar * 100:g} cm" if bar < 1 else f"scale bar {bar:g} m",
+                               *_event_lines(events, t[i])])
+            box = draw.multiline_textbbox((6, 4), label)
+            draw.rectangle((box[0] - 3, box[1] - 2, box[2] + 3, box[3] + 2), fill=(255, 255, 255, 200))
+            draw.multiline_text((6, 4), label, fill=(20, 20, 20))
             yield img
             if progress is not None:
                 progress(f + 1, n_frames)
 
     _write_frames(frames(), path, fps)
     return path, tips
+
+
+#: the cameras of the MuJoCo renderer: "path" frames the task path (the reference and the tip's trace),
+#: "arm" the whole arm with its path
+CAMERAS = ("path", "arm")
+#: the colours of what is drawn over the arm (RGBA): the reference, the tip's trace, the target, the scale bar
+REFERENCE_RGBA, TRACE_RGBA, TARGET_RGBA, SCALE_RGBA = ((0.15, 0.15, 0.15, 0.9), (1.0, 0.45, 0.0, 1.0),
+                                                       (0.1, 0.7, 0.2, 1.0), (0.05, 0.05, 0.05, 1.0))
+
+
+def nice_length(extent: float) -> float:
+    """A round scale-bar length (1, 2 or 5 × 10ᵏ m) near a quarter of ``extent``."""
+    target = max(float(extent), 1e-6) / 4
+    k = np.floor(np.log10(target))
+    for m in (5.0, 2.0, 1.0):
+        if m * 10**k <= target:
+            return float(m * 10**k)
+    return float(10**k)
+
+
+def framing(camera: str, path_pts: np.ndarray, arm_pts: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """``(look-at point, camera distance, extent)`` of a camera: ``"path"`` looks at the centre of the task path
+    from 3× its extent (at least 0.25 m), so a 4 cm circle fills a good part of the frame; ``"arm"`` at
+    everything drawn, from 2× its extent + 0.2 m. ``extent`` is the largest side of the path's box (m)."""
+    if camera not in CAMERAS:
+        raise AdaptarmError(f"--camera: expected one of {', '.join(CAMERAS)}, got {camera!r}")
+    plo, phi = path_pts.min(axis=0), path_pts.max(axis=0)
+    extent = float(np.max(phi - plo))
+    if camera == "path":
+        return (plo + phi) / 2, max(3.0 * extent, 0.25), extent
+    allp = np.concatenate([arm_pts, path_pts])
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    return (lo + hi) / 2, 2.0 * float(np.max(hi - lo)) + 0.2, extent
 
 
 def _add_path(mujoco, scn, pts, width, rgba):
@@ -422,6 +490,7 @@ def _add_path(mujoco, scn, pts, width, rgba):
         mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
                             np.asarray(rgba, dtype=np.float32))
         mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, width, np.asarray(a, float), np.asarray(b, float))
+        g.emission = 1.0  # drawn in its own colour, not shaded: the trace reads the same wherever the light is
         scn.ngeom += 1
 
 

@@ -232,7 +232,7 @@ def cmd_animate(args) -> int:
             if problem:
                 print(f"note: MuJoCo's renderer is not available ({problem}): drawing the skeleton", file=sys.stderr)
             if args.renderer != "skeleton" and not problem:
-                path, _ = animate_mujoco(res, out, robot, **kw)
+                path, _ = animate_mujoco(res, out, robot, camera=args.camera, **kw)
             else:
                 path, _ = animate_3d(res, out, robot.skeleton, **kw)
     finally:
@@ -550,6 +550,9 @@ def _parser_animate(sub) -> None:
     an.add_argument("--renderer", choices=("auto", "mujoco", "skeleton"), default="auto",
                     help="URDF and MJCF arms: MuJoCo's offscreen renderer (needs a GL backend: EGL or OSMesa, set by"
                          " MUJOCO_GL) or a 3-D skeleton; auto (default): MuJoCo where it can render, else the skeleton")
+    an.add_argument("--camera", choices=("path", "arm"), default="path",
+                    help="MuJoCo renderer: frame the task path (default: the reference and the tip's trace fill the"
+                         " view) or the whole arm")
     an.add_argument("--quiet", action="store_true", help="no progress bar")
     an.set_defaults(func=cmd_animate)
 

@@ -71,7 +71,7 @@ def test_pybullets_dynamics_are_pinocchios_on_the_ur5(ur5):
 
 def test_the_ur5_circle_in_pybullet_matches_the_mujoco_plant():
     """configs/ur5_circle.toml over 2 s with the 2 kg payload at 1 s, on the MuJoCo plant and on PyBullet: the same
-    URDF and both semi-implicit Euler at 1 ms, so the two closed loops agree closely (measured: joints 3.2e-4 rad,
+    URDF at 1 ms steps (MuJoCo's RK4, PyBullet's semi-implicit Euler), so the two closed loops agree closely (measured: joints 3.2e-4 rad,
     tool 0.15 mm, tracking rms 10.81 against 10.75 mm); tested: tool within 1 mm, rms within 5 %."""
     pytest.importorskip("mujoco")
     cfg = load_config(ROOT / "configs" / "ur5_circle.toml")

@@ -689,8 +689,8 @@ _WINDOW_KWARGS = ("render_mode", "width", "height", "camera_id", "camera_name", 
 class SolverConfig(StrictModel):
     """How the closed loop is simulated: plant, mode, code path, steps and horizon."""
 
-    plant: Literal["internal", "mujoco", "gym", "pybullet"] = "internal"
-    """The plant: "internal" (the robot model itself), "mujoco" (MuJoCo physics; extra "mujoco"), "gym" (a Gymnasium MuJoCo environment, solver.env, at its own control rate; extra "gym") or "pybullet" (PyBullet physics from the robot's URDF, headless; extra "pybullet")."""
+    plant: Literal["internal", "mujoco", "gym", "pybullet", "drake"] = "internal"
+    """The plant: "internal" (the robot model itself), "mujoco" (MuJoCo physics; extra "mujoco"), "gym" (a Gymnasium MuJoCo environment, solver.env, at its own control rate; extra "gym"), "pybullet" (PyBullet physics from the robot's URDF, headless; extra "pybullet") or "drake" (Drake's MultibodyPlant from the robot's URDF; extra "drake")."""
     env: Identifier | None = None
     """solver.plant = "gym": the environment id (e.g. "Pusher-v5"); its episode is made long enough for t_final."""
     env_kwargs: dict[Identifier, Union[bool, int, float, str]] = {}
@@ -719,9 +719,11 @@ class SolverConfig(StrictModel):
     control_dt: PositiveFloat = 1e-3
     """[s] Control period of the sampled mode."""
     physics_dt: PositiveFloat | None = None
-    """[s] Plant sub-step of the sampled mode; unset: min(dt, control_dt) for the internal plant, 1 ms for a MuJoCo model generated from the URDF or for PyBullet, the model's own timestep for a user MJCF."""
+    """[s] Plant sub-step of the sampled mode; unset: min(dt, control_dt) for the internal plant, 1 ms for a MuJoCo model generated from the URDF, for PyBullet or for Drake (its discrete time step; the continuous plant's largest integration step), the model's own timestep for a user MJCF."""
     substeps: Annotated[int, Field(ge=1, le=100)] | None = None
     """solver.plant = "pybullet": PyBullet sub-steps inside each physics_dt (its numSubSteps); unset: 1."""
+    drake_time: Literal["discrete", "continuous"] | None = None
+    """solver.plant = "drake": "discrete" (MultibodyPlant with time step physics_dt, Drake's discrete solver: semi-implicit Euler without contact) or "continuous" (time step 0, the Simulator's error-controlled RK3 at accuracy rtol); unset: discrete."""
     mjcf: PathText | None = None
     """A MuJoCo model (MJCF) to use as the plant instead of one generated from the robot's URDF; relative to the config file."""
     joints: list[Identifier] | None = None
@@ -858,6 +860,8 @@ class ScenarioConfig(StrictModel):
                             " the environment's model)")
         if sv.plant != "pybullet" and sv.substeps is not None:
             raise FieldRule("solver.substeps", "applies to the PyBullet plant only (solver.plant = \"pybullet\")")
+        if sv.plant != "drake" and sv.drake_time is not None:
+            raise FieldRule("solver.drake_time", "applies to the Drake plant only (solver.plant = \"drake\")")
         if sv.plant != "mujoco":
             for key in ("mjcf", "joints", "armature", "damping"):
                 if getattr(sv, key) is not None:

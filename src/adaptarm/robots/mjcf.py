@@ -69,7 +69,7 @@ def _count(text: str | None, field: str, f, tag: str) -> int:
 def check_mjcf_files(path, read_user_file=None, field: str = "solver.mjcf") -> None:
     """The checks on a user's MJCF before MuJoCo reads any of it.
 
-    * the size cap (and a text check) on the MJCF and on every file it ``<include>``\ s (or attaches as an
+    * the size cap (and a text check) on the MJCF and on every file it ``<include>`` s (or attaches as an
       asset ``<model>``), recursively, relative to the main file's folder as MuJoCo resolves them;
     * what the model *expands* to: every element counted as many times as the ``<replicate>`` copies around it
       (nested ones multiply, through includes too) and ``<composite>``/``<flexcomp>`` grids by their counts,

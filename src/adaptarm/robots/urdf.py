@@ -16,7 +16,12 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["planar_urdf", "check_urdf_size", "strip_meshes", "lock_joints", "joint_names", "continuous_as_revolute", "repair_inertias"]
+__all__ = ["planar_urdf", "check_urdf_size", "strip_meshes", "lock_joints", "joint_names", "continuous_as_revolute", "repair_inertias",
+           "with_payload_link", "PAYLOAD_LINK"]
+
+#: the link a plant built from the URDF (PyBullet, Drake) adds at the task frame to carry payloads
+PAYLOAD_LINK = "adaptarm_payload"
+_TINY_MASS, _TINY_INERTIA = 1e-9, 1e-12
 
 
 def planar_urdf(arm, name: str = "planar_arm") -> str:
@@ -231,3 +236,25 @@ def repair_inertias(urdf: str) -> tuple[str, list[str]]:
             el.set(key, repr(float(J[i, j])))
         changed.append(link.get("name"))
     return (ET.tostring(root, encoding="unicode") if changed else urdf), changed
+
+
+def with_payload_link(urdf: str, link: str, offset) -> str:
+    """The URDF with a link :data:`PAYLOAD_LINK` (tiny mass at its origin) fixed to ``link`` at ``offset``."""
+    try:
+        root = ET.fromstring(urdf)
+    except ET.ParseError as exc:
+        raise ConfigError("robot.path", f"the URDF is not well-formed XML ({exc})") from None
+    if not any(ln.get("name") == link for ln in root.iter("link")):
+        raise ConfigError("robot.frame", f"the URDF has no link {link!r} to carry the payload")
+    x, y, z = (float(v) for v in offset)
+    el = ET.SubElement(root, "link", name=PAYLOAD_LINK)
+    inertial = ET.SubElement(el, "inertial")
+    ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
+    ET.SubElement(inertial, "mass", value=repr(_TINY_MASS))
+    ET.SubElement(inertial, "inertia", ixx=repr(_TINY_INERTIA), ixy="0", ixz="0", iyy=repr(_TINY_INERTIA), iyz="0",
+                  izz=repr(_TINY_INERTIA))
+    joint = ET.SubElement(root, "joint", name=f"{PAYLOAD_LINK}_joint", type="fixed")
+    ET.SubElement(joint, "parent", link=link)
+    ET.SubElement(joint, "child", link=PAYLOAD_LINK)
+    ET.SubElement(joint, "origin", xyz=f"{x!r} {y!r} {z!r}", rpy="0 0 0")
+    return ET.tostring(root, encoding="unicode")

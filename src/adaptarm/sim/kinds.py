@@ -57,7 +57,7 @@ def register_plant_kind(kind: PlantKind) -> PlantKind:
 
 def _load() -> None:
     # the shipped kinds declare themselves in their own modules (which import their extras lazily)
-    from . import gym_plant, mujoco_plant, plant, pybullet_plant  # noqa: F401
+    from . import drake_plant, gym_plant, mujoco_plant, plant, pybullet_plant  # noqa: F401
 
 
 def plant_kinds() -> tuple[str, ...]:

@@ -30,18 +30,15 @@ from __future__ import annotations
 
 import os
 import tempfile
-import xml.etree.ElementTree as ET
 
 import numpy as np
 
 from ..errors import ConfigError, MissingExtraError
+from ..robots.urdf import _TINY_INERTIA, _TINY_MASS, PAYLOAD_LINK, with_payload_link
 from .kinds import PlantKind, register_plant_kind, whole_steps
 
 __all__ = ["PyBulletPlant", "build_pybullet_plant", "PAYLOAD_LINK"]
 
-#: the link added at the task frame that carries payloads
-PAYLOAD_LINK = "adaptarm_payload"
-_TINY_MASS, _TINY_INERTIA = 1e-9, 1e-12
 
 
 def _flush_c_stdout() -> None:
@@ -77,23 +74,20 @@ def _pb():
     return pybullet
 
 
-def with_payload_link(urdf: str, link: str, offset) -> str:
-    """The URDF with a link :data:`PAYLOAD_LINK` (tiny mass at its origin) fixed to ``link`` at ``offset``."""
+def with_inertials(urdf: str) -> str:
+    """The URDF with a tiny inertial on every link that has none: PyBullet gives such a link 1 kg and a unit
+    inertia (a massless tip or base link of the robot model would weigh 1 kg), where the robot model, Pinocchio
+    and Drake take it as massless."""
+    import xml.etree.ElementTree as ET
+
     root = ET.fromstring(urdf)
-    if not any(ln.get("name") == link for ln in root.iter("link")):
-        raise ConfigError("robot.frame", f"the URDF has no link {link!r} to carry the payload")
-    x, y, z = (float(v) for v in offset)
-    el = ET.SubElement(root, "link", name=PAYLOAD_LINK)
-    inertial = ET.SubElement(el, "inertial")
-    ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
-    ET.SubElement(inertial, "mass", value=repr(_TINY_MASS))
-    ET.SubElement(inertial, "inertia", ixx=repr(_TINY_INERTIA), ixy="0", ixz="0", iyy=repr(_TINY_INERTIA), iyz="0",
-                  izz=repr(_TINY_INERTIA))
-    joint = ET.SubElement(root, "joint", name=f"{PAYLOAD_LINK}_joint", type="fixed")
-    ET.SubElement(joint, "parent", link=link)
-    ET.SubElement(joint, "child", link=PAYLOAD_LINK)
-    ET.SubElement(joint, "origin", xyz=f"{x!r} {y!r} {z!r}", rpy="0 0 0")
-    return ET.tostring(root, encoding="unicode")
+    bare = [ln for ln in root.iter("link") if ln.find("inertial") is None]
+    for link in bare:
+        inertial = ET.SubElement(link, "inertial")
+        ET.SubElement(inertial, "mass", value=repr(_TINY_MASS))
+        ET.SubElement(inertial, "inertia", ixx=repr(_TINY_INERTIA), ixy="0", ixz="0", iyy=repr(_TINY_INERTIA),
+                      iyz="0", izz=repr(_TINY_INERTIA))
+    return ET.tostring(root, encoding="unicode") if bare else urdf
 
 
 class PyBulletPlant:
@@ -112,7 +106,7 @@ class PyBulletPlant:
         self.physics_dt, self.substeps = float(physics_dt), int(substeps)
         self.cid = p.connect(p.DIRECT)
         try:
-            self._load(with_payload_link(urdf, frame_link, offset), list(joints), gravity)
+            self._load(with_inertials(with_payload_link(urdf, frame_link, offset)), list(joints), gravity)
         except BaseException:
             self.close()
             raise

@@ -351,6 +351,30 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_plants(args) -> int:
+    from .experiments import load_config, replace_fields
+    from .experiments.plants import check_rows_ran, plants_table, run_plants
+    from .results import write_json
+
+    cfg = load_config(args.config)
+    if args.set:
+        cfg = replace_fields(cfg, _overrides(args.set))
+    out = _out_dir(args.out) if args.out else None
+    rows = [r.strip() for r in args.plants.split(",") if r.strip()] if args.plants else None
+    found = run_plants(cfg, rows, progress=_progress_factory(not args.quiet))
+    check_rows_ran(found)
+    table = plants_table(found, cfg.metrics.windows)
+    print(f"{cfg.name} on every plant ({cfg.solver.t_final:g} s, control period {cfg.solver.control_dt * 1e3:g} ms):")
+    print(table)
+    if out is not None:
+        ok = _save_or_say("plants.json", out / "plants.json", lambda: write_json(out / "plants.json",
+                                                                                  {"scenario": cfg.name, "rows": found}))
+        ok &= _save_or_say("plants.md", out / "plants.md", lambda: (out / "plants.md").write_text(table + "\n"))
+        if not ok:
+            return 2
+    return 0
+
+
 def cmd_stress(args) -> int:
     from .experiments.stress import run_stress
 
@@ -604,6 +628,22 @@ def _parser_compare(sub) -> None:
     c.set_defaults(func=cmd_compare)
 
 
+def _parser_plants(sub) -> None:
+    pt = sub.add_parser("plants", help="one URDF scenario on every plant (own, MuJoCo, PyBullet, Drake): tracking and"
+                        " dynamics consistency side by side",
+                        description="Run a scenario unchanged on each plant kind, sampled under the same hold, and"
+                        " measure each plant's dynamics against the robot model along the run.")
+    pt.add_argument("config", help="scenario TOML file of a URDF arm (e.g. configs/ur5_circle.toml)")
+    pt.add_argument("--plants", default=None, metavar="P1,P2,…",
+                    help="rows to run: own, mujoco, pybullet, drake, drake-continuous (default: all; a plant whose"
+                    " extra is missing is a row that names it)")
+    pt.add_argument("--out", default=None, help="also write plants.json and plants.md here")
+    pt.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="change one field of the config first, validated like the file (repeatable)")
+    pt.add_argument("--quiet", action="store_true", help="no progress bars")
+    pt.set_defaults(func=cmd_plants)
+
+
 def _parser_stress(sub) -> None:
     st = sub.add_parser("stress", help="fixed seeded stress suite (noise, saturation, disturbances, singularity…)",
                         description="Run the stress suite; writes stress.json and one result file per case.")
@@ -672,7 +712,7 @@ def _parser_bench(sub) -> None:
 
 #: the subcommands, in the order `adaptarm --help` lists them: each builds its own parser
 SUBCOMMANDS = (_parser_reproduce, _parser_simulate, _parser_plot, _parser_animate, _parser_view, _parser_schema, _parser_sweep,
-               _parser_compare, _parser_stress, _parser_tune, _parser_export, _parser_robot, _parser_bench)
+               _parser_compare, _parser_plants, _parser_stress, _parser_tune, _parser_export, _parser_robot, _parser_bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -278,6 +278,11 @@ def load_result(path) -> SimulationResult:
 # ---------------------------------------------------------------- metrics
 
 
+def window_key(a: float, b: float) -> str:
+    """The metrics key of the window [a, b]: ``rms_error_4_10``, ``rms_error_0p5_1`` (``tracking_metrics``)."""
+    return f"rms_error_{_fmt(a)}_{_fmt(b)}"
+
+
 def _fmt(v: float) -> str:
     return f"{v:g}".replace(".", "p").replace("-", "m")
 
@@ -318,7 +323,7 @@ def tracking_metrics(result: SimulationResult, windows=((0.0, 4.0), (4.0, 10.0))
         mask = (t >= a) & ((t < b) | ((b >= t_end - 1e-12) & (t <= b + 1e-12)))
         if a >= t_end - 1e-12:  # a window that starts at or after the last sample holds no time of the run
             mask = np.zeros_like(t, dtype=bool)
-        out[f"rms_error_{_fmt(a)}_{_fmt(b)}"] = rms(mask)
+        out[window_key(a, b)] = rms(mask)
     g = result.signals["Gx_norm"]
     gh = result.signals["Gx_hat_norm"]
     out["gx_final_relative_error"] = float(abs(gh[-1] - g[-1]) / g[-1]) if t.size and g[-1] > 0 else float("nan")

@@ -1,7 +1,10 @@
 """The bench table holds every row to its own target (no wall-time assertions here)."""
 
+import shutil
 import subprocess
 import sys
+
+import pytest
 
 from adaptarm.bench import _table
 
@@ -27,3 +30,23 @@ def test_bad_bench_arguments_are_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "adaptarm", "bench", "--out", str(tmp_path), "--sweep-runs", "0"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--sweep-runs" in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_the_paced_loop_measures_what_it_says():
+    """The tail-latency part on a short paced run (200 periods of 1 ms each, Python and C): the percentiles are
+    ordered, every period was timed, and the Python step, τ written into the loop's buffer, leaves nothing behind
+    over 2,000 more steps (tracemalloc growth 0 bytes) — a property of the step, not a time. No wall time is
+    asserted."""
+    pytest.importorskip("pinocchio")
+    from adaptarm import compiled
+    from adaptarm.bench import TAIL, _tail_latency
+
+    if not compiled.available():
+        pytest.skip("numba not installed")
+    r = _tail_latency(200)
+    for arm in ("ur5", "panda"):
+        for kind in ("step", "c_step") if shutil.which("cc") else ("step",):
+            v = [r[f"tail_{arm}_{kind}_{name}_us"] for name, _ in TAIL]
+            assert all(0 < a <= b for a, b in zip(v, v[1:])), (arm, kind, v)
+        assert r[f"tail_{arm}_alloc_growth_bytes"] == 0
+        assert 0 <= r[f"tail_{arm}_overruns"] <= 200

@@ -121,7 +121,7 @@ def test_the_sampled_loops_choice_is_one_function_and_its_fallback_is_stated():
          "controller": {"networks": {"D": {"nodes": 2}, "C": {"nodes": 2}, "G": {"nodes": 2}}},
          "solver": {"mode": "sampled", "t_final": 0.05}}
     res = run_scenario(build(parse_config(d)))
-    assert res.info["loop"] == "python" and "has no compiled stepping" in res.info["loop_note"]
+    assert res.info["loop"] == "python" and "own plant's model has no compiled spatial chain" in res.info["loop_note"]
 
     class Stepping:
         compiled_io = object()

@@ -123,6 +123,26 @@ def test_realtime_example_tracks_like_the_continuous_simulation():
     assert abs(r["rms_error_after_4s"] - 0.0098) < 0.2 * 0.0098
 
 
+def test_step_into_the_loops_own_buffer(ctl):
+    """``step(…, out=buf)`` writes τ into ``buf`` and returns it: the same τ and weights as the copying form, on both
+    code paths; a buffer of the wrong shape or dtype is a one-line ShapeError."""
+    for backend in ("numpy", "auto"):
+        a, b = RealtimeStepper(ctl, dt=1e-3, backend=backend), RealtimeStepper(ctl, dt=1e-3, backend=backend)
+        buf = np.zeros(2)
+        for k in range(20):
+            q, qd = np.array([0.3 + 0.01 * k, 1.2]), np.array([0.1, -0.2])
+            ref = (np.array([1.0, 1.0]), np.zeros(2), np.zeros(2))
+            got = b.step(q, qd, ref, out=buf)
+            assert got is buf
+            np.testing.assert_array_equal(a.step(q, qd, ref), buf)
+        np.testing.assert_array_equal(a.weights, b.weights)
+        z = np.zeros(2)
+        with pytest.raises(ShapeError, match="out: expected a float64 array of 2 numbers"):
+            b.step(z, z, (z, z, z), out=np.zeros(3))
+        with pytest.raises(ShapeError, match="out: expected a float64 array of 2 numbers"):
+            b.step(z, z, (z, z, z), out=np.zeros(2, np.float32))
+
+
 def test_bad_arguments(ctl):
     with pytest.raises(ConfigError, match="dt"):
         RealtimeStepper(ctl, dt=0.0)

@@ -103,18 +103,14 @@ def _lhs_case2(repeats: int, numpy_repeats: int) -> dict:
             "lhs_case2_speedup": statistics.median(slow_t) / statistics.median(fast_t), "lhs_case2_max_abs_diff": diff}
 
 
-def _step_latency(controller, steps: int, backend: str, q0=None) -> np.ndarray:
-    """Wall time of each ``RealtimeStepper.step`` along a moving trajectory: every call a new q, q̇
-    and reference (a 0.5 Hz sway of every joint around ``q0`` and a circle in the task), as a real
-    1 kHz loop sees them — no kinematics cache can answer. The trajectory is made before timing."""
-    from .controllers import RealtimeStepper
-
-    st = RealtimeStepper(controller, dt=1e-3, backend=backend)
+def _trajectory(controller, rows: int, q0=None):
+    """A moving trajectory of ``rows`` samples at 1 kHz: a 0.5 Hz sway of every joint around ``q0`` and a
+    4 cm circle in the task — ``(q, q̇, x_d, ẋ_d, ẍ_d)``, one row per sample, every row new to the step."""
     n = controller.n
     rng = np.random.default_rng(0)
     q0 = rng.uniform(0.2, 1.2, n) if q0 is None else np.asarray(q0, float)
     phase = rng.uniform(0, 2 * np.pi, n)
-    t = np.arange(steps + 200) * 1e-3
+    t = np.arange(rows) * 1e-3
     w = 2 * np.pi * 0.5
     qs = q0 + 0.3 * np.sin(w * t[:, None] + phase)
     qds = 0.3 * w * np.cos(w * t[:, None] + phase)
@@ -126,6 +122,17 @@ def _step_latency(controller, steps: int, backend: str, q0=None) -> np.ndarray:
     xd[:, 1] += 0.04 * s_
     vd[:, 0], vd[:, 1] = -0.04 * w * s_, 0.04 * w * c
     ad[:, 0], ad[:, 1] = -0.04 * w * w * c, -0.04 * w * w * s_
+    return qs, qds, xd, vd, ad
+
+
+def _step_latency(controller, steps: int, backend: str, q0=None) -> np.ndarray:
+    """Wall time of each ``RealtimeStepper.step`` along a moving trajectory (:func:`_trajectory`): every call a
+    new q, q̇ and reference, as a real 1 kHz loop sees them — no kinematics cache can answer. The trajectory
+    is made before timing."""
+    from .controllers import RealtimeStepper
+
+    st = RealtimeStepper(controller, dt=1e-3, backend=backend)
+    qs, qds, xd, vd, ad = _trajectory(controller, steps + 200, q0)
     out = np.empty(steps)
     pc = time.perf_counter_ns
     for i in range(200):  # warm caches (not timed)
@@ -137,6 +144,76 @@ def _step_latency(controller, steps: int, backend: str, q0=None) -> np.ndarray:
         st.step(qs[k], qds[k], ref)
         out[i] = pc() - t0
     return out / 1e3  # µs
+
+
+#: the percentiles a tail-latency row reports
+TAIL = (("median", 50.0), ("p99", 99.0), ("p99_9", 99.9), ("p99_99", 99.99), ("max", 100.0))
+
+
+def _tail_stats(prefix: str, us: np.ndarray) -> dict:
+    return {f"{prefix}_{name}_us": float(np.percentile(us, p)) for name, p in TAIL}
+
+
+def _paced_python(controller, steps: int, q0, period_ns: int = 1_000_000) -> dict:
+    """The real-time step as a real 1 kHz loop runs it: a sleep-until schedule (sleep to 200 µs before each
+    deadline, then spin on the clock), the garbage collector frozen and off for the loop (``gc.freeze``,
+    ``gc.disable``), τ written into the loop's own buffer (``step(…, out=buf)``), the inputs rows of a
+    precomputed 2 s trajectory. Returns the step's latency percentiles, the wake-ups' lateness, and what the step
+    allocates: ``tracemalloc`` over 2,000 unpaced steps, the peak above the start (transient objects: the
+    step's clock and numba's argument handling), the bytes still held at the end (the current clock's float),
+    and what 2,000 more steps add to that (the growth of a long loop: 0 when nothing accumulates)."""
+    import gc
+    import tracemalloc
+
+    from .controllers import RealtimeStepper
+
+    st = RealtimeStepper(controller, dt=1e-3, backend="numba")
+    rows = 2000
+    qs, qds, xd, vd, ad = _trajectory(controller, rows, q0)
+    refs = [(xd[k], vd[k], ad[k]) for k in range(rows)]
+    qv, qdv = [qs[k] for k in range(rows)], [qds[k] for k in range(rows)]  # views made once, not per step
+    buf = np.zeros(controller.n)
+    for k in range(rows):
+        st.step(qv[k], qdv[k], refs[k], out=buf)
+    tracemalloc.start()
+    start = tracemalloc.get_traced_memory()[0]
+    tracemalloc.reset_peak()
+    for k in range(rows):
+        st.step(qv[k], qdv[k], refs[k], out=buf)
+    held, peak = tracemalloc.get_traced_memory()
+    for k in range(rows):  # as many steps again: what they leave behind is the growth of a long loop
+        st.step(qv[k], qdv[k], refs[k], out=buf)
+    grown = tracemalloc.get_traced_memory()[0] - held
+    tracemalloc.stop()
+    lat = np.empty(steps, dtype=np.int64)
+    late = np.empty(steps, dtype=np.int64)
+    clock, sleep, step = time.perf_counter_ns, time.sleep, st.step
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        deadline = clock() + period_ns
+        for i in range(steps):
+            k = i % rows
+            rest = deadline - clock()
+            if rest > 200_000:
+                sleep((rest - 200_000) * 1e-9)
+            while clock() < deadline:
+                pass
+            a = clock()
+            step(qv[k], qdv[k], refs[k], out=buf)
+            b = clock()
+            lat[i] = b - a
+            late[i] = a - deadline
+            deadline += period_ns
+    finally:
+        gc.enable()
+        gc.unfreeze()
+    out = _tail_stats("step", lat / 1e3)
+    out.update(_tail_stats("wake_late", late / 1e3))
+    out.update(alloc_peak_bytes=int(peak - start), alloc_held_bytes=int(held - start), alloc_growth_bytes=int(grown),
+               overruns=int(np.count_nonzero(lat + np.maximum(late, 0) > period_ns)))
+    return out
 
 
 def _latency(steps: int) -> dict:
@@ -151,24 +228,31 @@ def _latency(steps: int) -> dict:
 
 
 _C_HARNESS = r"""
-#define _POSIX_C_SOURCE 199309L
+#define _POSIX_C_SOURCE 200112L
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
 #include "adaptarm_controller.h"
 static int cmp(const void *a, const void *b) { double d = *(const double *)a - *(const double *)b; return (d > 0) - (d < 0); }
+static double at(const double *v, long n, double p) { return v[(long)(p * (double)(n - 1))]; }
+static double us_between(struct timespec a, struct timespec b) { return (b.tv_sec - a.tv_sec) * 1e6 + (b.tv_nsec - a.tv_nsec) * 1e-3; }
+/* bench STEPS [PERIOD_NS]: adaptarm_step along a moving trajectory; with PERIOD_NS, paced by clock_nanosleep to
+ * absolute deadlines (a real-time loop's schedule: clock_nanosleep to 200 µs before each, then a spin). Prints the median, p99, p99.9, p99.99 and max latency (µs),
+ * then the largest wake-up lateness (µs) and a checksum. */
 int main(int argc, char **argv)
 {
-    long steps = argc > 1 ? atol(argv[1]) : 100000, i;
+    long steps = argc > 1 ? atol(argv[1]) : 100000, period = argc > 2 ? atol(argv[2]) : 0, i;
     double *us = malloc(sizeof(double) * (size_t)steps), q[ADAPTARM_N], qd[ADAPTARM_N], xd[ADAPTARM_M], vd[ADAPTARM_M],
            ad[ADAPTARM_M], tau[ADAPTARM_N], x0[ADAPTARM_M], J[ADAPTARM_M * ADAPTARM_N], w = 2 * 3.141592653589793 * 0.5,
-           sink = 0.0;
+           sink = 0.0, late = 0.0;
+    struct timespec next;
     adaptarm_state s;
     int j;
     adaptarm_init(&s);
     for (j = 0; j < ADAPTARM_N; ++j) q[j] = 0.7;
     adaptarm_kinematics(q, x0, J);
+    clock_gettime(CLOCK_MONOTONIC, &next);
     for (i = -200; i < steps; ++i) {  /* a 0.5 Hz sway of every joint and a circle: every call new */
         struct timespec a, b;
         double t = (i + 200) * 1e-3;
@@ -180,14 +264,28 @@ int main(int argc, char **argv)
         xd[0] += 0.04 * cos(w * t); xd[1] += 0.04 * sin(w * t);
         vd[0] = -0.04 * w * sin(w * t); vd[1] = 0.04 * w * cos(w * t);
         ad[0] = -0.04 * w * w * cos(w * t); ad[1] = -0.04 * w * w * sin(w * t);
+        if (period > 0) {  /* sleep to 200 µs before the deadline, then spin on the clock (as the Python loop) */
+            struct timespec wake, now;
+            next.tv_nsec += period;
+            while (next.tv_nsec >= 1000000000L) { next.tv_nsec -= 1000000000L; next.tv_sec += 1; }
+            wake = next;
+            wake.tv_nsec -= 200000L;
+            if (wake.tv_nsec < 0) { wake.tv_nsec += 1000000000L; wake.tv_sec -= 1; }
+            clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &wake, NULL);
+            do clock_gettime(CLOCK_MONOTONIC, &now); while (us_between(now, next) > 0.0);
+        }
         clock_gettime(CLOCK_MONOTONIC, &a);
         adaptarm_step(&s, q, qd, xd, vd, ad, tau);
         clock_gettime(CLOCK_MONOTONIC, &b);
         sink += tau[0];
-        if (i >= 0) us[i] = (b.tv_sec - a.tv_sec) * 1e6 + (b.tv_nsec - a.tv_nsec) * 1e-3;
+        if (i >= 0) {
+            us[i] = us_between(a, b);
+            if (period > 0 && us_between(next, a) > late) late = us_between(next, a);
+        }
     }
     qsort(us, (size_t)steps, sizeof(double), cmp);
-    printf("%.6g %.6g %.3g\n", us[steps / 2], us[(long)(0.99 * (steps - 1))], sink);
+    printf("%.6g %.6g %.6g %.6g %.6g %.6g %.3g\n", at(us, steps, 0.5), at(us, steps, 0.99), at(us, steps, 0.999),
+           at(us, steps, 0.9999), us[steps - 1], late, sink);
     free(us);
     return 0;
 }
@@ -197,26 +295,46 @@ int main(int argc, char **argv)
 def _exported_c(steps: int) -> dict:
     """The C99 export of the paper's controller (2-link, 100/200/100 nodes): its ``adaptarm_step``
     timed in C along a moving trajectory (``cc -O2``), median and p99 — no Python in the loop."""
-    import shutil
-    import subprocess
     import tempfile
 
-    from .controllers.export_c import export_c
     from .experiments import build_scenario, ge1997_config
+
+    ctl = build_scenario(ge1997_config(2)).controller
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = _build_c_harness(ctl, tmp)
+        if exe is None:
+            return {"exported_c_step_us_median_2link": None,
+                    "exported_c_step_us_median_2link_note": "no C compiler on the PATH"}
+        med, p99 = _run_c_harness(exe, steps)[:2]
+    return {"exported_c_step_us_median_2link": med, "exported_c_step_us_p99_2link": p99}
+
+
+def _build_c_harness(controller, folder: str):
+    """The controller exported to C (``export_c``) and :data:`_C_HARNESS` around it, built with ``cc -O2`` in
+    ``folder``; the executable's path, or None without a C compiler."""
+    import shutil
+    import subprocess
+
+    from .controllers.export_c import export_c
 
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
-        return {"exported_c_step_us_median_2link": None, "exported_c_step_us_median_2link_note": "no C compiler on the PATH"}
-    ctl = build_scenario(ge1997_config(2)).controller
-    with tempfile.TemporaryDirectory() as tmp:
-        _, c = export_c(ctl, tmp, 1e-3)
-        main = Path(tmp) / "bench.c"
-        main.write_text(_C_HARNESS)
-        exe = Path(tmp) / "bench"
-        subprocess.run([cc, "-std=c99", "-O2", "-I", tmp, str(main), str(c), "-lm", "-o", str(exe)], check=True,
-                       capture_output=True)
-        med, p99, _ = subprocess.run([str(exe), str(steps)], check=True, capture_output=True, text=True).stdout.split()
-    return {"exported_c_step_us_median_2link": float(med), "exported_c_step_us_p99_2link": float(p99)}
+        return None
+    _, c = export_c(controller, folder, 1e-3)
+    main = Path(folder) / "bench.c"
+    main.write_text(_C_HARNESS)
+    exe = Path(folder) / "bench"
+    subprocess.run([cc, "-std=c99", "-O2", "-I", folder, str(main), str(c), "-lm", "-o", str(exe)], check=True,
+                   capture_output=True)
+    return exe
+
+
+def _run_c_harness(exe, steps: int, period_ns: int = 0) -> list[float]:
+    """``[median, p99, p99.9, p99.99, max, wake-up lateness]`` (µs) of the built harness."""
+    import subprocess
+
+    args = [str(exe), str(steps)] + ([str(period_ns)] if period_ns else [])
+    return [float(v) for v in subprocess.run(args, check=True, capture_output=True, text=True).stdout.split()[:6]]
 
 
 def _ur5_controller():
@@ -267,6 +385,34 @@ def _latency_ur5(steps: int) -> dict:
             "step_us_median_panda": float(np.median(pf)), "step_us_p99_panda": float(np.percentile(pf, 99))}
 
 
+def _tail_latency(steps: int) -> dict:
+    """Tail latency in a paced 1 kHz loop (``steps`` consecutive periods each): the UR5 and the 7-joint Panda
+    (:func:`_latency_ur5`'s controllers) through the Python step (:func:`_paced_python`) and through the same
+    controller exported to C, paced by ``clock_nanosleep`` to absolute deadlines; and the unpaced C step of the
+    UR5's controller, the reference the Python step's median is a ratio to."""
+    import tempfile
+
+    try:
+        arms = {"ur5": (_ur5_controller(), np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])), "panda": _panda_controller()}
+    except Exception as exc:  # the robots extra is optional: say why the figures are missing
+        return {"tail_ur5_step_p99_99_us": None, "tail_ur5_step_p99_99_us_note": f"{type(exc).__name__}: {exc}"}
+    out = {"tail_steps": steps}
+    for name, (ctl, q0) in arms.items():
+        out.update({f"tail_{name}_{k}": v for k, v in _paced_python(ctl, steps, q0).items()})
+        with tempfile.TemporaryDirectory() as tmp:
+            exe = _build_c_harness(ctl, tmp)
+            if exe is None:
+                out[f"tail_{name}_c_step_p99_99_us_note"] = "no C compiler on the PATH"
+                continue
+            if name == "ur5":
+                free = _run_c_harness(exe, 50_000)
+                out["c_step_us_median_ur5"] = free[0]
+            v = _run_c_harness(exe, steps, 1_000_000)
+            out.update({f"tail_{name}_c_step_{k}_us": x for (k, _), x in zip(TAIL, v[:5])})
+            out[f"tail_{name}_c_wake_late_max_us"] = v[5]
+    return out
+
+
 def _real_arms(repeats: int) -> dict:
     """``configs/ur5_circle.toml`` (UR5, MuJoCo plant, 10 s at 1 kHz) on the compiled and the numpy
     path of the sampled loop, with and without the per-sample task-space analysis, and the same
@@ -301,7 +447,7 @@ def _real_arms(repeats: int) -> dict:
         # relative to each signal's scale; ‖C_x‖ (numpy's J̇ by central differences) and cond J (the
         # compiled Jacobi SVD) are pinned more loosely by the tests
         diff = max(float(np.nanmax(np.abs(a.signals[k] - b.signals[k])) / max(1.0, float(np.nanmax(np.abs(b.signals[k])))))
-                   for k in a.signals if k not in ("Cx_norm", "cond_J") and np.any(np.isfinite(a.signals[k])))
+                   for k in a.signals if k not in ("Cx_norm", "Cx_err", "cond_J") and np.any(np.isfinite(a.signals[k])))
         out.update(ur5_circle_mujoco_s=fast, ur5_circle_mujoco_numpy_s=slow, ur5_circle_mujoco_speedup=slow / fast,
                    ur5_circle_mujoco_max_rel_diff=diff)
         # the same circle as a 1,000-waypoint quintic spline: the compiled piecewise-polynomial reference
@@ -318,17 +464,25 @@ def _real_arms(repeats: int) -> dict:
         slow_na, _ = timed(backend="numpy", record_analysis=False)
         out.update(ur5_circle_mujoco_no_analysis_s=fast_na, ur5_circle_mujoco_no_analysis_numpy_s=slow_na,
                    ur5_circle_mujoco_no_analysis_speedup=slow_na / fast_na)
-        own, _ = timed(plant="internal", mode="sampled", backend="numba")
+        # the own plant sampled: whole periods in one kernel (compiled.loop_sampled.sampled_model), against the
+        # Python loop it replaces (ModelPlant: Pinocchio's ABA under RK4 sub-steps, one compiled controller step)
+        timed(plant="internal", mode="sampled", backend="numba")  # load the kernel
+        own, o = timed(plant="internal", mode="sampled", backend="numba")
         own_na, _ = timed(plant="internal", mode="sampled", backend="numba", record_analysis=False)
-        out.update(ur5_own_plant_s=own, ur5_own_plant_no_analysis_s=own_na)
+        own_py, op = timed(plant="internal", mode="sampled", backend="numpy")
+        odiff = max(float(np.nanmax(np.abs(o.signals[k] - op.signals[k])) / max(1.0, float(np.nanmax(np.abs(op.signals[k])))))
+                    for k in o.signals if k not in ("Cx_norm", "Cx_err", "cond_J") and np.any(np.isfinite(op.signals[k])))
+        out.update(ur5_own_plant_s=own, ur5_own_plant_no_analysis_s=own_na, ur5_own_plant_numpy_s=own_py,
+                   ur5_own_plant_speedup=own_py / own, ur5_own_plant_max_rel_diff=odiff)
         # the paper's continuous co-simulation on the own plant: one compiled kernel (compiled spatial chain)
         timed(plant="internal", mode="continuous", backend="numba")  # load the kernel
         cont, c = timed(plant="internal", mode="continuous", backend="numba")
         cont_np, cn = timed(plant="internal", mode="continuous", backend="numpy")
         cdiff = max(float(np.nanmax(np.abs(c.signals[k] - cn.signals[k])) / max(1.0, float(np.nanmax(np.abs(cn.signals[k])))))
-                    for k in c.signals if k not in ("Cx_norm", "cond_J") and np.any(np.isfinite(cn.signals[k])))
+                    for k in c.signals if k not in ("Cx_norm", "Cx_err", "cond_J") and np.any(np.isfinite(cn.signals[k])))
         out.update(ur5_own_plant_continuous_s=cont, ur5_own_plant_continuous_numpy_s=cont_np,
-                   ur5_own_plant_continuous_speedup=cont_np / cont, ur5_own_plant_continuous_max_rel_diff=cdiff)
+                   ur5_own_plant_continuous_speedup=cont_np / cont, ur5_own_plant_continuous_max_rel_diff=cdiff,
+                   ur5_own_plant_sampled_over_continuous=own / cont)
         return out
     except Exception as exc:
         return {"ur5_circle_mujoco_s": None, "ur5_circle_mujoco_s_note": f"{type(exc).__name__}: {exc}"}
@@ -430,7 +584,18 @@ def _table(res: dict) -> str:
                ("exported_c_step_us_p99_2link", "(reported)", lambda v: True),
                ("step_us_median_ur5", "≤ 6 µs (moving q)", lambda v: v <= 6),
                ("step_us_p99_ur5", "≤ 25 µs (moving q)", lambda v: v <= 25),
-               ("step_us_median_panda", "≤ 8 µs (moving q)", lambda v: v <= 8)]
+               ("step_us_median_panda", "≤ 8 µs (moving q)", lambda v: v <= 8),
+               ("ur5_step_over_c", "≤ 3 (UR5 step's median over the same controller's C step, same run)",
+                lambda v: v <= 3)]
+    for arm in ("ur5", "panda"):  # the paced 1 kHz loop (GC frozen and off, τ into the loop's buffer)
+        targets += [(f"tail_{arm}_step_p99_99_us", f"≤ 50 µs ({arm}, Python step, paced 1 kHz)", lambda v: v <= 50),
+                    (f"tail_{arm}_step_max_us", "(reported)", lambda v: True),
+                    (f"tail_{arm}_alloc_peak_bytes", "(reported: transient, tracemalloc)", lambda v: True),
+                    (f"tail_{arm}_alloc_growth_bytes", "0 (2,000 more steps hold no more, tracemalloc)",
+                     lambda v: v == 0),
+                    (f"tail_{arm}_c_step_p99_99_us", f"≤ 10 µs ({arm}, exported C step, paced 1 kHz)",
+                     lambda v: v <= 10),
+                    (f"tail_{arm}_c_step_max_us", "(reported)", lambda v: True)]
     targets += [("ur5_circle_mujoco_s", "≤ 0.4 s (10 s at 1 kHz, analysis recorded)", lambda v: v <= 0.4),
                 ("ur5_circle_mujoco_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
                 ("ur5_circle_mujoco_no_analysis_s", "≤ 0.25 s (analysis off)", lambda v: v <= 0.25),
@@ -441,7 +606,10 @@ def _table(res: dict) -> str:
                 ("ur5_own_plant_continuous_speedup", "≥ 10 (compiled over numpy)", lambda v: v >= 10),
                 ("ur5_own_plant_continuous_max_rel_diff", "≤ 1e-9 (but ‖C_x‖, cond J)", lambda v: v <= 1e-9),
                 ("ur5_own_plant_s", "≤ 2 s", lambda v: v <= 2.0),
-                ("ur5_own_plant_no_analysis_s", "≤ 2 s", lambda v: v <= 2.0)]
+                ("ur5_own_plant_no_analysis_s", "≤ 2 s", lambda v: v <= 2.0),
+                ("ur5_own_plant_sampled_over_continuous", "≤ 1.2 (sampled over continuous, same run)",
+                 lambda v: v <= 1.2),
+                ("ur5_own_plant_max_rel_diff", "≤ 1e-9 (but ‖C_x‖, cond J)", lambda v: v <= 1e-9)]
     sweep_key = next((k for k in res if k.startswith("sweep_") and k.endswith("_s")), None)
     if sweep_key:
         runs = int(sweep_key[len("sweep_"):-len("_s")])
@@ -468,8 +636,8 @@ def _table(res: dict) -> str:
         lines.append(f"ur5_circle in MuJoCo (10 s, 1 kHz): compiled {res['ur5_circle_mujoco_s']:.2f} s, numpy"
                      f" {res['ur5_circle_mujoco_numpy_s']:.2f} s; without the task-space analysis"
                      f" {res['ur5_circle_mujoco_no_analysis_s']:.2f} s and {res['ur5_circle_mujoco_no_analysis_numpy_s']:.2f} s;"
-                     f" own plant (sampled, compiled) {res['ur5_own_plant_s']:.2f} s ({res['ur5_own_plant_no_analysis_s']:.2f} s"
-                     " without the analysis)")
+                     f" own plant (sampled, one kernel) {res['ur5_own_plant_s']:.2f} s ({res['ur5_own_plant_no_analysis_s']:.2f} s"
+                     f" without the analysis), its Python loop {res.get('ur5_own_plant_numpy_s', float('nan')):.2f} s")
     if res.get("ur5_own_plant_continuous_s"):
         lines.append(f"ur5_circle on the own plant, continuous (the paper's co-simulation, analysis recorded): compiled"
                      f" {res['ur5_own_plant_continuous_s']:.3f} s, numpy {res['ur5_own_plant_continuous_numpy_s']:.2f} s;"
@@ -491,11 +659,12 @@ def _table(res: dict) -> str:
 
 
 def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, workers: int | None = None,
-              progress=None) -> dict:
+              tail_steps: int | None = None, progress=None) -> dict:
     """Run every benchmark, write ``bench.json``, ``bench.md`` and ``scaling.png``; return the results.
 
-    ``progress(message)`` is called before each of the six parts (what it measures) and after it
-    (its wall time).
+    ``progress(message)`` is called before each part (what it measures) and after it (its wall time).
+    ``tail_steps``: the periods of each paced 1 kHz loop of the tail-latency part (default 100,000, 100 s each;
+    10⁶ for the p99.99 of a long run).
     """
     from . import compiled
     from .errors import MissingExtraError
@@ -508,6 +677,7 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
     runs, n_workers = sweep_runs or (100 if quick else 1000), workers or os.cpu_count() or 1
     c2, n2 = (3, 1) if quick else (7, 3)
     ra = 1 if quick else 3
+    tail = tail_steps or (5_000 if quick else 100_000)  # periods of 1 ms: 100 s of paced loop per path
     parts = [
         (f"paper Case 2, 10 s RK4: compiled ×{c2}, numpy reference ×{n2}", lambda: _paper_case2(c2, n2)),
         (f"Case 2 with Latin-hypercube centres (1,400 distinct weights): compiled ×{c2}, numpy ×{n2}",
@@ -519,6 +689,8 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
         (f"real-time step along a moving trajectory, UR5 and Panda (compiled spatial chain): {5_000 if quick else 50_000:,} steps per path",
          lambda: _latency_ur5(5_000 if quick else 50_000)),
         (f"ur5_circle in MuJoCo and on the own plant, compiled and numpy, ×{ra}", lambda: _real_arms(ra)),
+        (f"tail latency in a paced 1 kHz loop, UR5 and Panda, Python step and exported C step: {tail:,} periods each",
+         lambda: _tail_latency(tail)),
         (f"sweep of {runs:,} runs of the paper's study on {n_workers} worker(s)", lambda: _sweep(runs, n_workers)),
         (f"step cost against network size and joints, {2_000 if quick else 20_000:,} steps each",
          lambda: _scaling(2_000 if quick else 20_000)),
@@ -529,6 +701,8 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
         t0 = time.perf_counter()
         res.update(run())
         say(f"[{i}/{len(parts)}] done in {time.perf_counter() - t0:.1f} s")
+    if res.get("step_us_median_ur5") and res.get("c_step_us_median_ur5"):
+        res["ur5_step_over_c"] = res["step_us_median_ur5"] / res["c_step_us_median_ur5"]
     res["scaling_plot"] = str(_plot(out, res))
     table = _table(res)
     atomic_write(out / "bench.md", table + "\n")

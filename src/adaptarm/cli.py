@@ -438,8 +438,11 @@ def cmd_bench(args) -> int:
         raise AdaptarmError(f"--sweep-runs: must be >= 1, got {args.sweep_runs}")
     if args.workers is not None and args.workers < 1:
         raise AdaptarmError(f"--workers: must be >= 1, got {args.workers}")
+    if args.tail_steps is not None and args.tail_steps < 1:
+        raise AdaptarmError(f"--tail-steps: must be >= 1, got {args.tail_steps}")
     say = None if args.quiet else (lambda msg: print(f"adaptarm bench: {msg}", file=sys.stderr, flush=True))
-    res = run_bench(out, quick=args.quick, sweep_runs=args.sweep_runs, workers=args.workers, progress=say)
+    res = run_bench(out, quick=args.quick, sweep_runs=args.sweep_runs, workers=args.workers,
+                    tail_steps=args.tail_steps, progress=say)
     m = res["machine"]
     print(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, numba {m['numba']}")
     print(res["table"])
@@ -706,6 +709,9 @@ def _parser_bench(sub) -> None:
     b.add_argument("--quick", action="store_true", help="fewer repeats and a 100-run sweep (a smoke run)")
     b.add_argument("--sweep-runs", type=int, default=None, help="runs in the sweep benchmark (default 1000)")
     b.add_argument("--workers", type=int, default=None, help="worker processes for the sweep (default: one per core)")
+    b.add_argument("--tail-steps", type=int, default=None, metavar="N",
+                   help="periods of each paced 1 kHz tail-latency loop (default 100000: 100 s per path; 1000000 for"
+                   " a long run's p99.99)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=cmd_bench)
 

@@ -116,13 +116,17 @@ def choose_sampled_loop(plant, step_parts, model, reference, ideal_weights=None)
     """Whether the sampled loop runs whole periods in one kernel (:mod:`adaptarm.compiled.loop_sampled`),
     for a run whose controller step is already compiled: ``Choice("numba", "")``, or ``"numpy"`` (the
     periods in Python, each one compiled controller step) with the reason in one line — what
-    ``info["loop_note"]`` records. It needs a plant that steps itself in compiled code (MuJoCo's
-    ``compiled_io``), the controller's step on a compiled spatial chain (``step_parts``), an analysis
+    ``info["loop_note"]`` records. It needs a plant that steps itself in compiled code (``compiled_io``:
+    MuJoCo's ``mj_step``, or the own plant's RK4 on its spatial chain), the controller's step on a compiled spatial chain (``step_parts``), an analysis
     model that is one too with the same task, a reference with a compiled form, and no ideal weights."""
     from .chain_spatial import from_pinocchio
 
     if getattr(plant, "compiled_io", None) is None:
-        return Choice("numpy", f"plant {type(plant).__name__} has no compiled stepping (MuJoCo's mj_step)")
+        return Choice("numpy", f"plant {type(plant).__name__} has no compiled stepping (MuJoCo's mj_step, the own"
+                      " plant's spatial chain)")
+    problem = getattr(plant, "compiled_problem", None)
+    if callable(problem) and problem():
+        return Choice("numpy", problem())
     if step_parts is None:
         return Choice("numpy", "the controller's step runs no compiled spatial chain")
     if ideal_weights is not None:

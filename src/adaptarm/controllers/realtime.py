@@ -11,7 +11,8 @@ sample period :math:`T`, the usual sample-and-hold implementation:
 Two ways to call it:
 
 * ``tau = stepper.step(q, qd, ref)`` — the weights live inside the stepper (``stepper.weights``,
-  ``stepper.reset()``); ``ref`` is ``(x_d, ẋ_d, ẍ_d)``. The stepper keeps its own time, k·dt after k
+  ``stepper.reset()``); ``ref`` is ``(x_d, ẋ_d, ẍ_d)``; ``step(q, qd, ref, out=buf)`` writes τ into
+  ``buf`` instead of a new array (a real-time loop's form: no array allocated per sample). The stepper keeps its own time, k·dt after k
   steps since the last reset (``stepper.time``: what a funnel's ρ(t) reads).
 * ``tau = stepper.advance(q, qd, ref, state, out, t)`` — state in, state out: reads the weights
   ``state``, writes the next ones into ``out`` (which may be ``state`` itself), at time ``t``
@@ -148,8 +149,11 @@ class RealtimeStepper:
         self._clock = 0.0
 
     # ------------------------------------------------------------ stepping
-    def step(self, q, qd, ref, *legacy) -> np.ndarray:
+    def step(self, q, qd, ref, *legacy, out=None) -> np.ndarray:
         """τ for this sample, advancing the stepper's own weights by one period.
+
+        ``out``: a float64 array of n numbers that receives τ and is returned — a loop that passes its own
+        buffer (and float64 inputs) allocates no array per sample; without it τ is a fresh copy.
 
         The 0.1.0 form ``step(q, qd, x_d, ẋ_d, ẍ_d, state, out)`` (state in, next state written into
         ``out``) is still accepted for one minor version, with a ``DeprecationWarning``: it is
@@ -182,14 +186,24 @@ class RealtimeStepper:
             vd = _vec("xd_d", vd, m)
         if not (type(ad) is nd and ad.dtype is f8 and ad.shape == sm):
             ad = _vec("xdd_d", ad, m)
+        if out is not None and not (type(out) is nd and out.dtype is f8 and out.shape == sn):
+            raise ShapeError(f"out: expected a float64 array of {n} numbers (τ), got"
+                             f" {getattr(out, 'dtype', type(out).__name__)} {getattr(out, 'shape', '')}")
         w = self._w
         t = self._clock
         self._clock = t + self.dt
         if self._chain:  # x and J inside the kernel: one call, nothing else (the weights updated in place)
             self._work.sig[self._k.SIG_CLK, 0] = t
             self._kernel(q, qd, xd, vd, ad, w, w, self.dt, *self._args)
-            return self._tau.copy()
-        return self._advance(q, qd, (xd, vd, ad), w, w, t)
+            if out is None:
+                return self._tau.copy()
+            np.copyto(out, self._tau)
+            return out
+        tau = self._advance(q, qd, (xd, vd, ad), w, w, t)
+        if out is None:
+            return tau
+        np.copyto(out, tau)
+        return out
 
     @property
     def time(self) -> float:

@@ -80,6 +80,33 @@ class ModelPlant:
             y = rk4_step(f, 0.0, y, h)
         self._y = y
 
+    # ------------------------------------------------------------ the compiled sampled loop's side
+    def compiled_problem(self) -> str:
+        """Why the compiled sampled loop cannot step this plant ("" when it can): its model is not a
+        spatial chain (a URDF arm through Pinocchio) the kernels know."""
+        from ..compiled.chain_spatial import from_pinocchio
+
+        chain, why = from_pinocchio(self.model)
+        return "" if chain is not None else f"the own plant's model has no compiled spatial chain ({why})"
+
+    def compiled_chain(self):
+        """The model's spatial chain in its current payload epoch (:mod:`adaptarm.compiled.chain_spatial`)."""
+        from ..compiled.chain_spatial import from_pinocchio
+
+        return from_pinocchio(self.model)[0]
+
+    def compiled_io(self, control_dt: float):
+        """What the compiled sampled loop drives this plant with (:class:`~adaptarm.compiled.loop_sampled.ModelIO`):
+        the plant's state array itself (advanced in place by the kernel, as :meth:`advance` would), the RK4
+        sub-steps of one control period (``advance``'s count) and their work."""
+        from ..compiled.chain_spatial import work_arrays
+        from ..compiled.loop_sampled import ModelIO
+
+        n = self.n_joints
+        self._y = np.ascontiguousarray(self._y, dtype=np.float64)
+        steps = max(1, int(round(control_dt / self.physics_dt)))
+        return ModelIO(self._y, steps, work_arrays(n), np.zeros((8, 2 * n)), np.zeros((2, n, n)))
+
 
 def model_physics_dt(dt: float, control_dt: float | None, physics_dt: float | None = None) -> float:
     """The RK4 sub-step of a :class:`ModelPlant`: ``physics_dt`` if given, else the smaller of the

@@ -350,11 +350,12 @@ class ZOH:
 
     def _lean_loop(self, ctx):
         """The compiled sampled loop (:mod:`adaptarm.compiled.loop_sampled`: a whole control period in one
-        kernel, ``mj_step`` included) when the plant offers ``compiled_io`` (MuJoCo), the controller's and
-        the analysis model's kinematics are spatial chains and the reference has a compiled form, and no
-        ideal weights are recorded (V); else ``None`` and the periods run in Python."""
+        kernel, the plant's step included) when the plant offers ``compiled_io`` (MuJoCo's ``mj_step``, or
+        the own plant's RK4 on its spatial chain), the controller's and the analysis model's kinematics are
+        spatial chains and the reference has a compiled form, and no ideal weights are recorded (V); else
+        ``None`` and the periods run in Python."""
         from ..compiled import chain_spatial, kernels, note_compile
-        from ..compiled.loop_sampled import sampled_mujoco
+        from ..compiled.loop_sampled import MujocoIO, sampled_model, sampled_mujoco
         from ..compiled.select import choose_sampled_loop
         from ..taskspace import DEFAULT_MAX_COND
         from .compiled_loop import loop_work
@@ -364,7 +365,6 @@ class ZOH:
         if choice.backend != "numba":
             self.loop_note = choice.reason
             return None
-        io = p.plant.compiled_io
         ref = kernels.Reference(*p.reference.compiled_form())
         n, m = ctx.n, self.stepper.m
         cols = signals.columns(n, m, compiled=True)
@@ -372,28 +372,38 @@ class ZOH:
         nz = p.faults.compiled_noise(n, p.t_final)
         budget = self.lean_budget or max(200, self.steps // 10)  # samples per call: Ctrl-C and progress between calls
         try:
-            mj = io(self.dt)
+            io = p.plant.compiled_io(self.dt)
         except (OSError, RuntimeError) as exc:  # libmujoco's symbols cannot be loaded: the periods run in Python
             self.loop_note = f"libmujoco's symbols cannot be loaded for compiled code ({type(exc).__name__})"
             return None
-        note_compile(sampled_mujoco)
-        return _Lean(io=mj, parts=parts, ref=ref, nz=nz, lw=lw, cols=cols, budget=budget,
+        note_compile(sampled_mujoco if isinstance(io, MujocoIO) else sampled_model)
+        return _Lean(io=io, parts=parts, ref=ref, nz=nz, lw=lw, cols=cols, budget=budget,
                      W2=np.stack([self.w, self.w]), rec=np.zeros((budget // int(p.record_every) + 2, cols["_width"][0])),
                      stats=np.zeros(5), aw=chain_spatial.work_arrays(n), max_cond=float(DEFAULT_MAX_COND))
 
+    def _lean_call(self, k0: int, k1: int, ach, payload: float, state_bound: float, cur):
+        """One call of the compiled sampled loop's kernel for the plant's kind: ``(status, t)``."""
+        from ..compiled.loop_sampled import MujocoIO, sampled_model, sampled_mujoco
+
+        p, L = self.p, self.lean
+        ctl, cw, kin, kw = L.parts
+        head = (k0, k1, self.dt, int(p.record_every), bool(p.record_analysis))
+        tail = (self.tau_max, state_bound, L.max_cond, payload, L.nz, L.ref, ctl, cw, kin, kw, ach, L.aw, L.lw, L.W2,
+                L.rec, L.stats, cur, L.budget)
+        if isinstance(L.io, MujocoIO):
+            return sampled_mujoco(*head, L.io, *tail)
+        io = L.io  # the own plant: its RK4 on this payload epoch's chain
+        return sampled_model(*head, io.y, io.n_sub, p.plant.compiled_chain(), io.chw, io.pk, io.pkm, *tail)
+
     def _segment_lean(self, ctx, k0: int, k1: int) -> None:
         from ..compiled import chain_spatial, spec
-        from ..compiled.loop_sampled import sampled_mujoco
 
         p, L = self.p, self.lean
         ach, _ = chain_spatial.from_pinocchio(self.model)  # this epoch's inertias (events change the model)
         payload = _payload_of(p.plant, self.model)
         cur = np.array([k0, L.parity, 0, 0], dtype=np.int64)
-        ctl, cw, kin, kw = L.parts
         while True:
-            status, t = sampled_mujoco(k0, k1, self.dt, int(p.record_every), bool(p.record_analysis), L.io,
-                                       self.tau_max, ctx.state_bound, L.max_cond, payload, L.nz, L.ref, ctl, cw, kin,
-                                       kw, ach, L.aw, L.lw, L.W2, L.rec, L.stats, cur, L.budget)
+            status, t = self._lean_call(k0, k1, ach, payload, ctx.state_bound, cur)
             ctx.recorder.extend(L.rec[: cur[spec.SC_ROWS]], L.cols)
             cur[spec.SC_ROWS] = 0
             if status != Status.PAUSED:
@@ -404,7 +414,8 @@ class ZOH:
         self.w[:] = L.W2[L.parity]
         if status != Status.SUCCESS:
             status = Status(int(status))
-            raise Stop(status, status_message(status, float(t), state_bound=ctx.state_bound))
+            raise Stop(status, status_message(status, float(t), state_bound=ctx.state_bound,
+                                              detail=f"LinAlgError: mass matrix not positive definite at t={float(t):.6g} s"))
 
     def record_start(self, ctx) -> None:
         pass  # the first sample is the first period's

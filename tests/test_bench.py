@@ -50,3 +50,34 @@ def test_the_paced_loop_measures_what_it_says():
             assert all(0 < a <= b for a, b in zip(v, v[1:])), (arm, kind, v)
         assert r[f"tail_{arm}_alloc_growth_bytes"] == 0
         assert 0 <= r[f"tail_{arm}_overruns"] <= 200
+
+
+def test_the_mj_step_reference_steps_mujoco_as_the_plant_does():
+    """The MuJoCo rows' reference (``mj_steps``: mj_step alone from one compiled loop) is the same physics as the
+    plant's own ``advance``: 50 steps from the UR5 circle's start with no torque end in the same state, bit for bit."""
+    pytest.importorskip("mujoco")
+    pytest.importorskip("pinocchio")
+    from pathlib import Path
+
+    import numpy as np
+
+    from adaptarm import compiled
+    from adaptarm.experiments import build_scenario, load_config
+
+    if not compiled.available():
+        pytest.skip("numba not installed")
+    from adaptarm.compiled.loop_sampled import mj_steps
+    from adaptarm.sim.kinds import plant_kind
+
+    cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "ur5_circle.toml")
+    scn = build_scenario(cfg)
+    a = plant_kind("mujoco").build(cfg.solver, scn.plant, None)
+    b = plant_kind("mujoco").build(cfg.solver, scn.plant, None)
+    for p in (a, b):
+        p.reset(scn.q0, scn.qd0)
+    mj_steps(a.compiled_io(1e-3).addr, 50)
+    for _ in range(50):
+        b.advance(np.zeros(6), 1e-3)
+    for x, y in zip(a.state(), b.state()):
+        np.testing.assert_array_equal(x, y)
+    assert np.abs(a.state()[1]).max() > 1e-3  # the arm fell: the steps ran

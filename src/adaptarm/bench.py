@@ -413,6 +413,57 @@ def _tail_latency(steps: int) -> dict:
     return out
 
 
+def _mj_step_alone(base: dict, repeats: int) -> float:
+    """The reference of the MuJoCo rows: 10,000 ``mj_step`` calls (10 s at 1 ms) on the UR5 circle's own MuJoCo
+    model from its start, from one compiled loop that does nothing else (``compiled.loop_sampled.mj_steps``);
+    the best of ``repeats``."""
+    from .compiled.loop_sampled import mj_steps
+    from .experiments import build_scenario, parse_config
+    from .sim.kinds import plant_kind
+
+    cfg = parse_config(base)
+    scn = build_scenario(cfg)
+    plant = plant_kind("mujoco").build(cfg.solver, scn.plant, None)
+    steps = plant.check_period(float(cfg.solver.t_final))
+    io = plant.compiled_io(float(cfg.solver.control_dt))
+    best = None
+    for _ in range(repeats + 1):  # the first call compiles or loads the loop
+        plant.reset(scn.q0, scn.qd0)
+        t0 = time.perf_counter()
+        mj_steps(io.addr, steps)
+        wall = time.perf_counter() - t0
+        best = wall if best is None else min(best, wall)
+    return best
+
+
+def _plain_c_case2(repeats: int) -> dict:
+    """The reference of the paper's rows: examples/c/ge1997_case2.c — the exported law, the 2-link plant and RK4
+    entirely in C — built with ``cc -O2`` and run ``repeats`` times (each a whole 10 s study, process start
+    included, ~1 ms); the median wall time."""
+    import shutil
+    import subprocess
+    import tempfile
+
+    from .controllers.export_c import export_c
+    from .experiments import build_scenario, ge1997_config
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    src = Path(__file__).resolve().parents[2] / "examples" / "c" / "ge1997_case2.c"
+    if cc is None or not src.is_file():
+        return {"plain_c_case2_s": None, "plain_c_case2_s_note": "no C compiler, or no examples/c in this install"}
+    with tempfile.TemporaryDirectory() as tmp:
+        _, c = export_c(build_scenario(ge1997_config(2)).controller, tmp, 1e-3)
+        exe = Path(tmp) / "case2"
+        subprocess.run([cc, "-std=c99", "-O2", "-I", tmp, str(src), str(c), "-lm", "-o", str(exe)], check=True,
+                       capture_output=True)
+        walls = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            subprocess.run([str(exe)], check=True, capture_output=True)
+            walls.append(time.perf_counter() - t0)
+    return {"plain_c_case2_s": statistics.median(walls)}
+
+
 def _real_arms(repeats: int) -> dict:
     """``configs/ur5_circle.toml`` (UR5, MuJoCo plant, 10 s at 1 kHz) on the compiled and the numpy
     path of the sampled loop, with and without the per-sample task-space analysis, and the same
@@ -464,6 +515,9 @@ def _real_arms(repeats: int) -> dict:
         slow_na, _ = timed(backend="numpy", record_analysis=False)
         out.update(ur5_circle_mujoco_no_analysis_s=fast_na, ur5_circle_mujoco_no_analysis_numpy_s=slow_na,
                    ur5_circle_mujoco_no_analysis_speedup=slow_na / fast_na)
+        mj = _mj_step_alone(base, repeats)
+        out.update(mj_step_alone_10s=mj, ur5_circle_mujoco_no_analysis_over_mj_step=fast_na / mj,
+                   ur5_circle_mujoco_over_mj_step=fast / mj)
         # the own plant sampled: whole periods in one kernel (compiled.loop_sampled.sampled_model), against the
         # Python loop it replaces (ModelPlant: Pinocchio's ABA under RK4 sub-steps, one compiled controller step)
         timed(plant="internal", mode="sampled", backend="numba")  # load the kernel
@@ -575,6 +629,7 @@ def _plot(out: Path, sc: dict) -> Path:
 
 def _table(res: dict) -> str:
     targets = [("paper_case2_s", "≤ 0.10 s", lambda v: v <= 0.10), ("paper_case2_speedup", "≥ 250", lambda v: v >= 250),
+               ("paper_case2_over_plain_c", "< 1 (over examples/c/ge1997_case2.c, same run)", lambda v: v < 1),
                ("paper_case2_max_abs_diff", "≤ 1e-9", lambda v: v <= 1e-9),
                ("lhs_case2_s", "≤ 0.089 s (2.5 × faster than 0.222 s, version 0.1.0 here)", lambda v: v <= 0.089),
                ("lhs_case2_speedup", "(over numpy, same run)", lambda v: True),
@@ -602,6 +657,9 @@ def _table(res: dict) -> str:
                 ("ur5_spline1000_over_circle", "≤ 1.2 (a 1,000-knot spline against the circle)", lambda v: v <= 1.2),
                 ("ur5_circle_mujoco_no_analysis_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
                 ("ur5_circle_mujoco_max_rel_diff", "≤ 1e-9 (but ‖C_x‖, cond J)", lambda v: v <= 1e-9),
+                ("ur5_circle_mujoco_no_analysis_over_mj_step", "≤ 1.6 (over mj_step alone, same run)",
+                 lambda v: v <= 1.6),
+                ("ur5_circle_mujoco_over_mj_step", "(reported: analysis recorded, over mj_step alone)", lambda v: True),
                 ("ur5_own_plant_continuous_s", "≤ 0.2 s (continuous, analysis recorded)", lambda v: v <= 0.2),
                 ("ur5_own_plant_continuous_speedup", "≥ 10 (compiled over numpy)", lambda v: v >= 10),
                 ("ur5_own_plant_continuous_max_rel_diff", "≤ 1e-9 (but ‖C_x‖, cond J)", lambda v: v <= 1e-9),
@@ -679,7 +737,8 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
     ra = 1 if quick else 3
     tail = tail_steps or (5_000 if quick else 100_000)  # periods of 1 ms: 100 s of paced loop per path
     parts = [
-        (f"paper Case 2, 10 s RK4: compiled ×{c2}, numpy reference ×{n2}", lambda: _paper_case2(c2, n2)),
+        (f"paper Case 2, 10 s RK4: compiled ×{c2}, numpy reference ×{n2}; the same study in plain C ×{c2}",
+         lambda: {**_paper_case2(c2, n2), **_plain_c_case2(c2)}),
         (f"Case 2 with Latin-hypercube centres (1,400 distinct weights): compiled ×{c2}, numpy ×{n2}",
          lambda: _lhs_case2(c2, n2)),
         (f"real-time step, 2-link: {20_000 if quick else 200_000:,} steps per path",
@@ -701,6 +760,8 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
         t0 = time.perf_counter()
         res.update(run())
         say(f"[{i}/{len(parts)}] done in {time.perf_counter() - t0:.1f} s")
+    if res.get("paper_case2_s") and res.get("plain_c_case2_s"):
+        res["paper_case2_over_plain_c"] = res["paper_case2_s"] / res["plain_c_case2_s"]
     if res.get("step_us_median_ur5") and res.get("c_step_us_median_ur5"):
         res["ur5_step_over_c"] = res["step_us_median_ur5"] / res["c_step_us_median_ur5"]
     res["scaling_plot"] = str(_plot(out, res))

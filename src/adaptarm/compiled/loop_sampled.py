@@ -64,7 +64,7 @@ from .spec import (
     W_X,
 )
 
-__all__ = ["MujocoIO", "ModelIO", "sampled_mujoco", "sampled_model", "MJ_STEP"]
+__all__ = ["MujocoIO", "ModelIO", "sampled_mujoco", "sampled_model", "mj_steps", "MJ_STEP"]
 
 MujocoIO = namedtuple("MujocoIO", ["addr", "qpos", "qvel", "qfrc", "ctrl", "afrc", "idx", "act", "n_sub"])
 
@@ -269,3 +269,11 @@ def sampled_model(k0, k1, dt, record_every, analysis, y, n_sub, pch, pchw, pk, p
         cur[SC_PARITY] = 1 - p
     cur[SC_SAMPLE] = k1
     return 0, k1 * dt
+
+
+@kernel()
+def mj_steps(addr, steps):
+    """``steps`` calls of ``mj_step`` on the model and data at ``addr`` ([mjModel*, mjData*]) and nothing
+    else: MuJoCo's own cost, the reference ``adaptarm bench`` divides the compiled MuJoCo loop's time by."""
+    for _ in range(steps):
+        MJ_STEP(addr[0], addr[1])

@@ -28,6 +28,18 @@ def planar3_pose_run():
     return run_scenario(build_scenario(parse_config(d)))
 
 
+def python_and_compiled(d):
+    """A scenario mapping run on the numpy backend (the Python sampled loop) and on numba (the compiled one):
+    ``(python, compiled)``, each checked to have taken its loop."""
+    runs = {}
+    for backend in ("numpy", "numba"):
+        d["solver"]["backend"] = backend
+        runs[backend] = run_scenario(build_scenario(parse_config(d)))
+    a, b = runs["numpy"], runs["numba"]
+    assert a.info["loop"] == "python" and b.info["loop"] == "compiled", b.info.get("loop_note")
+    return a, b
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

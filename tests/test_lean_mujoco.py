@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import assert_same_signals
+from conftest import assert_same_signals, python_and_compiled
 
 from adaptarm import compiled
 from adaptarm.experiments import build_scenario, parse_config, run_scenario
@@ -34,16 +34,6 @@ def assert_same(a, b):
     assert_same_signals(a, b)
 
 
-def both(d):
-    runs = {}
-    for backend in ("numpy", "numba"):
-        d["solver"]["backend"] = backend
-        runs[backend] = run_scenario(build_scenario(parse_config(d)))
-    a, b = runs["numpy"], runs["numba"]
-    assert a.info["loop"] == "python" and b.info["loop"] == "compiled"
-    return a, b
-
-
 @pytest.mark.parametrize("case", ["event-noise-decimated", "limits-no-analysis", "funnel-rearmed"])
 def test_compiled_mujoco_loop_equals_the_python_loop(case):
     if case == "event-noise-decimated":
@@ -56,7 +46,7 @@ def test_compiled_mujoco_loop_equals_the_python_loop(case):
     else:
         d = ur5(record_analysis=False)
         d["faults"] = {"tau_max": [150.0, 36.0, 20.0, 28.0, 28.0, 28.0]}
-    a, b = both(d)
+    a, b = python_and_compiled(d)
     assert a.ok and b.ok
     assert_same(a, b)
     assert a.info["saturated_samples"] == b.info["saturated_samples"]
@@ -74,7 +64,7 @@ def test_compiled_mujoco_loop_equals_the_python_loop(case):
 def test_a_stopped_run_stops_at_the_same_sample_with_the_same_message():
     d = ur5()
     d["solver"]["state_bound"] = 2.0  # |q| starts at 1.97 rad and passes 2 as the arm moves
-    a, b = both(d)
+    a, b = python_and_compiled(d)
     assert a.status == b.status == "diverged" and a.message == b.message
     assert_same(a, b)
 

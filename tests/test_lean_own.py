@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import assert_same_signals
+from conftest import assert_same_signals, python_and_compiled
 
 from adaptarm import compiled
 from adaptarm.experiments import build_scenario, parse_config, run_scenario
@@ -29,16 +29,6 @@ def ur5(**solver):
     return d
 
 
-def both(d):
-    runs = {}
-    for backend in ("numpy", "numba"):
-        d["solver"]["backend"] = backend
-        runs[backend] = run_scenario(build_scenario(parse_config(d)))
-    a, b = runs["numpy"], runs["numba"]
-    assert a.info["loop"] == "python" and b.info["loop"] == "compiled", b.info.get("loop_note")
-    return a, b
-
-
 @pytest.mark.parametrize("case", ["event-noise-decimated", "limits-no-analysis-substeps"])
 def test_the_own_plant_in_one_kernel_equals_the_python_loop(case):
     """Every signal within conftest's tolerances (1e-9 of each signal's scale; measured over 2 s: q 1e-13 rad,
@@ -50,7 +40,7 @@ def test_the_own_plant_in_one_kernel_equals_the_python_loop(case):
     else:  # four RK4 sub-steps per period, torque limits that bite, the analysis at the end only
         d = ur5(record_analysis=False, physics_dt=2.5e-4)
         d["faults"] = {"tau_max": [150.0, 36.0, 20.0, 28.0, 28.0, 28.0]}
-    a, b = both(d)
+    a, b = python_and_compiled(d)
     assert a.ok and b.ok
     assert_same_signals(a, b)
     assert a.info["saturated_samples"] == b.info["saturated_samples"]
@@ -66,7 +56,7 @@ def test_a_stopped_run_and_a_paused_one():
     """A run past its state bound stops at the same sample with the same message; pausing the kernel every 7
     samples (Ctrl-C and progress between calls) changes no signal at all."""
     d = ur5(state_bound=2.0)  # |q| starts at 1.97 rad and passes 2 as the arm moves
-    a, b = both(d)
+    a, b = python_and_compiled(d)
     assert a.status == b.status == "diverged" and a.message == b.message
     assert_same_signals(a, b)
     d = ur5(t_final=0.3, backend="numba")

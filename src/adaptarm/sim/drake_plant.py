@@ -227,23 +227,11 @@ class DrakePlant:
 def build_drake_plant(solver, model, robot_path=None) -> DrakePlant:
     """The Drake plant of a URDF arm (robot.model = "urdf", or a planar arm written as URDF): the robot
     model's own URDF text with the payload link at its task frame."""
-    from ..robots import PlanarArm
-    from ..robots.urdf import planar_urdf
-    from .mujoco_plant import frame_body, urdf_joints
+    from .mujoco_plant import urdf_source
 
-    kw = dict(physics_dt=solver.physics_dt if solver.physics_dt is not None else 1e-3,
-              time=solver.drake_time or "discrete", payload=model.payload,
-              payload_inertia=getattr(model, "payload_inertia", 0.0), accuracy=float(solver.rtol))
-    if isinstance(model, PlanarArm):
-        return DrakePlant(planar_urdf(model), joints=[f"joint{i + 1}" for i in range(model.n_joints)],
-                          frame_link=f"link{model.n_joints}", offset=(model.lengths[-1], 0.0, 0.0),
-                          gravity=(0.0, -model.g, 0.0), **kw)
-    if hasattr(model, "model_urdf") and hasattr(model, "fid"):  # a URDF arm through Pinocchio
-        link, offset = frame_body(model)
-        return DrakePlant(model.model_urdf, joints=urdf_joints(model), frame_link=link, offset=offset,
-                          gravity=tuple(model.gravity_vector), **kw)
-    raise ConfigError("solver.plant", f"the Drake plant takes a URDF arm (robot.model = \"urdf\" or \"planar\"),"
-                      f" not {type(model).__name__}")
+    return DrakePlant(**urdf_source(model, "Drake"), physics_dt=solver.physics_dt if solver.physics_dt is not None
+                      else 1e-3, time=solver.drake_time or "discrete", payload=model.payload,
+                      payload_inertia=getattr(model, "payload_inertia", 0.0), accuracy=float(solver.rtol))
 
 
 register_plant_kind(PlantKind(

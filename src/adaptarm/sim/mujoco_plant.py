@@ -444,6 +444,27 @@ class MujocoPlant:
 # ------------------------------------------------------------------ the plant kind: its builder
 
 
+def urdf_source(model, engine: str) -> dict:
+    """What a physics engine that builds its own model from the arm's URDF (PyBullet, Drake) needs of a robot
+    model: ``urdf`` (the robot model's own text: a planar arm written as URDF, or a Pinocchio arm's meshes-free,
+    locked URDF), its moving ``joints`` in the robot's order, the ``frame_link`` carrying the task frame with the
+    frame's ``offset`` in it, and ``gravity``. Any other robot model is a one-line :class:`ConfigError` naming
+    ``engine``."""
+    from ..robots import PlanarArm
+    from ..robots.urdf import planar_urdf
+
+    if isinstance(model, PlanarArm):
+        return {"urdf": planar_urdf(model), "joints": [f"joint{i + 1}" for i in range(model.n_joints)],
+                "frame_link": f"link{model.n_joints}", "offset": (model.lengths[-1], 0.0, 0.0),
+                "gravity": (0.0, -model.g, 0.0)}
+    if hasattr(model, "model_urdf") and hasattr(model, "fid"):  # a URDF arm through Pinocchio
+        link, offset = frame_body(model)
+        return {"urdf": model.model_urdf, "joints": urdf_joints(model), "frame_link": link, "offset": offset,
+                "gravity": tuple(model.gravity_vector)}
+    raise ConfigError("solver.plant", f"the {engine} plant takes a URDF arm (robot.model = \"urdf\" or \"planar\"),"
+                      f" not {type(model).__name__}")
+
+
 def urdf_joints(model) -> list[str]:
     """A URDF robot's moving joints in its own (Pinocchio) order."""
     return [model.model.names[j] for j in range(1, model.model.njoints)]

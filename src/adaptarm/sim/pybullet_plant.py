@@ -259,23 +259,11 @@ class PyBulletPlant:
 def build_pybullet_plant(solver, model, robot_path=None) -> PyBulletPlant:
     """The PyBullet plant of a URDF arm (robot.model = "urdf", or a planar arm written as URDF): the robot
     model's own URDF text with the payload link at its task frame."""
-    from ..robots import PlanarArm
-    from ..robots.urdf import planar_urdf
-    from .mujoco_plant import frame_body, urdf_joints
+    from .mujoco_plant import urdf_source
 
-    dt = solver.physics_dt if solver.physics_dt is not None else 1e-3
-    kw = dict(physics_dt=dt, substeps=solver.substeps if solver.substeps is not None else 1,
-              payload=model.payload, payload_inertia=getattr(model, "payload_inertia", 0.0))
-    if isinstance(model, PlanarArm):
-        return PyBulletPlant(planar_urdf(model), joints=[f"joint{i + 1}" for i in range(model.n_joints)],
-                             frame_link=f"link{model.n_joints}", offset=(model.lengths[-1], 0.0, 0.0),
-                             gravity=(0.0, -model.g, 0.0), **kw)
-    if hasattr(model, "model_urdf") and hasattr(model, "fid"):  # a URDF arm through Pinocchio
-        link, offset = frame_body(model)
-        return PyBulletPlant(model.model_urdf, joints=urdf_joints(model), frame_link=link, offset=offset,
-                             gravity=tuple(model.gravity_vector), **kw)
-    raise ConfigError("solver.plant", f"the PyBullet plant takes a URDF arm (robot.model = \"urdf\" or \"planar\"),"
-                      f" not {type(model).__name__}")
+    return PyBulletPlant(**urdf_source(model, "PyBullet"), physics_dt=solver.physics_dt if solver.physics_dt is not None
+                         else 1e-3, substeps=solver.substeps if solver.substeps is not None else 1,
+                         payload=model.payload, payload_inertia=getattr(model, "payload_inertia", 0.0))
 
 
 register_plant_kind(PlantKind(

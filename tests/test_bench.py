@@ -81,3 +81,13 @@ def test_the_mj_step_reference_steps_mujoco_as_the_plant_does():
     for x, y in zip(a.state(), b.state()):
         np.testing.assert_array_equal(x, y)
     assert np.abs(a.state()[1]).max() > 1e-3  # the arm fell: the steps ran
+
+
+def test_the_sweep_efficiency_row():
+    """``sweep_over_ideal`` (the sweep's wall over its own runs done one by one ÷ workers) is held to 1.15; a sweep
+    key is only ``sweep_<runs>_s`` (``sweep_serial_s`` is not one)."""
+    rows = _table(_res(sweep_100_s=1.4, sweep_serial_s=2.5, sweep_over_ideal=1.12)).splitlines()
+    assert next(r for r in rows if "sweep_over_ideal" in r).endswith("| yes |")
+    assert not any("sweep_serial_s" in r for r in rows)
+    rows = _table(_res(sweep_100_s=1.4, sweep_over_ideal=1.3)).splitlines()
+    assert next(r for r in rows if "sweep_over_ideal" in r).endswith("| no |")

@@ -29,8 +29,8 @@ COMPILED = ROOT / "src" / "adaptarm" / "compiled"
 #: the modules that hold kernels (kernels.py only re-exports them)
 KERNEL_FILES = [COMPILED / f"{m}.py" for m in ("chain_planar", "chain_spatial", "law", "linalg", "loop", "loop_sampled")]
 TESTS = ["tests/test_compiled.py", "tests/test_reference_run.py", "tests/test_study.py", "tests/test_realtime.py",
-         "tests/test_redundant.py", "tests/test_arena.py", "tests/test_lean_mujoco.py", "tests/test_chain_spatial.py",
-         "tests/test_references.py"]
+         "tests/test_redundant.py", "tests/test_arena.py", "tests/test_lean_mujoco.py", "tests/test_lean_own.py",
+         "tests/test_chain_spatial.py", "tests/test_references.py"]
 
 # (name, text in the kernel modules, replacement): each text must occur exactly once among them all
 MUTANTS = [
@@ -57,7 +57,12 @@ MUTANTS = [
      "c1 = 1.0 + leak * g if adapt else 1.0"),
     ("compiled MuJoCo loop: applied torque without the actuator's gear", "tau[i] = mj.afrc[idx[2, i]] * act[3, i]",
      "tau[i] = mj.afrc[idx[2, i]]"),
-    ("compiled MuJoCo loop: the weights never advance", "cur[SC_PARITY] = 1 - p", "cur[SC_PARITY] = p"),
+    ("compiled MuJoCo loop: the weights never advance", "cur[SC_PARITY] = 1 - p  # the period done",
+     "cur[SC_PARITY] = p  # the period done"),
+    ("own plant's compiled loop: the weights never advance", "cur[SC_PARITY] = 1 - p  # the own plant's",
+     "cur[SC_PARITY] = p  # the own plant's"),
+    ("own plant's RK4: the third stage weighted 1, not 2", "k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]",
+     "k1[i] + 2.0 * k2[i] + k3[i] + k4[i]"),
     ("Coriolis matrix: M + Mᵀ for M − Mᵀ", "C[a, b] = 0.5 * (Dd[a, b] + M[a, b] - M[b, a])",
      "C[a, b] = 0.5 * (Dd[a, b] + M[a, b] + M[b, a])"),
     ("fused real-time update: every call taken as in place", "inplace = w_in.ctypes.data == w_out.ctypes.data",

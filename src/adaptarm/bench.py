@@ -544,7 +544,7 @@ def _real_arms(repeats: int) -> dict:
 
 def _sweep(runs: int, workers: int) -> dict:
     from .experiments.ge1997 import ge1997_config
-    from .experiments.sweep import SweepConfig, run_sweep
+    from .experiments.sweep import SweepConfig, run_point, run_sweep, sweep_points
 
     cfg = SweepConfig.model_validate({
         "name": f"bench_{runs}", "base": "(in memory)", "sampling": {"method": "lhs", "samples": runs, "seed": 1},
@@ -557,7 +557,15 @@ def _sweep(runs: int, workers: int) -> dict:
         t0 = time.perf_counter()
         summary = run_sweep(cfg, base, d, workers=workers, progress=False)
         wall = time.perf_counter() - t0
-    return {f"sweep_{runs}_s": wall, "sweep_workers": workers, "sweep_statuses": summary["statuses"]}
+    # the same points one after another in this process, each a whole sweep point (build, run, metrics, its
+    # record written): what the sweep would take with no worker start-up, scheduling or collation
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        for point in sweep_points(cfg):
+            run_point(base, point, d)
+        serial = time.perf_counter() - t0
+    return {f"sweep_{runs}_s": wall, "sweep_workers": workers, "sweep_statuses": summary["statuses"],
+            "sweep_serial_s": serial, "sweep_over_ideal": wall / (serial / workers)}
 
 
 def _scaling(steps: int) -> dict:
@@ -668,7 +676,7 @@ def _table(res: dict) -> str:
                 ("ur5_own_plant_sampled_over_continuous", "≤ 1.2 (sampled over continuous, same run)",
                  lambda v: v <= 1.2),
                 ("ur5_own_plant_max_rel_diff", "≤ 1e-9 (but ‖C_x‖, cond J)", lambda v: v <= 1e-9)]
-    sweep_key = next((k for k in res if k.startswith("sweep_") and k.endswith("_s")), None)
+    sweep_key = next((k for k in res if k.startswith("sweep_") and k.endswith("_s") and k[6:-2].isdigit()), None)
     if sweep_key:
         runs = int(sweep_key[len("sweep_"):-len("_s")])
         if runs == 1000:
@@ -677,6 +685,8 @@ def _table(res: dict) -> str:
             limit = 15.0 * runs / 1000
             targets.append((sweep_key, f"≤ {limit:.3g} s ({runs:,} runs: the 1,000-run target of 15 s × {runs / 1000:g})",
                             lambda v, limit=limit: v <= limit))
+    targets.append(("sweep_over_ideal", "≤ 1.15 (sweep wall over the same runs one by one ÷ workers, same run)",
+                    lambda v: v <= 1.15))
     lines = ["| figure | measured | target | met |", "|---|---|---|---|"]
     for key, target, ok in targets:
         v = res.get(key)

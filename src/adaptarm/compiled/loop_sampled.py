@@ -181,7 +181,7 @@ def sampled_mujoco(k0, k1, dt, record_every, analysis, mj, tau_max, state_bound,
             cur[SC_SATURATED] += 1
         sample_record(k, k0, dt, record_every, analysis, max_cond, payload, q, qd, tau, W2[p], ach, aw, ctl, cw, lw,
                       rec, stats, cur)
-        cur[SC_PARITY] = 1 - p
+        cur[SC_PARITY] = 1 - p  # the period done: the weights' rows swap
     cur[SC_SAMPLE] = k1
     return 0, k1 * dt
 
@@ -266,7 +266,7 @@ def sampled_model(k0, k1, dt, record_every, analysis, y, n_sub, pch, pchw, pk, p
             cur[SC_SATURATED] += 1
         sample_record(k, k0, dt, record_every, analysis, max_cond, payload, q, qd, tau, W2[p], ach, aw, ctl, cw, lw,
                       rec, stats, cur)
-        cur[SC_PARITY] = 1 - p
+        cur[SC_PARITY] = 1 - p  # the own plant's period done
     cur[SC_SAMPLE] = k1
     return 0, k1 * dt
 

@@ -36,7 +36,7 @@ from .._io import read_user_file
 from ..errors import ConfigError
 from ..limits import MAX_CONFIG_BYTES, MAX_NAME_CHARS, MAX_TOML_DEPTH
 from ..rbf import LAYOUTS
-from ..sim.kinds import plant_kind
+from ..sim.kinds import foreign_field, plant_kind
 
 __all__ = ["ScenarioConfig", "load_config", "parse_config", "replace_fields", "format_validation_error", "SafeName",
            "PathText", "FilePath", "resolve_paths"]
@@ -858,14 +858,9 @@ class ScenarioConfig(StrictModel):
         if self.robot.model == "mjcf" and self.robot.path is None and sv.plant != "gym":
             raise FieldRule("robot.path", "an MJCF robot needs its file (unset only with solver.plant = \"gym\":"
                             " the environment's model)")
-        if sv.plant != "pybullet" and sv.substeps is not None:
-            raise FieldRule("solver.substeps", "applies to the PyBullet plant only (solver.plant = \"pybullet\")")
-        if sv.plant != "drake" and sv.drake_time is not None:
-            raise FieldRule("solver.drake_time", "applies to the Drake plant only (solver.plant = \"drake\")")
-        if sv.plant != "mujoco":
-            for key in ("mjcf", "joints", "armature", "damping"):
-                if getattr(sv, key) is not None:
-                    raise FieldRule(f"solver.{key}", "applies to the MuJoCo plant only (solver.plant = \"mujoco\")")
+        foreign = foreign_field(sv)  # a field another plant kind declares as its own
+        if foreign is not None:
+            raise FieldRule(*foreign)
         return self
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import AdaptarmError, ConfigError, MissingExtraError
 from ..results import tracking_metrics, window_key
-from ..sim.kinds import plant_kind
+from ..sim.kinds import plant_kind, plant_kinds
 from .config import replace_fields
 from .scenario import build_scenario, run_scenario
 
@@ -45,15 +45,11 @@ PLANT_ROWS = {
 }
 
 
-#: the fields that belong to one plant kind (another plant refuses them)
-_OWN_FIELDS = {"mujoco": ("solver.mjcf", "solver.joints", "solver.armature", "solver.damping"),
-               "pybullet": ("solver.substeps",), "drake": ("solver.drake_time",)}
-
-
 def _fields_for(fields: dict) -> dict:
-    """A row's config fields: the others' own fields cleared and the mode left to the kind's default."""
+    """A row's config fields: the other kinds' own fields cleared (each plant refuses another's) and the mode
+    left to the kind's default."""
     plant = fields["solver.plant"]
-    cleared = {f: None for kind, own in _OWN_FIELDS.items() if kind != plant for f in own}
+    cleared = {f"solver.{f}": None for tag in plant_kinds() if tag != plant for f in plant_kind(tag).own_fields}
     return {"solver.mode": None, **cleared, **fields}  # a row's own mode (the own plant's) after the default
 
 

@@ -236,4 +236,5 @@ def build_drake_plant(solver, model, robot_path=None) -> DrakePlant:
 
 register_plant_kind(PlantKind(
     "drake", "Drake's MultibodyPlant from the arm's URDF (discrete or continuous time), torque on its generalized"
-    " force port", sampled_only=True, compares_model=True, build=build_drake_plant, extra="drake"))
+    " force port", sampled_only=True, compares_model=True, build=build_drake_plant, extra="drake",
+    name="Drake", own_fields=("drake_time",)))

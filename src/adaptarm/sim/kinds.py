@@ -3,7 +3,9 @@
 A plant kind is the value of ``solver.plant``. Its :class:`PlantKind` says how it runs (sampled only,
 at its own rate), what the pre-run checks read from it (the joint armature that shapes its inertia,
 a task frame to compare with the robot model, the torque limits of its actuators), which extra it
-needs, and its builder ``build(solver, model, robot_path) -> plant`` (None: the robot model itself).
+needs, its builder ``build(solver, model, robot_path) -> plant`` (None: the robot model itself), and the
+``solver`` fields only it reads (``own_fields``: the config refuses them with any other plant, through
+:func:`foreign_field`).
 :func:`run_mode`, :func:`control_period` and :func:`check_step` are the one decision of the mode
 and the period, read by the scenario, the tuner and the margins alike.
 
@@ -19,7 +21,7 @@ from dataclasses import dataclass
 from ..errors import ConfigError
 
 __all__ = ["PlantKind", "register_plant_kind", "plant_kind", "plant_kinds", "run_mode", "control_period", "compare_model",
-           "check_step", "close_plant", "whole_steps"]
+           "check_step", "close_plant", "whole_steps", "foreign_field"]
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,10 @@ class PlantKind:
     build: Callable | None = None
     #: the pip extra the kind needs
     extra: str | None = None
+    #: its name in messages ("the MuJoCo plant")
+    name: str = ""
+    #: the ``solver`` fields that only this kind reads: set with another plant, each is a one-line error
+    own_fields: tuple[str, ...] = ()
 
 
 _KINDS: dict[str, PlantKind] = {}
@@ -71,6 +77,19 @@ def plant_kind(tag: str) -> PlantKind:
     if kind is None:
         raise ConfigError("solver.plant", f"unknown plant {tag!r}; known: {', '.join(_KINDS)}")
     return kind
+
+
+def foreign_field(solver) -> tuple[str, str] | None:
+    """The first ``solver`` field set that belongs to another plant kind than ``solver.plant`` (its
+    ``own_fields``), as ``(field, why)``, or None."""
+    _load()
+    for kind in _KINDS.values():
+        if kind.tag == solver.plant:
+            continue
+        for f in kind.own_fields:
+            if getattr(solver, f) is not None:
+                return f"solver.{f}", f"applies to the {kind.name} plant only (solver.plant = \"{kind.tag}\")"
+    return None
 
 
 def run_mode(solver) -> str:

@@ -557,4 +557,4 @@ def build_mujoco_plant(solver, model, robot_path=None) -> MujocoPlant:
 register_plant_kind(PlantKind(
     "mujoco", "MuJoCo physics: the arm's URDF (or MJCF, or solver.mjcf) as an MjModel, stepped under a held torque",
     sampled_only=True, armature=True, compares_model=True, actuator_limits=True, build=build_mujoco_plant,
-    extra="mujoco"))
+    extra="mujoco", name="MuJoCo", own_fields=("mjcf", "joints", "armature", "damping")))

@@ -268,4 +268,5 @@ def build_pybullet_plant(solver, model, robot_path=None) -> PyBulletPlant:
 
 register_plant_kind(PlantKind(
     "pybullet", "PyBullet physics: the arm's URDF in a headless server, velocity motors off, torque held each step",
-    sampled_only=True, compares_model=True, build=build_pybullet_plant, extra="pybullet"))
+    sampled_only=True, compares_model=True, build=build_pybullet_plant, extra="pybullet",
+    name="PyBullet", own_fields=("substeps",)))

@@ -91,3 +91,13 @@ def test_the_sweep_efficiency_row():
     assert not any("sweep_serial_s" in r for r in rows)
     rows = _table(_res(sweep_100_s=1.4, sweep_over_ideal=1.3)).splitlines()
     assert next(r for r in rows if "sweep_over_ideal" in r).endswith("| no |")
+
+
+def test_bench_parts_are_checked_and_a_part_alone_writes_its_table(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "adaptarm", "bench", "--out", str(tmp_path), "--parts", "paper,warp"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--parts" in r.stderr and "'warp'" in r.stderr and r.stderr.count("\n") == 1
+    row = next(line for line in _table({"first_reproduce_s": 75.0}).splitlines() if "`first_reproduce_s`" in line)
+    assert "≤ 60 s" in row and row.endswith("| no |")  # only the part's own rows: no KeyError for the others
+    assert "not measured" in _table({"first_reproduce_s": 40.0})  # every row of a whole run, measured or not
+    assert "not measured" not in _table({"first_reproduce_s": 40.0, "parts": ["first"]})  # a part's own rows only

@@ -20,7 +20,10 @@ import numpy as np
 
 from ._io import atomic_write, write_figure
 
-__all__ = ["run_bench"]
+__all__ = ["run_bench", "PARTS"]
+
+#: the bench's parts, in the order they run (``adaptarm bench --parts``)
+PARTS = ("paper", "lhs", "step", "c-step", "arms-step", "arms", "first", "tail", "sweep", "scaling")
 
 
 def _machine() -> dict:
@@ -464,6 +467,41 @@ def _plain_c_case2(repeats: int) -> dict:
     return {"plain_c_case2_s": statistics.median(walls)}
 
 
+def _first_runs(ur5: bool) -> dict:
+    """What a new user's first commands cost, numba compiling from an empty cache: ``adaptarm reproduce ge1997``
+    (the README's main job) and, with ``ur5`` and the extras ``urdf`` and ``mujoco``, ``adaptarm simulate
+    configs/ur5_circle.toml`` — each a fresh process with ``NUMBA_CACHE_DIR`` an empty folder, wall time from
+    process start to exit, then the same command again on the cache it filled (``…_warm_s``): the difference
+    is what compiling cost."""
+    import importlib.util
+    import subprocess
+    import sys
+
+    config = Path(__file__).resolve().parents[2] / "configs" / "ur5_circle.toml"
+    cases = [("first_reproduce", ["reproduce", "ge1997"])]
+    note = {}
+    if not ur5:
+        note["first_ur5_mujoco_s_note"] = "skipped (--quick)"
+    elif not (config.is_file() and all(importlib.util.find_spec(m) for m in ("pinocchio", "mujoco"))):
+        note["first_ur5_mujoco_s_note"] = "needs the extras urdf and mujoco and configs/ in this install"
+    else:
+        cases.append(("first_ur5_mujoco", ["simulate", str(config)]))
+    out = dict(note)
+    for key, argv in cases:
+        with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as results:
+            env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+            for suffix in ("_s", "_warm_s"):
+                t0 = time.perf_counter()
+                done = subprocess.run([sys.executable, "-m", "adaptarm", *argv, "--out", results], env=env,
+                                      capture_output=True, text=True)
+                wall = time.perf_counter() - t0
+                if done.returncode != 0:
+                    out[key + "_s_note"] = f"exit {done.returncode}: {done.stderr.strip().splitlines()[-1:]}"
+                    break
+                out[key + suffix] = wall
+    return out
+
+
 def _real_arms(repeats: int) -> dict:
     """``configs/ur5_circle.toml`` (UR5, MuJoCo plant, 10 s at 1 kHz) on the compiled and the numpy
     path of the sampled loop, with and without the per-sample task-space analysis, and the same
@@ -659,6 +697,11 @@ def _table(res: dict) -> str:
                     (f"tail_{arm}_c_step_p99_99_us", f"≤ 10 µs ({arm}, exported C step, paced 1 kHz)",
                      lambda v: v <= 10),
                     (f"tail_{arm}_c_step_max_us", "(reported)", lambda v: True)]
+    targets += [("first_reproduce_s", "≤ 60 s (adaptarm reproduce ge1997, empty numba cache, process start to exit)",
+                 lambda v: v <= 60),
+                ("first_reproduce_warm_s", "(reported: the same command on the cache it filled)", lambda v: True),
+                ("first_ur5_mujoco_s", "(reported: adaptarm simulate configs/ur5_circle.toml, empty cache)", lambda v: True),
+                ("first_ur5_mujoco_warm_s", "(reported: the same, cached)", lambda v: True)]
     targets += [("ur5_circle_mujoco_s", "≤ 0.4 s (10 s at 1 kHz, analysis recorded)", lambda v: v <= 0.4),
                 ("ur5_circle_mujoco_speedup", "≥ 5 (compiled over numpy)", lambda v: v >= 5),
                 ("ur5_circle_mujoco_no_analysis_s", "≤ 0.25 s (analysis off)", lambda v: v <= 0.25),
@@ -690,6 +733,8 @@ def _table(res: dict) -> str:
     lines = ["| figure | measured | target | met |", "|---|---|---|---|"]
     for key, target, ok in targets:
         v = res.get(key)
+        if v is None and res.get("parts") and key + "_note" not in res:
+            continue  # a part that was not asked for
         if v is None:
             lines.append(f"| `{key}` | not measured ({res.get(key + '_note', 'n/a')}) | {target} | – |")
         else:
@@ -698,8 +743,9 @@ def _table(res: dict) -> str:
     ur5 = (f"; UR5 step {res['step_us_median_ur5_numpy']:.0f} µs (×{res['step_us_median_ur5_numpy'] / res['step_us_median_ur5']:.0f})"
            if res.get("step_us_median_ur5") else "")
     lhs = f"; LHS Case 2 {res['lhs_case2_numpy_s']:.2f} s" if res.get("lhs_case2_numpy_s") else ""
-    lines.append(f"numpy reference: paper Case 2 {res['paper_case2_numpy_s']:.2f} s{lhs}; "
-                 f"2-link step {res['step_us_median_2link_numpy']:.1f} µs (×{res['step_speedup_2link']:.0f}){ur5}")
+    if res.get("paper_case2_numpy_s") and res.get("step_us_median_2link_numpy"):
+        lines.append(f"numpy reference: paper Case 2 {res['paper_case2_numpy_s']:.2f} s{lhs}; "
+                     f"2-link step {res['step_us_median_2link_numpy']:.1f} µs (×{res['step_speedup_2link']:.0f}){ur5}")
     if res.get("ur5_circle_mujoco_s"):
         lines.append(f"ur5_circle in MuJoCo (10 s, 1 kHz): compiled {res['ur5_circle_mujoco_s']:.2f} s, numpy"
                      f" {res['ur5_circle_mujoco_numpy_s']:.2f} s; without the task-space analysis"
@@ -712,6 +758,8 @@ def _table(res: dict) -> str:
                      f" real-time step along a moving trajectory: UR5 {res['step_us_median_ur5']:.1f} µs median,"
                      f" {res['step_us_p99_ur5']:.1f} µs p99; Panda (7 joints, null-space term) {res['step_us_median_panda']:.1f} µs,"
                      f" {res['step_us_p99_panda']:.1f} µs p99")
+    if "scaling_nodes" not in res:
+        return "\n".join(lines)
     lines.append("")
     lines.append("| nodes per element | weights | compiled step (µs) | numpy step (µs) |")
     lines.append("|---|---|---|---|")
@@ -727,8 +775,9 @@ def _table(res: dict) -> str:
 
 
 def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, workers: int | None = None,
-              tail_steps: int | None = None, progress=None) -> dict:
-    """Run every benchmark, write ``bench.json``, ``bench.md`` and ``scaling.png``; return the results.
+              tail_steps: int | None = None, only=None, progress=None) -> dict:
+    """Run every benchmark (or the parts named in ``only``, of :data:`PARTS`), write ``bench.json``, ``bench.md``
+    and ``scaling.png``; return the results.
 
     ``progress(message)`` is called before each part (what it measures) and after it (its wall time).
     ``tail_steps``: the periods of each paced 1 kHz loop of the tail-latency part (default 100,000, 100 s each;
@@ -741,31 +790,35 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
         raise MissingExtraError("adaptarm bench", "fast")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    res = {"machine": _machine(), "quick": quick}
+    res = {"machine": _machine(), "quick": quick, "parts": list(only) if only is not None else None}
     runs, n_workers = sweep_runs or (100 if quick else 1000), workers or os.cpu_count() or 1
     c2, n2 = (3, 1) if quick else (7, 3)
     ra = 1 if quick else 3
     tail = tail_steps or (5_000 if quick else 100_000)  # periods of 1 ms: 100 s of paced loop per path
     parts = [
-        (f"paper Case 2, 10 s RK4: compiled ×{c2}, numpy reference ×{n2}; the same study in plain C ×{c2}",
+        ("paper", f"paper Case 2, 10 s RK4: compiled ×{c2}, numpy reference ×{n2}; the same study in plain C ×{c2}",
          lambda: {**_paper_case2(c2, n2), **_plain_c_case2(c2)}),
-        (f"Case 2 with Latin-hypercube centres (1,400 distinct weights): compiled ×{c2}, numpy ×{n2}",
+        ("lhs", f"Case 2 with Latin-hypercube centres (1,400 distinct weights): compiled ×{c2}, numpy ×{n2}",
          lambda: _lhs_case2(c2, n2)),
-        (f"real-time step, 2-link: {20_000 if quick else 200_000:,} steps per path",
+        ("step", f"real-time step, 2-link: {20_000 if quick else 200_000:,} steps per path",
          lambda: _latency(20_000 if quick else 200_000)),
-        (f"the C99 export's step, 2-link, timed in C: {20_000 if quick else 200_000:,} steps",
+        ("c-step", f"the C99 export's step, 2-link, timed in C: {20_000 if quick else 200_000:,} steps",
          lambda: _exported_c(20_000 if quick else 200_000)),
-        (f"real-time step along a moving trajectory, UR5 and Panda (compiled spatial chain): {5_000 if quick else 50_000:,} steps per path",
+        ("arms-step", f"real-time step along a moving trajectory, UR5 and Panda (compiled spatial chain): {5_000 if quick else 50_000:,} steps per path",
          lambda: _latency_ur5(5_000 if quick else 50_000)),
-        (f"ur5_circle in MuJoCo and on the own plant, compiled and numpy, ×{ra}", lambda: _real_arms(ra)),
-        (f"tail latency in a paced 1 kHz loop, UR5 and Panda, Python step and exported C step: {tail:,} periods each",
+        ("arms", f"ur5_circle in MuJoCo and on the own plant, compiled and numpy, ×{ra}", lambda: _real_arms(ra)),
+        ("first", "first runs from an empty numba cache: adaptarm reproduce ge1997" + ("" if quick else ", the UR5 circle in MuJoCo")
+         + " (fresh processes), then each again on its cache", lambda: _first_runs(not quick)),
+        ("tail", f"tail latency in a paced 1 kHz loop, UR5 and Panda, Python step and exported C step: {tail:,} periods each",
          lambda: _tail_latency(tail)),
-        (f"sweep of {runs:,} runs of the paper's study on {n_workers} worker(s)", lambda: _sweep(runs, n_workers)),
-        (f"step cost against network size and joints, {2_000 if quick else 20_000:,} steps each",
+        ("sweep", f"sweep of {runs:,} runs of the paper's study on {n_workers} worker(s)", lambda: _sweep(runs, n_workers)),
+        ("scaling", f"step cost against network size and joints, {2_000 if quick else 20_000:,} steps each",
          lambda: _scaling(2_000 if quick else 20_000)),
     ]
+    if only is not None:
+        parts = [part for part in parts if part[0] in only]
     say = progress or (lambda msg: None)
-    for i, (what, run) in enumerate(parts, 1):
+    for i, (_, what, run) in enumerate(parts, 1):
         say(f"[{i}/{len(parts)}] {what} …")
         t0 = time.perf_counter()
         res.update(run())
@@ -774,7 +827,8 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
         res["paper_case2_over_plain_c"] = res["paper_case2_s"] / res["plain_c_case2_s"]
     if res.get("step_us_median_ur5") and res.get("c_step_us_median_ur5"):
         res["ur5_step_over_c"] = res["step_us_median_ur5"] / res["c_step_us_median_ur5"]
-    res["scaling_plot"] = str(_plot(out, res))
+    if "scaling_nodes" in res:
+        res["scaling_plot"] = str(_plot(out, res))
     table = _table(res)
     atomic_write(out / "bench.md", table + "\n")
     atomic_write(out / "bench.json", json.dumps(res, indent=2) + "\n")

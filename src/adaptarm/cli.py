@@ -440,13 +440,22 @@ def cmd_bench(args) -> int:
         raise AdaptarmError(f"--workers: must be >= 1, got {args.workers}")
     if args.tail_steps is not None and args.tail_steps < 1:
         raise AdaptarmError(f"--tail-steps: must be >= 1, got {args.tail_steps}")
+    only = None
+    if args.parts is not None:
+        from .bench import PARTS
+
+        only = [p.strip() for p in args.parts.split(",") if p.strip()]
+        unknown = [p for p in only if p not in PARTS]
+        if unknown or not only:
+            raise AdaptarmError(f"--parts: unknown part {unknown[0]!r}; expected a comma-separated list of "
+                                f"{', '.join(PARTS)}" if unknown else f"--parts: name at least one of {', '.join(PARTS)}")
     say = None if args.quiet else (lambda msg: print(f"adaptarm bench: {msg}", file=sys.stderr, flush=True))
     res = run_bench(out, quick=args.quick, sweep_runs=args.sweep_runs, workers=args.workers,
-                    tail_steps=args.tail_steps, progress=say)
+                    tail_steps=args.tail_steps, only=only, progress=say)
     m = res["machine"]
     print(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, numba {m['numba']}")
     print(res["table"])
-    print(f"wrote {out / 'bench.json'}, {out / 'bench.md'}, {out / 'scaling.png'}")
+    print(f"wrote {out / 'bench.json'}, {out / 'bench.md'}" + (f", {out / 'scaling.png'}" if "scaling_plot" in res else ""))
     return 0
 
 
@@ -712,6 +721,9 @@ def _parser_bench(sub) -> None:
     b.add_argument("--tail-steps", type=int, default=None, metavar="N",
                    help="periods of each paced 1 kHz tail-latency loop (default 100000: 100 s per path; 1000000 for"
                    " a long run's p99.99)")
+    b.add_argument("--parts", default=None, metavar="A,B",
+                   help="run only these parts: paper, lhs, step, c-step, arms-step, arms, first (first runs from an"
+                   " empty numba cache), tail, sweep, scaling (default: all)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=cmd_bench)
 

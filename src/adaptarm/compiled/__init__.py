@@ -43,7 +43,7 @@ def note_compile(dispatcher) -> None:
         return
     if not cached:
         _announced = True
-        warnings.warn(f"compiling the numba kernels this kind of run needs (once: about a minute; cached in {where})",
+        warnings.warn(f"compiling the numba kernels this kind of run needs (once: a minute or two; cached in {where})",
                       CompileNotice, stacklevel=3)
 
 

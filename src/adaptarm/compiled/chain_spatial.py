@@ -20,7 +20,7 @@ for the poses, axes and velocities:
   at ``−g``, and ``q̈ = D⁻¹(τ − C q̇ − G)`` by a Cholesky solve.
 
 Layout (:class:`ChainSpatial`): ``jtype`` (n,) 0 revolute, 1 prismatic; ``parent`` (n,) each joint's
-parent (−1: the base; parents come first); ``anc`` (n, n) bool, joint j moves body k; ``axis`` (n, 3) in the joint
+parent (−1: the base; parents come first); ``anc`` (n, n) 0/1, joint j moves body k; ``axis`` (n, 3) in the joint
 frame; ``Rp`` (n, 3, 3), ``pp`` (n, 3) each joint's placement in its parent's frame; ``mass`` (n,),
 ``com`` (n, 3), ``Icom`` (n, 3, 3) each body's inertia about its centre of mass, in its joint frame;
 ``fpar`` (int) ``[frame's joint, task (0 planar, 1 position, 2 pose)]``; ``Rf`` (3, 3), ``pf`` (3,)
@@ -683,11 +683,13 @@ def _arrays(robot):
     parent = np.array([int(model.parents[k + 1]) - 1 for k in range(n)], dtype=np.int64)
     if any(parent[k] >= k for k in range(n)):  # pragma: no cover - Pinocchio orders parents first
         return None, "the joints are not ordered parents first"
-    anc = np.zeros((n, n), dtype=np.bool_)  # anc[j, k]: joint j moves body k (j is k or an ancestor)
+    # anc[j, k] = 1: joint j moves body k (j is k or an ancestor); 0/1 integers as in the arena, so the kernels
+    # compile once for a chain from here and one from an arena
+    anc = np.zeros((n, n), dtype=np.int64)
     for k in range(n):
         j = k
         while j >= 0:
-            anc[j, k] = True
+            anc[j, k] = 1
             j = parent[j]
     jtype, axis = np.zeros(n, np.int64), np.zeros((n, 3))
     Rp, pp = np.zeros((n, 3, 3)), np.zeros((n, 3))

@@ -622,5 +622,5 @@ def realtime_step_spatial(q, qd, xd, vd, ad, w_in, w_out, dt, af, ai, lay):
     ch = unpack_chain(af, ai, lay, ARENA_CHAIN)
     chw = unpack_chain_work(af, ai, lay, ARENA_CHAIN_WORK)
     spatial_forward(ch, q, qd, chw)
-    spatial_task(ch, q, chw, cw.sig[SIG_X, : ctl.ipar[IP_M]], cw.J)
+    spatial_task(ch, q, chw, cw.sig[SIG_X, : ctl.ipar[IP_M]], cw.J[:, :])  # J[:, :]: see loop_sampled.sample_control
     realtime_core(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw)

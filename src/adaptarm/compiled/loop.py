@@ -214,7 +214,7 @@ def saturate(v, vmax):
     return vmax if v > vmax else (-vmax if v < -vmax else v)
 
 
-@kernel(inline="always")
+@kernel()
 def sense_and_control(t, y, plant, nz, ref, ctl, cw, lw, dw, dbase):
     """State ``y`` into ``pw`` (true q, q̇ in rows 6–7, measured in 10–11), the reference into ``R3``,
     then the controller on the measurements; the weight derivative goes to ``dw[dbase:]``."""
@@ -267,7 +267,7 @@ def _controller_kinematics(plant, q, qd, x, J, ctl):
     if plant.instance_class is SpatialPlant:
         def impl(plant, q, qd, x, J, ctl):
             spatial_forward(plant.kin, q, qd, plant.kwork)
-            spatial_task(plant.kin, q, plant.kwork, x, J)
+            spatial_task(plant.kin, q, plant.kwork, x, J[:, :])  # J[:, :]: see loop_sampled.sample_control
         return impl
 
     def impl(plant, q, qd, x, J, ctl):
@@ -329,7 +329,7 @@ def _plant_kinematics(ep, plant, q, qd, x, Jp, Jd, C, lw, analysis):
     return impl
 
 
-@kernel(inline="always")
+@kernel()
 def closed_loop_rhs(t, y, ep, plant, nz, ref, ctl, cw, lw, out):
     """Closed-loop right-hand side ``[q̇, q̈, ẇ]`` at plant epoch ``ep``; returns False if D is not SPD."""
     ppar = plant.ppar
@@ -357,7 +357,7 @@ def record_sample(s, t, y, ep, plant, nz, ref, ctl, cw, lw, rec, analysis):
     """
     pw = lw.pw
     n = ctl.ipar[IP_N]
-    sense_and_control(t, y, plant, nz, ref, ctl, cw, lw, cw.dw, 0)
+    sense_and_control(t, y, plant, nz, ref, ctl, cw, lw, cw.dw, n - n)  # an int64 base, not a literal 0: one compiled form
     plant_dynamics(ep, plant, pw[W_Q, :n], pw[W_QD, :n], lw)
     record_core(s, t, y, ep, plant, ctl, cw, lw, rec, analysis)
 
@@ -538,12 +538,14 @@ def consistent_inverse(J, D, pm):
 
 
 @kernel()
-def spatial_analysis(ch, q, qd, r, analysis, max_cond, chw, pw, pm, dD, x, J, gx, out):
+def spatial_analysis(ch, q, qd, r, analysis, max_cond, chw, pw, pm, dD, x, gx, out):
     """The recorded task-space quantities of a spatial chain at one sample, for the sampled loop's
-    recorder (the continuous loop records them in :func:`record_core`): ``x``, ``J`` and
+    recorder (the continuous loop records them in :func:`record_core`): ``x``, ``J`` (into
+    ``pm[M_J, :m, :n]``: one array layout for every caller, so the kernel compiles once) and
     ``out = [cond J, ‖D_x‖, ‖C_x‖, ‖G_x‖, V_r]``, ``G_x`` into ``gx``. Work: ``pw``, ``pm``, ``dD``."""
     n = q.size
     m = x.size
+    J = pm[M_J, :m, :n]
     Jd = pm[M_JD, :m, :n]
     D = pm[M_D, :n, :n]
     C = pm[M_C, :n, :n]
@@ -654,6 +656,6 @@ def closed_loop_rk4(y, seg, record_every, analysis, plant, nz, ref, ctl, cw, lw,
                 pending = True
         pending = True  # the segment's end, recorded with the next epoch's plant
     ep = nseg - 1
-    record_sample(s, seg[nseg - 1, 1], y, ep, plant, nz, ref, ctl, cw, lw, rec, True)
+    record_sample(s, seg[nseg - 1, 1], y, ep, plant, nz, ref, ctl, cw, lw, rec, analysis | True)  # a bool, not a literal: one compiled form
     s += 1
     return 0, 0.0, s, gstep

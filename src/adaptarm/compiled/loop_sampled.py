@@ -98,7 +98,8 @@ def sample_control(k, dt, q, qd, state_bound, nz, ref, ctl, cw, kin, kw, lw, W2,
     measure(t, q, qd, nz, qm, qdm)
     ref_eval(t, ref, R3[0], R3[1], R3[2])
     spatial_forward(kin, qm, qdm, kw)
-    spatial_task(kin, qm, kw, sig[SIG_X, :m], cw.J)
+    # cw.J[:, :] is typed as any layout, as the analysis' pm[M_J, :m, :n]: spatial_task then compiles once for both
+    spatial_task(kin, qm, kw, sig[SIG_X, :m], cw.J[:, :])
     sig[SIG_CLK, 0] = t  # the law's time (a funnel's ρ(t))
     realtime_core(qm, qdm, R3[0], R3[1], R3[2], W2[p], W2[1 - p], dt, ctl, cw)
     return 0
@@ -118,7 +119,7 @@ def sample_record(k, k0, dt, record_every, analysis, max_cond, payload, q, qd, t
     J = pm[M_J, :m, :n]
     gx0 = col[REC_GX]
     s = cur[SC_ROWS]
-    spatial_analysis(ach, q, qd, sig[SIG_R, :m], analysis, max_cond, aw, pw, pm, lw.dD, x, J, rec[s, gx0: gx0 + m],
+    spatial_analysis(ach, q, qd, sig[SIG_R, :m], analysis, max_cond, aw, pw, pm, lw.dD, x, rec[s, gx0: gx0 + m],
                      stats)
     wn = math.sqrt(weighted_square_sum(ctl.gain[1], w, 0, ctl.ipar[IP_NW]))
     write_row(s, k * dt, q, qd, tau, x, J, R3, sig, cw.H, stats[0], stats[1], stats[2], stats[3], stats[4], wn, payload,

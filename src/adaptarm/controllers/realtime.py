@@ -75,7 +75,10 @@ def _vec(name: str, v, size: int) -> np.ndarray:
 class RealtimeStepper:
     """Fixed-rate stepping of an :class:`RBFTaskSpaceController` (see the module docstring)."""
 
-    def __init__(self, controller: RBFTaskSpaceController, dt: float, backend: str = "auto"):
+    def __init__(self, controller: RBFTaskSpaceController, dt: float, backend: str = "auto", warm: bool = True):
+        """``warm``: compile (or load) the step's kernel now, not in the first control period (a real-time
+        loop's choice); ``False`` leaves it to the first step, for a caller that may never step this
+        object (a compiled loop that embeds the step through :attr:`compiled_parts`)."""
         if not (np.isfinite(dt) and dt > 0):
             raise ConfigError("dt", f"sample period must be finite and > 0, got {dt}")
         if backend not in BACKENDS:
@@ -117,12 +120,12 @@ class RealtimeStepper:
             self._packed, self._work = views[0], views[1]
             self._views = tuple(views) if self._kernel is kernels.realtime_step_spatial else None
             self._tau = self._work.sig[kernels.SIG_TAU, : self.n]
-            note_compile(self._kernel)
             self.backend = "numba"
-            # compile (or load from cache) now, not in the first control period
-            w = controller.init_state()
-            zn, zm = np.zeros(self.n), np.zeros(self.m)
-            self._advance(zn, zn, (zm, zm, zm), w, w.copy(), 0.0)
+            if warm:  # compile (or load from cache) now, not in the first control period
+                note_compile(self._kernel)
+                w = controller.init_state()
+                zn, zm = np.zeros(self.n), np.zeros(self.m)
+                self._advance(zn, zn, (zm, zm, zm), w, w.copy(), 0.0)
         self._w = controller.init_state()
         self._clock = 0.0  # step()'s time: k·dt after k steps since the last reset (a funnel's ρ(t))
 

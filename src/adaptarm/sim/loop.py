@@ -125,12 +125,18 @@ def check_problem(p: Problem, n: int, m: int, *, dt: float, dt_field: str) -> tu
 
 
 def fill_bound(recorded: dict, controller, t) -> None:
-    """The ``bound`` signal of a constrained controller where the loop did not record it (the compiled step
-    and loops write no "constraints" signal): the bound is a function of time alone."""
+    """The ``bound`` signal of a constrained controller at the samples where the loop did not record it (the
+    compiled step and loops write no "constraints" signal; after a compiled loop the final sample is the
+    numpy path's, which does): the bound is a function of time alone."""
     con = getattr(controller, "constraint", None)
     b = recorded.get("bound")
-    if con is not None and b is not None and b.size and np.all(np.isnan(b)):
-        recorded["bound"] = con.bounds(t)
+    if con is None or b is None or not b.size:
+        return
+    missing = np.all(np.isnan(b.reshape(b.shape[0], -1)), axis=1)
+    if np.any(missing):
+        b = b.copy()
+        b[missing] = np.asarray(con.bounds(np.asarray(t)[missing]))
+        recorded["bound"] = b
 
 
 def run(problem: Problem, stepper) -> SimulationResult:

@@ -144,7 +144,10 @@ class CompiledAnalysis:
         self.max_cond = float(max_cond)
         self.chw = chain_spatial.work_arrays(n)
         self.pw, self.pm, self.dD = np.zeros((12, M)), np.zeros((12, M, M)), np.zeros((n, n, n))
-        self.x, self.J, self.A = np.zeros(m), np.zeros((m, n)), np.zeros(5 + m)
+        self.x, self.A = np.zeros(m), np.zeros(5 + m)
+        from ..compiled.spec import M_J
+
+        self.J = self.pm[M_J, :m, :n]  # where the kernel writes J
 
     def __call__(self, model, q, qd, r, full: bool):
         ch, _ = self._cs.from_pinocchio(model)
@@ -153,7 +156,7 @@ class CompiledAnalysis:
         A = self.A
         self._k.spatial_analysis(ch, np.ascontiguousarray(q, float), np.ascontiguousarray(qd, float),
                                  np.ascontiguousarray(r, float), bool(full), self.max_cond, self.chw, self.pw, self.pm,
-                                 self.dD, self.x, self.J, A[5:], A[:5])
+                                 self.dD, self.x, A[5:], A[:5])
         return self.x.copy(), self.J.copy(), A
 
     def matrices(self):

@@ -332,7 +332,8 @@ class ZOH:
         if self.compiled:
             from ..controllers.realtime import RealtimeStepper
 
-            self.stepper = RealtimeStepper(p.controller, dt=self.dt, backend="numba")
+            # the step compiles at its first use: a run in the compiled sampled loop never steps it
+            self.stepper = RealtimeStepper(p.controller, dt=self.dt, backend="numba", warm=False)
         for e in now:
             self.apply_event(None, e)
         self.saturated = 0
@@ -347,6 +348,10 @@ class ZOH:
         self.report_every = max(1, self.steps // 100)
         self._applied = hasattr(self.p.plant, "applied_torque")
         self.lean = self._lean_loop(ctx) if self.stepper is not None else None
+        if self.stepper is not None and self.lean is None:  # the periods run in Python, through the step's kernel
+            from ..compiled import note_compile
+
+            note_compile(self.stepper._kernel)
 
     def _lean_loop(self, ctx):
         """The compiled sampled loop (:mod:`adaptarm.compiled.loop_sampled`: a whole control period in one
@@ -420,8 +425,9 @@ class ZOH:
     def record_start(self, ctx) -> None:
         pass  # the first sample is the first period's
 
-    def _sample(self, ctx, k):
-        """Sense and control at sample ``k``: ``(t, q, q̇, ref, τ commanded, τ held, output)``."""
+    def _sample(self, ctx, k, numpy: bool = False):
+        """Sense and control at sample ``k``: ``(t, q, q̇, ref, τ commanded, τ held, output)``; ``numpy``: the
+        controller's own ``evaluate`` even when the step is compiled."""
         p, n = self.p, self.n
         t = k * self.dt
         q, qd = p.plant.state()
@@ -431,7 +437,7 @@ class ZOH:
             nz = p.faults.noise_at(t, n, p.t_final)
             qm, qdm = q + nz[:n], qd + nz[n:]
         ref = p.reference.evaluate(t)
-        if self.stepper is not None:
+        if self.stepper is not None and not numpy:
             tau_cmd = self.stepper.advance(qm, qdm, ref, self.w, self.w_next, t)
             out = self.stepper.last()
             self._dw = None
@@ -480,7 +486,9 @@ class ZOH:
 
     def segment_end(self, ctx, t1: float, last: bool) -> None:
         if last:  # the final sample: sensed and evaluated, not applied
-            t, q, qd, ref, _, tau, out = self._sample(ctx, self.steps)
+            # after the compiled loop the one sample left is evaluated on the numpy path (the same τ to
+            # round-off, tested), so the step's own kernel is not compiled for it
+            t, q, qd, ref, _, tau, out = self._sample(ctx, self.steps, numpy=self.lean is not None)
             self._record(ctx, t, q, qd, ref, tau, out, final=True)
 
     def final_state(self) -> np.ndarray:

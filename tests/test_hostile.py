@@ -799,3 +799,13 @@ def test_every_robot_and_result_file_goes_through_the_one_reader(tmp_path, kind)
     assert f"{fifo}: not a regular file (a device, pipe or socket); give a {kind} file" in str(e.value)
     with pytest.raises(error, match="cannot read|no such"):
         load(tmp_path / ("x" * 300))
+
+
+def test_a_reader_that_closes_the_pipe_is_not_reported_as_an_error():
+    """``adaptarm schema --markdown | head -1``: the reader goes away before the command has written; the command
+    ends quietly (exit 1, nothing on stderr: no "error: Broken pipe", no traceback from the last flush at exit)."""
+    proc = subprocess.Popen([sys.executable, "-m", "adaptarm", "schema", "--markdown"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()  # before the child writes anything: its first write meets a closed pipe
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1 and err.decode() == "", err.decode()[-500:]

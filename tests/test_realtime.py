@@ -81,7 +81,8 @@ def test_compiled_law_with_kinematics_from_python_matches_numpy(ctl, rng):
                                     Lambda=5.0, Gamma=0.02, Q=0.1, N=5.0)
     fast = RealtimeStepper(opaque, dt=1e-3)
     slow = RealtimeStepper(opaque, dt=1e-3, backend="numpy")
-    assert fast.backend == "numba" and not fast._chain
+    assert fast.backend == "numba" and not fast._chain and fast.step_form.kernel == "xj"
+    assert RealtimeStepper(ctl, dt=1e-3).step_form.kernel == "chain"  # the paper's arm: x and J in the kernel
     w0 = rng.normal(size=opaque.n_weights) * 0.01
     fast.reset(w0)
     slow.reset(w0)
@@ -195,3 +196,22 @@ def test_urdf_arm_step_takes_x_and_j_from_the_compiled_chain_and_matches_numpy()
         a, b = fast.step(q, qd, ref), slow.step(q, qd, ref)
         np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-11 * np.abs(b).max())
     np.testing.assert_allclose(fast.weights, slow.weights, rtol=1e-11, atol=1e-13)
+
+
+@pytest.mark.skipif(not compiled.available(), reason="numba (extra 'fast') not installed")
+def test_a_urdf_arm_steps_its_spatial_chain_unless_its_task_is_not_the_chains():
+    """``compiled.select.choose_step_form``, the one choice of the compiled step: a Pinocchio arm's controller runs the
+    spatial chain in the kernel, with the chain's own task code; a controller whose task dimension the chain does not
+    have (the UR5's pose chain under a 3-D controller) takes x and J from Python."""
+    pytest.importorskip("pinocchio")
+    from adaptarm.bench import _ur5_controller
+    from adaptarm.compiled.select import choose_step_form
+
+    ur5 = _ur5_controller()
+    form = choose_step_form(ur5)
+    assert form.kernel == "spatial" and int(form.spatial.fpar[1]) == 2 and form.spatial.jtype.size == 6
+
+    class Posed:  # the same arm and controller, but asking for a 3-D task of a 6-D chain
+        kinematics, m = ur5.kinematics, 3
+
+    assert choose_step_form(Posed()).kernel == "xj"

@@ -750,6 +750,17 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"adaptarm: {kind}: {message}", file=sys.stderr)
 
 
+def _quiet_stdout() -> None:
+    """Point stdout at the null device, so that the interpreter's last flush at exit meets no closed pipe."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # no real stdout (an embedding host): nothing to quiet
+        pass
+
+
 def main(argv=None) -> int:
     import warnings
 
@@ -758,11 +769,16 @@ def main(argv=None) -> int:
     try:
         with warnings.catch_warnings():  # restored on return: a caller's own hook is left as it was
             warnings.showwarning = _one_line_warning  # library warnings (e.g. a stability margin) as one line
-            return args.func(args)
+            code = args.func(args)
+            sys.stdout.flush()  # here, not at exit: a closed pipe is then met by the handler below
+            return code
     except AdaptarmError as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"adaptarm: error: {msg}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of stdout went away (`adaptarm … | head`): nothing to report
+        _quiet_stdout()
+        return 1
     except OSError as exc:  # a file system refusal (permissions, disk full, a file where a folder should be)
         print(f"adaptarm: error: {os_error_message(exc)}", file=sys.stderr)
         return 2

@@ -13,7 +13,8 @@ and none decides again. It reads capabilities, never types:
 
 The whole-loop path (``loop=`` given: the continuous RK4 co-simulation) needs all of them; the
 controller-only path (``loop=None``: the sampled loop and the real-time step) needs the
-controller alone, with any kinematics. Whether the sampled loop then runs whole periods in one
+controller alone, with any kinematics; which compiled step it then runs (x and J in the kernel from a
+planar or a spatial chain, or from Python) is :func:`choose_step_form`. Whether the sampled loop then runs whole periods in one
 kernel (MuJoCo's ``mj_step`` inside it) is :func:`choose_sampled_loop`, with its reason recorded in
 the result (``info["loop"]``, ``info["loop_note"]``).
 """
@@ -25,7 +26,8 @@ from typing import NamedTuple
 from ..errors import ConfigError, MissingExtraError
 from . import available, fallback
 
-__all__ = ["BACKENDS", "Choice", "LoopNeeds", "choose_backend", "choose_sampled_loop", "enforce"]
+__all__ = ["BACKENDS", "Choice", "LoopNeeds", "StepForm", "choose_backend", "choose_sampled_loop", "choose_step_form",
+           "enforce"]
 
 BACKENDS = ("auto", "numpy", "numba")
 
@@ -110,6 +112,33 @@ def choose_backend(requested: str, controller, loop: LoopNeeds | None = None) ->
         return Choice("numpy", "")
     why = _obstacle(controller, loop)
     return Choice("numba", "") if not why else Choice("numpy", why)
+
+
+class StepForm(NamedTuple):
+    """Which compiled step a compiled controller runs (:func:`choose_step_form`)."""
+
+    kernel: str  # "chain": a planar chain, x and J in the kernel; "spatial": a URDF arm's spatial chain; "xj": from Python
+    spatial: object = None  # the ChainSpatial of the controller's kinematics for "spatial"
+
+
+#: the task code of a spatial chain (``fpar[1]``) for each task dimension
+_TASK_CODE = {2: 0, 3: 1, 6: 2}
+
+
+def choose_step_form(controller) -> StepForm:
+    """The compiled step of a controller whose backend is numba: its kinematics a planar chain (``chain_parameters()``:
+    the kernel computes x and J), a Pinocchio arm with a compiled spatial chain for the controller's task
+    dimension (x and J from the chain inside the kernel; what :func:`choose_sampled_loop` embeds), or anything else
+    (x and J from the kinematics object in Python, the law compiled)."""
+    kin = controller.kinematics
+    if _chain(kin):
+        return StepForm("chain")
+    from .chain_spatial import from_pinocchio
+
+    spatial, _ = from_pinocchio(kin)
+    if spatial is not None and spatial.fpar[1] == _TASK_CODE.get(int(controller.m), -1):
+        return StepForm("spatial", spatial)
+    return StepForm("xj")
 
 
 def choose_sampled_loop(plant, step_parts, model, reference, ideal_weights=None) -> Choice:

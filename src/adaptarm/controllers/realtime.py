@@ -43,7 +43,7 @@ import warnings
 
 import numpy as np
 
-from ..compiled.select import BACKENDS, choose_backend, enforce
+from ..compiled.select import BACKENDS, choose_backend, choose_step_form, enforce
 from ..errors import ConfigError, ShapeError
 from .ge1997 import RBFTaskSpaceController
 from .packed import controller_work
@@ -94,31 +94,26 @@ class RealtimeStepper:
         self.fallback_reason = ""
         self._last = None
         self._chain = False  # True: the compiled kernel computes x and J itself
+        self.step_form = None  # the compiled step's form (compiled.select.StepForm), None on numpy
         choice = enforce(backend, choose_backend(backend, controller), field="solver.backend")
         self.fallback_reason = choice.reason
         if choice.backend == "numba":
             from ..compiled import arena, chain_spatial, kernels, note_compile
 
             self._k = kernels
-            kin = controller.kinematics
-            self._chain = hasattr(kin, "chain_parameters") and kin.chain_parameters() is not None
-            spatial, _ = (None, "") if self._chain else chain_spatial.from_pinocchio(kin)
+            self.step_form = choose_step_form(controller)  # x and J in the kernel (a planar or spatial chain) or from Python
+            self._chain = self.step_form.kernel != "xj"
             parts = [controller.compiled_form(), controller_work(controller)]
-            if self._chain:  # a planar chain: the kernel computes x and J
-                self._kernel = kernels.realtime_step
-            elif spatial is not None and spatial.fpar[1] == {2: 0, 3: 1, 6: 2}.get(self.m, -1):
-                # a Pinocchio arm: x and J from the compiled spatial chain, no Python kinematics per step
-                self._kernel = kernels.realtime_step_spatial
-                parts += [spatial, chain_spatial.work_arrays(self.n)]
-                self._chain = True
-            else:  # any other kinematics: x and J from Python, the law compiled
-                self._kernel = kernels.realtime_step_xj
+            self._kernel = {"chain": kernels.realtime_step, "spatial": kernels.realtime_step_spatial,
+                            "xj": kernels.realtime_step_xj}[self.step_form.kernel]
+            if self.step_form.kernel == "spatial":
+                parts += [self.step_form.spatial, chain_spatial.work_arrays(self.n)]
             # the structures in one float and one integer buffer: three arrays across the call, not 12–34
             # (see kernels.realtime_step); the work's views are where Python reads what the kernel wrote
             af, ai, lay, views = arena.pack(*parts)
             self._args = (af, ai, lay)
             self._packed, self._work = views[0], views[1]
-            self._views = tuple(views) if self._kernel is kernels.realtime_step_spatial else None
+            self._views = tuple(views) if self.step_form.kernel == "spatial" else None
             self._tau = self._work.sig[kernels.SIG_TAU, : self.n]
             self.backend = "numba"
             if warm:  # compile (or load from cache) now, not in the first control period

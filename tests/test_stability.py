@@ -124,3 +124,31 @@ def test_ur5_example_sits_near_its_K_margin():
     k = next(m for m in sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, cfg.solver.t_final,
                                         cfg.solver.control_dt) if m.field == "controller.K")
     assert 1.6 < k.factor < 1.9  # 1.75: a warning, not a refusal
+
+
+def test_reachability_and_the_margins_read_one_walk_of_the_arm(monkeypatch):
+    """Building and running a scenario walks the arm along its reference once (``reach.walk_reference``): the
+    reachability verdict and the pre-run margins read the same samples. The walk's verdict equals a walk made by
+    ``check_reachable`` itself, and a bad reference is refused the same way from the kept walk."""
+    from adaptarm import reach
+    from adaptarm.experiments import ge1997_config
+    from adaptarm.experiments.scenario import scenario_walk
+
+    calls = []
+    real = reach.walk_reference
+    monkeypatch.setattr(reach, "walk_reference", lambda *a, **k: calls.append(a[3]) or real(*a, **k))
+    d = ge1997_config(2).model_dump(mode="json")
+    d["solver"]["t_final"] = 0.731  # a horizon no other test uses: a walk of its own (walks are kept by content)
+    scn = build_scenario(parse_config(d))
+    run_scenario(scn)
+    assert calls == [0.731]
+    walk = scenario_walk(scn)
+    assert walk.reach() == reach.check_reachable(scn.plant, scn.reference, scn.q0, 0.731)
+    assert walk.path[0].size == walk.walked.t.size >= reach.REACH_SAMPLES
+
+    d["reference"]["radius"] = 5.0  # far outside the 2-link arm's 2 m reach
+    with pytest.raises(ConfigError, match="outside the arm's workspace") as first:
+        build_scenario(parse_config(d))
+    with pytest.raises(ConfigError) as again:  # the kept walk's verdict, the same line
+        build_scenario(parse_config(d))
+    assert str(again.value) == str(first.value)

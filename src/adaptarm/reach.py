@@ -24,11 +24,14 @@ that starts at q0 and follows the path continuously, is the right answer.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["check_reachable", "REACH_SAMPLES", "REACH_MAX_COND", "REACH_TOL"]
+__all__ = ["Walk", "walk_reference", "check_reachable", "follow_reference", "REACH_SAMPLES", "REACH_MAX_COND",
+           "REACH_TOL"]
 
 REACH_SAMPLES = 200
 REACH_MAX_COND = 1e4
@@ -66,17 +69,63 @@ def _solve(kin, x_d, q, iters: int = 60, tol: float = REACH_TOL):
     return q, res
 
 
-def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_SAMPLES,
-                    max_cond: float = REACH_MAX_COND, tol: float = REACH_TOL) -> dict:
-    """Refuse a reference that leaves the workspace or passes near a singularity (module docstring).
+class Walk(NamedTuple):
+    """The arm along a reference (:func:`walk_reference`): at each sample time ``t`` the joint positions ``q``
+    the damped least squares reached, the task residual left, cond(J) there, and the least-norm joint rates
+    for ẋ_d against the robot file's velocity limits (``rate``: the largest |q̇_j|/limit, ``rate_joint`` its
+    joint and ``qd_rate`` its |q̇_j|; NaN and −1 without limits)."""
 
-    Returns ``{"max_residual", "max_cond", "samples"}`` when the reference is fine.
-    """
-    q = np.asarray(q0, dtype=float).copy()
-    worst_res, worst_cond = 0.0, 0.0
-    wt, wp = reference.waypoints() if hasattr(reference, "waypoints") else (np.zeros(0), None)
+    t: np.ndarray
+    q: np.ndarray
+    residual: np.ndarray
+    cond: np.ndarray
+    rate: np.ndarray
+    rate_joint: np.ndarray
+    qd_rate: np.ndarray
+
+
+def _sample_times(reference, t_final: float, samples: int):
     ts = np.linspace(0.0, float(t_final), int(samples))
-    ts = np.unique(np.concatenate([ts, wt[(wt >= 0) & (wt <= t_final)]]))  # every waypoint is a sample
+    wt = reference.waypoints()[0] if hasattr(reference, "waypoints") else np.zeros(0)
+    return np.unique(np.concatenate([ts, wt[(wt >= 0) & (wt <= t_final)]]))  # every waypoint is a sample
+
+
+def walk_reference(kin, reference, q0, t_final: float, *, samples: int = REACH_SAMPLES, tol: float = REACH_TOL) -> Walk:
+    """Follow the reference from ``q0`` by damped least squares (module docstring) at ``samples`` times over the
+    horizon and every waypoint, each solve warm-started from the last: the one walk that reachability
+    (:func:`check_reachable`) and the pre-run margins (:class:`adaptarm.stability.ReferenceWalk`) read."""
+    q = np.asarray(q0, dtype=float).copy()
+    ts = _sample_times(reference, t_final, samples)
+    N = ts.size
+    qs, res, cond = np.empty((N, q.size)), np.empty(N), np.empty(N)
+    rate, rate_joint, qd_rate = np.full(N, np.nan), np.full(N, -1, dtype=np.int64), np.full(N, np.nan)
+    vlim = np.asarray(kin.velocity_limits(), dtype=float) if hasattr(kin, "velocity_limits") else None
+    if vlim is not None and not np.any(np.isfinite(vlim)):
+        vlim = None
+    with np.errstate(all="ignore"):
+        for i, t in enumerate(ts):
+            x_d, v_d, _ = (np.asarray(a, dtype=float) for a in reference.evaluate(float(t)))
+            q, res[i] = _solve(kin, x_d, q, tol=tol)
+            qs[i] = q
+            J = kin.jacobian(q)
+            cond[i] = float(np.linalg.cond(J)) if J.shape[0] == J.shape[1] else float(np.linalg.cond(J @ J.T)) ** 0.5
+            if vlim is not None:
+                qd = np.linalg.lstsq(J, v_d, rcond=None)[0]  # the least-norm joint rates that give ẋ_d
+                ratio = np.abs(qd) / vlim
+                j = int(np.argmax(ratio))
+                rate[i], rate_joint[i], qd_rate[i] = float(ratio[j]), j, abs(float(qd[j]))
+    return Walk(ts, qs, res, cond, rate, rate_joint, qd_rate)
+
+
+def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_SAMPLES,
+                    max_cond: float = REACH_MAX_COND, tol: float = REACH_TOL, walk: Walk | None = None) -> dict:
+    """Refuse a reference that leaves the workspace or passes near a singularity (module docstring), at the first
+    sample of the walk (``walk``, or :func:`walk_reference` made here) that does.
+
+    Returns ``{"max_residual", "max_cond", "samples", "max_velocity_ratio"}`` when the reference is fine.
+    """
+    w = walk_reference(kin, reference, q0, t_final, samples=samples, tol=tol) if walk is None else walk
+    wt, wp = reference.waypoints() if hasattr(reference, "waypoints") else (np.zeros(0), None)
 
     def where(t):
         """``"waypoint i [..] (t = …)"`` or ``"on the way to waypoint i [..] at t = …"``, for refusals."""
@@ -91,35 +140,28 @@ def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_
 
     vlim = np.asarray(kin.velocity_limits(), dtype=float) if hasattr(kin, "velocity_limits") else None
     names = getattr(kin, "joint_names", None)
-    worst_rate = 0.0
-    with np.errstate(all="ignore"):
-        for t in ts:
-            x_d, v_d, _ = (np.asarray(a, dtype=float) for a in reference.evaluate(float(t)))
-            q, res = _solve(kin, x_d, q, tol=tol)
-            if not np.isfinite(res) or res > tol:
-                raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)}{where(t)} is outside the arm's workspace"
-                                  f" (the closest pose found is {res:.3g} away); set reference.check_reach = false to"
-                                  " run anyway")
-            J = kin.jacobian(q)
-            c = float(np.linalg.cond(J)) if J.shape[0] == J.shape[1] else float(np.linalg.cond(J @ J.T)) ** 0.5
-            if not np.isfinite(c) or c > max_cond:
-                raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)}{where(t)} is reached only near a"
-                                  f" singularity (cond(J) = {c:.3g} > {max_cond:g}); set reference.check_reach = false"
-                                  " to run anyway")
-            worst_res, worst_cond = max(worst_res, res), max(worst_cond, c)
-            if vlim is not None and np.any(np.isfinite(vlim)):
-                # the least-norm joint rates that give ẋ_d (a square arm's only ones)
-                qd = np.linalg.lstsq(J, v_d, rcond=None)[0]
-                ratio = np.abs(qd) / vlim
-                j = int(np.argmax(ratio))
-                worst_rate = max(worst_rate, float(ratio[j]))
-                if ratio[j] > 1.0:
-                    name = names[j] if names is not None else f"joint {j + 1}"
-                    raise ConfigError("reference", f"x_d(t={t:.3g} s){where(t)} needs {name} to move at"
-                                      f" {abs(qd[j]):.3g} rad/s, above its velocity limit {vlim[j]:.3g} rad/s (the"
-                                      " robot file's): slow the path, or set reference.check_reach = false")
-    return {"max_residual": worst_res, "max_cond": worst_cond, "samples": int(ts.size),
-            "max_velocity_ratio": worst_rate}
+    for i, t in enumerate(w.t):
+        res, c = float(w.residual[i]), float(w.cond[i])
+        if not np.isfinite(res) or res > tol:
+            x_d = np.asarray(reference.evaluate(float(t))[0], dtype=float)
+            raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)}{where(t)} is outside the arm's workspace"
+                              f" (the closest pose found is {res:.3g} away); set reference.check_reach = false to"
+                              " run anyway")
+        if not np.isfinite(c) or c > max_cond:
+            x_d = np.asarray(reference.evaluate(float(t))[0], dtype=float)
+            raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)}{where(t)} is reached only near a"
+                              f" singularity (cond(J) = {c:.3g} > {max_cond:g}); set reference.check_reach = false"
+                              " to run anyway")
+        if w.rate[i] > 1.0:
+            j = int(w.rate_joint[i])
+            name = names[j] if names is not None else f"joint {j + 1}"
+            raise ConfigError("reference", f"x_d(t={t:.3g} s){where(t)} needs {name} to move at"
+                              f" {w.qd_rate[i]:.3g} rad/s, above its velocity limit {vlim[j]:.3g} rad/s (the"
+                              " robot file's): slow the path, or set reference.check_reach = false")
+    rates = w.rate[np.isfinite(w.rate)]
+    return {"max_residual": float(np.max(w.residual)) if w.t.size else 0.0,
+            "max_cond": float(np.max(w.cond)) if w.t.size else 0.0, "samples": int(w.t.size),
+            "max_velocity_ratio": float(np.max(rates)) if rates.size else 0.0}
 
 
 def follow_reference(kin, reference, q0, t_final: float, samples: int = 50):

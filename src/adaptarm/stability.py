@@ -381,28 +381,50 @@ def check_margins(margins: list[Margin], h: float, policy: str = "refuse", *, st
 
 
 class ReferenceWalk:
-    """The one walk of the arm along a reference that the pre-run checks and the tuner share: ``path``
-    = (t, q) at ``samples`` points by damped least squares (:func:`adaptarm.reach.follow_reference`),
-    ``inertias`` = (t, q, J, D_x⁻¹, D) along it (:func:`reference_inertias`); each computed when first
-    asked, then kept."""
+    """The one walk of the arm along a reference that reachability, the pre-run checks and the tuner share:
+    ``walked`` = :func:`adaptarm.reach.walk_reference` (damped least squares at ``samples`` times and every
+    waypoint, with each sample's residual, cond J and joint-rate ratio), ``path`` = its (t, q), ``inertias`` =
+    (t, q, J, D_x⁻¹, D) along it (:func:`reference_inertias`), :meth:`reach` the reachability verdict on it;
+    each computed when first asked, then kept."""
 
-    def __init__(self, plant, reference, q0, t_final: float, samples: int = 50):
-        self.plant, self.reference, self.q0, self.t_final, self.samples = plant, reference, q0, t_final, samples
-        self._path = self._inertias = None
+    def __init__(self, plant, reference, q0, t_final: float, samples: int | None = None):
+        from .reach import REACH_SAMPLES
+
+        self.plant, self.reference, self.q0, self.t_final = plant, reference, q0, t_final
+        self.samples = REACH_SAMPLES if samples is None else int(samples)
+        self._walked = self._inertias = self._verdict = None
+
+    @property
+    def walked(self):
+        if self._walked is None:
+            from .reach import walk_reference
+
+            self._walked = walk_reference(self.plant, self.reference, self.q0, self.t_final, samples=self.samples)
+        return self._walked
 
     @property
     def path(self):
-        if self._path is None:
-            from .reach import follow_reference
-
-            self._path = follow_reference(self.plant, self.reference, self.q0, self.t_final, self.samples)
-        return self._path
+        return self.walked.t, self.walked.q
 
     @property
     def inertias(self) -> list:
         if self._inertias is None:
             self._inertias = reference_inertias(self.plant, self.reference, self.q0, self.t_final, path=self.path)
         return self._inertias
+
+    def reach(self) -> dict:
+        """:func:`adaptarm.reach.check_reachable` on this walk, once: the same summary, or the same
+        :class:`~adaptarm.errors.ConfigError` raised again."""
+        if self._verdict is None:
+            from .reach import check_reachable
+
+            try:
+                self._verdict = check_reachable(self.plant, self.reference, self.q0, self.t_final, walk=self.walked)
+            except ConfigError as exc:
+                self._verdict = exc
+        if isinstance(self._verdict, ConfigError):
+            raise self._verdict
+        return self._verdict
 
 
 _WALKS: dict = {}  # walks per content key (robot, start, reference content, horizon): a sweep's points share them

@@ -372,9 +372,6 @@ def _faults(cfg) -> Faults:
     return faults
 
 
-_REACHED: dict = {}  # reachability verdicts already found in this process (a sweep's points share them)
-
-
 def reference_walk_of(cfg: ScenarioConfig, plant, reference, q0):
     """The process-wide :class:`~adaptarm.stability.ReferenceWalk` of a scenario's parts."""
     from ..stability import reference_walk
@@ -421,26 +418,6 @@ def reference_key(cfg: ScenarioConfig, reference) -> str:
     return h.hexdigest()
 
 
-def _check_reach_once(cfg: ScenarioConfig, plant, reference, q0) -> None:
-    """:func:`adaptarm.reach.check_reachable`, remembered per :func:`reference_key`: the verdict
-    depends on nothing else, so sweep points that vary gains check once."""
-    from ..reach import check_reachable
-
-    key = reference_key(cfg, reference)
-    if key in _REACHED:
-        if _REACHED[key] is not None:
-            raise _REACHED[key]
-        return
-    try:
-        check_reachable(plant, reference, q0, cfg.solver.t_final)
-    except ConfigError as exc:
-        if len(_REACHED) < 256:
-            _REACHED[key] = exc
-        raise
-    if len(_REACHED) < 256:
-        _REACHED[key] = None
-
-
 def build_scenario(cfg: ScenarioConfig) -> Scenario:
     """Build plant, controller, reference, events and faults; checks everything that depends on the robot."""
     plant = build_robot(cfg.robot, cfg.solver)
@@ -465,7 +442,7 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
     if constraint is not None:  # the start inside the bound, on the plant's own kinematics
         constraint.check_start(np.asarray(reference.evaluate(0.0)[0], float) - plant.forward_kinematics(q0))
     if cfg.reference.check_reach and getattr(reference, "smoothness", 2) >= 2:
-        _check_reach_once(cfg, plant, reference, q0)
+        reference_walk_of(cfg, plant, reference, q0).reach()  # on the one walk: the margins read it again
     events = tuple(PayloadChange(e.t, e.payload) for e in cfg.events)
     faults = _faults(cfg)
     f = cfg.faults

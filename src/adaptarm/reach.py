@@ -30,8 +30,7 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["Walk", "walk_reference", "check_reachable", "follow_reference", "REACH_SAMPLES", "REACH_MAX_COND",
-           "REACH_TOL"]
+__all__ = ["Walk", "walk_reference", "check_reachable", "REACH_SAMPLES", "REACH_MAX_COND", "REACH_TOL"]
 
 REACH_SAMPLES = 200
 REACH_MAX_COND = 1e4
@@ -162,18 +161,3 @@ def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_
     return {"max_residual": float(np.max(w.residual)) if w.t.size else 0.0,
             "max_cond": float(np.max(w.cond)) if w.t.size else 0.0, "samples": int(w.t.size),
             "max_velocity_ratio": float(np.max(rates)) if rates.size else 0.0}
-
-
-def follow_reference(kin, reference, q0, t_final: float, samples: int = 50):
-    """Joint positions along the reference by the same damped least squares: ``(t, q)`` arrays of
-    ``samples`` rows, each solve started from the previous one (for checks that need the arm's
-    configuration along the path, e.g. :mod:`adaptarm.stability`)."""
-    q = np.asarray(q0, dtype=float).copy()
-    ts = np.linspace(0.0, float(t_final), int(samples))
-    out = np.empty((ts.size, q.size))
-    with np.errstate(all="ignore"):
-        for i, t in enumerate(ts):
-            q, _ = _solve(kin, np.asarray(reference.evaluate(float(t))[0], dtype=float), q)
-            out[i] = q
-    return ts, out
-

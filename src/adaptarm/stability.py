@@ -4,7 +4,7 @@ A controller that runs every :math:`h` = ``control_dt`` under a zero-order hold,
 adaptation advanced by forward Euler, is a discrete-time system, and gains that are stable in
 continuous time stop being so when :math:`h` times a loop's rate passes a limit. Each factor
 below is that product, computed along the reference (joint positions by damped least squares on
-the plant's kinematics, :func:`adaptarm.reach.follow_reference`) from the *plant's* inertia —
+the plant's kinematics, :func:`adaptarm.reach.walk_reference`) from the *plant's* inertia —
 the robot model's :math:`D(q)` plus the MuJoCo armature when the run sets one:
 
 * **K** — the filtered-error loop :math:`D_x\dot r = -K r + \dots` held over one period gives
@@ -208,16 +208,16 @@ def _worst_damping(samples, damping) -> tuple[float, float]:
 
 
 def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: float, *,
-                    armature=None, samples: int = 50, path=None) -> list[Margin]:
+                    armature=None, samples: int | None = None, path=None) -> list[Margin]:
     """The margins of the module docstring for the paper's controller at control period ``h``.
-    ``path``: ``(t, q)`` of the arm along the reference if already walked (:func:`adaptarm.reach.follow_reference`)."""
+    ``path``: ``(t, q)`` of the arm along the reference if already walked (:attr:`ReferenceWalk.path`), else a
+    walk of ``samples`` points (default that of :class:`ReferenceWalk`) is made here."""
     from .controllers.ge1997 import RBFTaskSpaceController
-    from .reach import follow_reference
 
     if not isinstance(controller, RBFTaskSpaceController):
         return []
     ctl = controller
-    ts, qs = follow_reference(plant, reference, q0, t_final, samples) if path is None else path
+    ts, qs = ReferenceWalk(plant, reference, q0, t_final, samples).path if path is None else path
     K, Lam = ctl.K, ctl.Lambda
     k_min = float(np.min(np.linalg.eigvalsh(0.5 * (K + K.T))))
     along = [(float(t), q, J, Dx_inv) for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs, armature))]
@@ -313,14 +313,12 @@ def largest_passing_gains(Dx_invs, h: float, *, limit: float = 2.0) -> dict:
 RK4_LIMIT = 2.785
 
 
-def reference_inertias(plant, reference, q0, t_final: float, samples: int = 50, path=None) -> list:
+def reference_inertias(plant, reference, q0, t_final: float, samples: int | None = None, path=None) -> list:
     """``(t, q, J, D_x⁻¹, D)`` along the reference (joint positions by damped least squares): what the
     margins of K, Λ and the posture damping read. It depends on the robot, the start and the
     reference only, so a sweep that varies gains computes it once (:func:`continuous_margins`).
     ``path``: ``(t, q)`` along the reference if already walked."""
-    from .reach import follow_reference
-
-    ts, qs = follow_reference(plant, reference, q0, t_final, samples) if path is None else path
+    ts, qs = ReferenceWalk(plant, reference, q0, t_final, samples).path if path is None else path
     out = []
     for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs)):
         out.append((float(t), q, J, Dx_inv, plant.mass_matrix(q)))

@@ -233,7 +233,7 @@ def test_chunked_compiled_loop_is_exact_and_reports_progress():
     scn = build_scenario(ge1997_config(2, t_final=1.0))
     y0 = np.concatenate([scn.q0, np.zeros(2), scn.controller.init_state()])
     kw = dict(y0=y0, t_final=1.0, dt=1e-3, events_later=[PayloadChange(0.4, 0.5)], record_every=3,
-              state_bound=1e4, config={})
+              state_bound=1e4)
     whole = run_closed_loop(scn.plant, scn.controller, scn.reference, **kw)
     seen = []
     pieces = run_closed_loop(scn.plant, scn.controller, scn.reference, chunk_steps=7,

@@ -18,7 +18,6 @@ from numba.core.errors import NumbaIRAssumptionWarning
 from .. import signals
 from ..compiled import chain_spatial, note_compile, spec
 from ..controllers.packed import collapse_weights, controller_work, pack_controller
-from ..results import SimulationResult
 from ..status import Status, status_message
 from ..taskspace import DEFAULT_MAX_COND
 from .faults import Faults
@@ -31,9 +30,10 @@ __all__ = ["run_closed_loop", "loop_work", "CHUNK_STEPS"]
 CHUNK_STEPS = 20_000
 
 
-def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_later, record_every, state_bound, config,
+def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_later, record_every, state_bound,
                     faults=None, progress=None, chunk_steps: int = CHUNK_STEPS, record_analysis: bool = True):
-    """RK4 closed loop in compiled code; returns a :class:`SimulationResult` like the numpy path's.
+    """RK4 closed loop in compiled code; returns its :class:`~adaptarm.sim.loop.Outcome` (times, signals, final state,
+    status, message, events applied, info), which :func:`adaptarm.sim.loop.run` makes a result as the numpy path's.
 
     The loop advances ``chunk_steps`` steps per call into :func:`kernels.closed_loop_rk4` and
     resumes exactly where it paused, so a long run reports ``progress(t, t_final)`` and stops on
@@ -91,21 +91,17 @@ def run_closed_loop(plant, controller, reference, *, y0, t_final, dt, events_lat
         c, w = cols[name]
         # one copy each (contiguous), out of the recording matrix
         recorded[name] = np.ascontiguousarray(rec[:, c: c + w]) if name in signals.VECTORS else rec[:, c].copy()
-    from .loop import fill_bound
-
-    fill_bound(recorded, controller, rec[:, 0])
     status = Status(int(status))
     message = status_message(status, t_stop, state_bound=state_bound,
                              detail=f"LinAlgError: mass matrix not positive definite at t={t_stop:.6g} s")
     t = rec[:, 0].copy()
     applied = [ev.describe() for ev in events_later
                if t.size and ev.t <= t[-1] and (status is Status.SUCCESS or ev.t < t_stop)]
-    return SimulationResult(
-        t=t, signals=recorded, final_state=y, status=status.label, message=message,
-        config=config or {}, events=applied,
-        info={"method": "rk4", "mode": "continuous", "dt": dt, "rhs_evaluations": 4 * int(steps), "steps": int(steps), "wall_s": wall,
-              "backend": "numba", "faults": faults.describe()},
-    )
+    from .loop import Outcome
+
+    return Outcome(t=t, signals=recorded, final_state=y, status=status, message=message, events=applied,
+                   info={"method": "rk4", "mode": "continuous", "dt": dt, "rhs_evaluations": 4 * int(steps),
+                         "steps": int(steps), "wall_s": wall})
 
 
 def loop_work(n: int, m: int, cols: dict, stages: tuple) -> "spec.LoopWork":

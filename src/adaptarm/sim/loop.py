@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -36,7 +36,7 @@ from ..status import Status, status_message
 from .faults import Faults
 from .recorder import Recorder
 
-__all__ = ["Problem", "Context", "Stop", "run", "check_problem"]
+__all__ = ["Problem", "Context", "Stop", "Outcome", "run", "check_problem"]
 
 
 @dataclass
@@ -157,11 +157,11 @@ def run(problem: Problem, stepper) -> SimulationResult:
     choice = choose_backend(p.backend, p.controller, stepper.loop_needs(p, later))
     choice = enforce(p.backend, choice)
     stepper.begin(p, now, choice)
-    if choice.backend == "numba" and stepper.compiled_loop:
-        res = stepper.run_compiled(p, q0, qd0, later)
+    if choice.backend == "numba" and stepper.compiled_loop:  # the whole run in one kernel: its outcome, as below
+        out = stepper.run_compiled(p, q0, qd0, later)
         if p.progress is not None:
-            p.progress(float(res.t[-1]), p.t_final)
-        return res
+            p.progress(float(out.t[-1]), p.t_final)
+        return _result(p, out, choice)
 
     nseg = len(later) + 1
     rows = (math.ceil(p.t_final / stepper.dt - 1e-9) + nseg) // int(p.record_every) + 2 * nseg + 3
@@ -200,9 +200,32 @@ def run(problem: Problem, stepper) -> SimulationResult:
     wall = time.perf_counter() - wall0
     if p.progress is not None and stepper.reports_last_sample:
         p.progress(rec.last_t, p.t_final)
-    info = {**stepper.info(), "wall_s": wall, "backend": choice.backend, "faults": faults.describe(),
+    out = Outcome(t=rec.times(), signals=rec.signals(), final_state=stepper.final_state(), status=status,
+                  message=message, events=applied, info={**stepper.info(), "wall_s": wall})
+    return _result(p, out, choice)
+
+
+class Outcome(NamedTuple):
+    """What a run's loop produced, before it is a result: the recorded times and signals, the final state, how it
+    ended (:class:`~adaptarm.status.Status` and its message), the events applied and the stepper's info. The
+    Python loop above and the compiled whole loop (:func:`adaptarm.sim.compiled_loop.run_closed_loop`) each
+    give one; :func:`_result` makes either the same :class:`SimulationResult`."""
+
+    t: np.ndarray
+    signals: dict
+    final_state: np.ndarray
+    status: Status
+    message: str
+    events: list
+    info: dict
+
+
+def _result(p: Problem, out: Outcome, choice) -> SimulationResult:
+    """The :class:`SimulationResult` of a loop's :class:`Outcome`: the bound signal where the loop left it
+    out, the backend and its reason, the faults, the problem's config."""
+    recorded = dict(out.signals)
+    fill_bound(recorded, p.controller, out.t)
+    info = {**out.info, "backend": choice.backend, "faults": p.faults.describe(),
             **({"backend_note": choice.reason} if choice.reason else {})}
-    recorded = rec.signals()
-    fill_bound(recorded, p.controller, rec.times())
-    return SimulationResult(t=rec.times(), signals=recorded, final_state=stepper.final_state(), status=status.label,
-                            message=message, config=p.config or {}, events=applied, info=info)
+    return SimulationResult(t=out.t, signals=recorded, final_state=out.final_state, status=out.status.label,
+                            message=out.message, config=p.config or {}, events=out.events, info=info)

@@ -114,12 +114,12 @@ class CoSimRK4:
         y0 = np.concatenate([q0, qd0, np.asarray(p.controller.init_state(), dtype=float)])
         res = run_closed_loop(self.plant, p.controller, p.reference, y0=y0, t_final=float(p.t_final),
                               dt=float(self.dt), events_later=later, record_every=int(p.record_every),
-                              state_bound=float(p.state_bound), config=p.config, faults=p.faults, progress=p.progress,
+                              state_bound=float(p.state_bound), faults=p.faults, progress=p.progress,
                               record_analysis=p.record_analysis)
         res.info["position_dims"] = int(self.plant.position_dims)
         if p.faults is not None and p.faults.tau_max is not None:
             res.info["torque_limits"] = [float(v) for v in self.tau_max]
-        return res
+        return res  # an Outcome: loop.run makes it the result
 
     # ------------------------------------------------------------ the numpy path
     def start(self, ctx, q0, qd0) -> None:

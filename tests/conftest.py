@@ -62,3 +62,23 @@ def assert_same_signals(a, b, loose=None):
             scale = max(1.0, float(np.nanmax(np.abs(x))))
             tol = loose.get(k, 1e-9) * scale
             assert np.nanmax(np.abs(x - y)) < tol, (k, np.nanmax(np.abs(x - y)))
+
+
+def assert_plant_dynamics_are_the_models(plant, loaded, model, heavy, *, frame_atol, loaded_atol):
+    """A simulator's plant of a URDF arm against the robot model it was built from, at five seeded states (seed 3):
+    D(q) and C(q, q̇)q̇ + G(q) within 1e-8 of their largest entry, the task frame's position and Jacobian rows
+    within ``frame_atol``, and the plant built with a payload (``loaded``) against the payload model ``heavy``:
+    its D(q) and G(q) within ``loaded_atol(reference value)``."""
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, qd = rng.uniform(-2.0, 2.0, 6), rng.uniform(-1.0, 1.0, 6)
+        D = model.mass_matrix(q)
+        h = model.coriolis_matrix(q, qd) @ qd + model.gravity(q)
+        np.testing.assert_allclose(plant.mass_matrix(q), D, rtol=0, atol=1e-8 * np.abs(D).max())
+        np.testing.assert_allclose(plant.bias(q, qd), h, rtol=0, atol=1e-8 * np.abs(h).max())
+        x, J = plant.frame_kinematics(q, plant.find_frame([model.frame]))
+        np.testing.assert_allclose(x, model.forward_kinematics(q)[:3], atol=frame_atol)
+        np.testing.assert_allclose(J, model.jacobian(q)[:3], atol=frame_atol)
+        Dh, Gh = heavy.mass_matrix(q), heavy.gravity(q)
+        np.testing.assert_allclose(loaded.mass_matrix(q), Dh, atol=loaded_atol(Dh))
+        np.testing.assert_allclose(loaded.bias(q, np.zeros(6)), Gh, atol=loaded_atol(Gh))

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_plant_dynamics_are_the_models
 
 from adaptarm.errors import ConfigError, MissingExtraError
 
@@ -50,20 +51,8 @@ def test_drakes_dynamics_are_pinocchios_on_the_ur5(ur5):
     payload body's parameters gives Pinocchio's payload model (1e-8 relative). One 1 ms step of the discrete plant
     from rest is the semi-implicit Euler step of Pinocchio's forward dynamics (measured 4e-13 in q̇; tested 1e-9)."""
     pl, loaded = _plant(ur5), _plant(ur5, payload=2.0)
-    heavy = ur5.with_payload(2.0)
-    rng = np.random.default_rng(3)
-    for _ in range(5):
-        q, qd = rng.uniform(-2.0, 2.0, 6), rng.uniform(-1.0, 1.0, 6)
-        D = ur5.mass_matrix(q)
-        h = ur5.coriolis_matrix(q, qd) @ qd + ur5.gravity(q)
-        np.testing.assert_allclose(pl.mass_matrix(q), D, rtol=0, atol=1e-8 * np.abs(D).max())
-        np.testing.assert_allclose(pl.bias(q, qd), h, rtol=0, atol=1e-8 * np.abs(h).max())
-        x, J = pl.frame_kinematics(q, pl.find_frame([ur5.frame]))
-        np.testing.assert_allclose(x, ur5.forward_kinematics(q)[:3], atol=1e-9)
-        np.testing.assert_allclose(J, ur5.jacobian(q)[:3], atol=1e-9)
-        Dh = heavy.mass_matrix(q)
-        np.testing.assert_allclose(loaded.mass_matrix(q), Dh, atol=1e-8 * np.abs(Dh).max())
-        np.testing.assert_allclose(loaded.bias(q, np.zeros(6)), heavy.gravity(q), atol=1e-8 * np.abs(heavy.gravity(q)).max())
+    assert_plant_dynamics_are_the_models(pl, loaded, ur5, ur5.with_payload(2.0), frame_atol=1e-9,
+                                         loaded_atol=lambda ref: 1e-8 * np.abs(ref).max())
     q0 = np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])
     pl.reset(q0, np.zeros(6))
     pl.advance(np.zeros(6), 1e-3)

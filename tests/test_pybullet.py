@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_plant_dynamics_are_the_models
 
 from adaptarm.errors import ConfigError, MissingExtraError
 
@@ -42,20 +43,9 @@ def test_pybullets_dynamics_are_pinocchios_on_the_ur5(ur5):
     default damping removed: a released arm falls as Pinocchio's forward dynamics says over one 1 ms step."""
     pb = _plant(ur5)
     loaded = _plant(ur5, payload=2.0)
-    heavy = ur5.with_payload(2.0)
-    rng = np.random.default_rng(3)
     try:
-        for _ in range(5):
-            q, qd = rng.uniform(-2.0, 2.0, 6), rng.uniform(-1.0, 1.0, 6)
-            D = ur5.mass_matrix(q)
-            h = ur5.coriolis_matrix(q, qd) @ qd + ur5.gravity(q)
-            np.testing.assert_allclose(pb.mass_matrix(q), D, rtol=0, atol=1e-8 * np.abs(D).max())
-            np.testing.assert_allclose(pb.bias(q, qd), h, rtol=0, atol=1e-8 * np.abs(h).max())
-            x, J = pb.frame_kinematics(q, pb.find_frame([ur5.frame]))
-            np.testing.assert_allclose(x, ur5.forward_kinematics(q)[:3], atol=1e-6)
-            np.testing.assert_allclose(J, ur5.jacobian(q)[:3], atol=1e-6)
-            np.testing.assert_allclose(loaded.mass_matrix(q), heavy.mass_matrix(q), atol=1e-9)
-            np.testing.assert_allclose(loaded.bias(q, np.zeros(6)), heavy.gravity(q), atol=1e-9)
+        assert_plant_dynamics_are_the_models(pb, loaded, ur5, ur5.with_payload(2.0), frame_atol=1e-6,
+                                             loaded_atol=lambda ref: 1e-9)
         q0 = np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])
         pb.reset(q0, np.zeros(6))
         pb.advance(np.zeros(6), 1e-3)

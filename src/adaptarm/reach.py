@@ -70,17 +70,14 @@ def _solve(kin, x_d, q, iters: int = 60, tol: float = REACH_TOL):
 
 class Walk(NamedTuple):
     """The arm along a reference (:func:`walk_reference`): at each sample time ``t`` the joint positions ``q``
-    the damped least squares reached, the task residual left, cond(J) there, and the least-norm joint rates
-    for ẋ_d against the robot file's velocity limits (``rate``: the largest |q̇_j|/limit, ``rate_joint`` its
-    joint and ``qd_rate`` its |q̇_j|; NaN and −1 without limits)."""
+    the damped least squares reached, the task residual left, cond(J) there, and ``qd`` the least-norm joint
+    rates that give ẋ_d (computed where the robot file gives velocity limits, NaN otherwise)."""
 
     t: np.ndarray
     q: np.ndarray
     residual: np.ndarray
     cond: np.ndarray
-    rate: np.ndarray
-    rate_joint: np.ndarray
-    qd_rate: np.ndarray
+    qd: np.ndarray
 
 
 def _sample_times(reference, t_final: float, samples: int):
@@ -96,11 +93,8 @@ def walk_reference(kin, reference, q0, t_final: float, *, samples: int = REACH_S
     q = np.asarray(q0, dtype=float).copy()
     ts = _sample_times(reference, t_final, samples)
     N = ts.size
-    qs, res, cond = np.empty((N, q.size)), np.empty(N), np.empty(N)
-    rate, rate_joint, qd_rate = np.full(N, np.nan), np.full(N, -1, dtype=np.int64), np.full(N, np.nan)
-    vlim = np.asarray(kin.velocity_limits(), dtype=float) if hasattr(kin, "velocity_limits") else None
-    if vlim is not None and not np.any(np.isfinite(vlim)):
-        vlim = None
+    qs, res, cond, qds = np.empty((N, q.size)), np.empty(N), np.empty(N), np.full((N, q.size), np.nan)
+    limited = _velocity_limits(kin) is not None
     with np.errstate(all="ignore"):
         for i, t in enumerate(ts):
             x_d, v_d, _ = (np.asarray(a, dtype=float) for a in reference.evaluate(float(t)))
@@ -108,12 +102,15 @@ def walk_reference(kin, reference, q0, t_final: float, *, samples: int = REACH_S
             qs[i] = q
             J = kin.jacobian(q)
             cond[i] = float(np.linalg.cond(J)) if J.shape[0] == J.shape[1] else float(np.linalg.cond(J @ J.T)) ** 0.5
-            if vlim is not None:
-                qd = np.linalg.lstsq(J, v_d, rcond=None)[0]  # the least-norm joint rates that give ẋ_d
-                ratio = np.abs(qd) / vlim
-                j = int(np.argmax(ratio))
-                rate[i], rate_joint[i], qd_rate[i] = float(ratio[j]), j, abs(float(qd[j]))
-    return Walk(ts, qs, res, cond, rate, rate_joint, qd_rate)
+            if limited:
+                qds[i] = np.linalg.lstsq(J, v_d, rcond=None)[0]  # the least-norm joint rates that give ẋ_d
+    return Walk(ts, qs, res, cond, qds)
+
+
+def _velocity_limits(kin):
+    """The robot file's joint velocity limits, or None where it gives none."""
+    vlim = np.asarray(kin.velocity_limits(), dtype=float) if hasattr(kin, "velocity_limits") else None
+    return vlim if vlim is not None and np.any(np.isfinite(vlim)) else None
 
 
 def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_SAMPLES,
@@ -137,8 +134,9 @@ def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_
             return f" (waypoint {i})"
         return f", on the way to waypoint {i} {_fmt(wp[i])} at t = {wt[i]:.4g} s"
 
-    vlim = np.asarray(kin.velocity_limits(), dtype=float) if hasattr(kin, "velocity_limits") else None
+    vlim = _velocity_limits(kin)
     names = getattr(kin, "joint_names", None)
+    ratios = np.abs(w.qd) / vlim if vlim is not None else np.zeros((w.t.size, 0))
     for i, t in enumerate(w.t):
         res, c = float(w.residual[i]), float(w.cond[i])
         if not np.isfinite(res) or res > tol:
@@ -151,13 +149,12 @@ def check_reachable(kin, reference, q0, t_final: float, *, samples: int = REACH_
             raise ConfigError("reference", f"x_d(t={t:.3g} s) = {_fmt(x_d)}{where(t)} is reached only near a"
                               f" singularity (cond(J) = {c:.3g} > {max_cond:g}); set reference.check_reach = false"
                               " to run anyway")
-        if w.rate[i] > 1.0:
-            j = int(w.rate_joint[i])
+        j = int(np.argmax(ratios[i])) if ratios.shape[1] else 0
+        if ratios.shape[1] and ratios[i, j] > 1.0:
             name = names[j] if names is not None else f"joint {j + 1}"
             raise ConfigError("reference", f"x_d(t={t:.3g} s){where(t)} needs {name} to move at"
-                              f" {w.qd_rate[i]:.3g} rad/s, above its velocity limit {vlim[j]:.3g} rad/s (the"
+                              f" {abs(w.qd[i, j]):.3g} rad/s, above its velocity limit {vlim[j]:.3g} rad/s (the"
                               " robot file's): slow the path, or set reference.check_reach = false")
-    rates = w.rate[np.isfinite(w.rate)]
     return {"max_residual": float(np.max(w.residual)) if w.t.size else 0.0,
             "max_cond": float(np.max(w.cond)) if w.t.size else 0.0, "samples": int(w.t.size),
-            "max_velocity_ratio": float(np.max(rates)) if rates.size else 0.0}
+            "max_velocity_ratio": float(np.max(ratios, initial=0.0, where=np.isfinite(ratios)))}

@@ -41,7 +41,7 @@ import numpy as np
 from .jit import kernel
 from .linalg import spd_solve
 
-__all__ = ["from_pinocchio", "work_arrays", "ChainSpatial", "ChainSpatialWork", "spatial_forward", "spatial_task", "spatial_jdot",
+__all__ = ["from_pinocchio", "work_arrays", "task_rows", "TASK_DIMS", "ChainSpatial", "ChainSpatialWork", "spatial_forward", "spatial_task", "spatial_jdot",
            "spatial_mass_matrix", "spatial_bias", "spatial_coriolis_matrix", "spatial_forward_dynamics", "log3", "jlog3",
            "TASK_PLANAR", "TASK_POSITION", "TASK_POSE"]
 
@@ -50,6 +50,8 @@ ChainSpatial = namedtuple("ChainSpatial", ["jtype", "parent", "anc", "axis", "Rp
 ChainSpatialWork = namedtuple("ChainSpatialWork", ["R", "P", "V", "M3", "T", "Jb", "Iw", "dJ"])
 
 TASK_PLANAR, TASK_POSITION, TASK_POSE = 0, 1, 2
+#: the task rows of each task code (``fpar[1]``)
+TASK_DIMS = {TASK_PLANAR: 2, TASK_POSITION: 3, TASK_POSE: 6}
 #: rows of ``ChainSpatialWork.V`` (per joint, world frame): axis w, angular velocity ω, origin velocity v,
 #: ω̇, origin acceleration a, centre of mass c, its acceleration, force F, moment N
 V_W, V_OM, V_V, V_OMD, V_A, V_C, V_AC, V_F, V_N = range(9)
@@ -645,6 +647,11 @@ def spatial_forward_dynamics(ch, q, qd, tau, cw, D, L, h, qdd):
 
 
 # ------------------------------------------------------------------ from a Pinocchio model
+
+
+def task_rows(ch) -> int:
+    """How many task rows a chain's task has (2 planar, 3 position, 6 pose)."""
+    return TASK_DIMS[int(ch.fpar[1])]
 
 
 def work_arrays(n: int) -> ChainSpatialWork:

@@ -121,10 +121,6 @@ class StepForm(NamedTuple):
     spatial: object = None  # the ChainSpatial of the controller's kinematics for "spatial"
 
 
-#: the task code of a spatial chain (``fpar[1]``) for each task dimension
-_TASK_CODE = {2: 0, 3: 1, 6: 2}
-
-
 def choose_step_form(controller) -> StepForm:
     """The compiled step of a controller whose backend is numba: its kinematics a planar chain (``chain_parameters()``:
     the kernel computes x and J), a Pinocchio arm with a compiled spatial chain for the controller's task
@@ -133,10 +129,10 @@ def choose_step_form(controller) -> StepForm:
     kin = controller.kinematics
     if _chain(kin):
         return StepForm("chain")
-    from .chain_spatial import from_pinocchio
+    from .chain_spatial import from_pinocchio, task_rows
 
     spatial, _ = from_pinocchio(kin)
-    if spatial is not None and spatial.fpar[1] == _TASK_CODE.get(int(controller.m), -1):
+    if spatial is not None and task_rows(spatial) == int(controller.m):
         return StepForm("spatial", spatial)
     return StepForm("xj")
 

@@ -196,10 +196,10 @@ def _spatial_chain(kin, m: int):
     any other kinematics: exported with ``step_xj`` only)."""
     if not hasattr(kin, "model_urdf"):
         return None
-    from ..compiled.chain_spatial import from_pinocchio
+    from ..compiled.chain_spatial import from_pinocchio, task_rows
 
     ch, _ = from_pinocchio(kin)
-    if ch is None or {0: 2, 1: 3, 2: 6}[int(ch.fpar[1])] != m:
+    if ch is None or task_rows(ch) != m:
         return None
     return ch
 

@@ -151,7 +151,7 @@ class CompiledAnalysis:
 
     def __call__(self, model, q, qd, r, full: bool):
         ch, _ = self._cs.from_pinocchio(model)
-        if ch is None or {0: 2, 1: 3, 2: 6}[int(ch.fpar[1])] != self.x.size:
+        if ch is None or self._cs.task_rows(ch) != self.x.size:
             return None
         A = self.A
         self._k.spatial_analysis(ch, np.ascontiguousarray(q, float), np.ascontiguousarray(qd, float),

@@ -52,7 +52,7 @@ def test_compiled_columns_are_the_table_in_order_without_the_numpy_only_signals(
     ends = [c + w for c, w in (cols[k] for k in names)]
     starts = [cols[k][0] for k in names]
     assert starts[0] == 1 and starts[1:] == ends[:-1]  # contiguous after the time column
-    assert cols["_width"][0] == ends[-1] == signals.sample_width(n, m) - 1 - 2 * m  # all but V, ε and the bound
+    assert cols["_width"][0] == ends[-1] == signals.sample_width(n, m) - 1 - m  # all but V and the bound
 
 
 def test_results_and_limits_derive_from_the_table():

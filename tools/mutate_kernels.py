@@ -30,7 +30,7 @@ COMPILED = ROOT / "src" / "adaptarm" / "compiled"
 KERNEL_FILES = [COMPILED / f"{m}.py" for m in ("chain_planar", "chain_spatial", "law", "linalg", "loop", "loop_sampled")]
 TESTS = ["tests/test_compiled.py", "tests/test_reference_run.py", "tests/test_study.py", "tests/test_realtime.py",
          "tests/test_redundant.py", "tests/test_arena.py", "tests/test_lean_mujoco.py", "tests/test_lean_own.py",
-         "tests/test_chain_spatial.py", "tests/test_references.py"]
+         "tests/test_chain_spatial.py", "tests/test_references.py", "tests/test_composite_compiled.py"]
 
 # (name, text in the kernel modules, replacement): each text must occur exactly once among them all
 MUTANTS = [
@@ -81,6 +81,10 @@ MUTANTS = [
     ("sines reference: ẋ_d without its ω", "vd[i] += amp * w * c", "vd[i] += amp * c"),
     ("redundant analysis: J̄ = D⁻¹Jᵀ(JD⁻¹Jᵀ) (Λ⁻¹ for Λ)", "    matmul(Y, Lam, pm[M_JI, :n, :m], False)",
      "    matmul(Y, A, pm[M_JI, :n, :m], False)"),
+    ("composite learning: the prediction-error term's sign", "dw[ud + i] += gain[0, i] * (phi * ek)",
+     "dw[ud + i] -= gain[0, i] * (phi * ek)"),
+    ("composite learning: the Gaussian's rate without its factor 2", "rate = -2.0 * b * s * isig[u]",
+     "rate = -1.0 * b * s * isig[u]"),
 ]
 
 

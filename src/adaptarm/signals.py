@@ -14,8 +14,7 @@ Shapes are symbolic: ``"n"`` a vector over the joints, ``"m"`` a vector over the
   every sample with ``record_analysis = true``, else at the final sample only (NaN before it);
 * ``"ideal"`` — only when the plant's ideal network weights are given (the full Lyapunov function
   (5.9)); NaN otherwise, and never on the compiled path;
-* ``"composite"`` — only with composite learning (its prediction error), which runs on the numpy path;
-  NaN otherwise;
+* ``"composite"`` — only with composite learning (its prediction error); NaN otherwise;
 * ``"constraints"`` — only with ``controller.constraints`` (the task-error bound), numpy path; NaN
   otherwise and on unconstrained axes.
 """
@@ -69,7 +68,7 @@ TABLE: tuple[Signal, ...] = (
 )
 
 #: the ``when`` kinds the compiled recorder never writes (their columns are left out of its matrix)
-NOT_COMPILED = ("ideal", "composite", "constraints")
+NOT_COMPILED = ("ideal", "constraints")
 
 #: ``{name: description}`` of every signal (the documentation of :class:`~adaptarm.results.SimulationResult`).
 SIGNALS: dict[str, str] = {s.name: s.description for s in TABLE}
@@ -99,7 +98,7 @@ def sample_width(n: int, m: int) -> int:
 def columns(n: int, m: int, *, compiled: bool = False) -> dict[str, tuple[int, int]]:
     """``{name: (first column, width)}`` of a recording matrix whose column 0 is the time.
 
-    ``compiled=True`` leaves out the ``"ideal"``, ``"composite"`` and ``"constraints"`` signals, which the compiled recorder never
+    ``compiled=True`` leaves out the ``"ideal"`` and ``"constraints"`` signals, which the compiled recorder never
     writes; the kernels read these offsets by the named indices of :mod:`adaptarm.compiled.spec`.
     """
     out = {"t": (0, 1)}

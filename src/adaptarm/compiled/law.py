@@ -31,7 +31,9 @@ from .spec import (
     FP_CON_CLIP,
     FP_CON_GAIN,
     FP_DEAD_ZONE,
+    FP_KAPPA,
     FP_KS,
+    FP_LAMF,
     FP_LENGTHS,
     FP_NU,
     FP_PHI,
@@ -41,12 +43,14 @@ from .spec import (
     H_NSL,
     IP_ADAPT,
     IP_BLOCK_GAIN,
+    IP_COMPOSITE,
     IP_CON,
     IP_KPOSE,
     IP_M,
     IP_N,
     IP_NREARM,
     IP_NULL,
+    IP_NWD,
     IP_SATURATION,
     IP_SWITCHING,
     IP_UC0,
@@ -66,6 +70,7 @@ from .spec import (
     SIG_NSC,
     SIG_NSY,
     SIG_ONE,
+    SIG_PRED,
     SIG_R,
     SIG_RL,
     SIG_T0,
@@ -80,7 +85,7 @@ from .spec import (
 )
 
 __all__ = ["gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "null_space_torque",
-           "realtime_step_xj", "realtime_step", "realtime_step_spatial", "realtime_core", "gl_euler", "ARENA_CONTROLLER", "ARENA_WORK", "ARENA_CHAIN", "ARENA_CHAIN_WORK", "VEXP_MIN_NODES"]
+           "realtime_step_xj", "realtime_step", "realtime_step_spatial", "realtime_core", "gl_euler", "composite_terms", "ARENA_CONTROLLER", "ARENA_WORK", "ARENA_CHAIN", "ARENA_CHAIN_WORK", "VEXP_MIN_NODES"]
 
 
 #: from this many distinct nodes on, the Gaussians go through :func:`~adaptarm.compiled.linalg.vexp` (below,
@@ -198,7 +203,92 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
     law_signals(q, qd, xd, vd, ad, w, wbase, ctl, cw)
     gl_fused(ctl, cw, w, wbase, ctl.ipar[IP_ADAPT] != 0, dw, dbase)
     law_output(q, qd, ctl, cw)
+    if ctl.ipar[IP_COMPOSITE] != 0:
+        composite_terms(q, qd, w, wbase, ctl, cw, dw, dbase)
     adaptation_post(w, wbase, ctl, cw, dw, dbase)
+
+
+@kernel(inline="always")
+def composite_regressor(ctl, cw, w, fb, nD, e, t, lam):
+    """Weight ``lo + t`` of block ``e`` (``t = ng``: its bias): its basis value b, the row of its filtered
+    regressor φ_f and where its filter states are (``controllers.ge1997``'s module docstring) —
+    D: φ_f = λ_f(b ẋ_j − H[b ẋ_j]) − H[ḃ ẋ_j], C: φ_f = H[b ẋ_j], G: φ_f = H[b]; the filter states
+    follow the weights at ``fb``: H[b ẋ_j] of D's weights at ``fb + i``, the second filter of every
+    weight (H[ḃ ẋ_j], H[b ẋ_j], H[b]) at ``fb + nD + i``."""
+    blk, a, sig = ctl.blk, cw.a, cw.sig
+    lo, base, stride, ng, kind, k, j, mult = block_fields(blk, e)
+    i = lo + uint64(t)
+    b = 1.0 if t == ng else a[base + uint64(stride) * uint64(t)]
+    y2 = w[fb + nD + i]
+    if kind == 0:
+        phi = lam * (b * sig[SIG_XDOT, j] - w[fb + i]) - y2
+    else:
+        phi = y2
+    return i, b, phi
+
+
+@kernel()
+def composite_terms(q, qd, w, wbase, ctl, cw, dw, dbase):
+    """Composite learning (``learning = "composite"``, :mod:`adaptarm.controllers.ge1997`): after the law's
+    products and F_x, the prediction error ε_k = H[F_x,k] − ŵ_kᵀφ_f,k into ``sig[SIG_PRED]``, the term
+    γ_i κ φ_f,i ε_k added to each weight's derivative (before the robust modifications, as on the numpy
+    path) and the filters' derivatives λ_f(g − H[g]) after the weights, g = [ξẋ_j, ξ̇ẋ_j, ζẋ_j, η, F_x],
+    with ξ̇_u = −2 ξ_u (q − μ_u)ᵀq̇ / σ_u² of each D node. Weights are stored uncollapsed here
+    (:func:`adaptarm.controllers.packed.collapse_weights`), so ``mult`` is 1."""
+    blk, gain, a, sig, cent, isig = ctl.blk, ctl.gain, cw.a, cw.sig, ctl.cent, ctl.isig
+    ipar, fpar = ctl.ipar, ctl.fpar
+    n = ipar[IP_N]
+    m = ipar[IP_M]
+    nw = stored_weights(ctl)
+    nD = uint64(ipar[IP_NWD])
+    uw = uint64(wbase)
+    ud = uint64(dbase)
+    fb = uw + nw  # the filter states' first entry in w (no augmented error with composite learning)
+    fd = ud + nw
+    lam = fpar[FP_LAMF]
+    kap = fpar[FP_KAPPA]
+    for k in range(m):
+        sig[SIG_PRED, k] = 0.0
+    for e in range(blk.shape[0]):
+        ng = blk[e, BLK_NG] + blk[e, BLK_BIAS]
+        kind = blk[e, BLK_KIND]
+        k = blk[e, BLK_K]
+        j = blk[e, BLK_J]
+        xj = sig[SIG_XDOT, j]
+        base = blk[e, BLK_BASE]
+        stride = blk[e, BLK_STRIDE]
+        for t in range(ng):
+            i, b, phi = composite_regressor(ctl, cw, w, fb, nD, e, t, lam)
+            sig[SIG_PRED, k] += w[uw + i] * phi
+            bias = t == blk[e, BLK_NG]
+            if kind == 0:
+                rate = 0.0
+                if not bias:
+                    u = base + stride * t
+                    s = 0.0
+                    for l in range(n):
+                        s += (q[l] - cent[l, u]) * qd[l]
+                    rate = -2.0 * b * s * isig[u]
+                dw[fd + i] = lam * (b * xj - w[fb + i])  # H[ξ ẋ_j]
+                g2 = rate * xj  # H[ξ̇ ẋ_j]
+            elif kind == 1:
+                g2 = b * xj  # H[ζ ẋ_j]
+            else:
+                g2 = b  # H[η]
+            dw[fd + nD + i] = lam * (g2 - w[fb + nD + i])
+    yf = fb + nD + nw
+    for k in range(m):
+        yk = w[yf + uint64(k)]
+        sig[SIG_PRED, k] = yk - sig[SIG_PRED, k]  # ε_k = H[F_x,k] − ŵ_kᵀφ_f,k
+        dw[fd + nD + nw + uint64(k)] = lam * (sig[SIG_F, k] - yk)  # H[F_x]
+    if ipar[IP_ADAPT] == 0:
+        return
+    for e in range(blk.shape[0]):
+        ng = blk[e, BLK_NG] + blk[e, BLK_BIAS]
+        ek = kap * sig[SIG_PRED, blk[e, BLK_K]]
+        for t in range(ng):
+            i, b, phi = composite_regressor(ctl, cw, w, fb, nD, e, t, lam)
+            dw[ud + i] += gain[0, i] * (phi * ek)
 
 
 @kernel(inline="always")
@@ -445,7 +535,8 @@ def realtime_core(q, qd, xd, vd, ad, w_in, w_out, dt, ctl, cw):
     """One sample given x and J in ``cw``: τ in ``cw.sig[SIG_TAU]`` and ``w_out = w_in + dt·ẇ``; in one pass
     over the weights (:func:`gl_euler`) where the controller allows it, else the law then the update."""
     ipar, fpar = ctl.ipar, ctl.fpar
-    if ipar[IP_BLOCK_GAIN] != 0 and ipar[IP_SATURATION] == SAT_NONE and not fpar[FP_RADIUS] > 0.0:
+    if (ipar[IP_BLOCK_GAIN] != 0 and ipar[IP_SATURATION] == SAT_NONE and not fpar[FP_RADIUS] > 0.0
+            and ipar[IP_COMPOSITE] == 0):
         law_signals(q, qd, xd, vd, ad, w_in, 0, ctl, cw)
         rn = r_norm(ctl, cw)
         adapt = ipar[IP_ADAPT] != 0 and not (fpar[FP_DEAD_ZONE] > 0.0 and rn < fpar[FP_DEAD_ZONE])

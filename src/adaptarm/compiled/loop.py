@@ -69,6 +69,7 @@ from .spec import (
     REC_GXHN,
     REC_GXN,
     REC_PAYLOAD,
+    REC_PRED,
     REC_Q,
     REC_QD,
     REC_R,
@@ -82,6 +83,7 @@ from .spec import (
     REC_XDOTD,
     SIG_CLK,
     SIG_F,
+    SIG_PRED,
     SIG_R,
     SIG_TAU,
     SIG_X,
@@ -423,6 +425,7 @@ def write_row(s, t, q, qd, tau, x, J, R3, sig, H, cond, nD, nC, nG, vr, wn, payl
         rec[s, col[REC_R] + i] = sig[SIG_R, i]
         rec[s, col[REC_E] + i] = R3[0, i] - x[i]
         rec[s, col[REC_GXH] + i] = H[2, i, 0]
+        rec[s, col[REC_PRED] + i] = sig[SIG_PRED, i]  # NaN without composite learning (controller_work)
     nDh = 0.0
     nCh = 0.0
     nGh = 0.0

@@ -24,7 +24,7 @@ and the constants are checked against the lists by ``tests/test_kernels_spec.py`
                                 (m each) and the funnel's ``n_rearm`` re-arm times
 
 ``ControllerWork`` — where the law writes (:func:`adaptarm.controllers.packed.controller_work`):
-sig (18, M) rows ``SIG`` (``clock``: the time the caller evaluates the law at, in column 0); J (m, n); H (6, m, m) D̂, Ĉ, Ĝ, a scratch matrix, J W⁻¹ Jᵀ and its
+sig (19, M) rows ``SIG`` (``clock``: the time the caller evaluates the law at, in column 0; ``pred``: composite learning's ε); J (m, n); H (6, m, m) D̂, Ĉ, Ĝ, a scratch matrix, J W⁻¹ Jᵀ and its
 Cholesky factor; a (2U,) Gaussian
 values, then work space; dw (nw + m_ε,) the state derivative where no caller's array takes it.
 
@@ -63,11 +63,12 @@ LoopWork = namedtuple("LoopWork", ["pw", "pm", "dD", "K6", "R3", "col"])
 SpatialPlant = namedtuple("SpatialPlant", ["ch", "mass", "com", "Icom", "kin", "work", "kwork", "ppar", "payload"])
 
 #: rows of ``ControllerWork.sig``: x, ẋ, e, r, ẋ_r, ẍ_r, F_x, z = [q; q̇], τ, ones, the laws' error
-#: (r, or r − ε), the saturation deficit δ, ΔF; the null-space term's τ₀, W⁻¹τ₀, J W⁻¹τ₀ and the solve's result
+#: (r, or r − ε), the saturation deficit δ, ΔF; the null-space term's τ₀, W⁻¹τ₀, J W⁻¹τ₀ and the solve's result;
+#: the time; composite learning's prediction error ε = H[F_x] − ŵᵀφ_f (its own ε, not the augmented error's)
 SIG = ("x", "xdot", "e", "r", "xr_dot", "xr_ddot", "F", "z", "tau", "one", "r_law", "delta", "dF", "tau0", "ns_y",
-       "ns_b", "ns_c", "clock")
+       "ns_b", "ns_c", "clock", "pred")
 (SIG_X, SIG_XDOT, SIG_E, SIG_R, SIG_XRD, SIG_XRDD, SIG_F, SIG_Z, SIG_TAU, SIG_ONE, SIG_RL, SIG_DEL, SIG_DF, SIG_T0,
- SIG_NSY, SIG_NSB, SIG_NSC, SIG_CLK) = range(18)
+ SIG_NSY, SIG_NSB, SIG_NSC, SIG_CLK, SIG_PRED) = range(19)
 
 #: ``ControllerWork.H`` matrices: D̂_x, Ĉ_x, Ĝ_x, a scratch matrix, J W⁻¹ Jᵀ, its Cholesky factor
 H_D, H_C, H_G, H_SCRATCH, H_NSA, H_NSL = range(6)
@@ -76,11 +77,13 @@ H_D, H_C, H_G, H_SCRATCH, H_NSA, H_NSL = range(6)
 #: ranges of the D, C, G networks, saturation mode (0 none, 1 conditional, 2 augmented), weights stored,
 #: a null-space posture term (0 none, 1 with the W⁻¹ in ``fpar``), one gain per block (every weight of a
 #: block, its bias included, has the same adaptation gain: the real-time step then fuses the law's
-#: products with the forward-Euler update, :func:`adaptarm.compiled.law.gl_euler`)
+#: products with the forward-Euler update, :func:`adaptarm.compiled.law.gl_euler`), the task-error bound,
+#: the funnel's re-arm times, composite learning (0 the gradient laws, 1 composite: the filter states
+#: follow the weights, :func:`adaptarm.compiled.law.composite_terms`) and the D network's weights nD
 IPAR = ("adapt", "kpose", "switching", "n", "m", "uD0", "uD1", "uC0", "uC1", "uG0", "uG1", "saturation", "nw", "null",
-        "block_gain", "constraint", "n_rearm")
+        "block_gain", "constraint", "n_rearm", "composite", "nwD")
 (IP_ADAPT, IP_KPOSE, IP_SWITCHING, IP_N, IP_M, IP_UD0, IP_UD1, IP_UC0, IP_UC1, IP_UG0, IP_UG1, IP_SATURATION,
- IP_NW, IP_NULL, IP_BLOCK_GAIN, IP_CON, IP_NREARM) = range(17)
+ IP_NW, IP_NULL, IP_BLOCK_GAIN, IP_CON, IP_NREARM, IP_COMPOSITE, IP_NWD) = range(19)
 
 #: ``ipar[IP_CON]``: the task-error bound (:mod:`adaptarm.controllers.constraints`): none, a funnel, a barrier
 CON_NONE, CON_FUNNEL, CON_BARRIER = range(3)
@@ -94,11 +97,11 @@ SAT_NONE, SAT_CONDITIONAL, SAT_AUGMENTED = range(3)
 SATURATION_CODES = {"none": SAT_NONE, "conditional": SAT_CONDITIONAL, "augmented": SAT_AUGMENTED}
 
 #: ``Controller.fpar`` scalars: k_s, boundary layer φ, σ- and ν (e-) modification, projection radius
-#: (0: off), dead zone δ, augmentation bandwidth λ_a, the barrier's gain c and the bound's clip of |ξ|; the
-#: link lengths follow, then the torque limits
-FPAR = ("ks", "phi", "sigma", "nu", "radius", "dead_zone", "aug_bandwidth", "con_gain", "con_clip")
-FP_KS, FP_PHI, FP_SIGMA, FP_NU, FP_RADIUS, FP_DEAD_ZONE, FP_AUG, FP_CON_GAIN, FP_CON_CLIP = range(9)
-FP_LENGTHS = 9
+#: (0: off), dead zone δ, augmentation bandwidth λ_a, the barrier's gain c and the bound's clip of |ξ|,
+#: composite learning's gain κ and filter bandwidth λ_f; the link lengths follow, then the torque limits
+FPAR = ("ks", "phi", "sigma", "nu", "radius", "dead_zone", "aug_bandwidth", "con_gain", "con_clip", "kappa", "lam_f")
+FP_KS, FP_PHI, FP_SIGMA, FP_NU, FP_RADIUS, FP_DEAD_ZONE, FP_AUG, FP_CON_GAIN, FP_CON_CLIP, FP_KAPPA, FP_LAMF = range(11)
+FP_LENGTHS = 11
 
 #: ``ChainPlant.ppar`` scalars: gravity, pose task?, the Jacobian's singularity cut-off, the state
 #: bound; the link lengths follow, then the torque limits
@@ -135,10 +138,10 @@ SC_SAMPLE, SC_PARITY, SC_ROWS, SC_SATURATED = range(4)
 #: the recorded signals the compiled recorder writes (``LoopWork.col`` holds their columns)
 REC = ("t", "q", "qd", "tau", "x", "xdot", "x_d", "xdot_d", "Fx", "r", "e", "Gx_hat", "Gx", "Dx_norm", "Dx_hat_norm",
        "Cx_norm", "Cx_hat_norm", "Gx_norm", "Gx_hat_norm", "V_r", "weight_norm", "payload", "cond_J",
-       "Dx_err", "Cx_err", "Gx_err")
+       "Dx_err", "Cx_err", "Gx_err", "prediction_error")
 (REC_T, REC_Q, REC_QD, REC_TAU, REC_X, REC_XDOT, REC_XD, REC_XDOTD, REC_FX, REC_R, REC_E, REC_GXH, REC_GX, REC_DXN,
  REC_DXHN, REC_CXN, REC_CXHN, REC_GXN, REC_GXHN, REC_VR, REC_WN, REC_PAYLOAD, REC_COND,
- REC_DXE, REC_CXE, REC_GXE) = range(26)
+ REC_DXE, REC_CXE, REC_GXE, REC_PRED) = range(27)
 
 
 def _pack(names: tuple, values: dict, dtype) -> np.ndarray:

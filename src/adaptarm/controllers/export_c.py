@@ -130,16 +130,17 @@ def export_c(ctl, out_dir, dt: float, *, name: str = "adaptarm_controller") -> t
         "ADAPT": int(p.ipar[spec.IP_ADAPT]), "KPOSE": int(p.ipar[spec.IP_KPOSE]),
         "SWITCHING": int(p.ipar[spec.IP_SWITCHING]), "UC0": int(p.ipar[spec.IP_UC0]), "UC1": int(p.ipar[spec.IP_UC1]),
         "SATURATION": int(p.ipar[spec.IP_SATURATION]), "NULLTERM": int(null), "PLANAR": int(planar),
-        "SPATIAL": int(spatial is not None),
+        "SPATIAL": int(spatial is not None), "COMPOSITE": int(p.ipar[spec.IP_COMPOSITE]), "NWD": int(p.ipar[spec.IP_NWD]),
     }
     if spatial is not None:
         defines.update(FRAME_JOINT=int(spatial.fpar[0]), TASK=int(spatial.fpar[1]))
     fdef = {"KS": f[spec.FP_KS], "PHI": f[spec.FP_PHI], "SIGMA": f[spec.FP_SIGMA], "NU": f[spec.FP_NU],
-            "RADIUS": f[spec.FP_RADIUS], "DEAD_ZONE": f[spec.FP_DEAD_ZONE], "AUG": f[spec.FP_AUG], "DT": dt}
+            "RADIUS": f[spec.FP_RADIUS], "DEAD_ZONE": f[spec.FP_DEAD_ZONE], "AUG": f[spec.FP_AUG], "DT": dt,
+            "KAPPA": f[spec.FP_KAPPA], "LAMF": f[spec.FP_LAMF]}
     up = name.upper()
     header = f"""/* {name}.h: the adaptive RBF task-space controller of Ge, Hang & Woon (1997), as configured.
  * Written by adaptarm {_version()} (adaptarm export); C99, no allocation, libm only.
- * n = {n} joints, m = {m} task rows, {nw} weights{', augmentation filter' if ns > nw else ''}, sample period {dt:g} s. */
+ * n = {n} joints, m = {m} task rows, {nw} weights{_extra_state(ctl)}, sample period {dt:g} s. */
 #ifndef {up}_H
 #define {up}_H
 
@@ -151,7 +152,8 @@ def export_c(ctl, out_dir, dt: float, *, name: str = "adaptarm_controller") -> t
 #define ADAPTARM_SPATIAL {int(spatial is not None)}
 #define ADAPTARM_KINEMATICS (ADAPTARM_PLANAR || ADAPTARM_SPATIAL)
 
-/* The controller's state: the weights [theta | alpha | beta] (then the augmentation filter). Caller-owned. */
+/* The controller's state: the weights [theta | alpha | beta] (then the augmentation filter, or composite
+   learning's filters H[xi xdot], H[xi' xdot], H[zeta xdot], H[eta], H[F_x]). Caller-owned. */
 typedef struct {{ double w[ADAPTARM_NS]; }} adaptarm_state;
 
 /* The configured initial weights. */
@@ -189,6 +191,15 @@ void adaptarm_step(adaptarm_state *s, const double q[ADAPTARM_N], const double q
     atomic_write(h, header)
     atomic_write(c, source)
     return h, c
+
+
+def _extra_state(ctl) -> str:
+    """The header's words for the state after the weights."""
+    if ctl.n_aug:
+        return ", augmentation filter"
+    if ctl.n_filt:
+        return f", {ctl.n_filt} composite-learning filter states"
+    return ""
 
 
 def _spatial_chain(kin, m: int):
@@ -410,6 +421,49 @@ void adaptarm_eval(const adaptarm_state *st, const double q[N], const double qd[
         for (i = 0; i < NS; ++i) dw[i] = 0.0;
         return;
     }
+#if COMPOSITE
+    { /* composite learning: eps = H[F_x] - w^T phi_f, the term GAIN kappa phi_f eps, the filters after the weights */
+        const double *yD = w + NW, *y2 = w + NW + NWD, *yF = w + NW + NWD + NW;
+        double pred[M];
+        int pass;
+        for (i = 0; i < M; ++i) pred[i] = 0.0;
+        for (pass = 0; pass < 2; ++pass) {
+            for (e = 0; e < E; ++e) {
+                long lo = BLK[e][0], base = BLK[e][1], stride = BLK[e][2], ng = BLK[e][3], nb = ng + BLK[e][4];
+                int kind = (int)BLK[e][5], kk = (int)BLK[e][6], j = (int)BLK[e][7];
+                double xj = sig[S_XDOT][j], ek = KAPPA * pred[kk];
+                for (t = 0; t < nb; ++t) {
+                    long ii = lo + t;
+                    double b = t == ng ? 1.0 : a[base + stride * t];
+                    double phi = kind == 0 ? LAMF * (b * xj - yD[ii]) - y2[ii] : y2[ii];
+                    if (pass == 1) {
+                        dw[ii] += GAIN[ii] * (phi * ek);
+                        continue;
+                    }
+                    pred[kk] += w[ii] * phi;
+                    if (kind == 0) {
+                        double rate = 0.0;
+                        if (t < ng) { /* the Gaussian's rate along qd */
+                            long uu = base + stride * t;
+                            double sr = 0.0;
+                            for (i = 0; i < N; ++i) sr += (q[i] - CENT[i][uu]) * qd[i];
+                            rate = -2.0 * b * sr * ISIG[uu];
+                        }
+                        dw[NW + ii] = LAMF * (b * xj - yD[ii]);
+                        dw[NW + NWD + ii] = LAMF * (rate * xj - y2[ii]);
+                    } else {
+                        dw[NW + NWD + ii] = LAMF * ((kind == 1 ? b * xj : b) - y2[ii]);
+                    }
+                }
+            }
+            if (pass == 0)
+                for (i = 0; i < M; ++i) {
+                    pred[i] = yF[i] - pred[i];
+                    dw[NW + NWD + NW + i] = LAMF * (sig[S_F][i] - yF[i]);
+                }
+        }
+    }
+#endif
 #if SATURATION != 0
     { /* saturation-aware adaptation: the deficit delta = tau - sat(tau) */
         int any = 0;

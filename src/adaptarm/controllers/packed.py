@@ -49,7 +49,8 @@ def pack_controller(ctl: RBFTaskSpaceController):
     ipar = spec.pack_ipar(adapt=int(ctl.adapt), kpose=int(bool(kin["pose"])), switching=spec.SWITCHING_CODES[ctl.switching],
                           n=n, m=m, uD0=uD0, uD1=uD1, uC0=uC0, uC1=uC1, uG0=uG0, uG1=uG1,
                           saturation=spec.SATURATION_CODES[ctl.saturation], nw=ctl.n_weights,
-                          null=_null_code(ctl.null_space), block_gain=0, constraint=0, n_rearm=0)
+                          null=_null_code(ctl.null_space), block_gain=0, constraint=0, n_rearm=0,
+                          composite=int(ctl.composite), nwD=ctl.D_net.size)
     ns = ctl.null_space
     null = None if ns is None else (ns.posture, ns.stiffness, ns.damping, ns.constant_weight_inverse)
     limits = ctl.tau_limits if ctl.tau_limits is not None else np.full(n, np.inf)
@@ -67,7 +68,8 @@ def pack_controller(ctl: RBFTaskSpaceController):
     fpar = spec.pack_fpar(kin["lengths"], limits, null, block, ks=ctl.ks, phi=ctl.boundary_layer or 1.0,
                           sigma=ctl.sigma_mod, nu=ctl.e_mod, radius=ctl.projection_radius or 0.0, dead_zone=ctl.dead_zone,
                           aug_bandwidth=ctl.augmentation_bandwidth, con_gain=gain_c,
-                          con_clip=XI_CLIP if block is not None else 1.0)
+                          con_clip=XI_CLIP if block is not None else 1.0,
+                          kappa=ctl.composite_gain, lam_f=ctl.filter_bandwidth)
     blk = np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 9))
     ipar[spec.IP_BLOCK_GAIN] = int(block_gain_uniform(blk, gain[0]))
     # centres transposed, one row per input coordinate: the distance loops then run over nodes (vectorised)
@@ -102,9 +104,13 @@ def collapse_weights(ctl, w0):
     are then equal too, so they stay equal for all time. The block keeps one stored weight with
     multiplicity ``gaussians`` (the GL product multiplies by it; norms and the projection count it).
     ``expand`` maps every full weight to its stored index (``w_full = w_stored[expand]``).
+    A composite-learning controller is left as it is: its filter states follow the full weights
+    (:func:`adaptarm.compiled.law.composite_terms`).
     """
     blk, gain, ipar = ctl.blk, ctl.gain, ctl.ipar
     g, w0 = gain[0], np.asarray(w0, dtype=float)
+    if ipar[spec.IP_COMPOSITE]:
+        return ctl, w0.copy(), np.arange(g.size)
     new_blk, new_g, new_m, new_w, expand = [], [], [], [], np.empty(g.size, dtype=np.int64)
     pos = 0
     for row in blk:
@@ -148,4 +154,6 @@ def controller_work(ctl: RBFTaskSpaceController):
     U = sum(net.node_table()[0].shape[0] for net in (ctl.D_net, ctl.C_net, ctl.G_net))
     sig = np.zeros((len(spec.SIG), max(m, 2 * n)))
     sig[spec.SIG_ONE, :] = 1.0  # the "v = 1" of the G networks' adaptation (5.8)
+    if not ctl.composite:
+        sig[spec.SIG_PRED, :] = np.nan  # recorded as the prediction error: NaN without composite learning
     return ControllerWork(sig, np.zeros((m, n)), np.zeros((6, m, m)), np.zeros(2 * U), np.zeros(ctl.init_state().size))

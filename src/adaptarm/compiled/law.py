@@ -235,7 +235,7 @@ def composite_terms(q, qd, w, wbase, ctl, cw, dw, dbase):
     path) and the filters' derivatives λ_f(g − H[g]) after the weights, g = [ξẋ_j, ξ̇ẋ_j, ζẋ_j, η, F_x],
     with ξ̇_u = −2 ξ_u (q − μ_u)ᵀq̇ / σ_u² of each D node. Weights are stored uncollapsed here
     (:func:`adaptarm.controllers.packed.collapse_weights`), so ``mult`` is 1."""
-    blk, gain, a, sig, cent, isig = ctl.blk, ctl.gain, cw.a, cw.sig, ctl.cent, ctl.isig
+    blk, gain, sig, cent, isig = ctl.blk, ctl.gain, cw.sig, ctl.cent, ctl.isig
     ipar, fpar = ctl.ipar, ctl.fpar
     n = ipar[IP_N]
     m = ipar[IP_M]

@@ -52,7 +52,7 @@ def assert_same_signals(a, b, loose=None):
     cond J 1e-8) for the signals the paths compute differently: the numpy path's J̇ of a URDF arm (or a pose
     task's rotation rows) is a central difference (~1e-6 relative in C_x), the compiled cond J a
     Jacobi SVD against LAPACK's (~1e-9)."""
-    loose = {"Cx_norm": 1e-5, "Cx_err": 1e-5, "cond_J": 1e-8} if loose is None else loose
+    loose = {"Cx_norm": 1e-5, "Cx_err": 1e-5, "Cxv_norm": 1e-5, "Cxv_err": 1e-5, "cond_J": 1e-8} if loose is None else loose
     assert a.t.shape == b.t.shape
     np.testing.assert_array_equal(a.t, b.t)
     for k in a.signals:

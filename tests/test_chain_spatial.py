@@ -198,6 +198,6 @@ def test_continuous_loop_of_a_urdf_arm_is_compiled_and_pinned_to_numpy():
         x, y = a.signals[k], b.signals[k]
         assert np.array_equal(np.isnan(x), np.isnan(y)), k
         if np.any(np.isfinite(y)):
-            rel = {"Cx_norm": 1e-5, "Cx_err": 1e-5, "cond_J": 1e-8}.get(k, 1e-9)
+            rel = {"Cx_norm": 1e-5, "Cx_err": 1e-5, "Cxv_norm": 1e-5, "Cxv_err": 1e-5, "cond_J": 1e-8}.get(k, 1e-9)
             assert np.nanmax(np.abs(x - y)) <= rel * max(1.0, float(np.nanmax(np.abs(y)))), k
     np.testing.assert_allclose(a.final_state, b.final_state, rtol=1e-9, atol=1e-9)

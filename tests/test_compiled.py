@@ -360,3 +360,24 @@ def test_kernels_are_compiled_without_reference_counting_and_refuse_to_allocate(
 
     with pytest.raises(numba.core.errors.TypingError):
         kernels.kernel()(allocates)(3)
+
+
+def test_one_cache_stamp_for_every_kernel_module(tmp_path):
+    """Kernels inline each other across files (the sampled loop inlines loop.py's recorder): numba's per-file
+    cache stamp would load a stale kernel after another file changed. Every kernel carries one stamp of all the
+    compiled modules' sources, and editing any one of them changes it."""
+    import shutil
+    from pathlib import Path
+
+    from adaptarm.compiled import jit, law, loop_sampled
+
+    assert jit.LOCATORS_INSTALLED
+    for dispatcher in (law.gl_fused, loop_sampled.sampled_model):
+        loc = dispatcher._cache._impl.locator
+        assert loc.get_source_stamp() == ("adaptarm kernels", jit.kernels_stamp())
+    src = Path(jit.__file__).parent
+    copy = tmp_path / "compiled"
+    shutil.copytree(src, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    assert jit.layer_stamp(copy) == jit.kernels_stamp()
+    (copy / "loop.py").write_text((copy / "loop.py").read_text() + "\n# an edit\n")
+    assert jit.layer_stamp(copy) != jit.kernels_stamp()

@@ -121,17 +121,23 @@ def test_sampled_loops_equal_the_python_loop(plant):
     np.testing.assert_allclose(b.final_state, a.final_state, rtol=0, atol=1e-9 * np.abs(a.final_state).max())
 
 
-def test_memory_form_stays_on_the_numpy_path_and_says_why():
-    """The memory form (a p×p matrix per task row) has no compiled form: "auto" runs numpy, "numba" is refused
-    naming the field."""
-    d = lattice(t_final=0.01, networks={k: {"layout": "paper", "nodes": 2, "sigma2": 10.0} for k in "DCG"},
-                composite={"memory": True, "gain": 0.1})
+def test_memory_form_compiled_equals_numpy_and_the_c_export_refuses_it(tmp_path):
+    """The memory form (Θ_k, N_k per task row after the filters, ``compiled.law.composite_memory``) on a small
+    layout (3 identical nodes per element, bias: 20 weights per row) through a payload event: every signal and
+    the final state — Θ_k and N_k included — within 1e-9 of scale; the C export refuses it in one line."""
+    d = lattice(networks={k: {"layout": "paper", "nodes": 3, "sigma2": 10.0} for k in "DCG"},
+                composite={"memory": True, "gain": 0.5, "forgetting": 0.2})
+    d["events"] = [{"type": "payload", "t": 0.15, "payload": 0.5}]
     scn = build_scenario(parse_config(d))
-    assert "memory form" in scn.controller.compiled_obstacle()
-    assert run_scenario(scn).info["backend"] == "numpy"
-    d["solver"]["backend"] = "numba"
-    with pytest.raises(ConfigError, match="memory form"):
-        run_scenario(build_scenario(parse_config(d)))
+    ctl = scn.controller
+    assert ctl.n_mem > 0 and not ctl.compiled_obstacle()
+    a, b = both(scn, 0.3)
+    assert_same_signals(a, b, loose={})
+    np.testing.assert_allclose(b.final_state, a.final_state, rtol=0, atol=1e-9 * np.abs(a.final_state).max())
+    (T, N), _ = ctl.memory(b.final_state[2 * ctl.n:])
+    assert np.abs(T).max() > 0 and np.abs(N).max() > 0  # the memory filled
+    with pytest.raises(ConfigError, match="controller.composite.memory"):
+        export_c(ctl, tmp_path, 1e-3)
 
 
 @pytest.mark.skipif(CC is None, reason="no C compiler")

@@ -42,7 +42,11 @@ def test_recorded_model_errors_are_the_plants_own_task_space_matrices(cold):
         ts = task_space_dynamics(plant, res.q[i], res.qd[i])
         assert res.Gx_err[i] == pytest.approx(np.linalg.norm(res.Gx_hat[i] - ts.Gx), rel=1e-9)
         assert res.Dx_norm[i] == pytest.approx(np.linalg.norm(0.5 * (ts.Dx + ts.Dx.T)), rel=1e-9)
+        # the Coriolis force: ‖C_x ẋ‖ of the plant, and ‖(Ĉ_x − C_x)ẋ‖ ≤ ‖Ĉ_x − C_x‖_F ‖ẋ‖
+        assert res.Cxv_norm[i] == pytest.approx(np.linalg.norm(ts.Cx @ res.xdot[i]), rel=1e-5)
+        assert res.Cxv_err[i] <= res.Cx_err[i] * np.linalg.norm(res.xdot[i]) * (1 + 1e-12)
     s = model_error_summary(res)
+    assert set(s) == {"D", "C", "G", "Cv"} and np.isfinite(s["Cv"])
     assert 0.3 < s["D"] < 1.0 and s["G"] < 0.15  # the paper's layout cannot represent D_x(q) (README)
 
 

@@ -57,9 +57,9 @@ def test_compiled_columns_are_the_table_in_order_without_the_numpy_only_signals(
 
 def test_results_and_limits_derive_from_the_table():
     assert SIGNALS == {s.name: s.description for s in signals.TABLE}
-    # the size estimate counts the table's numbers per sample: 1 + 3n + 11m + 14 for this table
+    # the size estimate counts the table's numbers per sample: 1 + 3n + 11m + 16 for this table
     n, m = 6, 3
-    assert signals.sample_width(n, m) == 1 + 3 * n + 11 * m + 14
+    assert signals.sample_width(n, m) == 1 + 3 * n + 11 * m + 16
     _, samples, nbytes = check_run_size(1.0, 1e-3, 1, n, m)
     assert nbytes == samples * (8 * signals.sample_width(n, m) + len(signals.TABLE) * 112)
 

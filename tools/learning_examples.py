@@ -6,9 +6,10 @@ Runs ``configs/ge1997_lattice.toml`` (the paper's arm, circle and payload with a
 the gradient laws (5.6)–(5.8), with composite learning (instantaneous, and the memory form with
 κ = 0.1, λ_m = 0.2/s), and twice more from the previous run's final
 weights (``controller.networks.initial``); and ``configs/ge1997_sines.toml`` with the lattice layout's
-networks and gains, gradient and composite. Prints per run the rms tracking error over 0–4 s and 1–4 s
+networks and gains, gradient and composite (λ_f = 10/s and 2/s), and over 30 s in place of 10. Prints per run the rms tracking error over 0–4 s and 1–4 s
 (the start's 0.2 m offset alone gives ~0.03 m over 0–4 s), the learned-model errors of the last 2 s
-(rms ‖D̂_x − D_x‖ / rms ‖D_x‖, the same for C_x and G_x), the held-out errors at states near the path,
+(rms ‖D̂_x − D_x‖ / rms ‖D_x‖, the same for C_x, the Coriolis force C_x ẋ and G_x), the held-out errors at
+states near the path, the wall time of each run,
 and the payload estimate with its settling time. Writes ``learning_examples.json`` into ``--out``.
 """
 
@@ -59,8 +60,10 @@ def main(argv=None) -> int:
         runs.append(row)
         me = row["model_error_last_2s"]
         print(f"{label:34s} rms 0–4 {row['rms_0_4']:.4f} 1–4 {row['rms_1_4']:.4f} 4–10 {row['rms_4_10']:.4f} m | "
-              f"last 2 s D {me['D']:.2f} C {me['C']:.2f} G {me['G']:.3f} | held-out D {held['D']:.2f} G {held['G']:.3f} | "
-              f"payload {row['payload_estimate'] or float('nan'):.3f} kg, settled {row['payload_settle_s']} s", flush=True)
+              f"last 2 s D {me['D']:.2f} C {me['C']:.2f} Cẋ {me['Cv']:.2f} G {me['G']:.3f} | "
+              f"held-out D {held['D']:.2f} Cẋ {held['Cv']:.2f} G {held['G']:.3f} | "
+              f"payload {row['payload_estimate'] or float('nan'):.3f} kg, settled {row['payload_settle_s']} s | "
+              f"{row['backend']} {row['wall_s']:.1f} s", flush=True)
         return res
 
     path = out / "lattice_gradient.npz"
@@ -75,6 +78,11 @@ def main(argv=None) -> int:
         "controller.composite.forgetting": 0.2}))
     run("sines, gradient", sines)
     run("sines, composite", replace_fields(sines, {"controller.learning": "composite"}))
+    slow_filter = {"controller.learning": "composite", "controller.composite.filter_bandwidth": 2.0}
+    run("sines, composite, λ_f = 2/s", replace_fields(sines, slow_filter))
+    # the same runs over 30 s (the payload from 4 s on): how far each law gets with more of the path
+    run("sines, gradient, 30 s", replace_fields(sines, {"solver.t_final": 30.0}))
+    run("sines, composite, λ_f = 2/s, 30 s", replace_fields(sines, {**slow_filter, "solver.t_final": 30.0}))
     (out / "learning_examples.json").write_text(json.dumps(runs, indent=2, default=float))
     return 0
 

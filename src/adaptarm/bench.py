@@ -150,6 +150,10 @@ def _step_latency(controller, steps: int, backend: str, q0=None) -> np.ndarray:
 
 
 #: the percentiles a tail-latency row reports
+#: the signals the loose diffs leave out: the numpy path's C_x of a URDF arm (a central-difference J̇, ~1e-6
+#: relative) and the compiled cond J (a Jacobi SVD, ~1e-9), pinned loosely by the tests
+LOOSE_SIGNALS = ("Cx_norm", "Cx_err", "Cxv_norm", "Cxv_err", "cond_J")
+
 TAIL = (("median", 50.0), ("p99", 99.0), ("p99_9", 99.9), ("p99_99", 99.99), ("max", 100.0))
 
 
@@ -536,7 +540,7 @@ def _real_arms(repeats: int) -> dict:
         # relative to each signal's scale; ‖C_x‖ (numpy's J̇ by central differences) and cond J (the
         # compiled Jacobi SVD) are pinned more loosely by the tests
         diff = max(float(np.nanmax(np.abs(a.signals[k] - b.signals[k])) / max(1.0, float(np.nanmax(np.abs(b.signals[k])))))
-                   for k in a.signals if k not in ("Cx_norm", "Cx_err", "cond_J") and np.any(np.isfinite(a.signals[k])))
+                   for k in a.signals if k not in LOOSE_SIGNALS and np.any(np.isfinite(a.signals[k])))
         out.update(ur5_circle_mujoco_s=fast, ur5_circle_mujoco_numpy_s=slow, ur5_circle_mujoco_speedup=slow / fast,
                    ur5_circle_mujoco_max_rel_diff=diff)
         # the same circle as a 1,000-waypoint quintic spline: the compiled piecewise-polynomial reference
@@ -563,7 +567,7 @@ def _real_arms(repeats: int) -> dict:
         own_na, _ = timed(plant="internal", mode="sampled", backend="numba", record_analysis=False)
         own_py, op = timed(plant="internal", mode="sampled", backend="numpy")
         odiff = max(float(np.nanmax(np.abs(o.signals[k] - op.signals[k])) / max(1.0, float(np.nanmax(np.abs(op.signals[k])))))
-                    for k in o.signals if k not in ("Cx_norm", "Cx_err", "cond_J") and np.any(np.isfinite(op.signals[k])))
+                    for k in o.signals if k not in LOOSE_SIGNALS and np.any(np.isfinite(op.signals[k])))
         out.update(ur5_own_plant_s=own, ur5_own_plant_no_analysis_s=own_na, ur5_own_plant_numpy_s=own_py,
                    ur5_own_plant_speedup=own_py / own, ur5_own_plant_max_rel_diff=odiff)
         # the paper's continuous co-simulation on the own plant: one compiled kernel (compiled spatial chain)
@@ -571,7 +575,7 @@ def _real_arms(repeats: int) -> dict:
         cont, c = timed(plant="internal", mode="continuous", backend="numba")
         cont_np, cn = timed(plant="internal", mode="continuous", backend="numpy")
         cdiff = max(float(np.nanmax(np.abs(c.signals[k] - cn.signals[k])) / max(1.0, float(np.nanmax(np.abs(cn.signals[k])))))
-                    for k in c.signals if k not in ("Cx_norm", "Cx_err", "cond_J") and np.any(np.isfinite(cn.signals[k])))
+                    for k in c.signals if k not in LOOSE_SIGNALS and np.any(np.isfinite(cn.signals[k])))
         out.update(ur5_own_plant_continuous_s=cont, ur5_own_plant_continuous_numpy_s=cont_np,
                    ur5_own_plant_continuous_speedup=cont_np / cont, ur5_own_plant_continuous_max_rel_diff=cdiff,
                    ur5_own_plant_sampled_over_continuous=own / cont)

@@ -546,7 +546,7 @@ def _parser_reproduce(sub) -> None:
     r.add_argument("--quiet", action="store_true", help="no progress bars")
     r.add_argument("--no-figures", action="store_true", help="skip the figures (metrics and results only)")
     r.add_argument("--learning", choices=("gradient", "composite"), default="gradient",
-                   help="composite: add a third case, Case 2 with composite learning (numpy path, ~1 min)")
+                   help="composite: add a third case, Case 2 with composite learning")
     r.set_defaults(func=cmd_reproduce)
 
 

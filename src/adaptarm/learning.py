@@ -5,7 +5,10 @@ The paper's controller learns D̂_x(q), Ĉ_x(q, q̇), Ĝ_x(q) on line; this modu
 * :func:`model_error_summary` — over a window of a run (default the last 2 s), the relative error of the
   learned model at the states visited, :math:`\sqrt{\overline{\|\hat D_x - D_x\|_F^2}} /
   \sqrt{\overline{\|D_x\|_F^2}}` (and the same for C_x and G_x) from the recorded ``Dx_err``, ``Dx_norm``, …
-  (a ratio of rms values: C_x vanishes at rest, so the per-sample ratio is not defined there).
+  (a ratio of rms values: C_x vanishes at rest, so the per-sample ratio is not defined there), and
+  ``Cv``, the same ratio for the Coriolis force :math:`\hat C_x\dot x` against :math:`C_x\dot x`. Forces
+  identify Ĉ_x only along ẋ: any Ĉ_x with :math:`(\hat C_x - C_x)\dot x = 0` predicts every force
+  exactly, so ``C`` (the whole matrix) need not shrink under any law, and ``Cv`` is what learning can reach.
 * :func:`held_out_errors` — the final weights' model against the plant's own at states *near* the path
   that the run did not visit (each recorded state moved by a seeded random offset).
 * :func:`layout_fingerprint` / :func:`warm_start_weights` — a run's final weights as the next run's
@@ -27,23 +30,29 @@ import numpy as np
 
 from .errors import ConfigError, ResultFileError
 
-__all__ = ["model_error_summary", "held_out_errors", "layout_fingerprint", "warm_start_weights",
+__all__ = ["MODEL_PARTS", "model_error_summary", "held_out_errors", "layout_fingerprint", "warm_start_weights",
            "payload_estimate", "learning_metrics"]
+
+#: the learned model's parts the errors are reported for: D̂_x, Ĉ_x, Ĝ_x and the Coriolis force Ĉ_x ẋ
+#: (signals ``Dx_err``/``Dx_norm``, …, ``Cxv_err``/``Cxv_norm``)
+MODEL_PARTS = ("D", "C", "G", "Cv")
+SIGNAL_OF = {"D": "Dx", "C": "Cx", "G": "Gx", "Cv": "Cxv"}
 
 #: robot-table fields a warm start may change (the payload is what a warm start is for)
 _FREE_ROBOT_FIELDS = ("payload", "payload_inertia")
 
 
 def model_error_summary(result, window: float = 2.0) -> dict:
-    """``{"D": rel, "C": rel, "G": rel}`` over the last ``window`` seconds (module docstring); NaN when the
-    run recorded no analysis there (``record_analysis = false``) or the controller has no networks."""
+    """``{"D": rel, "C": rel, "G": rel, "Cv": rel}`` over the last ``window`` seconds (module docstring); NaN when
+    the run recorded no analysis there (``record_analysis = false``) or the controller has no networks."""
     S = result.signals
     out = {}
     if not result.t.size:
-        return {k: math.nan for k in "DCG"}
+        return {k: math.nan for k in MODEL_PARTS}
     late = result.t >= result.t[-1] - window
-    for k in "DCG":
-        err, nrm = S.get(f"{k}x_err"), S.get(f"{k}x_norm")
+    for k in MODEL_PARTS:
+        sig = SIGNAL_OF[k]
+        err, nrm = S.get(f"{sig}_err"), S.get(f"{sig}_norm")
         if err is None or nrm is None:
             out[k] = math.nan
             continue
@@ -66,7 +75,7 @@ def held_out_errors(controller, plant, result, *, samples: int = 200, spread: fl
     half = np.flatnonzero(result.t >= result.t[-1] / 2)
     rng = np.random.default_rng(seed)
     pick = rng.choice(half, size=min(samples, half.size), replace=False)
-    sq = {k: [0.0, 0.0] for k in "DCG"}
+    sq = {k: [0.0, 0.0] for k in MODEL_PARTS}
     state = np.concatenate([w, np.zeros(controller.init_state().size - w.size)])
     for i in pick:
         q = result.q[i] + rng.uniform(-spread, spread, n)
@@ -76,7 +85,9 @@ def held_out_errors(controller, plant, result, *, samples: int = 200, spread: fl
             continue
         x = controller.kinematics.forward_kinematics(q)
         out = controller.evaluate(0.0, q, qd, (x, np.zeros_like(x), np.zeros_like(x)), state)
-        for k, hat, true in (("D", out.Dx_hat, 0.5 * (ts.Dx + ts.Dx.T)), ("C", out.Cx_hat, ts.Cx), ("G", out.Gx_hat, ts.Gx)):
+        xdot = controller.kinematics.jacobian(q) @ qd
+        for k, hat, true in (("D", out.Dx_hat, 0.5 * (ts.Dx + ts.Dx.T)), ("C", out.Cx_hat, ts.Cx), ("G", out.Gx_hat, ts.Gx),
+                             ("Cv", out.Cx_hat @ xdot, ts.Cx @ xdot)):
             sq[k][0] += float(np.sum((hat - true) ** 2))
             sq[k][1] += float(np.sum(true**2))
     return {k: (math.sqrt(a / b) if b > 0 else math.nan) for k, (a, b) in sq.items()}

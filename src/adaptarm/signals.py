@@ -61,6 +61,8 @@ TABLE: tuple[Signal, ...] = (
     Signal("Dx_err", "1", "kg", "learned-model error ‖D̂_x − D_x‖_F at the current state (D_x symmetrised)", "analysis"),
     Signal("Cx_err", "1", "kg/s", "learned-model error ‖Ĉ_x − C_x‖_F at the current state", "analysis"),
     Signal("Gx_err", "1", "N", "learned-model error ‖Ĝ_x − G_x‖ at the current state", "analysis"),
+    Signal("Cxv_norm", "1", "N", "norm of the plant's Coriolis and centrifugal task force ‖C_x ẋ‖", "analysis"),
+    Signal("Cxv_err", "1", "N", "learned Coriolis force error ‖(Ĉ_x − C_x)ẋ‖: the part of Ĉ_x forces identify", "analysis"),
     Signal("V", "1", "J", "full Lyapunov function (5.9) when ideal weights are given, else NaN", "ideal"),
     Signal("prediction_error", "m", "N (N·m)", "composite learning's prediction error ε = H[F_x] − ŵᵀφ_f", "composite"),
     Signal("bound", "m", "m (rad)", "the task-error bound per axis: the funnel ρ(t) or the barrier's k_b (NaN: free axis)",

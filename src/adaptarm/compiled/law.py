@@ -34,6 +34,7 @@ from .spec import (
     FP_KAPPA,
     FP_KS,
     FP_LAMF,
+    FP_LAMM,
     FP_LENGTHS,
     FP_NU,
     FP_PHI,
@@ -47,6 +48,7 @@ from .spec import (
     IP_CON,
     IP_KPOSE,
     IP_M,
+    IP_MEMORY,
     IP_N,
     IP_NREARM,
     IP_NULL,
@@ -85,7 +87,7 @@ from .spec import (
 )
 
 __all__ = ["gaussians", "gl_fused", "controller_eval", "controller_core", "saturation_aware", "null_space_torque",
-           "realtime_step_xj", "realtime_step", "realtime_step_spatial", "realtime_core", "gl_euler", "composite_terms", "ARENA_CONTROLLER", "ARENA_WORK", "ARENA_CHAIN", "ARENA_CHAIN_WORK", "VEXP_MIN_NODES"]
+           "realtime_step_xj", "realtime_step", "realtime_step_spatial", "realtime_core", "gl_euler", "composite_terms", "composite_memory", "ARENA_CONTROLLER", "ARENA_WORK", "ARENA_CHAIN", "ARENA_CHAIN_WORK", "VEXP_MIN_NODES"]
 
 
 #: from this many distinct nodes on, the Gaussians go through :func:`~adaptarm.compiled.linalg.vexp` (below,
@@ -283,12 +285,60 @@ def composite_terms(q, qd, w, wbase, ctl, cw, dw, dbase):
         dw[fd + nD + nw + uint64(k)] = lam * (sig[SIG_F, k] - yk)  # H[F_x]
     if ipar[IP_ADAPT] == 0:
         return
+    if ipar[IP_MEMORY] != 0:
+        composite_memory(w, ctl, cw, dw, fb, fd, nD, nw, uw, ud, lam, kap)
+        return
     for e in range(blk.shape[0]):
         ng = blk[e, BLK_NG] + blk[e, BLK_BIAS]
         ek = kap * sig[SIG_PRED, blk[e, BLK_K]]
         for t in range(ng):
             i, b, phi = composite_regressor(ctl, cw, w, fb, nD, e, t, lam)
             dw[ud + i] += gain[0, i] * (phi * ek)
+
+
+@kernel()
+def composite_memory(w, ctl, cw, dw, fb, fd, nD, nw, uw, ud, lam, kap):
+    """Composite learning's memory form (``controller.composite.memory``): per task row k, with p_k its weights
+    ŵ_k (the row's D, then C, then G weights in block order, as the numpy path's index), the term
+    γ_i κ (N_k − Θ_k ŵ_k)_i added to each weight's derivative in place of the instantaneous κφ_f ε, and
+    Θ̇_k = φ_f,k φ_f,kᵀ − λ_m Θ_k, Ṅ_k = φ_f,k H[F_x,k] − λ_m N_k. Θ_k (p_k × p_k, row-major) and N_k follow
+    the filters, row after row. The pairs run over the row's blocks twice (no gathered copy of φ_f,k: the
+    kernels have no work array of the row's length); O(p_k²) per row, as the numpy path's matrix products."""
+    blk, gain = ctl.blk, ctl.gain
+    m = ctl.ipar[IP_M]
+    lm = ctl.fpar[FP_LAMM]
+    E = blk.shape[0]
+    off = uint64(0)
+    for k in range(m):
+        p = uint64(0)
+        for e in range(E):
+            if blk[e, BLK_K] == k:
+                p += uint64(blk[e, BLK_NG] + blk[e, BLK_BIAS])
+        mt = fb + nD + nw + uint64(m) + off  # Θ_k in w; N_k after it
+        mt_d = fd + nD + nw + uint64(m) + off
+        yk = w[fb + nD + nw + uint64(k)]
+        a = uint64(0)
+        for e1 in range(E):
+            if blk[e1, BLK_K] != k:
+                continue
+            for t1 in range(blk[e1, BLK_NG] + blk[e1, BLK_BIAS]):
+                i1, b1, phi1 = composite_regressor(ctl, cw, w, fb, nD, e1, t1, lam)
+                tw = 0.0
+                b = uint64(0)
+                for e2 in range(E):
+                    if blk[e2, BLK_K] != k:
+                        continue
+                    for t2 in range(blk[e2, BLK_NG] + blk[e2, BLK_BIAS]):
+                        i2, b2, phi2 = composite_regressor(ctl, cw, w, fb, nD, e2, t2, lam)
+                        th = w[mt + a * p + b]
+                        tw += th * w[uw + i2]
+                        dw[mt_d + a * p + b] = phi1 * phi2 - lm * th
+                        b += uint64(1)
+                na = w[mt + p * p + a]
+                dw[ud + i1] += gain[0, i1] * (kap * (na - tw))
+                dw[mt_d + p * p + a] = phi1 * yk - lm * na
+                a += uint64(1)
+        off += p * p + p
 
 
 @kernel(inline="always")

@@ -58,6 +58,8 @@ from .spec import (
     REC_CXE,
     REC_CXHN,
     REC_CXN,
+    REC_CXVE,
+    REC_CXVN,
     REC_DXE,
     REC_DXHN,
     REC_DXN,
@@ -447,21 +449,36 @@ def write_row(s, t, q, qd, tau, x, J, R3, sig, H, cond, nD, nC, nG, vr, wn, payl
     eD = np.nan
     eC = np.nan
     eG = np.nan
+    nV = np.nan
+    eV = np.nan
     if math.isfinite(nD):
         eD = 0.0
         eC = 0.0
         eG = 0.0
+        nV = 0.0
+        eV = 0.0
+        xd0 = col[REC_XDOT]
         for i in range(m):
             eG += (H[2, i, 0] - rec[s, col[REC_GX] + i]) ** 2
+            cv = 0.0
+            ev = 0.0
             for jj in range(m):
                 eD += (H[0, i, jj] - 0.5 * (Dx[i, jj] + Dx[jj, i])) ** 2
                 eC += (H[1, i, jj] - Cx[i, jj]) ** 2
+                cv += Cx[i, jj] * rec[s, xd0 + jj]
+                ev += (H[1, i, jj] - Cx[i, jj]) * rec[s, xd0 + jj]
+            nV += cv * cv
+            eV += ev * ev
         eD = math.sqrt(eD)
         eC = math.sqrt(eC)
         eG = math.sqrt(eG)
+        nV = math.sqrt(nV)
+        eV = math.sqrt(eV)
     rec[s, col[REC_DXE]] = eD
     rec[s, col[REC_CXE]] = eC
     rec[s, col[REC_GXE]] = eG
+    rec[s, col[REC_CXVN]] = nV  # ‖C_x ẋ‖ with the plant's ẋ = J q̇
+    rec[s, col[REC_CXVE]] = eV  # ‖(Ĉ_x − C_x)ẋ‖
 
 
 @kernel(inline="always")

@@ -79,11 +79,13 @@ H_D, H_C, H_G, H_SCRATCH, H_NSA, H_NSL = range(6)
 #: block, its bias included, has the same adaptation gain: the real-time step then fuses the law's
 #: products with the forward-Euler update, :func:`adaptarm.compiled.law.gl_euler`), the task-error bound,
 #: the funnel's re-arm times, composite learning (0 the gradient laws, 1 composite: the filter states
-#: follow the weights, :func:`adaptarm.compiled.law.composite_terms`) and the D network's weights nD
+#: follow the weights, :func:`adaptarm.compiled.law.composite_terms`), the D network's weights nD and
+#: composite learning's memory form (1: Θ_k, N_k of each task row after the filters,
+#: :func:`adaptarm.compiled.law.composite_memory`)
 IPAR = ("adapt", "kpose", "switching", "n", "m", "uD0", "uD1", "uC0", "uC1", "uG0", "uG1", "saturation", "nw", "null",
-        "block_gain", "constraint", "n_rearm", "composite", "nwD")
+        "block_gain", "constraint", "n_rearm", "composite", "nwD", "memory")
 (IP_ADAPT, IP_KPOSE, IP_SWITCHING, IP_N, IP_M, IP_UD0, IP_UD1, IP_UC0, IP_UC1, IP_UG0, IP_UG1, IP_SATURATION,
- IP_NW, IP_NULL, IP_BLOCK_GAIN, IP_CON, IP_NREARM, IP_COMPOSITE, IP_NWD) = range(19)
+ IP_NW, IP_NULL, IP_BLOCK_GAIN, IP_CON, IP_NREARM, IP_COMPOSITE, IP_NWD, IP_MEMORY) = range(20)
 
 #: ``ipar[IP_CON]``: the task-error bound (:mod:`adaptarm.controllers.constraints`): none, a funnel, a barrier
 CON_NONE, CON_FUNNEL, CON_BARRIER = range(3)
@@ -98,10 +100,13 @@ SATURATION_CODES = {"none": SAT_NONE, "conditional": SAT_CONDITIONAL, "augmented
 
 #: ``Controller.fpar`` scalars: k_s, boundary layer φ, σ- and ν (e-) modification, projection radius
 #: (0: off), dead zone δ, augmentation bandwidth λ_a, the barrier's gain c and the bound's clip of |ξ|,
-#: composite learning's gain κ and filter bandwidth λ_f; the link lengths follow, then the torque limits
-FPAR = ("ks", "phi", "sigma", "nu", "radius", "dead_zone", "aug_bandwidth", "con_gain", "con_clip", "kappa", "lam_f")
-FP_KS, FP_PHI, FP_SIGMA, FP_NU, FP_RADIUS, FP_DEAD_ZONE, FP_AUG, FP_CON_GAIN, FP_CON_CLIP, FP_KAPPA, FP_LAMF = range(11)
-FP_LENGTHS = 11
+#: composite learning's gain κ, filter bandwidth λ_f and the memory's forgetting rate λ_m; the link lengths
+#: follow, then the torque limits
+FPAR = ("ks", "phi", "sigma", "nu", "radius", "dead_zone", "aug_bandwidth", "con_gain", "con_clip", "kappa", "lam_f",
+        "lam_m")
+(FP_KS, FP_PHI, FP_SIGMA, FP_NU, FP_RADIUS, FP_DEAD_ZONE, FP_AUG, FP_CON_GAIN, FP_CON_CLIP, FP_KAPPA, FP_LAMF,
+ FP_LAMM) = range(12)
+FP_LENGTHS = 12
 
 #: ``ChainPlant.ppar`` scalars: gravity, pose task?, the Jacobian's singularity cut-off, the state
 #: bound; the link lengths follow, then the torque limits
@@ -138,10 +143,10 @@ SC_SAMPLE, SC_PARITY, SC_ROWS, SC_SATURATED = range(4)
 #: the recorded signals the compiled recorder writes (``LoopWork.col`` holds their columns)
 REC = ("t", "q", "qd", "tau", "x", "xdot", "x_d", "xdot_d", "Fx", "r", "e", "Gx_hat", "Gx", "Dx_norm", "Dx_hat_norm",
        "Cx_norm", "Cx_hat_norm", "Gx_norm", "Gx_hat_norm", "V_r", "weight_norm", "payload", "cond_J",
-       "Dx_err", "Cx_err", "Gx_err", "prediction_error")
+       "Dx_err", "Cx_err", "Gx_err", "Cxv_norm", "Cxv_err", "prediction_error")
 (REC_T, REC_Q, REC_QD, REC_TAU, REC_X, REC_XDOT, REC_XD, REC_XDOTD, REC_FX, REC_R, REC_E, REC_GXH, REC_GX, REC_DXN,
  REC_DXHN, REC_CXN, REC_CXHN, REC_GXN, REC_GXHN, REC_VR, REC_WN, REC_PAYLOAD, REC_COND,
- REC_DXE, REC_CXE, REC_GXE, REC_PRED) = range(27)
+ REC_DXE, REC_CXE, REC_GXE, REC_CXVN, REC_CXVE, REC_PRED) = range(29)
 
 
 def _pack(names: tuple, values: dict, dtype) -> np.ndarray:

@@ -52,6 +52,8 @@ def export_obstacle(ctl) -> str:
     if type(ctl) is not RBFTaskSpaceController:
         return f"only the paper's controller (controller.type = \"ge1997\") is exported, not {type(ctl).__name__}"
     found = ctl.form_obstacle()
+    if found is None and ctl.n_mem:
+        found = ("controller.composite.memory", "composite learning's memory form (the compiled kernels carry it)")
     if found is None and ctl.constraint is not None and ctl.constraint.enforce:
         found = ("controller.constraints", f"a task-error {ctl.constraint.kind} (the compiled kernels carry it)")
     return f"{found[0]}: {found[1]}: the C export does not carry it yet" if found else ""

@@ -348,8 +348,6 @@ class RBFTaskSpaceController:
     def form_obstacle(self) -> tuple[str, str] | None:
         """What the packed form (the compiled kernels and the C export share it) cannot carry yet:
         ``(config field, what)``, or None."""
-        if self.n_mem:
-            return "controller.composite.memory", "composite learning's memory form (a p×p matrix per task row)"
         if any(g.kind != "diagonal" for g in (self.Gamma, self.Q, self.N)):
             return "controller.Gamma/Q/N", "full-block adaptation gains"
         if self.null_space is not None and self.null_space.limit_gain:

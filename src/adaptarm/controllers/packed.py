@@ -50,7 +50,7 @@ def pack_controller(ctl: RBFTaskSpaceController):
                           n=n, m=m, uD0=uD0, uD1=uD1, uC0=uC0, uC1=uC1, uG0=uG0, uG1=uG1,
                           saturation=spec.SATURATION_CODES[ctl.saturation], nw=ctl.n_weights,
                           null=_null_code(ctl.null_space), block_gain=0, constraint=0, n_rearm=0,
-                          composite=int(ctl.composite), nwD=ctl.D_net.size)
+                          composite=int(ctl.composite), nwD=ctl.D_net.size, memory=int(ctl.n_mem > 0))
     ns = ctl.null_space
     null = None if ns is None else (ns.posture, ns.stiffness, ns.damping, ns.constant_weight_inverse)
     limits = ctl.tau_limits if ctl.tau_limits is not None else np.full(n, np.inf)
@@ -69,7 +69,8 @@ def pack_controller(ctl: RBFTaskSpaceController):
                           sigma=ctl.sigma_mod, nu=ctl.e_mod, radius=ctl.projection_radius or 0.0, dead_zone=ctl.dead_zone,
                           aug_bandwidth=ctl.augmentation_bandwidth, con_gain=gain_c,
                           con_clip=XI_CLIP if block is not None else 1.0,
-                          kappa=ctl.composite_gain, lam_f=ctl.filter_bandwidth)
+                          kappa=ctl.composite_gain, lam_f=ctl.filter_bandwidth,
+                          lam_m=ctl.memory_forgetting or 0.0)
     blk = np.ascontiguousarray(np.array(blks, dtype=np.int64).reshape(-1, 9))
     ipar[spec.IP_BLOCK_GAIN] = int(block_gain_uniform(blk, gain[0]))
     # centres transposed, one row per input coordinate: the distance loops then run over nodes (vectorised)

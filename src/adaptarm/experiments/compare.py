@@ -13,7 +13,7 @@ A comparison file names a base scenario and the controllers to run on it::
 Every controller sees the same plant, reference, events, faults and solver. Written to the output
 directory: ``comparison.csv`` (one row per controller: status, rms and max error, error after the
 first payload change, rms and peak torque, the learned model's error over the last 2 s —
-``model_error_D``/``_C``/``_G``, NaN for a controller without networks), ``comparison.json``, each run as ``NAME.npz``, and
+``model_error_D``/``_C``/``_G`` and ``_Cv`` the Coriolis force Ĉ_x ẋ, NaN for a controller without networks), ``comparison.json``, each run as ``NAME.npz``, and
 overlay figures of the tracking error, the torque and the end-effector path.
 """
 
@@ -29,6 +29,7 @@ from pydantic import AfterValidator, Field, TypeAdapter, ValidationError
 
 from .._io import atomic_path, write_figure
 from ..errors import ConfigError
+from ..learning import MODEL_PARTS
 from ..results import SimulationResult, tracking_metrics, write_json
 from .config import (
     AnyController,
@@ -111,7 +112,7 @@ def comparison_row(name: str, kind: str, res: SimulationResult, windows) -> dict
         "t_reached": float(t[-1]) if t.size else 0.0,
         # the learned model's error over the last 2 s (adaptarm.learning); NaN for a controller without networks
         **{f"model_error_{k}": float((res.info.get("learned") or {}).get("model_error_last_2s", {}).get(k, float("nan")))
-           for k in "DCG"},
+           for k in MODEL_PARTS},
     }
 
 

@@ -74,15 +74,18 @@ class Recorder:
             if full:
                 S["Dx_norm"][i], S["Cx_norm"][i], S["Gx_norm"][i], V_r = A[1], A[2], A[3], A[4]
                 S["Gx"][i] = A[5:]
-                if Gh is not None and math.isfinite(A[1]):
+                if math.isfinite(A[1]):
                     Dx, Cx = self.compiled_analysis.matrices()
-                    self._model_errors(i, out, Dx, Cx, A[5:])
+                    S["Cxv_norm"][i] = _norm(Cx @ S["xdot"][i])
+                    if Gh is not None:
+                        self._model_errors(i, out, Dx, Cx, A[5:])
         elif model is not None and full:
             ts = task_space_dynamics(model, q, qd, on_singular="nan")
             S["Gx"][i] = ts.Gx
             S["Dx_norm"][i], S["Cx_norm"][i], S["Gx_norm"][i] = _norm(ts.Dx), _norm(ts.Cx), _norm(ts.Gx)
             V_r = 0.5 * float(r @ ts.Dx @ r)
             S["cond_J"][i] = ts.cond
+            S["Cxv_norm"][i] = _norm(ts.Cx @ S["xdot"][i])
             if Gh is not None:
                 self._model_errors(i, out, ts.Dx, ts.Cx, ts.Gx)
         else:
@@ -102,10 +105,11 @@ class Recorder:
 
     def _model_errors(self, i, out, Dx, Cx, Gx) -> None:
         """The learned model's errors at sample ``i``: ‖D̂_x − D_x‖_F (D_x symmetrised, as its norm),
-        ‖Ĉ_x − C_x‖_F, ‖Ĝ_x − G_x‖ (NaN where the analysis is, at a singular J)."""
+        ‖Ĉ_x − C_x‖_F, ‖Ĝ_x − G_x‖, ‖(Ĉ_x − C_x)ẋ‖ (NaN where the analysis is, at a singular J)."""
         S = self.sig
         S["Dx_err"][i] = _norm(out.Dx_hat - 0.5 * (Dx + Dx.T))
         S["Cx_err"][i] = _norm(out.Cx_hat - Cx)
+        S["Cxv_err"][i] = _norm((out.Cx_hat - Cx) @ S["xdot"][i])
         S["Gx_err"][i] = _norm(out.Gx_hat - Gx)
 
     def extend(self, block, cols: dict) -> None:

@@ -3,6 +3,8 @@ composite learning's refusals (the Lyapunov identity of composite learning is in
 
 import subprocess
 import sys
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +16,8 @@ from adaptarm.experiments.scenario import run_scenario
 from adaptarm.learning import layout_fingerprint, model_error_summary, payload_estimate
 from adaptarm.results import SimulationResult
 from adaptarm.taskspace import task_space_dynamics
+
+ROOT = Path(__file__).resolve().parents[1]
 
 T_FINAL = 6.0  # the payload (0.5 kg) arrives at 4 s
 
@@ -48,6 +52,27 @@ def test_recorded_model_errors_are_the_plants_own_task_space_matrices(cold):
     s = model_error_summary(res)
     assert set(s) == {"D", "C", "G", "Cv"} and np.isfinite(s["Cv"])
     assert 0.3 < s["D"] < 1.0 and s["G"] < 0.15  # the paper's layout cannot represent D_x(q) (README)
+
+
+def test_representation_errors_tell_the_layout_from_the_law(cold):
+    """The layout's least-squares fit of the plant's own D_x, G_x along the run: the paper's identical nodes
+    (one Gaussian value per element) cannot represent D_x(q), so D's best fit stays tens of percent off —
+    near the learned error; a lattice over the visited joint range fits both to < 1 % (measured 1e-4), far
+    below what a 10 s run learns."""
+    from adaptarm.learning import representation_errors
+
+    res, _ = cold
+    scn = build_scenario(parse_config(paper()))
+    loaded = scn.events[0].apply(scn.plant)
+    plant = lambda m: loaded if m > 0 else scn.plant  # noqa: E731
+    fit = representation_errors(scn.controller, plant, res)
+    assert fit["D"] > 0.1 and fit["G"] < model_error_summary(res)["G"] + 0.05
+    lattice = tomllib.loads((ROOT / "configs" / "ge1997_lattice.toml").read_text())
+    lattice["solver"] = {"t_final": 2.0}
+    scn = build_scenario(parse_config(lattice))
+    res2 = run_scenario(scn)
+    fit = representation_errors(scn.controller, lambda m: scn.plant, res2)
+    assert fit["D"] < 0.01 and fit["G"] < 0.01
 
 
 def test_payload_estimator_reads_an_exact_model_exactly(cold):

@@ -9,7 +9,8 @@ weights (``controller.networks.initial``); and ``configs/ge1997_sines.toml`` wit
 networks and gains, gradient and composite (λ_f = 10/s and 2/s), and over 30 s in place of 10. Prints per run the rms tracking error over 0–4 s and 1–4 s
 (the start's 0.2 m offset alone gives ~0.03 m over 0–4 s), the learned-model errors of the last 2 s
 (rms ‖D̂_x − D_x‖ / rms ‖D_x‖, the same for C_x, the Coriolis force C_x ẋ and G_x), the held-out errors at
-states near the path, the wall time of each run,
+states near the path, the layout's best fit of the plant's own D_x, C_x, G_x at the run's states (what no
+law can get below), the wall time of each run,
 and the payload estimate with its settling time. Writes ``learning_examples.json`` into ``--out``.
 """
 
@@ -33,7 +34,7 @@ def _rms(res, a, b):
 
 def main(argv=None) -> int:
     from adaptarm.experiments import build_scenario, load_config, replace_fields, run_scenario
-    from adaptarm.learning import held_out_errors
+    from adaptarm.learning import held_out_errors, representation_errors
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="results/learning")
@@ -51,10 +52,13 @@ def main(argv=None) -> int:
         res = run_scenario(scn)
         final = scn.events[-1].apply(scn.plant) if scn.events else scn.plant
         held = held_out_errors(scn.controller, final, res)
+        loaded = {0.0: scn.plant, **{float(getattr(ev.apply(scn.plant), "payload", 0.0)): ev.apply(scn.plant)
+                                     for ev in scn.events}}
+        fit = representation_errors(scn.controller, lambda m: loaded[m], res)
         learned = res.info["learned"]
         pay = learned["payload_estimate"][0] if learned["payload_estimate"] else {}
         row = {"run": label, "status": res.status, "rms_0_4": _rms(res, 0, 4), "rms_1_4": _rms(res, 1, 4),
-               "rms_4_10": _rms(res, 4, 10), "model_error_last_2s": learned["model_error_last_2s"], "held_out": held,
+               "rms_4_10": _rms(res, 4, 10), "model_error_last_2s": learned["model_error_last_2s"], "held_out": held, "best_fit": fit,
                "payload_estimate": pay.get("estimate"), "payload_settle_s": pay.get("settle_s"),
                "backend": res.info.get("backend"), "wall_s": time.perf_counter() - t0}
         runs.append(row)
@@ -62,6 +66,7 @@ def main(argv=None) -> int:
         print(f"{label:34s} rms 0–4 {row['rms_0_4']:.4f} 1–4 {row['rms_1_4']:.4f} 4–10 {row['rms_4_10']:.4f} m | "
               f"last 2 s D {me['D']:.2f} C {me['C']:.2f} Cẋ {me['Cv']:.2f} G {me['G']:.3f} | "
               f"held-out D {held['D']:.2f} Cẋ {held['Cv']:.2f} G {held['G']:.3f} | "
+              f"best fit D {fit['D']:.1e} C {fit['C']:.1e} G {fit['G']:.1e} | "
               f"payload {row['payload_estimate'] or float('nan'):.3f} kg, settled {row['payload_settle_s']} s | "
               f"{row['backend']} {row['wall_s']:.1f} s", flush=True)
         return res

@@ -11,6 +11,8 @@ The paper's controller learns D̂_x(q), Ĉ_x(q, q̇), Ĝ_x(q) on line; this modu
   exactly, so ``C`` (the whole matrix) need not shrink under any law, and ``Cv`` is what learning can reach.
 * :func:`held_out_errors` — the final weights' model against the plant's own at states *near* the path
   that the run did not visit (each recorded state moved by a seeded random offset).
+* :func:`representation_errors` — the layout's best fit (least squares per element) of the plant's own
+  D_x, C_x, G_x at a run's states: what no law can get below on that layout.
 * :func:`layout_fingerprint` / :func:`warm_start_weights` — a run's final weights as the next run's
   initial ones, refused in one line when the layout (centres, widths, element shapes), the robot or the
   task differ.
@@ -30,7 +32,7 @@ import numpy as np
 
 from .errors import ConfigError, ResultFileError
 
-__all__ = ["MODEL_PARTS", "model_error_summary", "held_out_errors", "layout_fingerprint", "warm_start_weights",
+__all__ = ["MODEL_PARTS", "model_error_summary", "held_out_errors", "representation_errors", "layout_fingerprint", "warm_start_weights",
            "payload_estimate", "learning_metrics"]
 
 #: the learned model's parts the errors are reported for: D̂_x, Ĉ_x, Ĝ_x and the Coriolis force Ĉ_x ẋ
@@ -90,6 +92,50 @@ def held_out_errors(controller, plant, result, *, samples: int = 200, spread: fl
                              ("Cv", out.Cx_hat @ xdot, ts.Cx @ xdot)):
             sq[k][0] += float(np.sum((hat - true) ** 2))
             sq[k][1] += float(np.sum(true**2))
+    return {k: (math.sqrt(a / b) if b > 0 else math.nan) for k, (a, b) in sq.items()}
+
+
+def representation_errors(controller, plants, result, *, every: int = 10) -> dict:
+    """How well the controller's layout *can* represent the arm along a run, whatever a law learns: per payload
+    epoch of the run (the arm a fixed set of weights would have to represent) and per element (k, j) of D̂_x,
+    Ĉ_x and row k of Ĝ_x, the least-squares weights of its basis against the plant's own D_x, C_x, G_x at every
+    ``every``-th recorded state of the epoch (``plants`` a callable ``payload → plant``); returns the fits'
+    rms-ratio error over all epochs as :func:`model_error_summary` reports it (``{"D", "C", "G"}``). A learned
+    model's error far above this is the law's or the path's, not the layout's."""
+    from .taskspace import task_space_dynamics
+
+    idx = np.arange(0, result.t.size, max(1, int(every)))
+    sq = {k: [0.0, 0.0] for k in "DCG"}
+    nets = (("D", controller.D_net), ("C", controller.C_net), ("G", controller.G_net))
+    for payload in np.unique(result.payload[idx]):
+        rows = {"D": [], "C": [], "G": []}
+        basis = {"D": [], "C": [], "G": []}
+        plant = plants(float(payload))
+        for i in idx[result.payload[idx] == payload]:
+            q, qd = result.q[i], result.qd[i]
+            ts = task_space_dynamics(plant, q, qd, on_singular="nan")
+            if ts.singular:
+                continue
+            rows["D"].append(0.5 * (ts.Dx + ts.Dx.T))
+            rows["C"].append(ts.Cx)
+            rows["G"].append(ts.Gx[:, None])
+            basis["D"].append(controller.D_net.evaluate(q))
+            basis["C"].append(controller.C_net.evaluate(np.concatenate([q, qd])))
+            basis["G"].append(controller.G_net.evaluate(q))
+        for name, net in nets:
+            if not rows[name]:
+                continue
+            Y, A = np.array(rows[name]), np.array(basis[name])
+            lay = net.layout
+            for k in range(Y.shape[1]):
+                for j in range(Y.shape[2]):
+                    cols = np.flatnonzero((lay.row_of == k) & (lay.col_of == j))
+                    y = Y[:, k, j]
+                    if cols.size:
+                        sol, *_ = np.linalg.lstsq(A[:, cols], y, rcond=None)
+                        y = A[:, cols] @ sol - y
+                    sq[name][0] += float(y @ y)
+            sq[name][1] += float(np.sum(Y**2))
     return {k: (math.sqrt(a / b) if b > 0 else math.nan) for k, (a, b) in sq.items()}
 
 

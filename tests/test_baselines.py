@@ -51,6 +51,29 @@ def test_slotine_li_regressor_reproduces_the_model(rng):
                                    rtol=1e-12, atol=1e-12)
 
 
+def test_slotine_li_reports_its_learned_model_in_task_space(rng):
+    """Slotine–Li's learned model is the arm's structure with the estimated parameters M̂: at M̂ = M (the plant's
+    own) its D̂_x, Ĉ_x, Ĝ_x are the plant's task-space D_x, C_x, G_x (eq. 4.3–4.5) to round-off."""
+    from adaptarm.taskspace import task_space_dynamics
+
+    arm = Ge1997TwoLink(payload=0.3)
+    ctl = SlotineLi2Link(arm, Gamma=[2, 2, 2, 5, 5])
+    for _ in range(5):
+        q = np.array([0.1, 1.4]) + 0.2 * rng.normal(size=2)
+        qd = rng.normal(size=2)
+        ref = (arm.forward_kinematics(q) + 0.01, rng.normal(size=2), rng.normal(size=2))
+        out = ctl.evaluate(0.0, q, qd, ref, arm.M)
+        ts = task_space_dynamics(arm, q, qd)
+        for hat, true in ((out.Dx_hat, ts.Dx), (out.Cx_hat, ts.Cx), (out.Gx_hat, ts.Gx)):
+            np.testing.assert_allclose(hat, true, rtol=1e-10, atol=1e-10 * np.abs(true).max())
+    # a run reports what it learned, as the paper's controller does (metrics.json's "learned")
+    d = ge1997_config_dict(2, t_final=2.5)
+    d["controller"] = {"type": "slotine_li", "K": 10.0, "Lambda": 5.0, "Gamma": [2.0, 2.0, 2.0, 5.0, 5.0]}
+    res = run_scenario(build_scenario(parse_config(d)))
+    errors = res.info["learned"]["model_error_last_2s"]
+    assert all(np.isfinite(errors[k]) for k in ("D", "C", "G", "Cv")) and errors["D"] < 1.0
+
+
 def test_slotine_li_and_lewis_track_the_papers_circle():
     scn = build_scenario(ge1997_config(2, t_final=10.0))
     kin = scn.controller.kinematics

@@ -139,7 +139,7 @@ def test_cli_reproduce_adds_the_composite_case(tmp_path):
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert set(m["cases"]) == {"nonadaptive", "adaptive", "composite"} and m["learning"] == "composite"
-    assert set(m["cases"]["composite"]["learned"]["model_error_last_2s"]) == {"D", "C", "G"}
+    assert set(m["cases"]["composite"]["learned"]["model_error_last_2s"]) == {"D", "C", "G", "Cv"}
     assert (out / "learned_composite.png").stat().st_size > 10_000 and (out / "composite.npz").is_file()
     assert m["cases"]["composite"]["rms_error"] != m["cases"]["adaptive"]["rms_error"]
 

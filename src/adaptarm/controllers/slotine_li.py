@@ -20,6 +20,10 @@ learned). The regressor rows are
    Y_2 = [0,\ \ddot q_{r1}+\ddot q_{r2},\ c_2\ddot q_{r1} + s_2\dot q_1\dot q_{r1},\ 0,\ g c_{12}].
 
 Needs :math:`J^{-1}`. The state is :math:`\hat M` (zero by default, like the paper's :math:`\hat P = 0`).
+What it learned, in the task space (reported as the paper's controller reports its networks', so the
+learned-model errors compare): :math:`\hat D_x = J^{-T}D(q;\hat M)J^{-1}`,
+:math:`\hat C_x = J^{-T}(C(q,\dot q;\hat M) - D(q;\hat M)J^{-1}\dot J)J^{-1}`, :math:`\hat G_x = J^{-T}G(q;\hat M)`
+(eq. 4.3–4.5 with the estimated parameters).
 """
 
 from __future__ import annotations
@@ -29,8 +33,9 @@ import numpy as np
 from .._checks import finite_array, gain_matrix
 from ..errors import ConfigError, SingularityError
 from ..protocols import ControlOutput
+from ..robots.two_link import lumped_coriolis_matrix, lumped_gravity, lumped_mass_matrix
 from ..taskspace import DEFAULT_MAX_COND
-from .common import gains, nan_matrix, tracking_signals
+from .common import gains, tracking_signals
 from .kinds import controller_kind
 
 __all__ = ["SlotineLi2Link", "regressor_2link"]
@@ -76,8 +81,12 @@ class SlotineLi2Link:
         sv = qd - qr_d
         dM = -self.Gamma @ (Y.T @ sv)
         Fx = np.linalg.solve(J.T, tau)
-        nan = nan_matrix(2)
-        return ControlOutput(tau, Fx, dM, x, xdot, e, r, xr_dot, xr_ddot, nan, nan.copy(), np.full(2, np.nan))
+        Jinv = np.linalg.inv(J)
+        D = lumped_mass_matrix(s, q)
+        Dx = Jinv.T @ D @ Jinv
+        Cx = Jinv.T @ (lumped_coriolis_matrix(s, q, qd) - D @ Jinv @ self.kinematics.jacobian_dot(q, qd)) @ Jinv
+        Gx = Jinv.T @ lumped_gravity(s, q, self.g)
+        return ControlOutput(tau, Fx, dM, x, xdot, e, r, xr_dot, xr_ddot, 0.5 * (Dx + Dx.T), Cx, Gx)
 
     def describe(self):
         return {"type": "slotine_li", "K": self.K.tolist(), "Lambda": self.Lambda.tolist(), "Gamma": self.Gamma.tolist()}

@@ -488,12 +488,13 @@ def run_scenario(scn: Scenario, progress=None) -> SimulationResult:
                                     "margin": 0.0 if jl is None else float(jl.margin),
                                     "names": list(getattr(scn.plant, "joint_names", None) or [])}
     ctl = scn.controller
-    if hasattr(ctl, "D_net"):  # what the networks learned (the learned model, a warm start's layout)
-        from ..learning import layout_fingerprint, learning_metrics
+    from ..learning import layout_fingerprint, learning_metrics
 
+    if hasattr(ctl, "D_net"):  # what the networks learned (the learned model, a warm start's layout)
         res.info["networks"] = {"layout": layout_fingerprint(ctl), "n_weights": int(ctl.n_weights),
                                 "learning": getattr(ctl, "learning", "gradient"),
                                 "warm_start": scn.config.controller.networks.initial is not None}
+    if np.any(np.isfinite(res.signals["Dx_hat_norm"])):  # any controller that reports a learned model (networks, Slotine–Li)
         res.info["learned"] = learning_metrics(res, task_gravity(scn.config))
     return res
 

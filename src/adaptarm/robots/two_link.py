@@ -50,6 +50,27 @@ def check_lumped_parameters(P) -> str:
     return ""
 
 
+def lumped_mass_matrix(M, q) -> np.ndarray:
+    """D(q) of the lumped two-link arm for the lumped parameters ``M`` = [m1 … m5] (eq. 6.1)."""
+    m1, m2, m3 = M[0], M[1], M[2]
+    c2 = np.cos(q[1])
+    return np.array([[m1 + m2 + 2 * m3 * c2, m2 + m3 * c2], [m2 + m3 * c2, m2]])
+
+
+def lumped_coriolis_matrix(M, q, qd) -> np.ndarray:
+    """C(q, q̇) of the lumped two-link arm (Christoffel form: Ḋ − 2C skew-symmetric)."""
+    m3 = M[2]
+    s2 = np.sin(q[1])
+    return np.array([[-m3 * qd[1] * s2, -m3 * (qd[0] + qd[1]) * s2], [m3 * qd[0] * s2, 0.0]])
+
+
+def lumped_gravity(M, q, g) -> np.ndarray:
+    """G(q) of the lumped two-link arm."""
+    m4, m5 = M[3], M[4]
+    c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
+    return g * np.array([m4 * c1 + m5 * c12, m5 * c12])
+
+
 @dataclass(frozen=True)
 class Ge1997TwoLink(RobotModel):
     """The lumped two-link arm of Section VI. ``P`` in kg·m² (and kg·m for p4, p5)."""
@@ -83,19 +104,13 @@ class Ge1997TwoLink(RobotModel):
         return np.asarray(self.P) + self.payload * L
 
     def mass_matrix(self, q):
-        m1, m2, m3, _, _ = self.M
-        c2 = np.cos(q[1])
-        return np.array([[m1 + m2 + 2 * m3 * c2, m2 + m3 * c2], [m2 + m3 * c2, m2]])
+        return lumped_mass_matrix(self.M, q)
 
     def coriolis_matrix(self, q, qd):
-        m3 = self.M[2]
-        s2 = np.sin(q[1])
-        return np.array([[-m3 * qd[1] * s2, -m3 * (qd[0] + qd[1]) * s2], [m3 * qd[0] * s2, 0.0]])
+        return lumped_coriolis_matrix(self.M, q, qd)
 
     def gravity(self, q):
-        _, _, _, m4, m5 = self.M
-        c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
-        return self.g * np.array([m4 * c1 + m5 * c12, m5 * c12])
+        return lumped_gravity(self.M, q, self.g)
 
     def potential_energy(self, q):
         _, _, _, m4, m5 = self.M

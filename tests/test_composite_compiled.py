@@ -19,7 +19,6 @@ from conftest import assert_same_signals, python_and_compiled
 from adaptarm import compiled
 from adaptarm.controllers import RealtimeStepper
 from adaptarm.controllers.export_c import export_c
-from adaptarm.errors import ConfigError
 from adaptarm.experiments import build_scenario, parse_config, run_scenario
 from adaptarm.sim import simulate
 
@@ -121,10 +120,11 @@ def test_sampled_loops_equal_the_python_loop(plant):
     np.testing.assert_allclose(b.final_state, a.final_state, rtol=0, atol=1e-9 * np.abs(a.final_state).max())
 
 
-def test_memory_form_compiled_equals_numpy_and_the_c_export_refuses_it(tmp_path):
+def test_memory_form_compiled_and_in_c_equal_numpy(tmp_path):
     """The memory form (Θ_k, N_k per task row after the filters, ``compiled.law.composite_memory``) on a small
     layout (3 identical nodes per element, bias: 20 weights per row) through a payload event: every signal and
-    the final state — Θ_k and N_k included — within 1e-9 of scale; the C export refuses it in one line."""
+    the final state — Θ_k and N_k included — within 1e-9 of scale; and the exported C step (its MEMORY block)
+    equals the numpy step over 300 samples."""
     d = lattice(networks={k: {"layout": "paper", "nodes": 3, "sigma2": 10.0} for k in "DCG"},
                 composite={"memory": True, "gain": 0.5, "forgetting": 0.2})
     d["events"] = [{"type": "payload", "t": 0.15, "payload": 0.5}]
@@ -136,15 +136,15 @@ def test_memory_form_compiled_equals_numpy_and_the_c_export_refuses_it(tmp_path)
     np.testing.assert_allclose(b.final_state, a.final_state, rtol=0, atol=1e-9 * np.abs(a.final_state).max())
     (T, N), _ = ctl.memory(b.final_state[2 * ctl.n:])
     assert np.abs(T).max() > 0 and np.abs(N).max() > 0  # the memory filled
-    with pytest.raises(ConfigError, match="controller.composite.memory"):
-        export_c(ctl, tmp_path, 1e-3)
+    if CC is not None:
+        w = _c_pin(scn, tmp_path, 300)
+        (T, N), _ = ctl.memory(w)
+        assert np.abs(T).max() > 0
 
 
-@pytest.mark.skipif(CC is None, reason="no C compiler")
-def test_c_export_equals_the_python_step(tmp_path):
-    """The exported C step (composite block) driven with the numpy step over 1,500 samples of a closed-loop run
-    of the lattice layout: τ and the whole state to 1e-12 (test_export_c.py's tolerance)."""
-    scn = build_scenario(parse_config(lattice(t_final=1.5)))
+def _c_pin(scn, tmp_path, steps):
+    """Drive the exported C step and the numpy step with the states of a closed-loop run: τ and the whole state
+    to 1e-12 of scale (test_export_c.py's tolerance); returns the C state."""
     ctl = scn.controller
     h, c = export_c(ctl, tmp_path, 1e-3)
     assert "composite-learning filter states" in h.read_text()
@@ -152,14 +152,13 @@ def test_c_export_equals_the_python_step(tmp_path):
     subprocess.run([CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC", str(c),
                     "-o", str(lib), "-lm"], check=True, capture_output=True)
     lib = ctypes.CDLL(str(lib))
-    ns = ctl.init_state().size
-    state = (ctypes.c_double * ns)()
+    state = (ctypes.c_double * ctl.init_state().size)()
     lib.adaptarm_init(state)
     py = RealtimeStepper(ctl, dt=1e-3, backend="numpy")
     res = run_scenario(scn)
     ptr = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))  # noqa: E731
     tau_c = np.zeros(ctl.n)
-    for i in range(res.t.size - 1):
+    for i in range(min(steps, res.t.size - 1)):
         q, qd = np.ascontiguousarray(res.q[i]), np.ascontiguousarray(res.qd[i])
         ref = [np.ascontiguousarray(r, dtype=float) for r in scn.reference.evaluate(float(res.t[i]))]
         tau_p = py.step(q, qd, ref)
@@ -169,3 +168,11 @@ def test_c_export_equals_the_python_step(tmp_path):
     w = np.array(state[:])
     np.testing.assert_allclose(w, py.weights, rtol=0, atol=1e-12 * np.abs(py.weights).max())
     assert np.abs(w[ctl.n_weights:]).max() > 0.0
+    return w
+
+
+@pytest.mark.skipif(CC is None, reason="no C compiler")
+def test_c_export_equals_the_python_step(tmp_path):
+    """The exported C step (composite block) driven with the numpy step over 1,500 samples of a closed-loop run
+    of the lattice layout."""
+    _c_pin(build_scenario(parse_config(lattice(t_final=1.5))), tmp_path, 1500)

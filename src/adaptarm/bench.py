@@ -23,7 +23,7 @@ from ._io import atomic_write, write_figure
 __all__ = ["run_bench", "PARTS"]
 
 #: the bench's parts, in the order they run (``adaptarm bench --parts``)
-PARTS = ("paper", "lhs", "step", "c-step", "arms-step", "arms", "first", "tail", "sweep", "scaling")
+PARTS = ("paper", "lhs", "step", "c-step", "arms-step", "arms", "learning", "first", "tail", "sweep", "scaling")
 
 
 def _machine() -> dict:
@@ -471,6 +471,43 @@ def _plain_c_case2(repeats: int) -> dict:
     return {"plain_c_case2_s": statistics.median(walls)}
 
 
+def _learning(repeats: int) -> dict:
+    """Composite learning on the paper's arm with the lattice layout (``configs/ge1997_lattice.toml``, 10 s at 1 ms,
+    RK4, payload at 4 s): the instantaneous form and the memory form (242 weights per task row: a 242 × 242 Θ_k
+    each), compiled over the whole 10 s (median of ``repeats``; the memory form once) and on the numpy path over
+    the first second (instantaneous) or 0.2 s (memory) — its time per simulated second, ×10, is the 10 s figure
+    the speed-up divides — and the two paths' largest relative difference over that common stretch."""
+    from .experiments import build_scenario, load_config, replace_fields
+    from .sim import simulate
+
+    try:
+        base = load_config(Path(__file__).resolve().parents[2] / "configs" / "ge1997_lattice.toml")
+    except Exception as exc:  # the shipped configs are not part of every install
+        return {"learning_composite_s": None, "learning_composite_s_note": f"{type(exc).__name__}: {exc}"}
+    out = {}
+    forms = (("composite", {"controller.learning": "composite"}, repeats, 1.0),
+             ("memory", {"controller.learning": "composite", "controller.composite.memory": True,
+                         "controller.composite.gain": 0.1, "controller.composite.forgetting": 0.2}, 1, 0.2))
+    for key, fields, reps, t_numpy in forms:
+        scn = build_scenario(replace_fields(base, fields))
+
+        def run(backend, t_final, scn=scn):
+            t0 = time.perf_counter()
+            res = simulate(scn.plant, scn.controller, scn.reference, q0=scn.q0, t_final=t_final, dt=1e-3,
+                           events=scn.events, backend=backend)
+            return time.perf_counter() - t0, res
+
+        run("numba", 0.01)  # compile outside the timing
+        fast = sorted(run("numba", 10.0)[0] for _ in range(reps))[reps // 2]
+        wall_np, slow = run("numpy", t_numpy)
+        _, short = run("numba", t_numpy)
+        diff = max(float(np.nanmax(np.abs(slow.signals[k] - short.signals[k])) / max(1.0, float(np.nanmax(np.abs(slow.signals[k])))))
+                   for k in slow.signals if k not in LOOSE_SIGNALS and np.any(np.isfinite(slow.signals[k])))
+        out.update({f"learning_{key}_s": fast, f"learning_{key}_numpy_per_s": wall_np / t_numpy,
+                    f"learning_{key}_speedup": 10.0 * wall_np / t_numpy / fast, f"learning_{key}_max_rel_diff": diff})
+    return out
+
+
 def _first_runs(ur5: bool) -> dict:
     """What a new user's first commands cost, numba compiling from an empty cache: ``adaptarm reproduce ge1997``
     (the README's main job) and, with ``ur5`` and the extras ``urdf`` and ``mujoco``, ``adaptarm simulate
@@ -701,6 +738,12 @@ def _table(res: dict) -> str:
                     (f"tail_{arm}_c_step_p99_99_us", f"≤ 10 µs ({arm}, exported C step, paced 1 kHz)",
                      lambda v: v <= 10),
                     (f"tail_{arm}_c_step_max_us", "(reported)", lambda v: True)]
+    targets += [("learning_composite_s", "(reported: composite learning, lattice layout, 10 s compiled)", lambda v: True),
+                ("learning_composite_speedup", "≥ 10 (compiled over numpy, per simulated second)", lambda v: v >= 10),
+                ("learning_composite_max_rel_diff", "≤ 1e-9 (the first second on both paths)", lambda v: v <= 1e-9),
+                ("learning_memory_s", "(reported: the memory form, 242 × 242 Θ_k per row, 10 s compiled)", lambda v: True),
+                ("learning_memory_speedup", "≥ 10 (compiled over numpy, per simulated second)", lambda v: v >= 10),
+                ("learning_memory_max_rel_diff", "≤ 1e-9 (the first 0.2 s on both paths)", lambda v: v <= 1e-9)]
     targets += [("first_reproduce_s", "≤ 60 s (adaptarm reproduce ge1997, empty numba cache, process start to exit)",
                  lambda v: v <= 60),
                 ("first_reproduce_warm_s", "(reported: the same command on the cache it filled)", lambda v: True),
@@ -811,6 +854,8 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
         ("arms-step", f"real-time step along a moving trajectory, UR5 and Panda (compiled spatial chain): {5_000 if quick else 50_000:,} steps per path",
          lambda: _latency_ur5(5_000 if quick else 50_000)),
         ("arms", f"ur5_circle in MuJoCo and on the own plant, compiled and numpy, ×{ra}", lambda: _real_arms(ra)),
+        ("learning", f"composite learning (instantaneous ×{c2}, memory form ×1) on the lattice layout, 10 s compiled;"
+         " numpy over 1 s and 0.2 s", lambda: _learning(c2)),
         ("first", "first runs from an empty numba cache: adaptarm reproduce ge1997" + ("" if quick else ", the UR5 circle in MuJoCo")
          + " (fresh processes), then each again on its cache", lambda: _first_runs(not quick)),
         ("tail", f"tail latency in a paced 1 kHz loop, UR5 and Panda, Python step and exported C step: {tail:,} periods each",

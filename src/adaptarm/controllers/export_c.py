@@ -4,7 +4,8 @@ r"""The paper's controller as self-contained C99: ``adaptarm export CONFIG --out
 :class:`~adaptarm.controllers.RBFTaskSpaceController`: its packed form
 (:func:`~adaptarm.controllers.packed.pack_controller` — the distinct Gaussian nodes of every element
 network of D̂_x, Ĉ_x, Ĝ_x in any layout, the element blocks, the diagonal adaptation gains, K, Λ,
-K⁻¹, the robust and saturation-aware options, the null-space posture term) as ``static const``
+K⁻¹, the robust and saturation-aware options, the null-space posture term, composite learning's
+filters and its memory form) as ``static const``
 tables, and the law as plain C that mirrors the compiled kernels (:mod:`adaptarm.compiled.law`)
 line for line, so that the two agree to round-off. No allocation, no global state (every work
 array is on the stack, sized at compile time), nothing beyond ``<math.h>`` and ``<string.h>``:
@@ -52,8 +53,6 @@ def export_obstacle(ctl) -> str:
     if type(ctl) is not RBFTaskSpaceController:
         return f"only the paper's controller (controller.type = \"ge1997\") is exported, not {type(ctl).__name__}"
     found = ctl.form_obstacle()
-    if found is None and ctl.n_mem:
-        found = ("controller.composite.memory", "composite learning's memory form (the compiled kernels carry it)")
     if found is None and ctl.constraint is not None and ctl.constraint.enforce:
         found = ("controller.constraints", f"a task-error {ctl.constraint.kind} (the compiled kernels carry it)")
     return f"{found[0]}: {found[1]}: the C export does not carry it yet" if found else ""
@@ -133,12 +132,13 @@ def export_c(ctl, out_dir, dt: float, *, name: str = "adaptarm_controller") -> t
         "SWITCHING": int(p.ipar[spec.IP_SWITCHING]), "UC0": int(p.ipar[spec.IP_UC0]), "UC1": int(p.ipar[spec.IP_UC1]),
         "SATURATION": int(p.ipar[spec.IP_SATURATION]), "NULLTERM": int(null), "PLANAR": int(planar),
         "SPATIAL": int(spatial is not None), "COMPOSITE": int(p.ipar[spec.IP_COMPOSITE]), "NWD": int(p.ipar[spec.IP_NWD]),
+        "MEMORY": int(p.ipar[spec.IP_MEMORY]),
     }
     if spatial is not None:
         defines.update(FRAME_JOINT=int(spatial.fpar[0]), TASK=int(spatial.fpar[1]))
     fdef = {"KS": f[spec.FP_KS], "PHI": f[spec.FP_PHI], "SIGMA": f[spec.FP_SIGMA], "NU": f[spec.FP_NU],
             "RADIUS": f[spec.FP_RADIUS], "DEAD_ZONE": f[spec.FP_DEAD_ZONE], "AUG": f[spec.FP_AUG], "DT": dt,
-            "KAPPA": f[spec.FP_KAPPA], "LAMF": f[spec.FP_LAMF]}
+            "KAPPA": f[spec.FP_KAPPA], "LAMF": f[spec.FP_LAMF], "LAMM": f[spec.FP_LAMM]}
     up = name.upper()
     header = f"""/* {name}.h: the adaptive RBF task-space controller of Ge, Hang & Woon (1997), as configured.
  * Written by adaptarm {_version()} (adaptarm export); C99, no allocation, libm only.
@@ -199,6 +199,8 @@ def _extra_state(ctl) -> str:
     """The header's words for the state after the weights."""
     if ctl.n_aug:
         return ", augmentation filter"
+    if ctl.n_mem:
+        return f", {ctl.n_filt} composite-learning filter states and {ctl.n_mem} of its memory"
     if ctl.n_filt:
         return f", {ctl.n_filt} composite-learning filter states"
     return ""
@@ -286,6 +288,18 @@ static int spd_solve(const double A[M][M], const double *b, double L[M][M], doub
         y[i] = s / L[i][i];
     }
     return 1;
+}
+#endif
+
+#if COMPOSITE && MEMORY
+/* Weight lo + t of block e (t = ng: its bias): its filtered regressor phi_f and (in *ii) its index. */
+static double phi_f(const double *w, const double a[], const double xdot[], int e, long t, long *ii)
+{
+    long lo = BLK[e][0], base = BLK[e][1], stride = BLK[e][2], ng = BLK[e][3];
+    int kind = (int)BLK[e][5], j = (int)BLK[e][7];
+    double b = t == ng ? 1.0 : a[base + stride * t];
+    *ii = lo + t;
+    return kind == 0 ? LAMF * (b * xdot[j] - w[NW + *ii]) - w[NW + NWD + *ii] : w[NW + NWD + *ii];
 }
 #endif
 
@@ -429,7 +443,7 @@ void adaptarm_eval(const adaptarm_state *st, const double q[N], const double qd[
         double pred[M];
         int pass;
         for (i = 0; i < M; ++i) pred[i] = 0.0;
-        for (pass = 0; pass < 2; ++pass) {
+        for (pass = 0; pass < (MEMORY ? 1 : 2); ++pass) {
             for (e = 0; e < E; ++e) {
                 long lo = BLK[e][0], base = BLK[e][1], stride = BLK[e][2], ng = BLK[e][3], nb = ng + BLK[e][4];
                 int kind = (int)BLK[e][5], kk = (int)BLK[e][6], j = (int)BLK[e][7];
@@ -464,6 +478,42 @@ void adaptarm_eval(const adaptarm_state *st, const double q[N], const double qd[
                     dw[NW + NWD + NW + i] = LAMF * (sig[S_F][i] - yF[i]);
                 }
         }
+#if MEMORY
+        { /* the memory form: per row k, dw += GAIN kappa (N_k - Theta_k w_k), Theta_k' = phi phi^T - lm Theta_k,
+             N_k' = phi H[F_x,k] - lm N_k (Theta_k, N_k after the filters, row after row) */
+            long off = 0;
+            int k, e1, e2;
+            for (k = 0; k < M; ++k) {
+                long p = 0, aa = 0, mt;
+                for (e1 = 0; e1 < E; ++e1)
+                    if (BLK[e1][6] == k) p += BLK[e1][3] + BLK[e1][4];
+                mt = NW + NWD + NW + M + off;
+                for (e1 = 0; e1 < E; ++e1) {
+                    long t1;
+                    if (BLK[e1][6] != k) continue;
+                    for (t1 = 0; t1 < BLK[e1][3] + BLK[e1][4]; ++t1) {
+                        long i1, bb = 0, t2;
+                        double phi1 = phi_f(w, a, sig[S_XDOT], e1, t1, &i1), tw = 0.0, na;
+                        for (e2 = 0; e2 < E; ++e2) {
+                            if (BLK[e2][6] != k) continue;
+                            for (t2 = 0; t2 < BLK[e2][3] + BLK[e2][4]; ++t2) {
+                                long i2;
+                                double phi2 = phi_f(w, a, sig[S_XDOT], e2, t2, &i2), th = w[mt + aa * p + bb];
+                                tw += th * w[i2];
+                                dw[mt + aa * p + bb] = phi1 * phi2 - LAMM * th;
+                                ++bb;
+                            }
+                        }
+                        na = w[mt + p * p + aa];
+                        dw[i1] += GAIN[i1] * (KAPPA * (na - tw));
+                        dw[mt + p * p + aa] = phi1 * yF[k] - LAMM * na;
+                        ++aa;
+                    }
+                }
+                off += p * p + p;
+            }
+        }
+#endif
     }
 #endif
 #if SATURATION != 0

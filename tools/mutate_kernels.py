@@ -85,8 +85,8 @@ MUTANTS = [
      "dw[ud + i] -= gain[0, i] * (phi * ek)"),
     ("composite learning: the Gaussian's rate without its factor 2", "rate = -2.0 * b * s * isig[u]",
      "rate = -1.0 * b * s * isig[u]"),
-    ("composite memory form: Θ̇_k without its forgetting", "dw[mt_d + a * p + b] = phi1 * phi2 - lm * th",
-     "dw[mt_d + a * p + b] = phi1 * phi2"),
+    ("composite memory form: Θ̇_k without its forgetting", "dw[row_d + b] = phi1 * dw[ns + b] - lm * th",
+     "dw[row_d + b] = phi1 * dw[ns + b]"),
     ("learned Coriolis force error against C_x ẋ, not (Ĉ_x − C_x)ẋ", "ev += (H[1, i, jj] - Cx[i, jj]) * rec[s, xd0 + jj]",
      "ev += Cx[i, jj] * rec[s, xd0 + jj]"),
 ]

@@ -302,8 +302,9 @@ def composite_memory(w, ctl, cw, dw, fb, fd, nD, nw, uw, ud, lam, kap):
     ŵ_k (the row's D, then C, then G weights in block order, as the numpy path's index), the term
     γ_i κ (N_k − Θ_k ŵ_k)_i added to each weight's derivative in place of the instantaneous κφ_f ε, and
     Θ̇_k = φ_f,k φ_f,kᵀ − λ_m Θ_k, Ṅ_k = φ_f,k H[F_x,k] − λ_m N_k. Θ_k (p_k × p_k, row-major) and N_k follow
-    the filters, row after row. The pairs run over the row's blocks twice (no gathered copy of φ_f,k: the
-    kernels have no work array of the row's length); O(p_k²) per row, as the numpy path's matrix products."""
+    the filters, row after row. φ_f,k is gathered first into the slots of Ṅ_k (no other work array has the
+    row's length), then the O(p_k²) pass runs over Θ_k's rows with the row's weights read block by block
+    (each block's weights are contiguous), and last Ṅ_k replaces φ_f,k in its slots."""
     blk, gain = ctl.blk, ctl.gain
     m = ctl.ipar[IP_M]
     lm = ctl.fpar[FP_LAMM]
@@ -316,28 +317,41 @@ def composite_memory(w, ctl, cw, dw, fb, fd, nD, nw, uw, ud, lam, kap):
                 p += uint64(blk[e, BLK_NG] + blk[e, BLK_BIAS])
         mt = fb + nD + nw + uint64(m) + off  # Θ_k in w; N_k after it
         mt_d = fd + nD + nw + uint64(m) + off
-        yk = w[fb + nD + nw + uint64(k)]
+        ns = mt_d + p * p  # Ṅ_k's slots: φ_f,k until the end
+        a = uint64(0)
+        for e in range(E):
+            if blk[e, BLK_K] != k:
+                continue
+            for t in range(blk[e, BLK_NG] + blk[e, BLK_BIAS]):
+                _i, _b, phi = composite_regressor(ctl, cw, w, fb, nD, e, t, lam)
+                dw[ns + a] = phi
+                a += uint64(1)
         a = uint64(0)
         for e1 in range(E):
             if blk[e1, BLK_K] != k:
                 continue
-            for t1 in range(blk[e1, BLK_NG] + blk[e1, BLK_BIAS]):
-                i1, b1, phi1 = composite_regressor(ctl, cw, w, fb, nD, e1, t1, lam)
+            lo1 = uint64(blk[e1, BLK_LO])
+            for t1 in range(uint64(blk[e1, BLK_NG] + blk[e1, BLK_BIAS])):
+                phi1 = dw[ns + a]
+                row = mt + a * p
+                row_d = mt_d + a * p
                 tw = 0.0
                 b = uint64(0)
                 for e2 in range(E):
                     if blk[e2, BLK_K] != k:
                         continue
-                    for t2 in range(blk[e2, BLK_NG] + blk[e2, BLK_BIAS]):
-                        i2, b2, phi2 = composite_regressor(ctl, cw, w, fb, nD, e2, t2, lam)
-                        th = w[mt + a * p + b]
-                        tw += th * w[uw + i2]
-                        dw[mt_d + a * p + b] = phi1 * phi2 - lm * th
+                    lo2 = uw + uint64(blk[e2, BLK_LO])
+                    for t2 in range(uint64(blk[e2, BLK_NG] + blk[e2, BLK_BIAS])):
+                        th = w[row + b]
+                        tw += th * w[lo2 + t2]
+                        dw[row_d + b] = phi1 * dw[ns + b] - lm * th
                         b += uint64(1)
-                na = w[mt + p * p + a]
-                dw[ud + i1] += gain[0, i1] * (kap * (na - tw))
-                dw[mt_d + p * p + a] = phi1 * yk - lm * na
+                i1 = lo1 + t1
+                dw[ud + i1] += gain[0, i1] * (kap * (w[mt + p * p + a] - tw))
                 a += uint64(1)
+        yk = w[fb + nD + nw + uint64(k)]
+        for a in range(p):
+            dw[ns + a] = dw[ns + a] * yk - lm * w[mt + p * p + a]
         off += p * p + p
 
 

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -37,6 +39,12 @@ def test_compare_all_controllers_on_the_papers_study(tmp_path):
     # the learned model's error (last 2 s): recorded for the networks of the paper's controller, NaN for PD
     assert 0.3 < float(rows["ge1997_adaptive"]["model_error_D"]) < 1.0 and float(rows["ge1997_adaptive"]["model_error_G"]) < 0.2
     assert rows["pd"]["model_error_D"] == "nan"
+    # Slotine–Li's learned model is its parameters through the arm's structure; the payload (0.5 kg at 4 s) is read
+    # off each learned Ĝ_x: detected, with the right sign, by both adaptive laws; no estimate for PD
+    assert np.isfinite(float(rows["slotine_li"]["model_error_D"]))
+    for k in ("ge1997_adaptive", "slotine_li"):
+        assert 0.1 < float(rows[k]["payload_estimate"]) < 1.0, (k, rows[k]["payload_estimate"])
+    assert rows["pd"]["payload_estimate"] == "nan"
     assert (out / "compare_error_torque.png").is_file() and (out / "compare_path.png").is_file()
     assert (out / "slotine_li.npz").is_file()
 

@@ -13,7 +13,8 @@ A comparison file names a base scenario and the controllers to run on it::
 Every controller sees the same plant, reference, events, faults and solver. Written to the output
 directory: ``comparison.csv`` (one row per controller: status, rms and max error, error after the
 first payload change, rms and peak torque, the learned model's error over the last 2 s —
-``model_error_D``/``_C``/``_G`` and ``_Cv`` the Coriolis force Ĉ_x ẋ, NaN for a controller without networks), ``comparison.json``, each run as ``NAME.npz``, and
+``model_error_D``/``_C``/``_G`` and ``_Cv`` the Coriolis force Ĉ_x ẋ, NaN for a controller without a learned
+model, and the first payload event's estimate ``payload_estimate`` with ``payload_settle_s``), ``comparison.json``, each run as ``NAME.npz``, and
 overlay figures of the tracking error, the torque and the end-effector path.
 """
 
@@ -113,7 +114,15 @@ def comparison_row(name: str, kind: str, res: SimulationResult, windows) -> dict
         # the learned model's error over the last 2 s (adaptarm.learning); NaN for a controller without networks
         **{f"model_error_{k}": float((res.info.get("learned") or {}).get("model_error_last_2s", {}).get(k, float("nan")))
            for k in MODEL_PARTS},
+        # the first payload event's estimate from the learned model and its settling time (NaN: none, or never)
+        **_payload_columns((res.info.get("learned") or {}).get("payload_estimate") or []),
     }
+
+
+def _payload_columns(estimates) -> dict:
+    first = estimates[0] if estimates else {}
+    return {"payload_estimate": float(first.get("estimate", float("nan"))),
+            "payload_settle_s": float(first.get("settle_s", float("nan")))}
 
 
 def _figures(out: Path, runs: dict) -> list[Path]:

@@ -6,7 +6,9 @@ Runs ``configs/ge1997_lattice.toml`` (the paper's arm, circle and payload with a
 the gradient laws (5.6)–(5.8), with composite learning (instantaneous, and the memory form with
 κ = 0.1, λ_m = 0.2/s), and twice more from the previous run's final
 weights (``controller.networks.initial``); and ``configs/ge1997_sines.toml`` with the lattice layout's
-networks and gains, gradient and composite (λ_f = 10/s and 2/s), and over 30 s in place of 10. Prints per run the rms tracking error over 0–4 s and 1–4 s
+networks and gains, gradient and composite (λ_f = 10/s and 2/s), and over 30 s in place of 10; and, with
+the extras urdf and mujoco, ``configs/ur5_circle.toml`` (the UR5 pose circle in MuJoCo, 2 kg at 4 s) cold,
+twice warm-started and with composite learning. Prints per run the rms tracking error over 0–4 s and 1–4 s
 (the start's 0.2 m offset alone gives ~0.03 m over 0–4 s), the learned-model errors of the last 2 s
 (rms ‖D̂_x − D_x‖ / rms ‖D_x‖, the same for C_x, the Coriolis force C_x ẋ and G_x), the held-out errors at
 states near the path, the layout's best fit of the plant's own D_x, C_x, G_x at the run's states (what no
@@ -88,6 +90,39 @@ def main(argv=None) -> int:
     # the same runs over 30 s (the payload from 4 s on): how far each law gets with more of the path
     run("sines, gradient, 30 s", replace_fields(sines, {"solver.t_final": 30.0}))
     run("sines, composite, λ_f = 2/s, 30 s", replace_fields(sines, {**slow_filter, "solver.t_final": 30.0}))
+    # the UR5 pose circle in MuJoCo (2 kg payload at 4 s), if the extras are installed: cold, two warm starts,
+    # composite learning (no held-out check or best fit here: the plant is MuJoCo's)
+    import importlib.util
+
+    if all(importlib.util.find_spec(m) for m in ("pinocchio", "mujoco")):
+        ur5 = load_config(ROOT / "configs" / "ur5_circle.toml")
+
+        def run_arm(label, cfg):
+            t0 = time.perf_counter()
+            res = run_scenario(build_scenario(cfg))
+            learned = res.info["learned"]
+            pay = learned["payload_estimate"][0] if learned["payload_estimate"] else {}
+            me = learned["model_error_last_2s"]
+            row = {"run": label, "status": res.status, "rms_0_4": _rms(res, 0, 4), "rms_1_4": _rms(res, 1, 4),
+                   "rms_4_10": _rms(res, 4, 10), "model_error_last_2s": me, "payload_estimate": pay.get("estimate"),
+                   "payload_settle_s": pay.get("settle_s"), "backend": res.info.get("backend"),
+                   "wall_s": time.perf_counter() - t0}
+            runs.append(row)
+            print(f"{label:34s} rms 0–4 {row['rms_0_4']:.4f} 1–4 {row['rms_1_4']:.4f} 4–10 {row['rms_4_10']:.4f} | "
+                  f"last 2 s D {me['D']:.2f} C {me['C']:.2f} Cẋ {me['Cv']:.2f} G {me['G']:.3f} | "
+                  f"payload {row['payload_estimate'] or float('nan'):.3f} kg, settled {row['payload_settle_s']} s | "
+                  f"{row['backend']} {row['wall_s']:.1f} s", flush=True)
+            return res
+
+        path = out / "ur5_cold.npz"
+        run_arm("UR5 in MuJoCo, gradient", ur5).save(path)
+        for i in (1, 2):
+            warm = replace_fields(ur5, {"controller.networks.initial": str(path)})
+            path = out / f"ur5_warm{i}.npz"
+            run_arm(f"UR5 in MuJoCo, warm start {i}", warm).save(path)
+        run_arm("UR5 in MuJoCo, composite", replace_fields(ur5, {"controller.learning": "composite"}))
+    else:
+        print("(the UR5 rows need the extras urdf and mujoco)")
     (out / "learning_examples.json").write_text(json.dumps(runs, indent=2, default=float))
     return 0
 

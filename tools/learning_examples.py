@@ -48,27 +48,30 @@ def main(argv=None) -> int:
     sines = replace_fields(sines, {"controller": lattice.controller.model_dump(mode="json")})
     runs = []
 
-    def run(label, cfg):
+    def run(label, cfg, *, checks=True):
+        """One run and its row; ``checks`` adds the held-out check and the layout's best fit (the own plant's model)."""
         t0 = time.perf_counter()
         scn = build_scenario(cfg)
         res = run_scenario(scn)
-        final = scn.events[-1].apply(scn.plant) if scn.events else scn.plant
-        held = held_out_errors(scn.controller, final, res)
-        loaded = {0.0: scn.plant, **{float(getattr(ev.apply(scn.plant), "payload", 0.0)): ev.apply(scn.plant)
-                                     for ev in scn.events}}
-        fit = representation_errors(scn.controller, lambda m: loaded[m], res)
+        held = fit = None
+        if checks:
+            final = scn.events[-1].apply(scn.plant) if scn.events else scn.plant
+            held = held_out_errors(scn.controller, final, res)
+            loaded = {0.0: scn.plant, **{float(getattr(ev.apply(scn.plant), "payload", 0.0)): ev.apply(scn.plant)
+                                         for ev in scn.events}}
+            fit = representation_errors(scn.controller, lambda m: loaded[m], res)
         learned = res.info["learned"]
         pay = learned["payload_estimate"][0] if learned["payload_estimate"] else {}
         row = {"run": label, "status": res.status, "rms_0_4": _rms(res, 0, 4), "rms_1_4": _rms(res, 1, 4),
-               "rms_4_10": _rms(res, 4, 10), "model_error_last_2s": learned["model_error_last_2s"], "held_out": held, "best_fit": fit,
-               "payload_estimate": pay.get("estimate"), "payload_settle_s": pay.get("settle_s"),
+               "rms_4_10": _rms(res, 4, 10), "model_error_last_2s": learned["model_error_last_2s"], "held_out": held,
+               "best_fit": fit, "payload_estimate": pay.get("estimate"), "payload_settle_s": pay.get("settle_s"),
                "backend": res.info.get("backend"), "wall_s": time.perf_counter() - t0}
         runs.append(row)
         me = row["model_error_last_2s"]
+        checked = (f"held-out D {held['D']:.2f} Cẋ {held['Cv']:.2f} G {held['G']:.3f} | "
+                   f"best fit D {fit['D']:.1e} C {fit['C']:.1e} G {fit['G']:.1e} | ") if checks else ""
         print(f"{label:34s} rms 0–4 {row['rms_0_4']:.4f} 1–4 {row['rms_1_4']:.4f} 4–10 {row['rms_4_10']:.4f} m | "
-              f"last 2 s D {me['D']:.2f} C {me['C']:.2f} Cẋ {me['Cv']:.2f} G {me['G']:.3f} | "
-              f"held-out D {held['D']:.2f} Cẋ {held['Cv']:.2f} G {held['G']:.3f} | "
-              f"best fit D {fit['D']:.1e} C {fit['C']:.1e} G {fit['G']:.1e} | "
+              f"last 2 s D {me['D']:.2f} C {me['C']:.2f} Cẋ {me['Cv']:.2f} G {me['G']:.3f} | {checked}"
               f"payload {row['payload_estimate'] or float('nan'):.3f} kg, settled {row['payload_settle_s']} s | "
               f"{row['backend']} {row['wall_s']:.1f} s", flush=True)
         return res
@@ -97,30 +100,13 @@ def main(argv=None) -> int:
     if all(importlib.util.find_spec(m) for m in ("pinocchio", "mujoco")):
         ur5 = load_config(ROOT / "configs" / "ur5_circle.toml")
 
-        def run_arm(label, cfg):
-            t0 = time.perf_counter()
-            res = run_scenario(build_scenario(cfg))
-            learned = res.info["learned"]
-            pay = learned["payload_estimate"][0] if learned["payload_estimate"] else {}
-            me = learned["model_error_last_2s"]
-            row = {"run": label, "status": res.status, "rms_0_4": _rms(res, 0, 4), "rms_1_4": _rms(res, 1, 4),
-                   "rms_4_10": _rms(res, 4, 10), "model_error_last_2s": me, "payload_estimate": pay.get("estimate"),
-                   "payload_settle_s": pay.get("settle_s"), "backend": res.info.get("backend"),
-                   "wall_s": time.perf_counter() - t0}
-            runs.append(row)
-            print(f"{label:34s} rms 0–4 {row['rms_0_4']:.4f} 1–4 {row['rms_1_4']:.4f} 4–10 {row['rms_4_10']:.4f} | "
-                  f"last 2 s D {me['D']:.2f} C {me['C']:.2f} Cẋ {me['Cv']:.2f} G {me['G']:.3f} | "
-                  f"payload {row['payload_estimate'] or float('nan'):.3f} kg, settled {row['payload_settle_s']} s | "
-                  f"{row['backend']} {row['wall_s']:.1f} s", flush=True)
-            return res
-
         path = out / "ur5_cold.npz"
-        run_arm("UR5 in MuJoCo, gradient", ur5).save(path)
+        run("UR5 in MuJoCo, gradient", ur5, checks=False).save(path)
         for i in (1, 2):
             warm = replace_fields(ur5, {"controller.networks.initial": str(path)})
             path = out / f"ur5_warm{i}.npz"
-            run_arm(f"UR5 in MuJoCo, warm start {i}", warm).save(path)
-        run_arm("UR5 in MuJoCo, composite", replace_fields(ur5, {"controller.learning": "composite"}))
+            run(f"UR5 in MuJoCo, warm start {i}", warm, checks=False).save(path)
+        run("UR5 in MuJoCo, composite", replace_fields(ur5, {"controller.learning": "composite"}), checks=False)
     else:
         print("(the UR5 rows need the extras urdf and mujoco)")
     (out / "learning_examples.json").write_text(json.dumps(runs, indent=2, default=float))

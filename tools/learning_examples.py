@@ -8,7 +8,7 @@ the gradient laws (5.6)–(5.8), with composite learning (instantaneous, and the
 weights (``controller.networks.initial``); and ``configs/ge1997_sines.toml`` with the lattice layout's
 networks and gains, gradient and composite (λ_f = 10/s and 2/s), and over 30 s in place of 10; and, with
 the extras urdf and mujoco, ``configs/ur5_circle.toml`` (the UR5 pose circle in MuJoCo, 2 kg at 4 s) cold,
-twice warm-started and with composite learning. Prints per run the rms tracking error over 0–4 s and 1–4 s
+twice warm-started and with composite learning, and its layout's best fit on the own plant's model. Prints per run the rms tracking error over 0–4 s and 1–4 s
 (the start's 0.2 m offset alone gives ~0.03 m over 0–4 s), the learned-model errors of the last 2 s
 (rms ‖D̂_x − D_x‖ / rms ‖D_x‖, the same for C_x, the Coriolis force C_x ẋ and G_x), the held-out errors at
 states near the path, the layout's best fit of the plant's own D_x, C_x, G_x at the run's states (what no
@@ -107,6 +107,13 @@ def main(argv=None) -> int:
             path = out / f"ur5_warm{i}.npz"
             run(f"UR5 in MuJoCo, warm start {i}", warm, checks=False).save(path)
         run("UR5 in MuJoCo, composite", replace_fields(ur5, {"controller.learning": "composite"}), checks=False)
+        # what the config's layout can represent of this arm: the same scenario on the own plant (its model)
+        own = build_scenario(replace_fields(ur5, {"solver.plant": "internal"}))
+        res = run_scenario(own)
+        loaded = {0.0: own.plant, **{float(ev.apply(own.plant).payload): ev.apply(own.plant) for ev in own.events}}
+        fit = representation_errors(own.controller, lambda m: loaded[m], res, every=50)
+        runs.append({"run": "UR5 own plant, best fit", "best_fit": fit})
+        print(f"{'UR5 (own plant), best fit':34s} D {fit['D']:.2f} C {fit['C']:.2f} G {fit['G']:.2f}", flush=True)
     else:
         print("(the UR5 rows need the extras urdf and mujoco)")
     (out / "learning_examples.json").write_text(json.dumps(runs, indent=2, default=float))

@@ -211,19 +211,17 @@ def controller_core(q, qd, xd, vd, ad, w, wbase, ctl, cw, dw, dbase):
 
 
 @kernel(inline="always")
-def composite_regressor(ctl, cw, w, fb, nD, e, t, lam):
-    """Weight ``lo + t`` of block ``e`` (``t = ng``: its bias): its basis value b, the row of its filtered
-    regressor φ_f and where its filter states are (``controllers.ge1997``'s module docstring) —
-    D: φ_f = λ_f(b ẋ_j − H[b ẋ_j]) − H[ḃ ẋ_j], C: φ_f = H[b ẋ_j], G: φ_f = H[b]; the filter states
-    follow the weights at ``fb``: H[b ẋ_j] of D's weights at ``fb + i``, the second filter of every
-    weight (H[ḃ ẋ_j], H[b ẋ_j], H[b]) at ``fb + nD + i``."""
-    blk, a, sig = ctl.blk, cw.a, cw.sig
-    lo, base, stride, ng, kind, k, j, mult = block_fields(blk, e)
-    i = lo + uint64(t)
-    b = 1.0 if t == ng else a[base + uint64(stride) * uint64(t)]
+def composite_regressor(a, xj, w, fb, nD, lo, base, stride, ng, kind, t, lam):
+    """Weight ``i = lo + t`` of a block (its fields from :func:`block_fields`; ``t = ng``: its bias), ``xj`` the
+    block's ẋ_j: ``(i, b, φ_f)`` — its basis value and filtered regressor (``controllers.ge1997``'s module
+    docstring): D: φ_f = λ_f(b ẋ_j − H[b ẋ_j]) − H[ḃ ẋ_j], C: φ_f = H[b ẋ_j], G: φ_f = H[b]. The filter states
+    follow the weights at ``fb``: H[b ẋ_j] of D's weights at ``fb + i``, the second filter of every weight
+    (H[ḃ ẋ_j], H[b ẋ_j], H[b]) at ``fb + nD + i``."""
+    i = lo + t
+    b = 1.0 if t == ng else a[base + uint64(stride) * t]
     y2 = w[fb + nD + i]
     if kind == 0:
-        phi = lam * (b * sig[SIG_XDOT, j] - w[fb + i]) - y2
+        phi = lam * (b * xj - w[fb + i]) - y2
     else:
         phi = y2
     return i, b, phi
@@ -237,7 +235,7 @@ def composite_terms(q, qd, w, wbase, ctl, cw, dw, dbase):
     path) and the filters' derivatives λ_f(g − H[g]) after the weights, g = [ξẋ_j, ξ̇ẋ_j, ζẋ_j, η, F_x],
     with ξ̇_u = −2 ξ_u (q − μ_u)ᵀq̇ / σ_u² of each D node. Weights are stored uncollapsed here
     (:func:`adaptarm.controllers.packed.collapse_weights`), so ``mult`` is 1."""
-    blk, gain, sig, cent, isig = ctl.blk, ctl.gain, cw.sig, ctl.cent, ctl.isig
+    blk, gain, a, sig, cent, isig = ctl.blk, ctl.gain, cw.a, cw.sig, ctl.cent, ctl.isig
     ipar, fpar = ctl.ipar, ctl.fpar
     n = ipar[IP_N]
     m = ipar[IP_M]
@@ -252,21 +250,15 @@ def composite_terms(q, qd, w, wbase, ctl, cw, dw, dbase):
     for k in range(m):
         sig[SIG_PRED, k] = 0.0
     for e in range(blk.shape[0]):
-        ng = blk[e, BLK_NG] + blk[e, BLK_BIAS]
-        kind = blk[e, BLK_KIND]
-        k = blk[e, BLK_K]
-        j = blk[e, BLK_J]
+        lo, base, stride, ng, kind, k, j, mult = block_fields(blk, e)
         xj = sig[SIG_XDOT, j]
-        base = blk[e, BLK_BASE]
-        stride = blk[e, BLK_STRIDE]
-        for t in range(ng):
-            i, b, phi = composite_regressor(ctl, cw, w, fb, nD, e, t, lam)
+        for t in range(ng + uint64(blk[e, BLK_BIAS])):
+            i, b, phi = composite_regressor(a, xj, w, fb, nD, lo, base, stride, ng, kind, t, lam)
             sig[SIG_PRED, k] += w[uw + i] * phi
-            bias = t == blk[e, BLK_NG]
             if kind == 0:
                 rate = 0.0
-                if not bias:
-                    u = base + stride * t
+                if t < ng:  # a Gaussian (the bias node's rate is 0)
+                    u = base + uint64(stride) * t
                     s = 0.0
                     for l in range(n):
                         s += (q[l] - cent[l, u]) * qd[l]
@@ -289,10 +281,11 @@ def composite_terms(q, qd, w, wbase, ctl, cw, dw, dbase):
         composite_memory(w, ctl, cw, dw, fb, fd, nD, nw, uw, ud, lam, kap)
         return
     for e in range(blk.shape[0]):
-        ng = blk[e, BLK_NG] + blk[e, BLK_BIAS]
-        ek = kap * sig[SIG_PRED, blk[e, BLK_K]]
-        for t in range(ng):
-            i, b, phi = composite_regressor(ctl, cw, w, fb, nD, e, t, lam)
+        lo, base, stride, ng, kind, k, j, mult = block_fields(blk, e)
+        ek = kap * sig[SIG_PRED, k]
+        xj = sig[SIG_XDOT, j]
+        for t in range(ng + uint64(blk[e, BLK_BIAS])):
+            i, b, phi = composite_regressor(a, xj, w, fb, nD, lo, base, stride, ng, kind, t, lam)
             dw[ud + i] += gain[0, i] * (phi * ek)
 
 
@@ -305,7 +298,7 @@ def composite_memory(w, ctl, cw, dw, fb, fd, nD, nw, uw, ud, lam, kap):
     the filters, row after row. φ_f,k is gathered first into the slots of Ṅ_k (no other work array has the
     row's length), then the O(p_k²) pass runs over Θ_k's rows with the row's weights read block by block
     (each block's weights are contiguous), and last Ṅ_k replaces φ_f,k in its slots."""
-    blk, gain = ctl.blk, ctl.gain
+    blk, gain, a_, sig = ctl.blk, ctl.gain, cw.a, cw.sig
     m = ctl.ipar[IP_M]
     lm = ctl.fpar[FP_LAMM]
     E = blk.shape[0]
@@ -322,8 +315,10 @@ def composite_memory(w, ctl, cw, dw, fb, fd, nD, nw, uw, ud, lam, kap):
         for e in range(E):
             if blk[e, BLK_K] != k:
                 continue
-            for t in range(blk[e, BLK_NG] + blk[e, BLK_BIAS]):
-                _i, _b, phi = composite_regressor(ctl, cw, w, fb, nD, e, t, lam)
+            lo, base, stride, ng, kind, _k, j, _mult = block_fields(blk, e)
+            xj = sig[SIG_XDOT, j]
+            for t in range(ng + uint64(blk[e, BLK_BIAS])):
+                _i, _b, phi = composite_regressor(a_, xj, w, fb, nD, lo, base, stride, ng, kind, t, lam)
                 dw[ns + a] = phi
                 a += uint64(1)
         a = uint64(0)

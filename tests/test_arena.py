@@ -32,7 +32,7 @@ def test_every_field_reads_back_from_the_arena():
     ctl = filled(Controller, [(8, 5), (5,), (3, 9), (2, 7), (3, 2, 2), (15,), (11,)], ints=("blk", "ipar"))
     cw = filled(ControllerWork, [(17, 8), (2, 4), (6, 2, 2), (10,), (7,)])
     ch = filled(chain_spatial.ChainSpatial, [(n,), (n,), (n, n), (n, 3), (n, 3, 3), (n, 3), (n,), (n, 3), (n, 3, 3),
-                                             (2,), (3, 3), (3,), (3, 3), (3,)], ints=("jtype", "parent", "fpar"))
+                                             (2,), (3, 3), (3,), (3, 3), (3,), (n,)], ints=("jtype", "parent", "fpar"))
     ch = ch._replace(anc=rng.random((n, n)) > 0.5)  # booleans travel as 0/1
     chw = chain_spatial.work_arrays(n)
     chw = type(chw)(*[rng.normal(size=a.shape) for a in chw])
@@ -59,10 +59,10 @@ def test_every_field_reads_back_from_the_arena():
         k = fill(arena.unpack_controller(af, ai, lay, 0), out, 0)
         k = fill(arena.unpack_work(af, ai, lay, 7), out, k)
         k = fill(arena.unpack_chain(af, ai, lay, 12), out, k)
-        return fill(arena.unpack_chain_work(af, ai, lay, 26), out, k)
+        return fill(arena.unpack_chain_work(af, ai, lay, 27), out, k)
 
     out = np.zeros((len(lay), 4))
-    assert read(af, ai, lay, out) == len(lay) == 34
+    assert read(af, ai, lay, out) == len(lay) == 35
     k = 0
     for s in structs:
         for name, a in zip(s._fields, s):

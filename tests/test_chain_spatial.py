@@ -81,7 +81,7 @@ def test_every_registry_arm_that_loads_matches_pinocchio(registry):
     rng = np.random.default_rng(2024)
     compiled, refused = [], {}
     for r in registry:
-        ch, why = cs.from_pinocchio(r)
+        ch, why = cs.from_robot(r)
         if ch is None:
             refused[r.name] = why
             continue
@@ -120,7 +120,7 @@ def test_planar_and_position_tasks_and_a_payload_and_locked_joints():
                                                                            "panda_joint7": 0.3}),
              PinocchioRobot.from_example("double_pendulum", task="planar")]
     for r in cases:
-        ch, why = cs.from_pinocchio(r)
+        ch, why = cs.from_robot(r)
         assert ch is not None, why
         n = r.n_joints
         q, qd, tau = rng.uniform(-2, 2, n), rng.uniform(-1, 1, n), rng.uniform(-3, 3, n)
@@ -151,7 +151,7 @@ def test_a_non_chain_joint_is_refused_with_its_reason():
     from types import SimpleNamespace
 
     model = pin.buildSampleModelHumanoidRandom()
-    ch, why = cs.from_pinocchio(SimpleNamespace(model=model, fid=1, task="position", R0=np.eye(3)))
+    ch, why = cs.from_robot(SimpleNamespace(model=model, fid=1, task="position", R0=np.eye(3)))
     assert ch is None and "more than one configuration coordinate" in why
 
 
@@ -161,7 +161,7 @@ def test_coriolis_matrix_is_pinocchios_and_makes_ddot_minus_2c_skew(registry):
     rng = np.random.default_rng(3)
     names = {"ur5", "panda", "kinova", "z1", "so100", "xarm7", "bravo7_gripper"}
     for r in [r for r in registry if r.name in names]:
-        ch, _ = cs.from_pinocchio(r)
+        ch, _ = cs.from_robot(r)
         n = r.n_joints
         q, qd = rng.uniform(-2, 2, n), rng.uniform(-1.5, 1.5, n)
         cw = cs.work_arrays(n)

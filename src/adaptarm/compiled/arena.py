@@ -97,7 +97,7 @@ def unpack_chain(af, ai, lay, r):
     return ChainSpatial(_f1(ai, lay, r), _f1(ai, lay, r + 1), _f2(ai, lay, r + 2), _f2(af, lay, r + 3),
                         _f3(af, lay, r + 4), _f2(af, lay, r + 5), _f1(af, lay, r + 6), _f2(af, lay, r + 7),
                         _f3(af, lay, r + 8), _f1(ai, lay, r + 9), _f2(af, lay, r + 10), _f1(af, lay, r + 11),
-                        _f2(af, lay, r + 12), _f1(af, lay, r + 13))
+                        _f2(af, lay, r + 12), _f1(af, lay, r + 13), _f1(af, lay, r + 14))
 
 
 @kernel(inline="always")

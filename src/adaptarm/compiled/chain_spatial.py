@@ -24,7 +24,8 @@ parent (−1: the base; parents come first); ``anc`` (n, n) 0/1, joint j moves b
 frame; ``Rp`` (n, 3, 3), ``pp`` (n, 3) each joint's placement in its parent's frame; ``mass`` (n,),
 ``com`` (n, 3), ``Icom`` (n, 3, 3) each body's inertia about its centre of mass, in its joint frame;
 ``fpar`` (int) ``[frame's joint, task (0 planar, 1 position, 2 pose)]``; ``Rf`` (3, 3), ``pf`` (3,)
-the task frame in its joint's frame; ``R0`` (3, 3) the orientation reference; ``g`` (3,) gravity.
+the task frame in its joint's frame; ``R0`` (3, 3) the orientation reference; ``g`` (3,) gravity; ``arm`` (n,) each
+joint's armature (rotor inertia, added to D's diagonal: Pinocchio's ``model.armature``, MuJoCo's ``dof_armature``).
 Work (:class:`ChainSpatialWork`): ``R`` (n + 1, 3, 3), ``P`` (n + 1, 3), ``V`` (k, n + 1, 3) the
 per-joint vectors below, ``M3`` (8, 3, 3) small matrices, ``T`` (2, 6, n) Jacobian work, ``Jb`` (n, 6, n)
 each body's centre-of-mass Jacobian, ``Iw`` (n, 3, 3) its world inertia, ``dJ`` (6, n) a derivative of one.
@@ -41,12 +42,12 @@ import numpy as np
 from .jit import kernel
 from .linalg import spd_solve
 
-__all__ = ["from_pinocchio", "work_arrays", "task_rows", "TASK_DIMS", "ChainSpatial", "ChainSpatialWork", "spatial_forward", "spatial_task", "spatial_jdot",
+__all__ = ["from_robot", "work_arrays", "task_rows", "TASK_DIMS", "ChainSpatial", "ChainSpatialWork", "spatial_forward", "spatial_task", "spatial_jdot",
            "spatial_mass_matrix", "spatial_bias", "spatial_coriolis_matrix", "spatial_forward_dynamics", "log3", "jlog3",
            "TASK_PLANAR", "TASK_POSITION", "TASK_POSE"]
 
 ChainSpatial = namedtuple("ChainSpatial", ["jtype", "parent", "anc", "axis", "Rp", "pp", "mass", "com", "Icom", "fpar",
-                                           "Rf", "pf", "R0", "g"])
+                                           "Rf", "pf", "R0", "g", "arm"])
 ChainSpatialWork = namedtuple("ChainSpatialWork", ["R", "P", "V", "M3", "T", "Jb", "Iw", "dJ"])
 
 TASK_PLANAR, TASK_POSITION, TASK_POSE = 0, 1, 2
@@ -374,7 +375,7 @@ def spatial_jdot(ch, q, qd, cw, J, Jd):
 @kernel()
 def spatial_mass_matrix(ch, q, cw, D):
     """``D(q)`` (n × n) after :func:`spatial_forward`: the sum over links of their centre-of-mass
-    Jacobians weighted by mass and world inertia (:func:`_body_jacobians`)."""
+    Jacobians weighted by mass and world inertia (:func:`_body_jacobians`), plus the joints' armature."""
     S = cw.M3
     n = q.size
     _body_jacobians(ch, cw)
@@ -395,6 +396,7 @@ def spatial_mass_matrix(ch, q, cw, D):
                 s += u[0] * Jk[3, b] + u[1] * Jk[4, b] + u[2] * Jk[5, b]
                 D[a, b] += s
     for a in range(n):
+        D[a, a] += ch.arm[a]
         for b in range(a + 1, n):
             D[a, b] = D[b, a]
 
@@ -660,9 +662,10 @@ def work_arrays(n: int) -> ChainSpatialWork:
                             np.zeros((2, 6, n)), np.zeros((n, 6, n)), np.zeros((n, 3, 3)), np.zeros((6, n)))
 
 
-def from_pinocchio(robot):
+def from_robot(robot):
     """``(ChainSpatial or None, reason)``: the arrays of a :class:`~adaptarm.robots.pinocchio_robot.PinocchioRobot`
-    (its reduced model: locked joints folded, the payload in the task frame's body), or ``None`` and
+    (its reduced model: locked joints folded, the payload in the task frame's body) or of an MJCF arm,
+    :class:`~adaptarm.robots.mjcf.MujocoArm` (:func:`_mujoco_arrays`: its held joints folded), or ``None`` and
     why when its joints are not all 1-DOF revolute or prismatic. Remembered per robot
     object (a robot's model never changes after it is made)."""
     key = id(robot)
@@ -682,6 +685,8 @@ _BUILT: dict = {}
 
 def _arrays(robot):
     model = getattr(robot, "model", None)
+    if model is not None and hasattr(model, "body_parentid") and hasattr(robot, "frame_site"):
+        return _mujoco_arrays(robot)
     if model is None or not hasattr(model, "jointPlacements"):
         return None, f"{type(robot).__name__} is not a Pinocchio arm"
     n = int(model.nv)
@@ -726,6 +731,126 @@ def _arrays(robot):
     task = {"planar": TASK_PLANAR, "position": TASK_POSITION, "pose": TASK_POSE}[robot.task]
     fpar = np.array([jid - 1, task], dtype=np.int64)
     g = np.asarray(model.gravity.linear, dtype=float).copy()
+    arm = np.asarray(getattr(model, "armature", np.zeros(n)), dtype=float).reshape(-1)[:n].copy()
     arrays = (jtype, parent, anc, axis, Rp, pp, mass, com, Icom, fpar, np.array(f.placement.rotation), np.array(f.placement.translation),
-              np.array(robot.R0, dtype=float), g)
+              np.array(robot.R0, dtype=float), g, arm)
+    return ChainSpatial(*(np.ascontiguousarray(a) for a in arrays)), ""
+
+
+# ------------------------------------------------------------------ from a MuJoCo model
+
+
+def _quat_mat(qt) -> np.ndarray:
+    """The rotation matrix of a unit quaternion ``(w, x, y, z)`` (MuJoCo's order)."""
+    w, x, y, z = (float(v) for v in qt)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _rot(a, th) -> np.ndarray:
+    out = np.empty((3, 3))
+    c, s, v = math.cos(th), math.sin(th), 1.0 - math.cos(th)
+    x, y, z = a
+    out[:] = [[c + x * x * v, x * y * v - z * s, x * z * v + y * s], [y * x * v + z * s, c + y * y * v, y * z * v - x * s],
+              [z * x * v - y * s, z * y * v + x * s, c + z * z * v]]
+    return out
+
+
+def _mujoco_arrays(arm):
+    """The spatial chain of an MJCF arm (:class:`~adaptarm.robots.mjcf.MujocoArm`), read from its compiled MuJoCo
+    model (the payload already merged into the frame's body) as ``mj_kinematics`` poses the bodies:
+
+    * each body's frame is its parent's composed with ``body_pos``/``body_quat``, then its joints in order: a hinge
+      rotates about its anchor ``jnt_pos`` by ``Rot(axis, qpos − qpos0)``, a slide translates by
+      ``axis (qpos − qpos0)``, a ball by its quaternion about its anchor, a free joint sets the pose;
+    * an arm joint becomes chain joint ``k`` (the robot's order): its frame at the anchor, with the body's
+      orientation, its placement the pose reached so far relative to the chain joint below it (``qpos0``
+      folded in: ``Rp = R·Rot(a, −q₀)`` for a hinge, ``pp`` shifted by ``−R a q₀`` for a slide); every other joint
+      is held at the arm's hold value and folded into the placements as a fixed transform;
+    * each body's inertia (``body_mass``, ``body_ipos``, ``body_iquat``/``body_inertia``) joins the chain joint that
+      moves it (parallel-axis theorem; bodies no arm joint moves are left out, as they are from the arm's block of
+      MuJoCo's mass matrix), ``dof_armature`` is the chain's armature, ``opt.gravity`` its gravity.
+
+    The chain then gives x, J, J̇, D and C q̇ + G equal to MuJoCo's ``mj_kinematics``/``mj_jac``/``mj_jacDot``/
+    ``mj_crb``/``mj_rne`` on the arm's joints to round-off (``tests/test_mjcf_chain.py``)."""
+    import mujoco as mj
+
+    model = arm.model
+    n = int(arm.n_joints)
+    hold = np.asarray(arm.hold_qpos, dtype=float)
+    which = {int(j): k for k, j in enumerate(arm.joint_ids)}
+    HINGE, SLIDE, BALL = int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE), int(mj.mjtJoint.mjJNT_BALL)
+    jtype, parent, axis = np.zeros(n, np.int64), np.full(n, -1, np.int64), np.zeros((n, 3))
+    Rp, pp, arm_inertia = np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros(n)
+    # each body's (chain joint below it or −1, R, p relative to that joint's frame)
+    pose = [(-1, np.eye(3), np.zeros(3))]
+    links = [[] for _ in range(n)]  # (mass, com, inertia about the com) per chain joint, in its frame
+    seen = 0
+    for b in range(1, model.nbody):
+        c, R, p = pose[int(model.body_parentid[b])]
+        p = p + R @ model.body_pos[b]
+        R = R @ _quat_mat(model.body_quat[b])
+        for j in range(int(model.body_jntadr[b]), int(model.body_jntadr[b]) + int(model.body_jntnum[b])):
+            t, qa = int(model.jnt_type[j]), int(model.jnt_qposadr[j])
+            a, anchor = np.array(model.jnt_axis[j], dtype=float), np.array(model.jnt_pos[j], dtype=float)
+            if j in which:
+                k = which[j]
+                seen += 1
+                q0 = float(model.qpos0[qa])
+                jtype[k], parent[k], axis[k] = (0 if t == HINGE else 1), c, a
+                pp[k] = p + R @ anchor
+                if t == HINGE:
+                    Rp[k] = R @ _rot(a, -q0)
+                else:
+                    Rp[k], pp[k] = R, pp[k] - (R @ a) * q0
+                arm_inertia[k] = float(model.dof_armature[int(model.jnt_dofadr[j])])
+                c, R, p = k, np.eye(3), -anchor
+            elif t == HINGE or t == BALL:
+                pa = p + R @ anchor
+                R = R @ (_rot(a, hold[qa] - model.qpos0[qa]) if t == HINGE else _quat_mat(hold[qa: qa + 4]))
+                p = pa - R @ anchor
+            elif t == SLIDE:
+                p = p + (R @ a) * (hold[qa] - model.qpos0[qa])
+            else:  # a free joint: the body's pose in the world
+                if c >= 0:  # pragma: no cover - MuJoCo allows free joints only in bodies on the world
+                    return None, "a free joint below the arm's joints"
+                R, p = _quat_mat(hold[qa + 3: qa + 7]), hold[qa: qa + 3].copy()
+        pose.append((c, R, p))
+        if c >= 0 and model.body_mass[b] > 0:
+            Ri = R @ _quat_mat(model.body_iquat[b])
+            links[c].append((float(model.body_mass[b]), p + R @ model.body_ipos[b],
+                             Ri @ np.diag(model.body_inertia[b]) @ Ri.T))
+    if seen != n:  # pragma: no cover - joint_map named hinge and slide joints of this model
+        return None, "an arm joint is not in the model's body tree"
+    if any(parent[k] >= k for k in range(n)):
+        return None, "the arm's joints are not listed parents first (robot.joints)"
+    mass, com, Icom = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3, 3))
+    for k, parts in enumerate(links):
+        m = sum(pm for pm, _, _ in parts)
+        if m <= 0:
+            continue
+        cm = sum(pm * pc for pm, pc, _ in parts) / m
+        Ic = np.zeros((3, 3))
+        for pm, pc, pI in parts:
+            d = pc - cm
+            Ic += pI + pm * (float(d @ d) * np.eye(3) - np.outer(d, d))
+        mass[k], com[k], Icom[k] = m, cm, Ic
+    anc = np.zeros((n, n), dtype=np.int64)
+    for k in range(n):
+        j = k
+        while j >= 0:
+            anc[j, k] = 1
+            j = parent[j]
+    site, body = arm.frame_site
+    c, R, p = pose[body]
+    if c < 0:
+        return None, "the task frame is not moved by the arm's joints"
+    if site >= 0:
+        Rf, pf = R @ _quat_mat(model.site_quat[site]), p + R @ model.site_pos[site]
+    else:
+        Rf, pf = R, p
+    task = {"planar": TASK_PLANAR, "position": TASK_POSITION, "pose": TASK_POSE}[arm.task]
+    arrays = (jtype, parent, anc, axis, Rp, pp, mass, com, Icom, np.array([c, task], dtype=np.int64), Rf, pf,
+              np.array(arm.R0, dtype=float), np.array(model.opt.gravity, dtype=float), arm_inertia)
     return ChainSpatial(*(np.ascontiguousarray(a) for a in arrays)), ""

@@ -736,7 +736,7 @@ def euler_step(w_in, w_out, dt, dw):
 
 #: rows of the real-time step's arena layout (:mod:`adaptarm.compiled.arena`): the controller, its work, and for a
 #: spatial chain the chain and its work
-ARENA_CONTROLLER, ARENA_WORK, ARENA_CHAIN, ARENA_CHAIN_WORK = 0, 7, 12, 26
+ARENA_CONTROLLER, ARENA_WORK, ARENA_CHAIN, ARENA_CHAIN_WORK = 0, 7, 12, 27
 
 
 @kernel()

@@ -241,7 +241,7 @@ def spatial_epoch(sp, ep):
     change, nothing else)."""
     ch = sp.ch
     return ChainSpatial(ch.jtype, ch.parent, ch.anc, ch.axis, ch.Rp, ch.pp, sp.mass[ep], sp.com[ep], sp.Icom[ep], ch.fpar,
-                        ch.Rf, ch.pf, ch.R0, ch.g)
+                        ch.Rf, ch.pf, ch.R0, ch.g, ch.arm)
 
 
 # ------------------------------------------------------------------ the plant's kind, chosen by type

@@ -16,8 +16,10 @@ Python loop had done the same in ~20 small calls a period, ~60 µs of Python aro
 ``MujocoIO`` (:func:`adaptarm.sim.mujoco_plant.MujocoPlant.compiled_io`): ``addr`` [mjModel*, mjData*];
 ``qpos``, ``qvel``, ``qfrc`` (``qfrc_applied``), ``ctrl``, ``afrc`` (``actuator_force``) views of
 MjData; ``idx`` (3, n) the arm's qpos and dof addresses and its actuators (−1: none, torques go to
-``qfrc_applied``); ``act`` (4, n) each actuator's joint torque per unit ctrl, ctrl range low and high,
-and gear; ``n_sub`` MuJoCo steps per control period.
+``qfrc_applied``); ``act`` (5, n) each actuator's joint torque per unit ctrl, ctrl range low and high,
+gear, and 1 where the ctrl is rounded to float32 first (a Gymnasium environment's action,
+:meth:`adaptarm.sim.gym_plant.GymPlant.compiled_io`: its ``step`` is ``mj_step`` ``frame_skip`` times on
+the action, and the kernel steps the same data without it); ``n_sub`` MuJoCo steps per control period.
 
 :func:`sampled_model` is the same period with :class:`~adaptarm.sim.plant.ModelPlant` (a URDF arm through
 Pinocchio as its own plant): the state is the plant's own array ``y = [q, q̇]`` (``ModelIO``), and the plant's
@@ -33,6 +35,7 @@ from __future__ import annotations
 import math
 from collections import namedtuple
 
+import numpy as np
 from numba import types
 
 from .chain_spatial import spatial_forward, spatial_forward_dynamics, spatial_task
@@ -170,7 +173,8 @@ def sampled_mujoco(k0, k1, dt, record_every, analysis, mj, tau_max, state_bound,
                 mj.qfrc[idx[1, i]] = tau[i]
             else:
                 u = tau[i] / act[0, i]
-                mj.ctrl[a] = act[1, i] if u < act[1, i] else (act[2, i] if u > act[2, i] else u)
+                u = act[1, i] if u < act[1, i] else (act[2, i] if u > act[2, i] else u)
+                mj.ctrl[a] = float(np.float32(u)) if act[4, i] != 0.0 else u
         for _ in range(mj.n_sub):
             MJ_STEP(model, data)
         sat = False

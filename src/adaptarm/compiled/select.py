@@ -7,7 +7,7 @@ and none decides again. It reads capabilities, never types:
 * a controller with a compiled form has ``compiled_obstacle()`` returning ``""`` (else why not);
 * a plant or kinematics with a compiled form has ``chain_parameters()`` returning a dict (a
   planar chain: the paper's arm, :class:`~adaptarm.robots.PlanarArm`), or is a Pinocchio arm of
-  revolute and prismatic joints (:func:`adaptarm.compiled.chain_spatial.from_pinocchio`);
+  revolute and prismatic joints (:func:`adaptarm.compiled.chain_spatial.from_robot`);
 * a reference with one has ``compiled_form()`` returning its arrays;
 * an event with one has ``compiled = True`` (a payload change).
 
@@ -55,12 +55,12 @@ def _chain(obj) -> bool:
 
 def _spatial_obstacle(plant, kinematics) -> str:
     """Why a plant that is no planar chain has no compiled spatial chain either ("" if it has one)."""
-    from .chain_spatial import from_pinocchio
+    from .chain_spatial import from_robot
 
-    ch, why = from_pinocchio(plant)
+    ch, why = from_robot(plant)
     if ch is None:
         return f"plant {type(plant).__name__} has no compiled form" + (f" ({why})" if "Pinocchio" not in why else "")
-    kin, _ = from_pinocchio(kinematics)
+    kin, _ = from_robot(kinematics)
     if kin is None or kin.jtype.size != ch.jtype.size or kin.fpar[1] != ch.fpar[1]:
         return "controller kinematics has no compiled form"
     return ""
@@ -129,9 +129,9 @@ def choose_step_form(controller) -> StepForm:
     kin = controller.kinematics
     if _chain(kin):
         return StepForm("chain")
-    from .chain_spatial import from_pinocchio, task_rows
+    from .chain_spatial import from_robot, task_rows
 
-    spatial, _ = from_pinocchio(kin)
+    spatial, _ = from_robot(kin)
     if spatial is not None and task_rows(spatial) == int(controller.m):
         return StepForm("spatial", spatial)
     return StepForm("xj")
@@ -144,7 +144,7 @@ def choose_sampled_loop(plant, step_parts, model, reference, ideal_weights=None)
     ``info["loop_note"]`` records. It needs a plant that steps itself in compiled code (``compiled_io``:
     MuJoCo's ``mj_step``, or the own plant's RK4 on its spatial chain), the controller's step on a compiled spatial chain (``step_parts``), an analysis
     model that is one too with the same task, a reference with a compiled form, and no ideal weights."""
-    from .chain_spatial import from_pinocchio
+    from .chain_spatial import from_robot
 
     if getattr(plant, "compiled_io", None) is None:
         return Choice("numpy", f"plant {type(plant).__name__} has no compiled stepping (MuJoCo's mj_step, the own"
@@ -158,7 +158,7 @@ def choose_sampled_loop(plant, step_parts, model, reference, ideal_weights=None)
         return Choice("numpy", "recording V with ideal weights runs in Python")
     if model is None:
         return Choice("numpy", "no analysis model of the plant")
-    ach, why = from_pinocchio(model)
+    ach, why = from_robot(model)
     if ach is None:
         return Choice("numpy", f"the analysis model has no compiled spatial chain ({why})" if why else
                       "the analysis model has no compiled spatial chain")

@@ -211,9 +211,9 @@ def _spatial_chain(kin, m: int):
     any other kinematics: exported with ``step_xj`` only)."""
     if not hasattr(kin, "model_urdf"):
         return None
-    from ..compiled.chain_spatial import from_pinocchio, task_rows
+    from ..compiled.chain_spatial import from_robot, task_rows
 
-    ch, _ = from_pinocchio(kin)
+    ch, _ = from_robot(kin)
     if ch is None or task_rows(ch) != m:
         return None
     return ch

@@ -128,8 +128,8 @@ def _loop_plant(plants, kinematics, tau_max, state_bound):
                                 np.ascontiguousarray(np.stack([c["Ic"] for c in chains])),
                                 np.ascontiguousarray(np.stack([c["w"] for c in chains])), ppar, payload)
         return chain
-    epochs = [chain_spatial.from_pinocchio(p)[0] for p in plants]
-    kin, _ = chain_spatial.from_pinocchio(kinematics)
+    epochs = [chain_spatial.from_robot(p)[0] for p in plants]
+    kin, _ = chain_spatial.from_robot(kinematics)
     ch = epochs[0]
     ppar = spec.pack_ppar(np.zeros(n), tau_max, g=0.0, pose=0.0, max_cond=DEFAULT_MAX_COND, state_bound=state_bound)
     return spec.SpatialPlant(ch, np.ascontiguousarray(np.stack([e.mass for e in epochs])),

@@ -134,6 +134,50 @@ class GymPlant:
 
     hold_qpos = None  # the kinematics below take the other joints at the model's qpos0
 
+    #: environments whose ``step`` is ``do_simulation`` (``ctrl`` = the action, ``mj_step`` ``frame_skip`` times,
+    #: ``mj_rnePostConstraint``, which writes no state) followed by the observation and reward only, and never
+    #: terminates: the compiled sampled loop may step their MuJoCo data itself (:meth:`compiled_io`)
+    STEP_IS_MJ_STEP = ("gymnasium.envs.mujoco.pusher_v5.PusherEnv", "gymnasium.envs.mujoco.reacher_v5.ReacherEnv")
+
+    def compiled_problem(self) -> str:
+        """Why the compiled sampled loop cannot step this environment ("" when it can): its ``step`` must be
+        MuJoCo's ``mj_step`` on the action and nothing that changes the state (:data:`STEP_IS_MJ_STEP`), with no
+        renderer, and no other actuated joint held by the PD (computed in Python)."""
+        u = self.env.unwrapped
+        name = f"{type(u).__module__}.{type(u).__qualname__}"
+        if name not in self.STEP_IS_MJ_STEP:
+            return f"the environment {type(u).__name__} runs its own step (only {', '.join(c.rsplit('.', 1)[1] for c in self.STEP_IS_MJ_STEP)} step as mj_step)"
+        if getattr(u, "render_mode", None) is not None:
+            return "the environment renders in its step"
+        if self._hold_acts.size:
+            return "the environment's other actuated joints are held by a PD in Python"
+        return ""
+
+    def compiled_io(self, control_dt: float):
+        """What the compiled sampled loop drives this environment with
+        (:class:`~adaptarm.compiled.loop_sampled.MujocoIO`): its MuJoCo data stepped as its ``step`` would —
+        the action (τ through the actuators' gear, clipped to the action space, rounded to the action's float32)
+        into ``ctrl``, ``mj_step`` ``frame_skip`` times — without Gymnasium's step around it (its observation,
+        reward and episode counter are not computed; the state is the same, pinned by
+        ``tests/test_lean_gym.py``). The other actuators' ctrl is zero, as :meth:`advance` sends."""
+        from ..compiled.loop_sampled import MujocoIO
+        from .mujoco_plant import load_symbols
+
+        if abs(control_dt - self.control_dt) > 1e-12 * self.control_dt:
+            raise ConfigError("solver.control_dt", f"the environment steps {self.control_dt:g} s at a time, not {control_dt:g} s")
+        load_symbols(self._mj)
+        m, d, n = self.model, self.data, self.n_joints
+        d.ctrl[:] = 0.0
+        idx = np.full((3, n), -1, dtype=np.int64)
+        idx[0], idx[1], idx[2] = self.qadr, self.dadr, self.act_ids
+        act = np.ones((5, n))
+        act[0], act[1], act[2] = self.gear, self.low, self.high
+        act[3] = m.actuator_gear[self.act_ids, 0]
+        act[4] = 1.0 if self._action.dtype == np.float32 else 0.0
+        n_sub = int(getattr(self.env.unwrapped, "frame_skip", 0) or round(self.control_dt / self.physics_dt))
+        return MujocoIO(np.array([m._address, d._address], dtype=np.int64), d.qpos, d.qvel, d.qfrc_applied, d.ctrl,
+                        d.actuator_force, idx, act, n_sub)
+
     def close(self) -> None:
         """Close the environment (its renderer and MuJoCo data)."""
         self.env.close()

@@ -376,7 +376,8 @@ class MujocoPlant:
         m, d, n = self.model, self.data, self.n_joints
         idx = np.full((3, n), -1, dtype=np.int64)
         idx[0], idx[1] = self.qadr, self.dadr
-        act = np.ones((4, n))
+        act = np.ones((5, n))
+        act[4] = 0.0  # ctrl in double precision
         if self.act_ids is not None:
             idx[2] = self.act_ids
             act[0], act[1], act[2] = self.gear, self.ctrl_range[:, 0], self.ctrl_range[:, 1]

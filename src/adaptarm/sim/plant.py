@@ -84,16 +84,16 @@ class ModelPlant:
     def compiled_problem(self) -> str:
         """Why the compiled sampled loop cannot step this plant ("" when it can): its model is not a
         spatial chain (a URDF arm through Pinocchio) the kernels know."""
-        from ..compiled.chain_spatial import from_pinocchio
+        from ..compiled.chain_spatial import from_robot
 
-        chain, why = from_pinocchio(self.model)
+        chain, why = from_robot(self.model)
         return "" if chain is not None else f"the own plant's model has no compiled spatial chain ({why})"
 
     def compiled_chain(self):
         """The model's spatial chain in its current payload epoch (:mod:`adaptarm.compiled.chain_spatial`)."""
-        from ..compiled.chain_spatial import from_pinocchio
+        from ..compiled.chain_spatial import from_robot
 
-        return from_pinocchio(self.model)[0]
+        return from_robot(self.model)[0]
 
     def compiled_io(self, control_dt: float):
         """What the compiled sampled loop drives this plant with (:class:`~adaptarm.compiled.loop_sampled.ModelIO`):

@@ -154,7 +154,7 @@ class CompiledAnalysis:
         self.J = self.pm[M_J, :m, :n]  # where the kernel writes J
 
     def __call__(self, model, q, qd, r, full: bool):
-        ch, _ = self._cs.from_pinocchio(model)
+        ch, _ = self._cs.from_robot(model)
         if ch is None or self._cs.task_rows(ch) != self.x.size:
             return None
         A = self.A

@@ -317,11 +317,11 @@ class ZOH:
         compiled spatial chain (:class:`~adaptarm.sim.recorder.CompiledAnalysis`)."""
         if not self.compiled or self.model is None:
             return None
-        from ..compiled.chain_spatial import from_pinocchio
+        from ..compiled.chain_spatial import from_robot
         from ..taskspace import DEFAULT_MAX_COND
         from .recorder import CompiledAnalysis
 
-        return CompiledAnalysis(n, m, DEFAULT_MAX_COND) if from_pinocchio(self.model)[0] is not None else None
+        return CompiledAnalysis(n, m, DEFAULT_MAX_COND) if from_robot(self.model)[0] is not None else None
 
     # ------------------------------------------------------------ the loop
     def begin(self, p, now, choice) -> None:
@@ -404,7 +404,7 @@ class ZOH:
         from ..compiled import chain_spatial, spec
 
         p, L = self.p, self.lean
-        ach, _ = chain_spatial.from_pinocchio(self.model)  # this epoch's inertias (events change the model)
+        ach, _ = chain_spatial.from_robot(self.model)  # this epoch's inertias (events change the model)
         payload = _payload_of(p.plant, self.model)
         cur = np.array([k0, L.parity, 0, 0], dtype=np.int64)
         while True:

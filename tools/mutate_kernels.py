@@ -30,7 +30,8 @@ COMPILED = ROOT / "src" / "adaptarm" / "compiled"
 KERNEL_FILES = [COMPILED / f"{m}.py" for m in ("chain_planar", "chain_spatial", "law", "linalg", "loop", "loop_sampled")]
 TESTS = ["tests/test_compiled.py", "tests/test_reference_run.py", "tests/test_study.py", "tests/test_realtime.py",
          "tests/test_redundant.py", "tests/test_arena.py", "tests/test_lean_mujoco.py", "tests/test_lean_own.py",
-         "tests/test_chain_spatial.py", "tests/test_references.py", "tests/test_composite_compiled.py"]
+         "tests/test_chain_spatial.py", "tests/test_references.py", "tests/test_composite_compiled.py",
+         "tests/test_mjcf_chain.py"]
 
 # (name, text in the kernel modules, replacement): each text must occur exactly once among them all
 MUTANTS = [
@@ -89,6 +90,9 @@ MUTANTS = [
      "dw[row_d + b] = phi1 * dw[ns + b]"),
     ("learned Coriolis force error against C_x ẋ, not (Ĉ_x − C_x)ẋ", "ev += (H[1, i, jj] - Cx[i, jj]) * rec[s, xd0 + jj]",
      "ev += Cx[i, jj] * rec[s, xd0 + jj]"),
+    ("spatial chain: the joints' armature left out of D", "        D[a, a] += ch.arm[a]\n", "        D[a, a] += 0.0\n"),
+    ("compiled MuJoCo loop: a float32 action not rounded", "mj.ctrl[a] = float(np.float32(u)) if act[4, i] != 0.0 else u",
+     "mj.ctrl[a] = u"),
 ]
 
 

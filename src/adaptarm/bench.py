@@ -23,7 +23,7 @@ from ._io import atomic_write, write_figure
 __all__ = ["run_bench", "PARTS"]
 
 #: the bench's parts, in the order they run (``adaptarm bench --parts``)
-PARTS = ("paper", "lhs", "step", "c-step", "arms-step", "arms", "learning", "first", "tail", "sweep", "scaling")
+PARTS = ("paper", "lhs", "step", "c-step", "arms-step", "arms", "mjcf", "learning", "first", "tail", "sweep", "scaling")
 
 
 def _machine() -> dict:
@@ -443,6 +443,97 @@ def _mj_step_alone(base: dict, repeats: int) -> float:
     return best
 
 
+def _mj_steps_of(cfg, scn, repeats: int) -> float:
+    """The MuJoCo rows' reference for any config: ``t_final`` of ``mj_step`` calls on the run's own plant (a MuJoCo
+    plant or a Gymnasium environment) from its start, from one compiled loop that does nothing else; best of
+    ``repeats``."""
+    from .compiled.loop_sampled import mj_steps
+    from .sim.kinds import plant_kind
+
+    plant = plant_kind(cfg.solver.plant).build(cfg.solver, scn.plant, getattr(scn.plant, "path", None))
+    try:
+        steps = int(round(float(cfg.solver.t_final) / float(plant.physics_dt)))
+        plant.reset(scn.q0, scn.qd0)
+        io = plant.compiled_io(float(getattr(plant, "control_dt", None) or cfg.solver.control_dt or 1e-3))
+        best = None
+        for _ in range(repeats + 1):  # the first call compiles or loads the loop
+            plant.reset(scn.q0, scn.qd0)
+            t0 = time.perf_counter()
+            mj_steps(io.addr, steps)
+            wall = time.perf_counter() - t0
+            best = wall if best is None else min(best, wall)
+        return best
+    finally:
+        close = getattr(plant, "close", None)
+        if close is not None:
+            close()
+
+
+class _MjcfWithoutChain:
+    """Within it, MJCF arms have no compiled spatial chain (``chain_spatial.from_robot`` answers None for them): the
+    sampled loop as it ran before they had one — the periods in Python, x, J and the recorded analysis through
+    MuJoCo's Python bindings (``MujocoArm``), each controller step compiled (its x and J from Python)."""
+
+    def __enter__(self):
+        from .compiled import chain_spatial
+
+        self._cs, self._real = chain_spatial, chain_spatial._mujoco_arrays
+        chain_spatial._BUILT.clear()
+        chain_spatial._mujoco_arrays = lambda arm: (None, "an MJCF arm without its chain (adaptarm bench's baseline)")
+        return self
+
+    def __exit__(self, *exc):
+        self._cs._mujoco_arrays = self._real
+        self._cs._BUILT.clear()
+        return False
+
+
+#: the MJCF rows of ``adaptarm bench``: (key, shipped config)
+MJCF_ROWS = (("pusher", "pusher_circle.toml"), ("arm3", "arm3_circle.toml"))
+
+
+def _mjcf_arms(repeats: int) -> dict:
+    """MJCF arms, 10 s each: ``configs/pusher_circle.toml`` (Gymnasium's Pusher-v5, 7 joints, 100 Hz, stepped as
+    ``mj_step`` in the kernel) and ``configs/arm3_circle.toml`` (an MJCF-only arm in MuJoCo, 1 kHz, a payload at
+    5 s): the compiled loop; the Python loop it replaces (:class:`_MjcfWithoutChain`: how these configs ran
+    before); the numpy path; ``mj_step`` alone on the same plant. Best of ``repeats`` each."""
+    from .experiments import build_scenario, load_config, parse_config, run_scenario
+
+    out = {}
+    for key, name in MJCF_ROWS:
+        try:
+            cfg = load_config(Path(__file__).resolve().parents[2] / "configs" / name)
+            base = cfg.model_dump(mode="json")
+
+            def timed(backend, base=base):
+                best, res = None, None
+                d = json.loads(json.dumps(base))
+                d["solver"]["backend"] = backend
+                for _ in range(repeats):
+                    scn = build_scenario(parse_config(d))
+                    t0 = time.perf_counter()
+                    res = run_scenario(scn)
+                    wall = time.perf_counter() - t0
+                    best = wall if best is None else min(best, wall)
+                return best, res
+
+            timed("numba")  # load the kernels
+            fast, a = timed("numba")
+            with _MjcfWithoutChain():
+                before, c = timed("numba")
+            slow, b = timed("numpy")
+            diff = max(float(np.nanmax(np.abs(a.signals[k] - b.signals[k])) / max(1.0, float(np.nanmax(np.abs(b.signals[k])))))
+                       for k in a.signals if k not in LOOSE_SIGNALS and np.any(np.isfinite(b.signals[k])))
+            mj = _mj_steps_of(cfg, build_scenario(cfg), repeats)
+            out.update({f"mjcf_{key}_s": fast, f"mjcf_{key}_python_loop_s": before, f"mjcf_{key}_numpy_s": slow,
+                        f"mjcf_{key}_speedup": before / fast, f"mjcf_{key}_over_numpy": slow / fast,
+                        f"mjcf_{key}_mj_step_alone_s": mj, f"mjcf_{key}_over_mj_step": fast / mj,
+                        f"mjcf_{key}_max_rel_diff": diff, f"mjcf_{key}_loops": [a.info.get("loop"), c.info.get("loop")]})
+        except Exception as exc:  # the mujoco / gym extras are optional
+            out.update({f"mjcf_{key}_s": None, f"mjcf_{key}_s_note": f"{type(exc).__name__}: {str(exc).splitlines()[0]}"})
+    return out
+
+
 def _plain_c_case2(repeats: int) -> dict:
     """The reference of the paper's rows: examples/c/ge1997_case2.c — the exported law, the 2-link plant and RK4
     entirely in C — built with ``cc -O2`` and run ``repeats`` times (each a whole 10 s study, process start
@@ -738,6 +829,12 @@ def _table(res: dict) -> str:
                     (f"tail_{arm}_c_step_p99_99_us", f"≤ 10 µs ({arm}, exported C step, paced 1 kHz)",
                      lambda v: v <= 10),
                     (f"tail_{arm}_c_step_max_us", "(reported)", lambda v: True)]
+    for key, name in MJCF_ROWS:
+        targets += [(f"mjcf_{key}_s", f"(reported: configs/{name}, 10 s, compiled loop)", lambda v: True),
+                    (f"mjcf_{key}_speedup", "≥ 5 (over the Python loop it replaces, same run)", lambda v: v >= 5),
+                    (f"mjcf_{key}_over_mj_step", "(reported: over mj_step alone on the same plant, same run)",
+                     lambda v: True),
+                    (f"mjcf_{key}_max_rel_diff", "≤ 1e-9 (against numpy, but ‖C_x‖, cond J)", lambda v: v <= 1e-9)]
     targets += [("learning_composite_s", "(reported: composite learning, lattice layout, 10 s compiled)", lambda v: True),
                 ("learning_composite_speedup", "≥ 10 (compiled over numpy, per simulated second)", lambda v: v >= 10),
                 ("learning_composite_max_rel_diff", "≤ 1e-9 (the first second on both paths)", lambda v: v <= 1e-9),
@@ -854,6 +951,8 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
         ("arms-step", f"real-time step along a moving trajectory, UR5 and Panda (compiled spatial chain): {5_000 if quick else 50_000:,} steps per path",
          lambda: _latency_ur5(5_000 if quick else 50_000)),
         ("arms", f"ur5_circle in MuJoCo and on the own plant, compiled and numpy, ×{ra}", lambda: _real_arms(ra)),
+        ("mjcf", f"MJCF arms (Pusher-v5 through Gymnasium's model, an MJCF-only arm in MuJoCo): compiled loop, the"
+         f" Python loop it replaces, numpy, mj_step alone, ×{ra}", lambda: _mjcf_arms(ra)),
         ("learning", f"composite learning (instantaneous ×{c2}, memory form ×1) on the lattice layout, 10 s compiled;"
          " numpy over 1 s and 0.2 s", lambda: _learning(c2)),
         ("first", "first runs from an empty numba cache: adaptarm reproduce ge1997" + ("" if quick else ", the UR5 circle in MuJoCo")

@@ -142,6 +142,37 @@ def test_urdf_serial_chain_kinematics_in_c(tmp_path, robot, task, lock):
         np.testing.assert_allclose(J, arm.jacobian(q), rtol=0, atol=tol)
 
 
+@pytest.mark.parametrize("task", ["planar", "position"])
+def test_mjcf_arm_kinematics_in_c(tmp_path, task):
+    """An MJCF arm's x and J in C (its chain read from the MuJoCo model, the held wrist folded in) equal MuJoCo's own
+    (``MujocoArm``: mj_kinematics, mj_jac) at 200 random q, to 1e-12 (1e-10 within 0.15 rad of a half turn, as
+    above); and its whole sample in C against the compiled step along a run of configs/arm3_circle.toml."""
+    pytest.importorskip("mujoco")
+    from adaptarm.controllers import RBFTaskSpaceController
+    from adaptarm.rbf import make_network
+    from adaptarm.robots.mjcf import MujocoArm
+
+    arm = MujocoArm.from_file(ROOT / "configs" / "data" / "arm3.xml", "tip", joints=["yaw", "shoulder", "elbow"],
+                              hold={"wrist": 0.3}, task=task)
+    n, m = arm.n_joints, arm.task_dim
+    nets = (make_network(m, m, n, nodes=2), make_network(m, m, 2 * n, nodes=2), make_network(m, 1, n, nodes=2))
+    lib = _library(RBFTaskSpaceController(arm, *nets), tmp_path / "kin")
+    x, xp = _arr(np.zeros(m))
+    J, Jp = _arr(np.zeros((m, n)))
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        q = rng.uniform(-2.5, 2.5, n)
+        qa, qp = _arr(q)
+        lib.adaptarm_kinematics(qp, xp, Jp)
+        ref = arm.forward_kinematics(q)
+        tol = 1e-10 if m == 6 and np.linalg.norm(ref[3:]) > np.pi - 0.15 else 1e-12
+        np.testing.assert_allclose(x, ref, rtol=0, atol=tol)
+        np.testing.assert_allclose(J, arm.jacobian(q), rtol=0, atol=tol)
+    if task == "position":
+        scn = build_scenario(load_config(ROOT / "configs" / "arm3_circle.toml"))
+        _pin(scn, tmp_path / "run", steps=300, planar=True, backend="numba")
+
+
 def test_ur5_whole_sample_in_c_pinned(tmp_path):
     """``adaptarm_step`` of the UR5 pose controller, kinematics inside the C code, against the compiled
     Python real-time step (its spatial chain) along a recorded run, to 1e-12. (Against the numpy path the

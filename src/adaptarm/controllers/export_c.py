@@ -207,10 +207,8 @@ def _extra_state(ctl) -> str:
 
 
 def _spatial_chain(kin, m: int):
-    """The compiled spatial chain of a Pinocchio arm whose task has ``m`` rows, or None (an MJCF arm,
-    any other kinematics: exported with ``step_xj`` only)."""
-    if not hasattr(kin, "model_urdf"):
-        return None
+    """The compiled spatial chain of a URDF arm (Pinocchio) or an MJCF arm (its MuJoCo model) whose task has ``m``
+    rows, or None (any other kinematics: exported with ``step_xj`` only)."""
     from ..compiled.chain_spatial import from_robot, task_rows
 
     ch, _ = from_robot(kin)

@@ -79,8 +79,7 @@ def _twisted(task="position", payload=0.0):
     model = mujoco.MjModel.from_xml_string(TWISTED)
     arm = MujocoArm(model, "tip", joints=JOINTS, task=task, hold={"held": 0.4})
     b = model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "ball")]
-    quat = np.array([0.9, 0.2, -0.3, 0.1])
-    arm.hold_qpos[b: b + 4] = quat / np.linalg.norm(quat)  # the held ball joint turned
+    arm.hold_qpos[b: b + 4] = [0.9, 0.2, -0.3, 0.1]  # the held ball joint turned (MuJoCo normalises the quaternion)
     return arm.with_payload(payload) if payload else arm
 
 
@@ -235,3 +234,11 @@ def test_an_environment_with_its_own_step_keeps_the_python_loop(monkeypatch):
     res = run_scenario(build_scenario(parse_config(copy.deepcopy(d))))
     assert res.ok and res.info["loop"] == "python"
     assert res.info["loop_note"].startswith("the environment PusherEnv runs its own step")
+
+
+def test_a_ball_joint_takes_no_held_value():
+    model = mujoco.MjModel.from_xml_string(TWISTED)
+    from adaptarm.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"robot.hold.ball: is a ball or free joint: only hinge and slide joints take"):
+        MujocoArm(model, "tip", joints=JOINTS, hold={"ball": 0.2})

@@ -741,8 +741,8 @@ def _arrays(robot):
 
 
 def _quat_mat(qt) -> np.ndarray:
-    """The rotation matrix of a unit quaternion ``(w, x, y, z)`` (MuJoCo's order)."""
-    w, x, y, z = (float(v) for v in qt)
+    """The rotation matrix of a quaternion ``(w, x, y, z)`` (MuJoCo's order), normalised first as MuJoCo does."""
+    w, x, y, z = (float(v) for v in np.asarray(qt, dtype=float) / np.linalg.norm(qt))
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])

@@ -258,6 +258,9 @@ class MujocoArm(RobotModel):
                 raise ConfigError(f"robot.hold.{jname}", f"the MJCF has no joint {jname!r}")
             if j in ids:
                 raise ConfigError(f"robot.hold.{jname}", "is one of the arm's joints (robot.joints), not a held one")
+            if int(self.base_model.jnt_type[j]) not in (int(mj.mjtJoint.mjJNT_HINGE), int(mj.mjtJoint.mjJNT_SLIDE)):
+                raise ConfigError(f"robot.hold.{jname}", "is a ball or free joint: only hinge and slide joints take a"
+                                  " held value (a ball or free joint stays at the model's qpos0)")
             self.hold_qpos[self.base_model.jnt_qposadr[j]] = float(value)
         self.frame = self._resolve_frame(frame)
         if not (np.isfinite(payload) and payload >= 0 and np.isfinite(payload_inertia) and payload_inertia >= 0):

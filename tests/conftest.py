@@ -82,3 +82,20 @@ def assert_plant_dynamics_are_the_models(plant, loaded, model, heavy, *, frame_a
         Dh, Gh = heavy.mass_matrix(q), heavy.gravity(q)
         np.testing.assert_allclose(loaded.mass_matrix(q), Dh, atol=loaded_atol(Dh))
         np.testing.assert_allclose(loaded.bias(q, np.zeros(6)), Gh, atol=loaded_atol(Gh))
+
+
+def chain_quantities(ch, q, qd):
+    """x, J, J̇, D, C q̇ + G and G of a compiled spatial chain at ``(q, q̇)`` (``compiled.chain_spatial``)."""
+    from adaptarm.compiled import chain_spatial as cs
+
+    n, m = q.size, cs.task_rows(ch)
+    cw = cs.work_arrays(n)
+    x, J, Jd, D, h, G = np.zeros(m), np.zeros((m, n)), np.zeros((m, n)), np.zeros((n, n)), np.zeros(n), np.zeros(n)
+    cs.spatial_forward(ch, q, qd, cw)
+    cs.spatial_task(ch, q, cw, x, J)
+    cs.spatial_jdot(ch, q, qd, cw, J, Jd)
+    cs.spatial_mass_matrix(ch, q, cw, D)
+    cs.spatial_bias(ch, q, qd, cw, h, True)
+    cs.spatial_forward(ch, q, np.zeros(n), cw)
+    cs.spatial_bias(ch, q, np.zeros(n), cw, G, True)
+    return x, J, Jd, D, h, G

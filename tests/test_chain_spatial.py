@@ -15,6 +15,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import chain_quantities
 
 pin = pytest.importorskip("pinocchio")
 
@@ -31,16 +32,9 @@ def work(n):
 
 
 def compiled_all(ch, q, qd, tau):
-    n, m = q.size, {0: 2, 1: 3, 2: 6}[int(ch.fpar[1])]
+    n = q.size
     cw = work(n)
-    x, J, Jd, D, h, G = np.zeros(m), np.zeros((m, n)), np.zeros((m, n)), np.zeros((n, n)), np.zeros(n), np.zeros(n)
-    cs.spatial_forward(ch, q, qd, cw)
-    cs.spatial_task(ch, q, cw, x, J)
-    cs.spatial_jdot(ch, q, qd, cw, J, Jd)
-    cs.spatial_mass_matrix(ch, q, cw, D)
-    cs.spatial_bias(ch, q, qd, cw, h, True)
-    cs.spatial_forward(ch, q, np.zeros(n), cw)
-    cs.spatial_bias(ch, q, np.zeros(n), cw, G, True)
+    x, J, Jd, D, h, G = chain_quantities(ch, q, qd)
     qdd, L, DD, hh = np.zeros(n), np.zeros((n, n)), np.zeros((n, n)), np.zeros(n)
     if not cs.spatial_forward_dynamics(ch, q, qd, tau, cw, DD, L, hh, qdd):
         qdd[:] = np.nan  # D not positive definite (massless links): no q̈, as Pinocchio's ABA gives NaN

@@ -109,6 +109,22 @@ def test_ur5_and_redundant_panda_with_caller_kinematics_pinned(tmp_path):
         _pin(scn, tmp_path / name, steps=300, planar=False)
 
 
+def _kinematics_pinned(lib, arm, rng, samples=200):
+    """The exported ``adaptarm_kinematics`` against the arm's own x and J at ``samples`` random q, to 1e-12 (1e-10
+    within 0.15 rad of a half turn, where log3 is ill-conditioned)."""
+    n, m = arm.n_joints, arm.task_dim
+    x, xp = _arr(np.zeros(m))
+    J, Jp = _arr(np.zeros((m, n)))
+    for _ in range(samples):
+        q = rng.uniform(-2.5, 2.5, n)
+        qa, qp = _arr(q)
+        lib.adaptarm_kinematics(qp, xp, Jp)
+        ref = arm.forward_kinematics(q)
+        tol = 1e-10 if m == 6 and np.linalg.norm(ref[3:]) > np.pi - 0.15 else 1e-12
+        np.testing.assert_allclose(x, ref, rtol=0, atol=tol)
+        np.testing.assert_allclose(J, arm.jacobian(q), rtol=0, atol=tol)
+
+
 @pytest.mark.parametrize("robot,task,lock", [("ur5", "pose", None), ("ur5", "position", None),
                                              ("panda", "pose", {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02}),
                                              ("ur10", "position", {"wrist_3_joint": 0.3})])
@@ -129,17 +145,7 @@ def test_urdf_serial_chain_kinematics_in_c(tmp_path, robot, task, lock):
     if task == "pose":
         arm = arm.with_orientation_reference(arm._rotation(rng.uniform(-1, 1, n)))
     nets = (make_network(m, m, n, nodes=2), make_network(m, m, 2 * n, nodes=2), make_network(m, 1, n, nodes=2))
-    lib = _library(RBFTaskSpaceController(arm, *nets), tmp_path)
-    x, xp = _arr(np.zeros(m))
-    J, Jp = _arr(np.zeros((m, n)))
-    for _ in range(200):
-        q = rng.uniform(-2.5, 2.5, n)
-        qa, qp = _arr(q)
-        lib.adaptarm_kinematics(qp, xp, Jp)
-        ref = arm.forward_kinematics(q)
-        tol = 1e-10 if m == 6 and np.linalg.norm(ref[3:]) > np.pi - 0.15 else 1e-12
-        np.testing.assert_allclose(x, ref, rtol=0, atol=tol)
-        np.testing.assert_allclose(J, arm.jacobian(q), rtol=0, atol=tol)
+    _kinematics_pinned(_library(RBFTaskSpaceController(arm, *nets), tmp_path), arm, rng)
 
 
 @pytest.mark.parametrize("task", ["planar", "position"])
@@ -156,18 +162,7 @@ def test_mjcf_arm_kinematics_in_c(tmp_path, task):
                               hold={"wrist": 0.3}, task=task)
     n, m = arm.n_joints, arm.task_dim
     nets = (make_network(m, m, n, nodes=2), make_network(m, m, 2 * n, nodes=2), make_network(m, 1, n, nodes=2))
-    lib = _library(RBFTaskSpaceController(arm, *nets), tmp_path / "kin")
-    x, xp = _arr(np.zeros(m))
-    J, Jp = _arr(np.zeros((m, n)))
-    rng = np.random.default_rng(2)
-    for _ in range(200):
-        q = rng.uniform(-2.5, 2.5, n)
-        qa, qp = _arr(q)
-        lib.adaptarm_kinematics(qp, xp, Jp)
-        ref = arm.forward_kinematics(q)
-        tol = 1e-10 if m == 6 and np.linalg.norm(ref[3:]) > np.pi - 0.15 else 1e-12
-        np.testing.assert_allclose(x, ref, rtol=0, atol=tol)
-        np.testing.assert_allclose(J, arm.jacobian(q), rtol=0, atol=tol)
+    _kinematics_pinned(_library(RBFTaskSpaceController(arm, *nets), tmp_path / "kin"), arm, np.random.default_rng(2))
     if task == "position":
         scn = build_scenario(load_config(ROOT / "configs" / "arm3_circle.toml"))
         _pin(scn, tmp_path / "run", steps=300, planar=True, backend="numba")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import assert_same_signals, python_and_compiled
+from conftest import assert_same_signals, chain_quantities, python_and_compiled
 
 from adaptarm import compiled
 from adaptarm.experiments import build_scenario, parse_config, run_scenario
@@ -94,20 +94,6 @@ def _pusher(task="position"):
     return arm
 
 
-def _chain_quantities(ch, q, qd):
-    n, m = q.size, cs.task_rows(ch)
-    cw = cs.work_arrays(n)
-    x, J, Jd, D, h, g = np.zeros(m), np.zeros((m, n)), np.zeros((m, n)), np.zeros((n, n)), np.zeros(n), np.zeros(n)
-    cs.spatial_forward(ch, q, qd, cw)
-    cs.spatial_task(ch, q, cw, x, J)
-    cs.spatial_jdot(ch, q, qd, cw, J, Jd)
-    cs.spatial_mass_matrix(ch, q, cw, D)
-    cs.spatial_bias(ch, q, qd, cw, h, True)
-    cs.spatial_forward(ch, q, np.zeros(n), cw)
-    cs.spatial_bias(ch, q, np.zeros(n), cw, g, True)
-    return x, J, Jd, D, h, g
-
-
 def _close(a, b, tol, what):
     scale = max(1.0, float(np.abs(b).max()))
     assert np.abs(a - b).max() <= tol * scale, (what, float(np.abs(a - b).max()))
@@ -130,7 +116,7 @@ def test_the_chain_of_an_mjcf_arm_is_mujocos_arm(make, task, rng):
     n = arm.n_joints
     for _ in range(4):
         q, qd = rng.uniform(-1.2, 1.2, n), rng.normal(size=n)
-        x, J, Jd, D, h, g = _chain_quantities(ch, q, qd)
+        x, J, Jd, D, h, g = chain_quantities(ch, q, qd)
         _close(x, arm.forward_kinematics(q), 1e-12, "x")
         _close(J, arm.jacobian(q), 1e-12, "J")
         Jd_mj = arm.jacobian_dot(q, qd)

@@ -424,23 +424,10 @@ def _mj_step_alone(base: dict, repeats: int) -> float:
     """The reference of the MuJoCo rows: 10,000 ``mj_step`` calls (10 s at 1 ms) on the UR5 circle's own MuJoCo
     model from its start, from one compiled loop that does nothing else (``compiled.loop_sampled.mj_steps``);
     the best of ``repeats``."""
-    from .compiled.loop_sampled import mj_steps
     from .experiments import build_scenario, parse_config
-    from .sim.kinds import plant_kind
 
     cfg = parse_config(base)
-    scn = build_scenario(cfg)
-    plant = plant_kind("mujoco").build(cfg.solver, scn.plant, None)
-    steps = plant.check_period(float(cfg.solver.t_final))
-    io = plant.compiled_io(float(cfg.solver.control_dt))
-    best = None
-    for _ in range(repeats + 1):  # the first call compiles or loads the loop
-        plant.reset(scn.q0, scn.qd0)
-        t0 = time.perf_counter()
-        mj_steps(io.addr, steps)
-        wall = time.perf_counter() - t0
-        best = wall if best is None else min(best, wall)
-    return best
+    return _mj_steps_of(cfg, build_scenario(cfg), repeats)
 
 
 def _mj_steps_of(cfg, scn, repeats: int) -> float:

@@ -683,6 +683,19 @@ def from_robot(robot):
 _BUILT: dict = {}
 
 
+def _ancestors(parent) -> np.ndarray:
+    """``anc[j, k] = 1``: joint j moves body k (j is k or one of its ancestors); 0/1 integers as in the arena, so the
+    kernels compile once for a chain from here and one from an arena."""
+    n = len(parent)
+    anc = np.zeros((n, n), dtype=np.int64)
+    for k in range(n):
+        j = k
+        while j >= 0:
+            anc[j, k] = 1
+            j = parent[j]
+    return anc
+
+
 def _arrays(robot):
     model = getattr(robot, "model", None)
     if model is not None and hasattr(model, "body_parentid") and hasattr(robot, "frame_site"):
@@ -695,14 +708,7 @@ def _arrays(robot):
     parent = np.array([int(model.parents[k + 1]) - 1 for k in range(n)], dtype=np.int64)
     if any(parent[k] >= k for k in range(n)):  # pragma: no cover - Pinocchio orders parents first
         return None, "the joints are not ordered parents first"
-    # anc[j, k] = 1: joint j moves body k (j is k or an ancestor); 0/1 integers as in the arena, so the kernels
-    # compile once for a chain from here and one from an arena
-    anc = np.zeros((n, n), dtype=np.int64)
-    for k in range(n):
-        j = k
-        while j >= 0:
-            anc[j, k] = 1
-            j = parent[j]
+    anc = _ancestors(parent)
     jtype, axis = np.zeros(n, np.int64), np.zeros((n, 3))
     Rp, pp = np.zeros((n, 3, 3)), np.zeros((n, 3))
     mass, com, Icom = np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3, 3))
@@ -836,12 +842,7 @@ def _mujoco_arrays(arm):
             d = pc - cm
             Ic += pI + pm * (float(d @ d) * np.eye(3) - np.outer(d, d))
         mass[k], com[k], Icom[k] = m, cm, Ic
-    anc = np.zeros((n, n), dtype=np.int64)
-    for k in range(n):
-        j = k
-        while j >= 0:
-            anc[j, k] = 1
-            j = parent[j]
+    anc = _ancestors(parent)
     site, body = arm.frame_site
     c, R, p = pose[body]
     if c < 0:

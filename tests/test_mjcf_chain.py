@@ -186,17 +186,34 @@ def _pusher_config(t_final=1.0):
     return d
 
 
-def test_the_pusher_environment_runs_in_the_compiled_loop(monkeypatch):
-    """configs/pusher_circle.toml (Gymnasium's Pusher-v5, its own float32 actions through ±2 N·m motors): the
-    compiled loop against the numpy path, and against the Python loop with the same compiled controller step, where
-    Gymnasium's own ``step`` advances the environment — equal to 1e-12 (the kernel's ``mj_step`` on the same data
-    and the same rounded action)."""
+def _reacher_config(t_final=1.0):
+    """Gymnasium's Reacher-v5 (two hinges in the x-y plane, its fingertip body, ±1 N·m motors of gear 200, the
+    target's two slides left to the environment): a 2 cm circle inside the arm's 0.21 m reach."""
+    pytest.importorskip("gymnasium")
+    return {
+        "name": "reacher_circle",
+        "robot": {"model": "mjcf", "frame": "fingertip", "joints": ["joint0", "joint1"], "task": "planar"},
+        "initial": {"q": [0.3, 1.6]},
+        "reference": {"type": "circle", "center": "start", "radius": 0.02, "omega": 1.5},
+        "controller": {"K": 2.0, "Lambda": 5.0, "Gamma": 1.0, "Q": 1.0, "N": 1.0,
+                       "networks": {"D": {"nodes": 5}, "C": {"nodes": 5}, "G": {"nodes": 5}}},
+        "solver": {"plant": "gym", "env": "Reacher-v5", "t_final": t_final},
+        "metrics": {"windows": [[0.0, t_final]]},
+    }
+
+
+@pytest.mark.parametrize("config", [_pusher_config, _reacher_config], ids=["pusher", "reacher"])
+def test_the_environment_runs_in_the_compiled_loop(config, monkeypatch):
+    """configs/pusher_circle.toml (Gymnasium's Pusher-v5, its own float32 actions through ±2 N·m motors) and a
+    Reacher-v5 circle: the compiled loop against the numpy path, and against the Python loop with the same
+    compiled controller step, where Gymnasium's own ``step`` advances the environment — equal to 1e-12 (the
+    kernel's ``mj_step`` on the same data and the same rounded action)."""
     from adaptarm.sim.gym_plant import GymPlant
 
-    a, b = python_and_compiled(_pusher_config())
+    a, b = python_and_compiled(config())
     assert a.ok and b.ok
     assert_same_signals(a, b)
-    d = _pusher_config()
+    d = config()
     d["solver"]["backend"] = "numba"
     monkeypatch.setattr(GymPlant, "compiled_problem", lambda self: "the periods through Gymnasium's step (this test)")
     c = run_scenario(build_scenario(parse_config(d)))

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from adaptarm.bench import _table
+from adaptarm.bench import PARTS, _table
 
 
 def _res(**extra):
@@ -97,6 +97,9 @@ def test_bench_parts_are_checked_and_a_part_alone_writes_its_table(tmp_path):
     r = subprocess.run([sys.executable, "-m", "adaptarm", "bench", "--out", str(tmp_path), "--parts", "paper,warp"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--parts" in r.stderr and "'warp'" in r.stderr and r.stderr.count("\n") == 1
+    h = subprocess.run([sys.executable, "-m", "adaptarm", "bench", "--help"], capture_output=True, text=True)
+    listed = " ".join(h.stdout.split())  # argparse wraps the help
+    assert h.returncode == 0 and all(f" {part}," in listed or f" {part} (" in listed for part in PARTS), listed
     row = next(line for line in _table({"first_reproduce_s": 75.0}).splitlines() if "`first_reproduce_s`" in line)
     assert "≤ 60 s" in row and row.endswith("| no |")  # only the part's own rows: no KeyError for the others
     assert "not measured" in _table({"first_reproduce_s": 40.0})  # every row of a whole run, measured or not

@@ -721,9 +721,11 @@ def _parser_bench(sub) -> None:
     b.add_argument("--tail-steps", type=int, default=None, metavar="N",
                    help="periods of each paced 1 kHz tail-latency loop (default 100000: 100 s per path; 1000000 for"
                    " a long run's p99.99)")
+    from .bench import PARTS  # numpy and the project's I/O only: the parser stays light
+
     b.add_argument("--parts", default=None, metavar="A,B",
-                   help="run only these parts: paper, lhs, step, c-step, arms-step, arms, first (first runs from an"
-                   " empty numba cache), tail, sweep, scaling (default: all)")
+                   help=f"run only these parts, of: {', '.join(PARTS)} (first: the first runs from an empty numba"
+                   " cache; default: all)")
     b.add_argument("--quiet", action="store_true", help="no progress lines")
     b.set_defaults(func=cmd_bench)
 

@@ -104,3 +104,17 @@ def test_bench_parts_are_checked_and_a_part_alone_writes_its_table(tmp_path):
     assert "≤ 60 s" in row and row.endswith("| no |")  # only the part's own rows: no KeyError for the others
     assert "not measured" in _table({"first_reproduce_s": 40.0})  # every row of a whole run, measured or not
     assert "not measured" not in _table({"first_reproduce_s": 40.0, "parts": ["first"]})  # a part's own rows only
+
+
+def test_the_arms_part_alone_writes_its_summary_lines():
+    """``--parts arms`` without ``arms-step``: the own plant's continuous line stands alone (it had read the
+    step's latency and failed), and the step's line comes only with that part."""
+    arms = {"parts": ["arms"], "ur5_circle_mujoco_s": 0.2, "ur5_circle_mujoco_numpy_s": 2.5,
+            "ur5_circle_mujoco_no_analysis_s": 0.15, "ur5_circle_mujoco_no_analysis_numpy_s": 1.5,
+            "ur5_own_plant_s": 0.25, "ur5_own_plant_no_analysis_s": 0.17, "ur5_own_plant_numpy_s": 5.2,
+            "ur5_own_plant_continuous_s": 0.27, "ur5_own_plant_continuous_numpy_s": 5.7}
+    text = _table(arms)
+    assert "compiled 0.270 s, numpy 5.70 s" in text and "real-time step along" not in text
+    step = {"step_us_median_ur5": 9.4, "step_us_median_ur5_numpy": 150.0, "step_us_p99_ur5": 12.0, "step_us_median_panda": 10.0, "step_us_p99_panda": 14.0}
+    text = _table({**arms, **step, "parts": ["arms", "arms-step"]})
+    assert "UR5 9.4 µs median, 12.0 µs p99" in text

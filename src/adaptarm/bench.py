@@ -883,10 +883,11 @@ def _table(res: dict) -> str:
                      f" {res['ur5_circle_mujoco_no_analysis_s']:.2f} s and {res['ur5_circle_mujoco_no_analysis_numpy_s']:.2f} s;"
                      f" own plant (sampled, one kernel) {res['ur5_own_plant_s']:.2f} s ({res['ur5_own_plant_no_analysis_s']:.2f} s"
                      f" without the analysis), its Python loop {res.get('ur5_own_plant_numpy_s', float('nan')):.2f} s")
-    if res.get("ur5_own_plant_continuous_s"):
+    if res.get("ur5_own_plant_continuous_s"):  # part "arms"
         lines.append(f"ur5_circle on the own plant, continuous (the paper's co-simulation, analysis recorded): compiled"
-                     f" {res['ur5_own_plant_continuous_s']:.3f} s, numpy {res['ur5_own_plant_continuous_numpy_s']:.2f} s;"
-                     f" real-time step along a moving trajectory: UR5 {res['step_us_median_ur5']:.1f} µs median,"
+                     f" {res['ur5_own_plant_continuous_s']:.3f} s, numpy {res['ur5_own_plant_continuous_numpy_s']:.2f} s")
+    if res.get("step_us_median_ur5") and res.get("step_us_median_panda"):  # part "arms-step"
+        lines.append(f"real-time step along a moving trajectory: UR5 {res['step_us_median_ur5']:.1f} µs median,"
                      f" {res['step_us_p99_ur5']:.1f} µs p99; Panda (7 joints, null-space term) {res['step_us_median_panda']:.1f} µs,"
                      f" {res['step_us_p99_panda']:.1f} µs p99")
     if "scaling_nodes" not in res:
@@ -964,8 +965,8 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
         res["ur5_step_over_c"] = res["step_us_median_ur5"] / res["c_step_us_median_ur5"]
     if "scaling_nodes" in res:
         res["scaling_plot"] = str(_plot(out, res))
+    atomic_write(out / "bench.json", json.dumps(res, indent=2) + "\n")  # the measurements first: kept whatever follows
     table = _table(res)
     atomic_write(out / "bench.md", table + "\n")
-    atomic_write(out / "bench.json", json.dumps(res, indent=2) + "\n")
     res["table"] = table
     return res

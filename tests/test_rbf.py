@@ -89,6 +89,27 @@ def test_elementwise_shared_and_stacked_agree(rng):
     assert ragged.layout.sizes.tolist() == [[3, 7], [2, 4]]
 
 
+def test_many_inputs_at_once_are_each_input_alone(rng):
+    """``evaluate_many`` (the margins' stacked evaluation) row by row equals ``evaluate`` at that input, for a
+    shared basis with a bias node and for ragged per-element bases, across its chunk boundary."""
+    c = rng.normal(size=(6, 2))
+    shared = ElementwiseRBF([[GaussianRBF(c, 1.5, bias=True)] * 2] * 2)
+    ragged = ElementwiseRBF([[GaussianRBF(c[:3], 1.5), GaussianRBF(c, 1.5, bias=True)],
+                             [GaussianRBF(c[:1], 0.5, bias=True), GaussianRBF(c[2:], 2.0)]])
+    ys = rng.normal(size=(9, 2))
+    for net in (shared, ragged):
+        many = net.evaluate_many(ys)
+        assert many.shape == (9, net.layout.total)
+        for y, row in zip(ys, many):
+            np.testing.assert_allclose(row, net.evaluate(y), rtol=1e-15, atol=0)
+    big = np.random.default_rng(3).normal(size=(4000, 500))  # 2 M numbers of centres: chunks of 2 inputs, 2 + 2 + 1
+    net = ElementwiseRBF([[GaussianRBF(big, 500.0)]] * 2)
+    ys = np.random.default_rng(4).normal(size=(5, 500))
+    many = net.evaluate_many(ys)
+    np.testing.assert_allclose(many[3], net.evaluate(ys[3]), rtol=1e-13, atol=0)
+    np.testing.assert_allclose(many[4], net.evaluate(ys[4]), rtol=1e-13, atol=0)
+
+
 def test_make_network_variants(rng):
     net = make_network(2, 2, 4, layout="lhs", nodes=[[5, 6], [7, 8]], ranges=[[-1, 1]] * 4, seed=2, per_element=True)
     assert net.layout.sizes.tolist() == [[5, 6], [7, 8]] and not net.shared

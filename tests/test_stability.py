@@ -152,3 +152,75 @@ def test_reachability_and_the_margins_read_one_walk_of_the_arm(monkeypatch):
     with pytest.raises(ConfigError) as again:  # the kept walk's verdict, the same line
         build_scenario(parse_config(d))
     assert str(again.value) == str(first.value)
+
+
+def _per_sample_margins(scn, t_final, h):
+    """The K and adaptation margins of the module docstring computed sample by sample, with numpy's one-matrix
+    routines (``solve``, ``eig``, ``lstsq``) and one network evaluation per input: the reference the stacked
+    computation of :func:`sampled_margins` is held to."""
+    from adaptarm.stability import ReferenceWalk
+
+    plant, ctl, ref = scn.plant, scn.controller, scn.reference
+    ts, qs = ReferenceWalk(plant, ref, scn.q0, t_final).path
+    K = ctl.K
+    best_k, best_p = (0.0, 0.0, 0), (0.0, 0.0, 0)
+    for t, q in zip(ts, qs):
+        J = plant.jacobian(q)
+        lam, vec = np.linalg.eig(J @ np.linalg.solve(plant.mass_matrix(q), J.T) @ K)
+        if lam.real.max() > best_k[0]:
+            best_k = (lam.real.max(), t, int(np.argmax(np.abs(vec[:, np.argmax(lam.real)]))))
+        _x, vd, ad = ref.evaluate(t)
+        qd = np.linalg.lstsq(J, vd, rcond=None)[0]
+        p = np.zeros(ctl.m)
+        for net, g, z, s in ((ctl.D_net, ctl.Gamma, q, ad), (ctl.C_net, ctl.Q, np.concatenate([q, qd]), vd),
+                             (ctl.G_net, ctl.N, q, None)):
+            v = net.evaluate(z)
+            np.add.at(p, net.layout.row_of, v * g.apply(v) * (1.0 if s is None else np.asarray(s)[net.layout.col_of] ** 2))
+        k = int(np.argmax(p / np.diag(K)))
+        if p[k] / K[k, k] > best_p[0]:
+            best_p = (p[k] / K[k, k], t, k)
+    return h * best_k[0], best_k[1], best_k[2], h * best_p[0], best_p[1], best_p[2]
+
+
+@pytest.mark.parametrize("arm", ["two-link-lhs", "ur5"])
+def test_the_margins_along_the_reference_are_each_samples_own(arm):
+    """:func:`sampled_margins` evaluates the 200 reference samples as stacks (one ``solve``, one ``eig``, one
+    pseudo-inverse, the networks over all inputs at once): its K and adaptation margins, where they occur and
+    their task rows equal a sample-by-sample computation to 1e-12 relative (the pseudo-inverse against
+    ``lstsq``: round-off), on the paper's arm with 1,400 distinct Latin-hypercube Gaussians and on the UR5."""
+    if arm == "ur5":
+        pytest.importorskip("pinocchio")
+        from pathlib import Path
+
+        from adaptarm.experiments import load_config
+
+        d = load_config(Path(__file__).resolve().parents[1] / "configs" / "ur5_circle.toml").model_dump(mode="json")
+        d["controller"]["K"] = 5.0  # inside the margin: every factor a plain number
+    else:
+        d = _sampled_two_link(K=5.0)
+        from adaptarm.bench import LHS_NETWORKS
+
+        d["controller"]["networks"] = LHS_NETWORKS
+    h, t_final = d["solver"]["control_dt"], d["solver"]["t_final"]
+    scn = build_scenario(parse_config(d))
+    got = {m.field: m for m in sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, t_final, h)}
+    fk, tk, rk, fp, tp, rp = _per_sample_margins(scn, t_final, h)
+    assert fp > 0 and fk > 0
+    assert got["controller.K"].factor == pytest.approx(fk, rel=1e-12) and got["controller.K"].extra["row"] == rk
+    assert got["controller.K"].where == f"t = {tk:.3g} s of the reference, task row {rk + 1}"
+    assert got["controller.Gamma"].factor == pytest.approx(fp, rel=1e-12)
+    assert got["controller.Gamma"].where == f"row {rp + 1} at t = {tp:.3g} s of the reference"
+
+
+def test_block_gains_apply_to_a_stack_as_to_each_row(rng):
+    """``RowGains.apply`` on a stack ``(S, total)`` (the margins' stacked p_k) is its row-by-row product, for
+    diagonal rows and full SPD blocks."""
+    from adaptarm.controllers.gains import RowGains
+    from adaptarm.gl import GLLayout
+
+    layout = GLLayout(np.array([[2, 3], [1, 2]]))
+    a = rng.normal(size=(5, 5))
+    g = RowGains(layout, [a @ a.T + 5 * np.eye(5), [0.5, 1.0, 2.0]], name="Gamma")
+    assert g.kind == "block"
+    v = rng.normal(size=(7, layout.total))
+    np.testing.assert_allclose(g.apply(v), np.stack([g.apply(row) for row in v]), rtol=1e-14, atol=1e-15)

@@ -251,6 +251,30 @@ class ElementwiseRBF:
         out[self._bias_idx] = 1.0
         return out
 
+    def evaluate_many(self, ys) -> np.ndarray:
+        """:meth:`evaluate` at each row of ``ys`` (shape ``(S, input_dim)``): ``(S, total)``. Used where many
+        inputs are known at once (the margins along a reference); the per-sample arithmetic is
+        :meth:`evaluate`'s, in chunks of at most ~4 M numbers of work."""
+        ys = np.asarray(ys, dtype=float)
+        if self.shared:
+            b = self._basis
+            cents, inv, bias = b.centres, b.inv_sigma2, b.bias
+        else:
+            cents, inv, bias = self._centres, self._inv_s2, False
+        g = np.empty((ys.shape[0], cents.shape[0]))
+        step = max(1, 4_000_000 // max(1, cents.size))
+        for i in range(0, ys.shape[0], step):
+            diff = cents[None, :, :] - ys[i:i + step, None, :]
+            g[i:i + step] = np.exp(-np.einsum("sij,sij->si", diff, diff) * inv)
+        if self.shared:
+            if bias:
+                g = np.concatenate([g, np.ones((g.shape[0], 1))], axis=1)
+            return np.tile(g, (1, self._n_elements))
+        out = np.empty((ys.shape[0], self.layout.total))
+        out[:, self._gauss_idx] = g
+        out[:, self._bias_idx] = 1.0
+        return out
+
     def evaluate_rate(self, y, ydot):
         r"""``(a, ȧ)``: the flat basis GL matrix at ``y`` and its time derivative along ``ẏ``,
         :math:`\dot a_i = -2 a_i (y-\mu_i)^T\dot y/\sigma_i^2` for each Gaussian (0 for a bias node).

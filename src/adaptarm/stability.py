@@ -94,30 +94,61 @@ class Margin:
 def inverse_task_inertias(plant, qs, armature=None):
     """``(J(q), D_x⁻¹(q) = J D⁻¹ Jᵀ)`` at each configuration of ``qs``, D the model's mass matrix
     plus the joint ``armature`` (one value or one per joint); no J⁻¹ is formed."""
+    Js, _Ds, Dx_inv = _task_inertias(plant, qs, armature)
+    yield from zip(Js, Dx_inv)
+
+
+def _task_inertias(plant, qs, armature=None):
+    """``(J, D, D_x⁻¹)`` stacked over the configurations ``qs`` (D with the ``armature``): the solves are one
+    stacked ``numpy.linalg.solve``; a singular inertia gives a NaN D_x⁻¹ (no finite margin: the scenario
+    refuses it)."""
     n = plant.n_joints
+    qs = list(qs)
+    if not qs:
+        m = plant.task_dim
+        return np.zeros((0, m, n)), np.zeros((0, n, n)), np.zeros((0, m, m))
     arm = np.diag(np.zeros(n) if armature is None else np.broadcast_to(np.asarray(armature, float), (n,)))
+    Js = np.stack([np.asarray(plant.jacobian(q), float) for q in qs])
+    Ds = np.stack([plant.mass_matrix(q) + arm for q in qs])
     with np.errstate(all="ignore"):
-        for q in qs:
-            J = plant.jacobian(q)
-            try:
-                yield J, J @ np.linalg.solve(plant.mass_matrix(q) + arm, J.T)
-            except np.linalg.LinAlgError:  # a singular inertia: no finite margin (the scenario refuses it)
-                yield J, np.full((J.shape[0], J.shape[0]), np.nan)
+        try:
+            Dx_inv = Js @ np.linalg.solve(Ds, Js.transpose(0, 2, 1))
+        except np.linalg.LinAlgError:  # one singular inertia: solve one by one, NaN for the singular ones
+            Dx_inv = np.empty((len(qs), Js.shape[1], Js.shape[1]))
+            for i in range(len(qs)):
+                try:
+                    Dx_inv[i] = Js[i] @ np.linalg.solve(Ds[i], Js[i].T)
+                except np.linalg.LinAlgError:
+                    Dx_inv[i] = np.nan
+    return Js, Ds, Dx_inv
 
 
 def _p_rows(ctl, q, qd, xr_dot, xr_ddot) -> np.ndarray:
-    """p_k of the adaptation loop (module docstring) at one sample: ξᵀΓξ ẍ_r² + ζᵀQζ ẋ_r² + ηᵀNη per row."""
+    """p_k of the adaptation loop (module docstring) at samples: ξᵀΓξ ẍ_r² + ζᵀQζ ẋ_r² + ηᵀNη per row, for
+    stacks ``q``, ``q̇``, ``ẋ_r``, ``ẍ_r`` of shape ``(S, ·)``: ``(S, m)``."""
     m = ctl.m
-    xi = ctl.D_net.evaluate(q)
-    zeta = ctl.C_net.evaluate(np.concatenate([q, qd]))
-    eta = ctl.G_net.evaluate(q)
-    p = np.zeros(m)
-    lay = ctl.D_net.layout
-    np.add.at(p, lay.row_of, xi * ctl.Gamma.apply(xi) * xr_ddot[lay.col_of] ** 2)
-    lay = ctl.C_net.layout
-    np.add.at(p, lay.row_of, zeta * ctl.Q.apply(zeta) * xr_dot[lay.col_of] ** 2)
-    np.add.at(p, ctl.G_net.layout.row_of, eta * ctl.N.apply(eta))
+    xi = ctl.D_net.evaluate_many(q)
+    zeta = ctl.C_net.evaluate_many(np.concatenate([q, qd], axis=1))
+    eta = ctl.G_net.evaluate_many(q)
+    p = np.zeros((q.shape[0], m))
+    for net, g, v, scale in ((ctl.D_net, ctl.Gamma, xi, xr_ddot), (ctl.C_net, ctl.Q, zeta, xr_dot),
+                             (ctl.G_net, ctl.N, eta, None)):
+        lay = net.layout
+        term = v * g.apply(v) if scale is None else v * g.apply(v) * scale[:, lay.col_of] ** 2
+        rows = np.zeros((lay.total, m))
+        rows[np.arange(lay.total), lay.row_of] = 1.0
+        p += term @ rows
     return p
+
+
+def _desired_rates(reference, ts, Js):
+    """``(q̇, ẋ_d, ẍ_d)`` stacked along the reference samples ``ts``: the least-squares joint rates
+    ``J⁺ẋ_d`` (the pseudo-inverse with ``lstsq``'s default cut-off, ε·max(m, n) of the largest singular value)."""
+    vd = np.array([np.asarray(reference.evaluate(float(t))[1], float) for t in ts])
+    ad = np.array([np.asarray(reference.evaluate(float(t))[2], float) for t in ts])
+    with np.errstate(all="ignore"):
+        qd = np.einsum("sij,sj->si", np.linalg.pinv(Js, rcond=np.finfo(float).eps * max(Js.shape[1:])), vd)
+    return qd, vd, ad
 
 
 def _composite_margins(ctl, samples, reference, t_final: float, step: float, limit: float, symbol: str) -> list:
@@ -128,14 +159,13 @@ def _composite_margins(ctl, samples, reference, t_final: float, step: float, lim
     rate λ_f. ``samples``: ``(t, q, J)`` along the reference."""
     if not getattr(ctl, "composite", False):
         return []
-    worst, at = 0.0, 0.0
+    ts, qs, Js = zip(*samples)
+    qd, vd, ad = _desired_rates(reference, ts, np.stack(Js))
     with np.errstate(all="ignore"):
-        for t, q, J in samples:
-            _x, v_d, a_d = reference.evaluate(t)
-            qd = np.linalg.lstsq(J, v_d, rcond=None)[0]
-            p = float(np.max(_p_rows(ctl, q, qd, np.asarray(v_d, float), np.asarray(a_d, float))))
-            if p > worst:
-                worst, at = p, float(t)
+        pmax = np.max(_p_rows(ctl, np.stack(qs), qd, vd, ad), axis=1)
+    pmax = np.where(np.isnan(pmax), -np.inf, pmax)  # a NaN never won the scan's comparison
+    i = int(np.argmax(pmax))  # the first largest, as a scan keeping the first strictly greater
+    worst, at = (float(pmax[i]), float(ts[i])) if pmax[i] > 0 else (0.0, 0.0)
     lm = ctl.memory_forgetting
     span = 1.0 if lm is None else (min(1.0 / lm, t_final) if lm > 0 else t_final)
     what = f"{symbol}·κ·max φ_fᵀΓφ_f" + ("" if lm is None else "·min(1/λ_m, t_final)")
@@ -172,27 +202,40 @@ def _constraint_margins(ctl, dx_inv_max: float, step: float, limit: float, symbo
 
 
 def _max_dx_inv(samples) -> float:
+    """max λmax(D_x⁻¹) over the samples (one stacked symmetric eigen-solve; NaN if any sample is not finite)."""
+    D = [d for d in samples]
+    if not D:
+        return 0.0
+    D = np.stack(D)
+    if not np.all(np.isfinite(D)):
+        return float("nan")
     with np.errstate(all="ignore"):
-        vals = [float(np.max(np.linalg.eigvalsh(0.5 * (D + D.T)))) for D in samples]
-    return max(vals) if vals else 0.0
+        return float(np.max(np.linalg.eigvalsh(0.5 * (D + D.transpose(0, 2, 1)))))
 
 
 def _worst_k(samples, K) -> tuple[float, float, int]:
-    """``(max_t λmax(D_x⁻¹K), its t, the task row of its eigenvector)`` over ``(t, D_x⁻¹)`` samples."""
-    worst, at, row = 0.0, 0.0, 0
+    """``(max_t λmax(D_x⁻¹K), its t, the task row of its eigenvector)`` over ``(t, D_x⁻¹)`` samples (one
+    stacked eigen-decomposition; a non-finite product or eigenvalue counts as an infinite rate)."""
+    samples = list(samples)
+    if not samples:
+        return 0.0, 0.0, 0
+    ts = [float(t) for t, _ in samples]
     with np.errstate(all="ignore"):
-        for t, Dx_inv in samples:
-            A = Dx_inv @ K  # a gain near the float range (K = 1e308) overflows here: an infinite rate
-            if np.all(np.isfinite(A)):
-                lam, vec = np.linalg.eig(A)
-                lk = float(np.max(lam.real)) if np.all(np.isfinite(lam)) else np.inf
-            else:
-                lam, vec, lk = None, None, np.inf
-            if lk > worst:
-                worst, at = lk, float(t)
-                if vec is not None and np.isfinite(lk):
-                    row = int(np.argmax(np.abs(vec[:, int(np.argmax(lam.real))])))
-    return worst, at, row
+        A = np.stack([Dx_inv for _, Dx_inv in samples]) @ K  # a gain near the float range (K = 1e308) overflows
+        finite = np.all(np.isfinite(A), axis=(1, 2))
+        lk = np.full(len(samples), np.inf)
+        lam = np.full((len(samples), K.shape[0]), np.nan, dtype=complex)
+        vec = np.full((len(samples), K.shape[0], K.shape[0]), np.nan, dtype=complex)
+        if np.any(finite):
+            lam[finite], vec[finite] = np.linalg.eig(A[finite])
+        ok = np.all(np.isfinite(lam), axis=1)
+        lk[ok] = np.max(lam[ok].real, axis=1)
+    i = int(np.argmax(lk))  # the first largest, as a scan keeping the first strictly greater
+    if not lk[i] > 0:
+        return 0.0, 0.0, 0
+    j = i if np.isfinite(lk[i]) else (int(np.argmax(lk[:i])) if i > 0 else -1)  # an infinite rate has no row:
+    row = int(np.argmax(np.abs(vec[j][:, int(np.argmax(lam[j].real))]))) if j >= 0 and lk[j] > 0 else 0  # the last finite worst's
+    return float(lk[i]), ts[i], row
 
 
 def _worst_damping(samples, damping) -> tuple[float, float]:
@@ -223,16 +266,17 @@ def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: fl
     along = [(float(t), q, J, Dx_inv) for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs, armature))]
     worst_k, at_k, row_k = _worst_k(((t, Dx_inv) for t, _, _, Dx_inv in along), K)
     worst_p, at_p, row_p = 0.0, 0.0, 0
-    if ctl.adapt:
+    if ctl.adapt and along:
+        qd, vd, ad = _desired_rates(reference, ts, np.stack([J for _t, _q, J, _ in along]))
+        diagonal_k = np.allclose(K, np.diag(np.diag(K)))
         with np.errstate(all="ignore"):
-            for t, q, J, _ in along:
-                x_d, v_d, a_d = reference.evaluate(t)
-                qd = np.linalg.lstsq(J, v_d, rcond=None)[0]
-                p = _p_rows(ctl, q, qd, np.asarray(v_d, float), np.asarray(a_d, float))
-                k = int(np.argmax(p / np.diag(K)))
-                v = float(p[k] / (K[k, k] if np.allclose(K, np.diag(np.diag(K))) else k_min))
-                if v > worst_p:
-                    worst_p, at_p, row_p = v, t, k
+            p = _p_rows(ctl, np.stack([q for _t, q, _J, _ in along]), qd, vd, ad)
+            ks = np.argmax(p / np.diag(K), axis=1)
+            v = p[np.arange(len(along)), ks] / (np.diag(K)[ks] if diagonal_k else k_min)
+        v = np.where(np.isnan(v), -np.inf, v)  # a NaN never won the scan's comparison
+        i = int(np.argmax(v))
+        if v[i] > 0:
+            worst_p, at_p, row_p = float(v[i]), along[i][0], int(ks[i])
     out = [
         Margin("controller.K", "h·λmax(D_x⁻¹K)", h * worst_k, 2.0, f"t = {at_k:.3g} s of the reference, task row"
                f" {row_k + 1}", extra={"row": row_k}, hint=_k_hint(K, h * worst_k, 2.0, row_k)),
@@ -319,10 +363,8 @@ def reference_inertias(plant, reference, q0, t_final: float, samples: int | None
     reference only, so a sweep that varies gains computes it once (:func:`continuous_margins`).
     ``path``: ``(t, q)`` along the reference if already walked."""
     ts, qs = ReferenceWalk(plant, reference, q0, t_final, samples).path if path is None else path
-    out = []
-    for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs)):
-        out.append((float(t), q, J, Dx_inv, plant.mass_matrix(q)))
-    return out
+    Js, Ds, Dx_inv = _task_inertias(plant, qs)
+    return [(float(t), q, J, Dx, D) for t, q, J, Dx, D in zip(ts, qs, Js, Dx_inv, Ds)]
 
 
 def continuous_margins(plant, controller, reference, q0, qd0, t_final: float, dt: float, *,

@@ -73,14 +73,18 @@ class RowGains:
         return b if b is not None else np.diag(self._diag[self.layout.row_slice(k)])
 
     def apply(self, v: np.ndarray) -> np.ndarray:
-        """:math:`\\Gamma_k v_k` for every row ``k`` of the flat vector ``v``."""
+        """:math:`\\Gamma_k v_k` for every row ``k`` of the flat vector ``v`` (or of each row of a stack
+        ``v`` of shape ``(S, total)``)."""
         if self.kind == "diagonal":
             return self._diag * v
         out = self._diag * v
         for k, b in enumerate(self._blocks):
             if b is not None:
                 sl = self.layout.row_slice(k)
-                out[sl] = b @ v[sl]
+                if v.ndim == 1:
+                    out[sl] = b @ v[sl]
+                else:
+                    out[:, sl] = v[:, sl] @ b.T
         return out
 
     def inverse_quadratic(self, v: np.ndarray) -> float:

@@ -132,6 +132,29 @@ def test_compiled_reference_equals_numpy_for_every_kind(tmp_path):
         assert np.max(np.abs(out - want)) <= 1e-12, type(ref).__name__
 
 
+def test_a_reference_at_many_times_is_each_time_alone(tmp_path):
+    """``evaluate_many`` (the margins read the path this way) equals ``evaluate`` time by time, bit for bit:
+    a spline's stacked Horner (held before and after it, at its knots, a periodic one wrapped), a file, and
+    the kinds that loop over ``evaluate``; an empty list of times gives empty rows."""
+    t = np.linspace(0, 1, 40)
+    f = tmp_path / "t.csv"
+    np.savetxt(f, np.column_stack([t + 0.5, np.sin(t), t ** 2]), delimiter=",")
+    knots = [0.2, 1, 2, 2.5]
+    refs = [
+        build_reference(_cfg_ref({"type": "circle", "center": [1, 1], "radius": 0.2, "omega": 3.1}), _ctx()),
+        Sines((0.5, 0.2), ((0, 0.1, 3.0, 0.2), (1, 0.05, 7.1, 1.0))),
+        PiecewisePolynomial(*quintic_path(knots, [[0, 0], [1, 0], [1, 1], [0, 1]], hold=[0.1, 0.2, 0, 0])),
+        PiecewisePolynomial(*quintic_path([0, 1, 2, 3], [[0, 0], [1, 0], [1, 1], [0, 0]], periodic=True), periodic=True),
+        build_reference(_cfg_ref({"type": "file", "path": str(f)}), _ctx()),
+    ]
+    ts = np.concatenate([np.linspace(-0.5, 7.5, 801), knots, [3.0, 2.5 - 1e-12]])
+    for ref in refs:
+        many = ref.evaluate_many(ts)
+        want = np.array([ref.evaluate(float(x)) for x in ts]).transpose(1, 0, 2)
+        assert np.array_equal(np.array(many), want), type(ref).__name__
+        assert all(a.shape == (0, ref.dim) for a in ref.evaluate_many([]))
+
+
 def test_time_scaling_meets_the_limits_tightly():
     r = _cfg_ref({"type": "spline", "points": [[1.0, 1.0], [1.2, 1.1], [1.1, 1.3], [0.9, 1.1]], "max_velocity": 0.3,
                   "max_acceleration": 2.0})

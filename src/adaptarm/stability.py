@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigError
+from .references.base import evaluate_along
 
 __all__ = ["Margin", "sampled_margins", "check_margins", "inverse_task_inertias", "largest_passing_gains",
            "continuous_margins", "reference_inertias", "RK4_LIMIT", "StabilityWarning", "WARN_FRACTION",
@@ -144,8 +145,7 @@ def _p_rows(ctl, q, qd, xr_dot, xr_ddot) -> np.ndarray:
 def _desired_rates(reference, ts, Js):
     """``(q̇, ẋ_d, ẍ_d)`` stacked along the reference samples ``ts``: the least-squares joint rates
     ``J⁺ẋ_d`` (the pseudo-inverse with ``lstsq``'s default cut-off, ε·max(m, n) of the largest singular value)."""
-    vd = np.array([np.asarray(reference.evaluate(float(t))[1], float) for t in ts])
-    ad = np.array([np.asarray(reference.evaluate(float(t))[2], float) for t in ts])
+    _x, vd, ad = evaluate_along(reference, ts)
     with np.errstate(all="ignore"):
         qd = np.einsum("sij,sj->si", np.linalg.pinv(Js, rcond=np.finfo(float).eps * max(Js.shape[1:])), vd)
     return qd, vd, ad
@@ -318,7 +318,7 @@ def _funnel_floor(ctl, reference, ts, h: float) -> list:
     con = getattr(ctl, "constraint", None)
     if con is None or con.kind != "funnel" or not con.enforce:
         return []
-    v = np.max(np.abs(np.array([np.asarray(reference.evaluate(float(t))[1], float) for t in ts])), axis=0)
+    v = np.max(np.abs(evaluate_along(reference, ts)[1]), axis=0)
     ax = list(con.axes)
     f = v[ax] * h / (2.0 * con.rho_inf[ax])
     i = int(np.argmax(f))

@@ -38,7 +38,8 @@ import numpy as np
 from ..errors import ConfigError
 
 __all__ = ["Reference", "CompiledReference", "compiled_reference", "ReferenceContext", "reference_kind",
-           "build_reference", "reference_kinds", "anchor", "pp_evaluate"]
+           "build_reference", "reference_kinds", "anchor", "pp_evaluate", "pp_evaluate_many",
+           "evaluate_along"]
 
 
 class Reference:
@@ -53,6 +54,14 @@ class Reference:
 
     def evaluate(self, t: float):  # pragma: no cover - interface
         raise NotImplementedError
+
+    def evaluate_many(self, ts):
+        """``(X_d, Ẋ_d, Ẍ_d)``, each ``(len(ts), dim)``: :meth:`evaluate` at every time of ``ts`` (a kind may
+        compute them at once; the values are its :meth:`evaluate`'s)."""
+        rows = [self.evaluate(float(t)) for t in ts]
+        if not rows:
+            return tuple(np.zeros((0, int(self.dim))) for _ in range(3))
+        return tuple(np.array([np.asarray(r[j], float).reshape(-1) for r in rows]) for j in range(3))
 
     def compiled_form(self):
         """The :class:`CompiledReference` the kernels evaluate, or ``None`` (numpy path only)."""
@@ -128,6 +137,47 @@ def pp_evaluate(knots: np.ndarray, coef: np.ndarray, periodic: bool, t: float):
             a = (order - 1) * (order - 2) * c[0]
             for k in range(1, order - 2):
                 a = a * s + (order - 1 - k) * (order - 2 - k) * c[k]
+    return x, v, a
+
+
+def evaluate_along(reference, ts):
+    """``(X_d, Ẋ_d, Ẍ_d)`` of any reference at every time of ``ts`` (each ``(len(ts), dim)``): its own
+    ``evaluate_many`` where it has one, else its ``evaluate`` time by time."""
+    many = getattr(reference, "evaluate_many", None)
+    return many(ts) if many is not None else Reference.evaluate_many(reference, ts)
+
+
+def pp_evaluate_many(knots: np.ndarray, coef: np.ndarray, periodic: bool, ts):
+    """:func:`pp_evaluate` at every time of ``ts`` at once: ``(X, V, A)``, each ``(len(ts), m)``, the same
+    numbers (the same segment rule and the same Horner order, elementwise)."""
+    K, order = coef.shape[0], coef.shape[1]
+    t0, t1 = float(knots[0]), float(knots[K])
+    tt = np.array(ts, dtype=float).reshape(-1)
+    held = np.zeros(tt.shape, dtype=bool)
+    if periodic:
+        P = t1 - t0
+        tt = tt - P * np.floor((tt - t0) / P)
+    else:
+        held = (tt >= t1) | (tt < t0)
+        tt = np.where(tt >= t1, t1, np.where(tt < t0, t0, tt))
+    i = np.clip(np.searchsorted(knots, tt, side="right") - 1, 0, K - 1)
+    s = (tt - knots[i])[:, None]
+    c = coef[i]  # (S, order, m)
+    x = c[:, 0].copy()
+    for k in range(1, order):
+        x = x * s + c[:, k]
+    v = np.zeros_like(x)
+    a = np.zeros_like(x)
+    if order > 1:
+        v = (order - 1) * c[:, 0]
+        for k in range(1, order - 1):
+            v = v * s + (order - 1 - k) * c[:, k]
+    if order > 2:
+        a = (order - 1) * (order - 2) * c[:, 0]
+        for k in range(1, order - 2):
+            a = a * s + (order - 1 - k) * (order - 2 - k) * c[:, k]
+    v[held] = 0.0
+    a[held] = 0.0
     return x, v, a
 
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from .._checks import finite_array
 from ..errors import ShapeError
-from .base import Reference, compiled_reference, pp_evaluate
+from .base import Reference, compiled_reference, pp_evaluate, pp_evaluate_many
 
 __all__ = ["PiecewisePolynomial", "right_jacobian", "bspline_table", "hat"]
 
@@ -108,6 +108,9 @@ class PiecewisePolynomial(Reference):
     def evaluate(self, t):
         return pp_evaluate(self._knots, self._coef, self.periodic, t)
 
+    def evaluate_many(self, ts):
+        return pp_evaluate_many(self._knots, self._coef, self.periodic, ts)
+
     def compiled_form(self):
         return compiled_reference(self.dim, knots=self._knots, coef=self._coef, periodic=self.periodic)
 
@@ -127,10 +130,7 @@ class PiecewisePolynomial(Reference):
         sampled ``per_interval`` times in every interval, with the times they occur."""
         ts = np.concatenate([np.linspace(a, b, per_interval, endpoint=False) for a, b in
                              zip(self._knots[:-1], self._knots[1:])])
-        V = np.empty((ts.size, self.dim))
-        A = np.empty((ts.size, self.dim))
-        for i, t in enumerate(ts):
-            _, V[i], A[i] = pp_evaluate(self._knots, self._coef, False, t)
+        _, V, A = pp_evaluate_many(self._knots, self._coef, False, ts)
         groups = {"position": slice(0, self.dim)}
         if self.orientation_rows is not None:
             groups = {"position": slice(0, self.orientation_rows.start), "orientation": self.orientation_rows}

@@ -71,13 +71,15 @@ def _solve(kin, x_d, q, iters: int = 60, tol: float = REACH_TOL):
 class Walk(NamedTuple):
     """The arm along a reference (:func:`walk_reference`): at each sample time ``t`` the joint positions ``q``
     the damped least squares reached, the task residual left, cond(J) there, and ``qd`` the least-norm joint
-    rates that give ẋ_d (computed where the robot file gives velocity limits, NaN otherwise)."""
+    rates that give ẋ_d (computed where the robot file gives velocity limits, NaN otherwise); ``J`` the task
+    Jacobian at each ``q`` (what cond(J) was taken of; the pre-run margins read it)."""
 
     t: np.ndarray
     q: np.ndarray
     residual: np.ndarray
     cond: np.ndarray
     qd: np.ndarray
+    J: np.ndarray
 
 
 def _sample_times(reference, t_final: float, samples: int):
@@ -94,17 +96,18 @@ def walk_reference(kin, reference, q0, t_final: float, *, samples: int = REACH_S
     ts = _sample_times(reference, t_final, samples)
     N = ts.size
     qs, res, cond, qds = np.empty((N, q.size)), np.empty(N), np.empty(N), np.full((N, q.size), np.nan)
+    Js = np.empty((N, int(kin.task_dim), q.size))
     limited = _velocity_limits(kin) is not None
     with np.errstate(all="ignore"):
         for i, t in enumerate(ts):
             x_d, v_d, _ = (np.asarray(a, dtype=float) for a in reference.evaluate(float(t)))
             q, res[i] = _solve(kin, x_d, q, tol=tol)
             qs[i] = q
-            J = kin.jacobian(q)
+            J = Js[i] = kin.jacobian(q)
             cond[i] = float(np.linalg.cond(J)) if J.shape[0] == J.shape[1] else float(np.linalg.cond(J @ J.T)) ** 0.5
             if limited:
                 qds[i] = np.linalg.lstsq(J, v_d, rcond=None)[0]  # the least-norm joint rates that give ẋ_d
-    return Walk(ts, qs, res, cond, qds)
+    return Walk(ts, qs, res, cond, qds, Js)
 
 
 def _velocity_limits(kin):

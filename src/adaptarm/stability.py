@@ -99,17 +99,18 @@ def inverse_task_inertias(plant, qs, armature=None):
     yield from zip(Js, Dx_inv)
 
 
-def _task_inertias(plant, qs, armature=None):
-    """``(J, D, D_x⁻¹)`` stacked over the configurations ``qs`` (D with the ``armature``): the solves are one
-    stacked ``numpy.linalg.solve``; a singular inertia gives a NaN D_x⁻¹ (no finite margin: the scenario
-    refuses it)."""
+def _task_inertias(plant, qs, armature=None, jacobians=None):
+    """``(J, D, D_x⁻¹)`` stacked over the configurations ``qs`` (D with the ``armature``; ``jacobians``: J at
+    ``qs`` if already known, as a walk along the reference has them): the solves are one stacked
+    ``numpy.linalg.solve``; a singular inertia gives a NaN D_x⁻¹ (no finite margin: the scenario refuses it)."""
     n = plant.n_joints
     qs = list(qs)
     if not qs:
         m = plant.task_dim
         return np.zeros((0, m, n)), np.zeros((0, n, n)), np.zeros((0, m, m))
     arm = np.diag(np.zeros(n) if armature is None else np.broadcast_to(np.asarray(armature, float), (n,)))
-    Js = np.stack([np.asarray(plant.jacobian(q), float) for q in qs])
+    Js = (np.stack([np.asarray(plant.jacobian(q), float) for q in qs]) if jacobians is None
+          else np.asarray(jacobians, float))
     Ds = np.stack([plant.mass_matrix(q) + arm for q in qs])
     with np.errstate(all="ignore"):
         try:
@@ -122,6 +123,15 @@ def _task_inertias(plant, qs, armature=None):
                 except np.linalg.LinAlgError:
                     Dx_inv[i] = np.nan
     return Js, Ds, Dx_inv
+
+
+def _walked(plant, reference, q0, t_final, samples, path, jacobians):
+    """``((t, q), J)`` along the reference: the ``path`` given (with its ``jacobians``, or None to compute), else a
+    walk made here (:class:`ReferenceWalk`) with the Jacobians it took."""
+    if path is not None:
+        return path, jacobians
+    w = ReferenceWalk(plant, reference, q0, t_final, samples)
+    return w.path, w.walked.J
 
 
 def _p_rows(ctl, q, qd, xr_dot, xr_ddot) -> np.ndarray:
@@ -251,19 +261,21 @@ def _worst_damping(samples, damping) -> tuple[float, float]:
 
 
 def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: float, *,
-                    armature=None, samples: int | None = None, path=None) -> list[Margin]:
+                    armature=None, samples: int | None = None, path=None, jacobians=None) -> list[Margin]:
     """The margins of the module docstring for the paper's controller at control period ``h``.
-    ``path``: ``(t, q)`` of the arm along the reference if already walked (:attr:`ReferenceWalk.path`), else a
-    walk of ``samples`` points (default that of :class:`ReferenceWalk`) is made here."""
+    ``path``: ``(t, q)`` of the arm along the reference if already walked (:attr:`ReferenceWalk.path`; its task
+    Jacobians ``jacobians``, if known), else a walk of ``samples`` points (default that of
+    :class:`ReferenceWalk`) is made here."""
     from .controllers.ge1997 import RBFTaskSpaceController
 
     if not isinstance(controller, RBFTaskSpaceController):
         return []
     ctl = controller
-    ts, qs = ReferenceWalk(plant, reference, q0, t_final, samples).path if path is None else path
+    (ts, qs), jacobians = _walked(plant, reference, q0, t_final, samples, path, jacobians)
     K, Lam = ctl.K, ctl.Lambda
     k_min = float(np.min(np.linalg.eigvalsh(0.5 * (K + K.T))))
-    along = [(float(t), q, J, Dx_inv) for t, q, (J, Dx_inv) in zip(ts, qs, inverse_task_inertias(plant, qs, armature))]
+    Js, _Ds, Dx_invs = _task_inertias(plant, qs, armature, jacobians)
+    along = [(float(t), q, J, Dx_inv) for t, q, J, Dx_inv in zip(ts, qs, Js, Dx_invs)]
     worst_k, at_k, row_k = _worst_k(((t, Dx_inv) for t, _, _, Dx_inv in along), K)
     worst_p, at_p, row_p = 0.0, 0.0, 0
     if ctl.adapt and along:
@@ -357,13 +369,14 @@ def largest_passing_gains(Dx_invs, h: float, *, limit: float = 2.0) -> dict:
 RK4_LIMIT = 2.785
 
 
-def reference_inertias(plant, reference, q0, t_final: float, samples: int | None = None, path=None) -> list:
+def reference_inertias(plant, reference, q0, t_final: float, samples: int | None = None, path=None,
+                       jacobians=None) -> list:
     """``(t, q, J, D_x⁻¹, D)`` along the reference (joint positions by damped least squares): what the
     margins of K, Λ and the posture damping read. It depends on the robot, the start and the
     reference only, so a sweep that varies gains computes it once (:func:`continuous_margins`).
-    ``path``: ``(t, q)`` along the reference if already walked."""
-    ts, qs = ReferenceWalk(plant, reference, q0, t_final, samples).path if path is None else path
-    Js, Ds, Dx_inv = _task_inertias(plant, qs)
+    ``path``: ``(t, q)`` along the reference if already walked (and its task Jacobians ``jacobians``, if known)."""
+    (ts, qs), jacobians = _walked(plant, reference, q0, t_final, samples, path, jacobians)
+    Js, Ds, Dx_inv = _task_inertias(plant, qs, jacobians=jacobians)
     return [(float(t), q, J, Dx, D) for t, q, J, Dx, D in zip(ts, qs, Js, Dx_inv, Ds)]
 
 
@@ -449,7 +462,8 @@ class ReferenceWalk:
     @property
     def inertias(self) -> list:
         if self._inertias is None:
-            self._inertias = reference_inertias(self.plant, self.reference, self.q0, self.t_final, path=self.path)
+            self._inertias = reference_inertias(self.plant, self.reference, self.q0, self.t_final, path=self.path,
+                                                jacobians=self.walked.J)
         return self._inertias
 
     def reach(self) -> dict:
@@ -492,7 +506,7 @@ def pre_run_margins(plant, controller, reference, q0, qd0, t_final: float, *, mo
     walk = walk if walk is not None else ReferenceWalk(plant, reference, q0, t_final)
     if mode == "sampled":
         found = sampled_margins(plant, controller, reference, q0, qd0, t_final, step, armature=armature,
-                                path=walk.path)
+                                path=walk.path, jacobians=walk.walked.J)
         check_margins(found, step, policy)
         return [m.describe() for m in found]
     if method == "rk4":

@@ -108,6 +108,7 @@ class PinocchioRobot(RobotModel):
             raise ConfigError("robot.frame", f"no frame named {frame!r}; the arm's links are {', '.join(bodies[-12:])}")
         self.fid = frame_index(model, frame)
         self.n_joints = int(model.nv)
+        self._lower = np.tril_indices(self.n_joints, -1)  # D's strictly lower triangle (mass_matrix)
         self.task_dim = TASKS[task]
         if not (np.isfinite(payload) and payload >= 0 and np.isfinite(payload_inertia) and payload_inertia >= 0):
             raise ShapeError("payload: must be a non-negative finite mass (and inertia)")
@@ -194,8 +195,11 @@ class PinocchioRobot(RobotModel):
 
     # ------------------------------------------------------------ dynamics
     def mass_matrix(self, q):
-        M = self._pin.crba(self.model, self.data, np.asarray(q, dtype=float))
-        return np.triu(M) + np.triu(M, 1).T
+        """D(q) by Pinocchio's CRBA, which fills the upper triangle: the lower one is mirrored from it."""
+        M = self._pin.crba(self.model, self.data, np.asarray(q, dtype=float)).copy()
+        low = self._lower
+        M[low] = M.T[low]
+        return M
 
     def coriolis_matrix(self, q, qd):
         return self._pin.computeCoriolisMatrix(self.model, self.data, np.asarray(q, float), np.asarray(qd, float)).copy()

@@ -163,7 +163,7 @@ def _per_sample_margins(scn, t_final, h):
     plant, ctl, ref = scn.plant, scn.controller, scn.reference
     ts, qs = ReferenceWalk(plant, ref, scn.q0, t_final).path
     K = ctl.K
-    best_k, best_p = (0.0, 0.0, 0), (0.0, 0.0, 0)
+    best_k, best_p, rows = (0.0, 0.0, 0), (0.0, 0.0, 0), []
     for t, q in zip(ts, qs):
         J = plant.jacobian(q)
         lam, vec = np.linalg.eig(J @ np.linalg.solve(plant.mass_matrix(q), J.T) @ K)
@@ -176,18 +176,21 @@ def _per_sample_margins(scn, t_final, h):
                              (ctl.G_net, ctl.N, q, None)):
             v = net.evaluate(z)
             np.add.at(p, net.layout.row_of, v * g.apply(v) * (1.0 if s is None else np.asarray(s)[net.layout.col_of] ** 2))
+        rows.append(p)
         k = int(np.argmax(p / np.diag(K)))
         if p[k] / K[k, k] > best_p[0]:
             best_p = (p[k] / K[k, k], t, k)
-    return h * best_k[0], best_k[1], best_k[2], h * best_p[0], best_p[1], best_p[2]
+    return (h * best_k[0], best_k[1], best_k[2], h * best_p[0], best_p[1], best_p[2]), np.array(rows)
 
 
-@pytest.mark.parametrize("arm", ["two-link-lhs", "ur5"])
-def test_the_margins_along_the_reference_are_each_samples_own(arm):
+@pytest.mark.parametrize("arm", ["two-link-lhs", "two-link-lhs-chunks", "ur5"])
+def test_the_margins_along_the_reference_are_each_samples_own(arm, monkeypatch):
     """:func:`sampled_margins` evaluates the 200 reference samples as stacks (one ``solve``, one ``eig``, one
     pseudo-inverse, the networks over all inputs at once): its K and adaptation margins, where they occur and
-    their task rows equal a sample-by-sample computation to 1e-12 relative (the pseudo-inverse against
-    ``lstsq``: round-off), on the paper's arm with 1,400 distinct Latin-hypercube Gaussians and on the UR5."""
+    their task rows, and every sample's p_k, equal a sample-by-sample computation to 1e-12 relative (the
+    pseudo-inverse against ``lstsq``: round-off), on the paper's arm with 1,400 distinct Latin-hypercube
+    Gaussians along a sum of sines (also with the samples in chunks of 7, their last one short) and on the UR5
+    circle."""
     if arm == "ur5":
         pytest.importorskip("pinocchio")
         from pathlib import Path
@@ -201,10 +204,25 @@ def test_the_margins_along_the_reference_are_each_samples_own(arm):
         from adaptarm.bench import LHS_NETWORKS
 
         d["controller"]["networks"] = LHS_NETWORKS
+        # rates of changing size (on a circle |ẋ_d|, |ẍ_d| are constant, and so is every sample's p_k's rate part)
+        d["reference"] = {"type": "sines", "center": [1.0, 1.0], "terms": [
+            {"axis": 0, "amplitude": 0.12, "omega": 3.0}, {"axis": 1, "amplitude": 0.05, "omega": 7.1, "phase": 1.0}]}
+        if arm.endswith("chunks"):
+            from adaptarm import stability
+
+            monkeypatch.setattr(stability, "P_ROWS_CHUNK", 7 * 800)  # the widest network: C, 800 weights
     h, t_final = d["solver"]["control_dt"], d["solver"]["t_final"]
     scn = build_scenario(parse_config(d))
     got = {m.field: m for m in sampled_margins(scn.plant, scn.controller, scn.reference, scn.q0, scn.qd0, t_final, h)}
-    fk, tk, rk, fp, tp, rp = _per_sample_margins(scn, t_final, h)
+    (fk, tk, rk, fp, tp, rp), p_rows = _per_sample_margins(scn, t_final, h)
+    from adaptarm import stability
+    from adaptarm.references import evaluate_along
+
+    walk = stability.ReferenceWalk(scn.plant, scn.reference, scn.q0, t_final)
+    _x, vd, ad = evaluate_along(scn.reference, walk.path[0])
+    qd = np.array([np.linalg.lstsq(J, v, rcond=None)[0] for J, v in zip(walk.walked.J, vd)])
+    stacked = stability._p_rows(scn.controller, walk.path[1], qd, vd, ad)  # every sample's p_k, not only the worst
+    np.testing.assert_allclose(stacked, p_rows, rtol=1e-12, atol=0)
     assert fp > 0 and fk > 0
     assert got["controller.K"].factor == pytest.approx(fk, rel=1e-12) and got["controller.K"].extra["row"] == rk
     assert got["controller.K"].where == f"t = {tk:.3g} s of the reference, task row {rk + 1}"

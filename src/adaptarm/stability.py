@@ -134,21 +134,29 @@ def _walked(plant, reference, q0, t_final, samples, path, jacobians):
     return w.path, w.walked.J
 
 
+#: numbers of one (samples × weights) array in :func:`_p_rows` (the samples go in chunks of this size)
+P_ROWS_CHUNK = 1_000_000
+
+
 def _p_rows(ctl, q, qd, xr_dot, xr_ddot) -> np.ndarray:
     """p_k of the adaptation loop (module docstring) at samples: ξᵀΓξ ẍ_r² + ζᵀQζ ẋ_r² + ηᵀNη per row, for
     stacks ``q``, ``q̇``, ``ẋ_r``, ``ẍ_r`` of shape ``(S, ·)``: ``(S, m)``."""
-    m = ctl.m
-    xi = ctl.D_net.evaluate_many(q)
-    zeta = ctl.C_net.evaluate_many(np.concatenate([q, qd], axis=1))
-    eta = ctl.G_net.evaluate_many(q)
-    p = np.zeros((q.shape[0], m))
-    for net, g, v, scale in ((ctl.D_net, ctl.Gamma, xi, xr_ddot), (ctl.C_net, ctl.Q, zeta, xr_dot),
-                             (ctl.G_net, ctl.N, eta, None)):
+    m, S = ctl.m, q.shape[0]
+    p = np.zeros((S, m))
+    nets = ((ctl.D_net, ctl.Gamma, q, xr_ddot), (ctl.C_net, ctl.Q, np.concatenate([q, qd], axis=1), xr_dot),
+            (ctl.G_net, ctl.N, q, None))
+    width = max(net.layout.total for net, *_ in nets)
+    step = max(1, P_ROWS_CHUNK // width)  # samples at a time: a few (samples × weights) arrays of ≤ 8 MB each
+    for net, g, inputs, scale in nets:
         lay = net.layout
-        term = v * g.apply(v) if scale is None else v * g.apply(v) * scale[:, lay.col_of] ** 2
         rows = np.zeros((lay.total, m))
         rows[np.arange(lay.total), lay.row_of] = 1.0
-        p += term @ rows
+        for i in range(0, S, step):
+            v = net.evaluate_many(inputs[i:i + step])
+            term = v * g.apply(v)
+            if scale is not None:
+                term *= scale[i:i + step, lay.col_of] ** 2
+            p[i:i + step] += term @ rows
     return p
 
 

@@ -19,6 +19,7 @@ from .base import (
     ReferenceContext,
     build_reference,
     compiled_reference,
+    evaluate_along,
     reference_kind,
     reference_kinds,
 )
@@ -29,4 +30,4 @@ from .spline import quintic_path, spline_reference
 
 __all__ = ["Reference", "Circle", "Setpoint", "Polyline", "Ge1997Circle", "Sines", "PiecewisePolynomial",
            "CompiledReference", "compiled_reference", "ReferenceContext", "reference_kind", "reference_kinds",
-           "build_reference", "right_jacobian", "quintic_path", "spline_reference"]
+           "build_reference", "right_jacobian", "quintic_path", "spline_reference", "evaluate_along"]

@@ -220,13 +220,14 @@ def _constraint_margins(ctl, dx_inv_max: float, step: float, limit: float, symbo
 
 
 def _max_dx_inv(samples) -> float:
-    """max λmax(D_x⁻¹) over the samples (one stacked symmetric eigen-solve; NaN if any sample is not finite)."""
+    """max λmax(D_x⁻¹) over the samples (one stacked symmetric eigen-solve; a sample that is not finite, a
+    singular inertia, counts as infinite, as in :func:`_worst_k`)."""
     D = [d for d in samples]
     if not D:
         return 0.0
     D = np.stack(D)
     if not np.all(np.isfinite(D)):
-        return float("nan")
+        return float("inf")
     with np.errstate(all="ignore"):
         return float(np.max(np.linalg.eigvalsh(0.5 * (D + D.transpose(0, 2, 1)))))
 

@@ -108,6 +108,8 @@ def test_many_inputs_at_once_are_each_input_alone(rng):
     many = net.evaluate_many(ys)
     np.testing.assert_allclose(many[3], net.evaluate(ys[3]), rtol=1e-13, atol=0)
     np.testing.assert_allclose(many[4], net.evaluate(ys[4]), rtol=1e-13, atol=0)
+    with pytest.raises(ShapeError, match=r"ys: expected shape \(samples, 500\), got \(5, 3\)"):
+        net.evaluate_many(np.zeros((5, 3)))
 
 
 def test_make_network_variants(rng):

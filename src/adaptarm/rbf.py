@@ -256,6 +256,8 @@ class ElementwiseRBF:
         inputs are known at once (the margins along a reference); the per-sample arithmetic is
         :meth:`evaluate`'s, in chunks of at most ~4 M numbers of work."""
         ys = np.asarray(ys, dtype=float)
+        if ys.ndim != 2 or ys.shape[1] != self.input_dim:
+            raise ShapeError(f"ys: expected shape (samples, {self.input_dim}), got {ys.shape}")
         if self.shared:
             b = self._basis
             cents, inv, bias = b.centres, b.inv_sigma2, b.bias

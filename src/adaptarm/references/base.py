@@ -58,7 +58,7 @@ class Reference:
     def evaluate_many(self, ts):
         """``(X_d, Ẋ_d, Ẍ_d)``, each ``(len(ts), dim)``: :meth:`evaluate` at every time of ``ts`` (a kind may
         compute them at once; the values are its :meth:`evaluate`'s)."""
-        rows = [self.evaluate(float(t)) for t in ts]
+        rows = [self.evaluate(float(t)) for t in np.asarray(ts, dtype=float).reshape(-1)]
         if not rows:
             return tuple(np.zeros((0, int(self.dim))) for _ in range(3))
         return tuple(np.array([np.asarray(r[j], float).reshape(-1) for r in rows]) for j in range(3))

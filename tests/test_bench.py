@@ -32,18 +32,29 @@ def test_bad_bench_arguments_are_one_line(tmp_path):
     assert r.returncode == 2 and "--sweep-runs" in r.stderr and r.stderr.count("\n") == 1
 
 
-def test_the_paced_loop_measures_what_it_says():
+@pytest.mark.parametrize("sched", ["default", "fifo"])
+def test_the_paced_loop_measures_what_it_says(sched):
     """The tail-latency part on a short paced run (200 periods of 1 ms each, Python and C): the percentiles are
     ordered, every period was timed, and the Python step, τ written into the loop's buffer, leaves nothing behind
     over 2,000 more steps (tracemalloc growth 0 bytes) — a property of the step, not a time. No wall time is
-    asserted."""
+    asserted. Under ``--tail-sched fifo`` the result says what ran (SCHED_FIFO on one core, or why not), and the
+    process's own scheduling is back as it was afterwards."""
+    import os
+
     pytest.importorskip("pinocchio")
     from adaptarm import compiled
     from adaptarm.bench import TAIL, _tail_latency
 
     if not compiled.available():
         pytest.skip("numba not installed")
-    r = _tail_latency(200)
+    before = os.sched_getscheduler(0), os.sched_getaffinity(0)
+    r = _tail_latency(200, sched)
+    assert (os.sched_getscheduler(0), os.sched_getaffinity(0)) == before
+    if sched == "default":
+        assert r["tail_sched"] == "the default scheduler"
+    else:
+        assert r["tail_sched"].startswith(("SCHED_FIFO priority 80, pinned to CPU ",
+                                          "the default scheduler (SCHED_FIFO refused")), r["tail_sched"]
     for arm in ("ur5", "panda"):
         for kind in ("step", "c_step") if shutil.which("cc") else ("step",):
             v = [r[f"tail_{arm}_{kind}_{name}_us"] for name, _ in TAIL]
@@ -118,3 +129,22 @@ def test_the_arms_part_alone_writes_its_summary_lines():
     step = {"step_us_median_ur5": 9.4, "step_us_median_ur5_numpy": 150.0, "step_us_p99_ur5": 12.0, "step_us_median_panda": 10.0, "step_us_p99_panda": 14.0}
     text = _table({**arms, **step, "parts": ["arms", "arms-step"]})
     assert "UR5 9.4 µs median, 12.0 µs p99" in text
+
+
+def test_a_refused_real_time_scheduler_is_said_and_not_applied(monkeypatch):
+    """Without the privilege to set SCHED_FIFO, ``--tail-sched fifo`` runs the loops as they are and says why."""
+    import os
+
+    from adaptarm.bench import _Scheduling
+
+    def refuse(*_):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    rt = _Scheduling("fifo")
+    assert rt.kind == "default" and rt.what.startswith("the default scheduler (SCHED_FIFO refused:")
+    assert "Operation not permitted" in rt.what
+    before = os.sched_getaffinity(0)
+    rt.apply()
+    assert os.sched_getaffinity(0) == before  # nothing applied
+    rt.restore()

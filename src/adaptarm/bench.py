@@ -336,12 +336,14 @@ def _build_c_harness(controller, folder: str):
     return exe
 
 
-def _run_c_harness(exe, steps: int, period_ns: int = 0) -> list[float]:
-    """``[median, p99, p99.9, p99.99, max, wake-up lateness]`` (µs) of the built harness."""
+def _run_c_harness(exe, steps: int, period_ns: int = 0, preexec=None) -> list[float]:
+    """``[median, p99, p99.9, p99.99, max, wake-up lateness]`` (µs) of the built harness; ``preexec`` runs in the
+    child before the harness starts (its scheduling)."""
     import subprocess
 
     args = [str(exe), str(steps)] + ([str(period_ns)] if period_ns else [])
-    return [float(v) for v in subprocess.run(args, check=True, capture_output=True, text=True).stdout.split()[:6]]
+    run = subprocess.run(args, check=True, capture_output=True, text=True, preexec_fn=preexec)
+    return [float(v) for v in run.stdout.split()[:6]]
 
 
 def _ur5_controller():
@@ -392,20 +394,69 @@ def _latency_ur5(steps: int) -> dict:
             "step_us_median_panda": float(np.median(pf)), "step_us_p99_panda": float(np.percentile(pf, 99))}
 
 
-def _tail_latency(steps: int) -> dict:
+#: the real-time priority of ``adaptarm bench --tail-sched fifo`` (SCHED_FIFO, 1–99; a user's control thread
+#: usually runs at 80 or so, below the kernel's own interrupt threads)
+FIFO_PRIORITY = 80
+
+
+class _Scheduling:
+    """The paced loops' scheduling: ``"default"`` (the process as it is) or ``"fifo"`` — SCHED_FIFO at
+    :data:`FIFO_PRIORITY`, pinned to one core (the last this process may run on), as a real-time deployment
+    runs its control thread. ``apply()`` (in the calling process, or as a child's ``preexec_fn``) and
+    ``restore()``; where the system refuses (no privilege), :attr:`what` says so and the loops run as they are."""
+
+    def __init__(self, kind: str = "default"):
+        import os
+
+        self.kind, self.cpu, self.what = kind, None, "the default scheduler"
+        if kind == "fifo":
+            self.cpu = max(os.sched_getaffinity(0))
+            try:  # the one way to know whether the system allows it: try, then undo
+                before = os.sched_getscheduler(0), os.sched_getparam(0)
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+                os.sched_setscheduler(0, before[0], before[1])
+                self.what = f"SCHED_FIFO priority {FIFO_PRIORITY}, pinned to CPU {self.cpu}"
+            except (OSError, AttributeError) as exc:
+                self.kind = "default"
+                self.what = f"the default scheduler (SCHED_FIFO refused: {exc})"
+
+    def apply(self):
+        import os
+
+        if self.kind == "fifo":
+            self._saved = os.sched_getaffinity(0), os.sched_getscheduler(0), os.sched_getparam(0)
+            os.sched_setaffinity(0, {self.cpu})
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+
+    def restore(self):
+        import os
+
+        if self.kind == "fifo":
+            cpus, policy, param = self._saved
+            os.sched_setscheduler(0, policy, param)
+            os.sched_setaffinity(0, cpus)
+
+
+def _tail_latency(steps: int, sched: str = "default") -> dict:
     """Tail latency in a paced 1 kHz loop (``steps`` consecutive periods each): the UR5 and the 7-joint Panda
     (:func:`_latency_ur5`'s controllers) through the Python step (:func:`_paced_python`) and through the same
     controller exported to C, paced by ``clock_nanosleep`` to absolute deadlines; and the unpaced C step of the
-    UR5's controller, the reference the Python step's median is a ratio to."""
+    UR5's controller, the reference the Python step's median is a ratio to. ``sched``: the paced loops'
+    scheduling (:class:`_Scheduling`; ``tail_sched`` in the result says what ran)."""
     import tempfile
 
     try:
         arms = {"ur5": (_ur5_controller(), np.array([0.0, -1.2, 1.6, -1.97, -1.57, 0.0])), "panda": _panda_controller()}
     except Exception as exc:  # the robots extra is optional: say why the figures are missing
         return {"tail_ur5_step_p99_99_us": None, "tail_ur5_step_p99_99_us_note": f"{type(exc).__name__}: {exc}"}
-    out = {"tail_steps": steps}
+    rt = _Scheduling(sched)
+    out = {"tail_steps": steps, "tail_sched": rt.what}
     for name, (ctl, q0) in arms.items():
-        out.update({f"tail_{name}_{k}": v for k, v in _paced_python(ctl, steps, q0).items()})
+        rt.apply()
+        try:
+            out.update({f"tail_{name}_{k}": v for k, v in _paced_python(ctl, steps, q0).items()})
+        finally:
+            rt.restore()
         with tempfile.TemporaryDirectory() as tmp:
             exe = _build_c_harness(ctl, tmp)
             if exe is None:
@@ -414,7 +465,7 @@ def _tail_latency(steps: int) -> dict:
             if name == "ur5":
                 free = _run_c_harness(exe, 50_000)
                 out["c_step_us_median_ur5"] = free[0]
-            v = _run_c_harness(exe, steps, 1_000_000)
+            v = _run_c_harness(exe, steps, 1_000_000, preexec=rt.apply if rt.kind == "fifo" else None)
             out.update({f"tail_{name}_c_step_{k}_us": x for (k, _), x in zip(TAIL, v[:5])})
             out[f"tail_{name}_c_wake_late_max_us"] = v[5]
     return out
@@ -870,6 +921,8 @@ def _table(res: dict) -> str:
             lines.append(f"| `{key}` | not measured ({res.get(key + '_note', 'n/a')}) | {target} | – |")
         else:
             lines.append(f"| `{key}` | {v:.3g} | {target} | {'yes' if ok(v) else 'no'} |")
+    if res.get("tail_sched"):
+        lines.append(f"| tail loops' scheduling | {res['tail_sched']} | | |")
     lines.append("")
     ur5 = (f"; UR5 step {res['step_us_median_ur5_numpy']:.0f} µs (×{res['step_us_median_ur5_numpy'] / res['step_us_median_ur5']:.0f})"
            if res.get("step_us_median_ur5") else "")
@@ -907,13 +960,14 @@ def _table(res: dict) -> str:
 
 
 def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, workers: int | None = None,
-              tail_steps: int | None = None, only=None, progress=None) -> dict:
+              tail_steps: int | None = None, tail_sched: str = "default", only=None, progress=None) -> dict:
     """Run every benchmark (or the parts named in ``only``, of :data:`PARTS`), write ``bench.json``, ``bench.md``
     and ``scaling.png``; return the results.
 
     ``progress(message)`` is called before each part (what it measures) and after it (its wall time).
     ``tail_steps``: the periods of each paced 1 kHz loop of the tail-latency part (default 100,000, 100 s each;
-    10⁶ for the p99.99 of a long run).
+    10⁶ for the p99.99 of a long run); ``tail_sched``: their scheduling, ``"default"`` or ``"fifo"``
+    (SCHED_FIFO on one pinned core, where the system allows it).
     """
     from . import compiled
     from .errors import MissingExtraError
@@ -945,8 +999,8 @@ def run_bench(out_dir, *, quick: bool = False, sweep_runs: int | None = None, wo
          " numpy over 1 s and 0.2 s", lambda: _learning(c2)),
         ("first", "first runs from an empty numba cache: adaptarm reproduce ge1997" + ("" if quick else ", the UR5 circle in MuJoCo")
          + " (fresh processes), then each again on its cache", lambda: _first_runs(not quick)),
-        ("tail", f"tail latency in a paced 1 kHz loop, UR5 and Panda, Python step and exported C step: {tail:,} periods each",
-         lambda: _tail_latency(tail)),
+        ("tail", f"tail latency in a paced 1 kHz loop, UR5 and Panda, Python step and exported C step: {tail:,} periods each"
+         + (" under SCHED_FIFO" if tail_sched == "fifo" else ""), lambda: _tail_latency(tail, tail_sched)),
         ("sweep", f"sweep of {runs:,} runs of the paper's study on {n_workers} worker(s)", lambda: _sweep(runs, n_workers)),
         ("scaling", f"step cost against network size and joints, {2_000 if quick else 20_000:,} steps each",
          lambda: _scaling(2_000 if quick else 20_000)),

@@ -451,7 +451,9 @@ def cmd_bench(args) -> int:
                                 f"{', '.join(PARTS)}" if unknown else f"--parts: name at least one of {', '.join(PARTS)}")
     say = None if args.quiet else (lambda msg: print(f"adaptarm bench: {msg}", file=sys.stderr, flush=True))
     res = run_bench(out, quick=args.quick, sweep_runs=args.sweep_runs, workers=args.workers,
-                    tail_steps=args.tail_steps, only=only, progress=say)
+                    tail_steps=args.tail_steps, tail_sched=args.tail_sched, only=only, progress=say)
+    if res.get("tail_sched") and args.tail_sched == "fifo" and not res["tail_sched"].startswith("SCHED_FIFO"):
+        print(f"adaptarm bench: --tail-sched fifo: the tail loops ran with {res['tail_sched']}", file=sys.stderr)
     m = res["machine"]
     print(f"machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, numpy {m['numpy']}, numba {m['numba']}")
     print(res["table"])
@@ -718,6 +720,9 @@ def _parser_bench(sub) -> None:
     b.add_argument("--quick", action="store_true", help="fewer repeats and a 100-run sweep (a smoke run)")
     b.add_argument("--sweep-runs", type=int, default=None, help="runs in the sweep benchmark (default 1000)")
     b.add_argument("--workers", type=int, default=None, help="worker processes for the sweep (default: one per core)")
+    b.add_argument("--tail-sched", choices=("default", "fifo"), default="default",
+                   help="the paced tail loops' scheduling: the process as it is, or SCHED_FIFO priority 80 pinned to one"
+                   " core (a real-time control thread's; needs the privilege to set it, else said and not applied)")
     b.add_argument("--tail-steps", type=int, default=None, metavar="N",
                    help="periods of each paced 1 kHz tail-latency loop (default 100000: 100 s per path; 1000000 for"
                    " a long run's p99.99)")

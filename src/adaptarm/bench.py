@@ -406,8 +406,6 @@ class _Scheduling:
     ``restore()``; where the system refuses (no privilege), :attr:`what` says so and the loops run as they are."""
 
     def __init__(self, kind: str = "default"):
-        import os
-
         self.kind, self.cpu, self.what = kind, None, "the default scheduler"
         if kind == "fifo":
             self.cpu = max(os.sched_getaffinity(0))
@@ -421,16 +419,12 @@ class _Scheduling:
                 self.what = f"the default scheduler (SCHED_FIFO refused: {exc})"
 
     def apply(self):
-        import os
-
         if self.kind == "fifo":
             self._saved = os.sched_getaffinity(0), os.sched_getscheduler(0), os.sched_getparam(0)
             os.sched_setaffinity(0, {self.cpu})
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
 
     def restore(self):
-        import os
-
         if self.kind == "fifo":
             cpus, policy, param = self._saved
             os.sched_setscheduler(0, policy, param)

@@ -222,7 +222,7 @@ def _constraint_margins(ctl, dx_inv_max: float, step: float, limit: float, symbo
 def _max_dx_inv(samples) -> float:
     """max λmax(D_x⁻¹) over the samples (one stacked symmetric eigen-solve; a sample that is not finite, a
     singular inertia, counts as infinite, as in :func:`_worst_k`)."""
-    D = [d for d in samples]
+    D = list(samples)
     if not D:
         return 0.0
     D = np.stack(D)
@@ -288,10 +288,10 @@ def sampled_margins(plant, controller, reference, q0, qd0, t_final: float, h: fl
     worst_k, at_k, row_k = _worst_k(((t, Dx_inv) for t, _, _, Dx_inv in along), K)
     worst_p, at_p, row_p = 0.0, 0.0, 0
     if ctl.adapt and along:
-        qd, vd, ad = _desired_rates(reference, ts, np.stack([J for _t, _q, J, _ in along]))
+        qd, vd, ad = _desired_rates(reference, ts, Js)
         diagonal_k = np.allclose(K, np.diag(np.diag(K)))
         with np.errstate(all="ignore"):
-            p = _p_rows(ctl, np.stack([q for _t, q, _J, _ in along]), qd, vd, ad)
+            p = _p_rows(ctl, np.asarray(qs, float), qd, vd, ad)
             ks = np.argmax(p / np.diag(K), axis=1)
             v = p[np.arange(len(along)), ks] / (np.diag(K)[ks] if diagonal_k else k_min)
         v = np.where(np.isnan(v), -np.inf, v)  # a NaN never won the scan's comparison

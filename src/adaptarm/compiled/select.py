@@ -6,8 +6,8 @@ and none decides again. It reads capabilities, never types:
 
 * a controller with a compiled form has ``compiled_obstacle()`` returning ``""`` (else why not);
 * a plant or kinematics with a compiled form has ``chain_parameters()`` returning a dict (a
-  planar chain: the paper's arm, :class:`~adaptarm.robots.PlanarArm`), or is a Pinocchio arm of
-  revolute and prismatic joints (:func:`adaptarm.compiled.chain_spatial.from_robot`);
+  planar chain: the paper's arm, :class:`~adaptarm.robots.PlanarArm`), or is a URDF arm (Pinocchio) or an
+  MJCF arm (its MuJoCo model) of revolute and prismatic joints (:func:`adaptarm.compiled.chain_spatial.from_robot`);
 * a reference with one has ``compiled_form()`` returning its arrays;
 * an event with one has ``compiled = True`` (a payload change).
 
